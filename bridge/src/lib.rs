@@ -1,0 +1,1 @@
+//! handsim bridge

@@ -1,0 +1,123 @@
+//! Explicit Runge–Kutta schemes over a state vector `y` with derivative `f(y)` (autonomous:
+//! the torques are held over a control period, so time does not appear).
+
+use nalgebra::DVector;
+
+/// One classical RK4 step of size `h`.
+pub fn rk4<E>(
+    y: &DVector<f64>,
+    h: f64,
+    f: &mut impl FnMut(&DVector<f64>) -> Result<DVector<f64>, E>,
+) -> Result<DVector<f64>, E> {
+    let k1 = f(y)?;
+    let k2 = f(&(y + (0.5 * h) * &k1))?;
+    let k3 = f(&(y + (0.5 * h) * &k2))?;
+    let k4 = f(&(y + h * &k3))?;
+    Ok(y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+}
+
+// Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODEs I, Table 5.2); the nodes
+// c_i are not needed because the system is autonomous over a control period.
+const A21: f64 = 1.0 / 5.0;
+const A31: f64 = 3.0 / 40.0;
+const A32: f64 = 9.0 / 40.0;
+const A41: f64 = 44.0 / 45.0;
+const A42: f64 = -56.0 / 15.0;
+const A43: f64 = 32.0 / 9.0;
+const A51: f64 = 19372.0 / 6561.0;
+const A52: f64 = -25360.0 / 2187.0;
+const A53: f64 = 64448.0 / 6561.0;
+const A54: f64 = -212.0 / 729.0;
+const A61: f64 = 9017.0 / 3168.0;
+const A62: f64 = -355.0 / 33.0;
+const A63: f64 = 46732.0 / 5247.0;
+const A64: f64 = 49.0 / 176.0;
+const A65: f64 = -5103.0 / 18656.0;
+const B1: f64 = 35.0 / 384.0;
+const B3: f64 = 500.0 / 1113.0;
+const B4: f64 = 125.0 / 192.0;
+const B5: f64 = -2187.0 / 6784.0;
+const B6: f64 = 11.0 / 84.0;
+// Differences between the 5th- and 4th-order weights (error estimate).
+const E1: f64 = 71.0 / 57600.0;
+const E3: f64 = -71.0 / 16695.0;
+const E4: f64 = 71.0 / 1920.0;
+const E5: f64 = -17253.0 / 339200.0;
+const E6: f64 = 22.0 / 525.0;
+const E7: f64 = -1.0 / 40.0;
+
+/// One Dormand–Prince attempt of size `h` ⇒ the 5th-order solution and the scaled error norm
+/// (accept when ≤ 1).
+pub fn dopri5_attempt<E>(
+    y: &DVector<f64>,
+    h: f64,
+    relative_tolerance: f64,
+    absolute_tolerance: f64,
+    f: &mut impl FnMut(&DVector<f64>) -> Result<DVector<f64>, E>,
+) -> Result<(DVector<f64>, f64), E> {
+    let k1 = f(y)?;
+    let k2 = f(&(y + h * (A21 * &k1)))?;
+    let k3 = f(&(y + h * (A31 * &k1 + A32 * &k2)))?;
+    let k4 = f(&(y + h * (A41 * &k1 + A42 * &k2 + A43 * &k3)))?;
+    let k5 = f(&(y + h * (A51 * &k1 + A52 * &k2 + A53 * &k3 + A54 * &k4)))?;
+    let k6 = f(&(y + h * (A61 * &k1 + A62 * &k2 + A63 * &k3 + A64 * &k4 + A65 * &k5)))?;
+    let y5 = y + h * (B1 * &k1 + B3 * &k3 + B4 * &k4 + B5 * &k5 + B6 * &k6);
+    let k7 = f(&y5)?;
+    let err = h * (E1 * &k1 + E3 * &k3 + E4 * &k4 + E5 * &k5 + E6 * &k6 + E7 * &k7);
+    let n = y.len() as f64;
+    let sum: f64 = err
+        .iter()
+        .zip(y.iter().zip(y5.iter()))
+        .map(|(e, (a, b))| {
+            let scale = absolute_tolerance + relative_tolerance * a.abs().max(b.abs());
+            (e / scale).powi(2)
+        })
+        .sum();
+    Ok((y5, (sum / n).sqrt()))
+}
+
+/// Step-size update for a 5(4) pair after an attempt with error norm `err`.
+pub fn next_step_size(h: f64, err: f64) -> f64 {
+    let factor = if err == 0.0 {
+        5.0
+    } else {
+        (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+    };
+    h * factor
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y' = −y: RK4's local error is O(h⁵), so its global error falls 16× per halving.
+    #[test]
+    fn rk4_is_fourth_order() {
+        let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, ()> { Ok(-y) };
+        let err = |steps: usize| {
+            let h = 1.0 / steps as f64;
+            let mut y = DVector::from_element(1, 1.0);
+            for _ in 0..steps {
+                y = rk4(&y, h, &mut f).unwrap();
+            }
+            (y[0] - (-1.0f64).exp()).abs()
+        };
+        let ratio = err(20) / err(40);
+        assert!((ratio - 16.0).abs() < 0.5, "ratio {ratio}");
+    }
+
+    /// The embedded pair's 5th-order solution on y' = −y matches exp(−h) to O(h⁶).
+    #[test]
+    fn dopri5_accuracy_and_error_estimate() {
+        let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, ()> { Ok(-y) };
+        let y = DVector::from_element(1, 1.0);
+        let (y5, err) = dopri5_attempt(&y, 0.1, 1e-12, 1e-12, &mut f).unwrap();
+        assert!((y5[0] - (-0.1f64).exp()).abs() < 1e-9);
+        assert!(
+            err > 1.0,
+            "an h = 0.1 step must be rejected at 1e-12 tolerance, err {err}"
+        );
+        let (_, err_small) = dopri5_attempt(&y, 1e-3, 1e-12, 1e-12, &mut f).unwrap();
+        assert!(err_small < 1.0, "err {err_small}");
+    }
+}

@@ -1,0 +1,181 @@
+//! Planar serial-chain kinematics and rigid-body terms of one finger.
+//!
+//! Joint `m` sits at `p_m` (`p_1` = base); link `j` points along `β_j = β_b + s·Σ_{k≤j} q_k`.
+//! Turning joint `m` rotates everything distal about `p_m` at rate `s·q̇_m`, so the Jacobian
+//! column of any distal point `x` is `∂x/∂q_m = s·(x − p_m)⊥` with `(a, b)⊥ = (−b, a)`.
+//! This one identity gives the tip Jacobian, the mass matrix and the gravity vector below.
+
+use nalgebra::{DMatrix, DVector, Vector2};
+
+use crate::model::Finger;
+
+/// `(a, b)⊥ = (−b, a)`: rotation by +90°.
+pub fn perp(v: Vector2<f64>) -> Vector2<f64> {
+    Vector2::new(-v.y, v.x)
+}
+
+/// Unit vector at angle `a`.
+pub fn unit(a: f64) -> Vector2<f64> {
+    Vector2::new(a.cos(), a.sin())
+}
+
+/// Positions, rates and bias accelerations of one finger at one `(q, q̇)`.
+/// Allocated once per finger, refilled by [`FingerKinematics::update`].
+#[derive(Debug, Clone)]
+pub struct FingerKinematics {
+    sign: f64,
+    /// `p_j`, position of joint `j` (index 0 = base).
+    pub joint_in_world: Vec<Vector2<f64>>,
+    /// `β_j`, absolute angle of link `j`.
+    pub link_angle_rad: Vec<f64>,
+    /// `β̇_j`.
+    pub link_rate_rad_per_s: Vec<f64>,
+    /// `c_j`, centre of mass of link `j`.
+    pub com_in_world: Vec<Vector2<f64>>,
+    /// Acceleration of `c_j` when `q̈ = 0` (centripetal terms).
+    pub com_bias_accel: Vec<Vector2<f64>>,
+    /// `O`, centre of the tip hemisphere (distal end of the last link).
+    pub tip_center_in_world: Vector2<f64>,
+    /// `Ȯ`.
+    pub tip_velocity: Vector2<f64>,
+    /// `J̇_O·q̇`, acceleration of `O` when `q̈ = 0`.
+    pub tip_bias_accel: Vector2<f64>,
+}
+
+impl FingerKinematics {
+    pub fn new(finger: &Finger) -> Self {
+        let n = finger.dof();
+        Self {
+            sign: finger.sign,
+            joint_in_world: vec![Vector2::zeros(); n],
+            link_angle_rad: vec![0.0; n],
+            link_rate_rad_per_s: vec![0.0; n],
+            com_in_world: vec![Vector2::zeros(); n],
+            com_bias_accel: vec![Vector2::zeros(); n],
+            tip_center_in_world: Vector2::zeros(),
+            tip_velocity: Vector2::zeros(),
+            tip_bias_accel: Vector2::zeros(),
+        }
+    }
+
+    /// Builds and fills in one call (for controllers and tests).
+    pub fn at(finger: &Finger, q: &[f64], qdot: &[f64]) -> Self {
+        let mut k = Self::new(finger);
+        k.update(finger, q, qdot);
+        k
+    }
+
+    /// `(q, q̇)` of this finger ⇒ every field.
+    pub fn update(&mut self, finger: &Finger, q: &[f64], qdot: &[f64]) {
+        debug_assert_eq!(q.len(), finger.dof());
+        let s = finger.sign;
+        let mut angle = finger.base_link_angle_rad;
+        let mut rate = 0.0;
+        let mut joint = finger.base_in_world;
+        let mut velocity = Vector2::zeros();
+        // Centripetal acceleration of the current joint, accumulated link by link.
+        let mut bias = Vector2::zeros();
+        for (j, link) in finger.links.iter().enumerate() {
+            angle += s * q[j];
+            rate += s * qdot[j];
+            let u = unit(angle);
+            self.joint_in_world[j] = joint;
+            self.link_angle_rad[j] = angle;
+            self.link_rate_rad_per_s[j] = rate;
+            self.com_in_world[j] = joint + link.com_m * u;
+            self.com_bias_accel[j] = bias - link.com_m * rate * rate * u;
+            joint += link.length_m * u;
+            velocity += link.length_m * rate * perp(u);
+            bias -= link.length_m * rate * rate * u;
+        }
+        self.tip_center_in_world = joint;
+        self.tip_velocity = velocity;
+        self.tip_bias_accel = bias;
+    }
+
+    pub fn dof(&self) -> usize {
+        self.link_angle_rad.len()
+    }
+
+    /// `β_n`, absolute angle of the last link (the tip body's orientation).
+    pub fn tip_angle_rad(&self) -> f64 {
+        *self.link_angle_rad.last().expect("a finger has links")
+    }
+
+    /// `β̇_n`.
+    pub fn tip_rate_rad_per_s(&self) -> f64 {
+        *self.link_rate_rad_per_s.last().expect("a finger has links")
+    }
+
+    /// `∂β_n/∂q_m = s` for every joint.
+    pub fn sign(&self) -> f64 {
+        self.sign
+    }
+
+    /// Column `m` of the tip-centre Jacobian `J_O = ∂O/∂q`.
+    pub fn tip_jacobian_column(&self, m: usize) -> Vector2<f64> {
+        self.sign * perp(self.tip_center_in_world - self.joint_in_world[m])
+    }
+
+    /// `J_O = ∂O/∂q` (2 × n).
+    pub fn tip_jacobian(&self) -> DMatrix<f64> {
+        let n = self.dof();
+        DMatrix::from_fn(2, n, |r, m| self.tip_jacobian_column(m)[r])
+    }
+
+    /// Adds this finger's mass matrix `H(q)` into `mass` at rows/cols `offset..offset+n`:
+    /// `H_ab = Σ_{j ≥ max(a,b)} m_j·(c_j − p_a)·(c_j − p_b) + I_j`.
+    pub fn add_mass_matrix(&self, finger: &Finger, mass: &mut DMatrix<f64>, offset: usize) {
+        let n = self.dof();
+        for a in 0..n {
+            for b in a..n {
+                let mut h = 0.0;
+                for j in b..n {
+                    let link = &finger.links[j];
+                    let c = self.com_in_world[j];
+                    h += link.mass_kg * (c - self.joint_in_world[a]).dot(&(c - self.joint_in_world[b]))
+                        + link.inertia_kgm2;
+                }
+                mass[(offset + a, offset + b)] = h;
+                mass[(offset + b, offset + a)] = h;
+            }
+        }
+    }
+
+    /// Coriolis and centripetal forces `C(q, q̇)·q̇ = Σ_j m_j·J_{c_j}ᵀ·c̈_j|_{q̈=0}` (link
+    /// rotations add nothing: `∂β_j/∂q` is constant), written into `out[offset..offset+n]`.
+    pub fn coriolis(&self, finger: &Finger, out: &mut DVector<f64>, offset: usize) {
+        let n = self.dof();
+        for a in 0..n {
+            let mut h = 0.0;
+            for j in a..n {
+                let lever = self.sign * perp(self.com_in_world[j] - self.joint_in_world[a]);
+                h += finger.links[j].mass_kg * lever.dot(&self.com_bias_accel[j]);
+            }
+            out[offset + a] = h;
+        }
+    }
+
+    /// Generalised gravity `g(q) = ∂V/∂q` with `V = Σ m_j·g·y_{c_j}` (the sign that appears on
+    /// the left of `H·q̈ + C·q̇ + g = τ`), written into `out[offset..offset+n]`.
+    pub fn gravity(&self, finger: &Finger, gravity_m_per_s2: f64, out: &mut DVector<f64>, offset: usize) {
+        let n = self.dof();
+        for a in 0..n {
+            let mut g = 0.0;
+            for j in a..n {
+                g += finger.links[j].mass_kg * (self.com_in_world[j].x - self.joint_in_world[a].x);
+            }
+            out[offset + a] = self.sign * gravity_m_per_s2 * g;
+        }
+    }
+
+    /// Gravitational potential `Σ m_j·g·y_{c_j}`.
+    pub fn gravity_energy_j(&self, finger: &Finger, gravity_m_per_s2: f64) -> f64 {
+        finger
+            .links
+            .iter()
+            .zip(&self.com_in_world)
+            .map(|(l, c)| l.mass_kg * gravity_m_per_s2 * c.y)
+            .sum()
+    }
+}

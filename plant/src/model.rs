@@ -1,0 +1,470 @@
+//! The validated, immutable model built from a [`ModelSpec`].
+//!
+//! Generalised coordinates `ν = [q_1, …, q_F, object]`: every finger's joint angles in model
+//! order, then the object's coordinates (`x, y, θ` for a disc or slab, `θ` for a pivoted body,
+//! none without object).
+
+use nalgebra::Vector2;
+use thiserror::Error;
+
+use crate::spec::{ContactModelSpec, ContactSpec, FingerSpec, ModelSpec, ObjectSpec, RollingForm};
+
+/// A scenario value the plant cannot simulate. `key` is the path of the offending value in the
+/// scenario (e.g. `model.fingers[1].links[0].mass_kg`).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ModelError {
+    #[error("{key} = {value}: must be a finite number greater than 0")]
+    NotPositive { key: String, value: f64 },
+    #[error("{key} = {value}: must be a finite number, 0 or more")]
+    Negative { key: String, value: f64 },
+    #[error("{key} = {value}: must be a finite number")]
+    NotFinite { key: String, value: f64 },
+    #[error("{key}: the centre of mass ({com_m} m) must lie on the link (0 to {length_m} m)")]
+    ComOffLink { key: String, com_m: f64, length_m: f64 },
+    #[error("model.fingers: a model needs at least one finger")]
+    NoFingers,
+    #[error("{key}: a finger needs at least one link")]
+    NoLinks { key: String },
+    #[error("{key}: finger name {name:?} is used twice")]
+    DuplicateFinger { key: String, name: String },
+    #[error("{key}: no finger is named {name:?} (fingers: {known})")]
+    UnknownFinger { key: String, name: String, known: String },
+    #[error("{key}: finger {name:?} already has a contact (one contact per finger)")]
+    DuplicateContact { key: String, name: String },
+    #[error("{key}: contacts need an object (model.object.kind is \"none\")")]
+    ContactWithoutObject { key: String },
+    #[error("{key}: unknown surface {surface:?} for this object (surfaces: {known})")]
+    UnknownSurface {
+        key: String,
+        surface: String,
+        known: String,
+    },
+    #[error("{key}: a soft contact needs stiffness_n_per_m2")]
+    MissingStiffness { key: String },
+    #[error("{key}: stiffness_n_per_m2 applies only to soft contacts")]
+    StiffnessOnRigid { key: String },
+}
+
+/// One link of a finger (joint `j` drives link `j`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Link {
+    pub length_m: f64,
+    pub com_m: f64,
+    pub mass_kg: f64,
+    pub inertia_kgm2: f64,
+    pub viscous_nms_per_rad: f64,
+    pub coulomb_nm: f64,
+    pub coulomb_gain_s_per_rad: f64,
+}
+
+/// A finger: link `j` points along `β_j = base_link_angle_rad + sign·(q_1 + … + q_j)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finger {
+    pub name: String,
+    pub base_in_world: Vector2<f64>,
+    /// `β_b`: `base_angle_rad`, or `π − base_angle_rad` when mirrored.
+    pub base_link_angle_rad: f64,
+    /// `s`: +1, or −1 when mirrored.
+    pub sign: f64,
+    pub tip_radius_m: f64,
+    pub links: Vec<Link>,
+    /// Index of this finger's first joint in `ν`.
+    pub first_dof: usize,
+}
+
+impl Finger {
+    pub fn dof(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Joint range of this finger inside `ν`.
+    pub fn dofs(&self) -> std::ops::Range<usize> {
+        self.first_dof..self.first_dof + self.links.len()
+    }
+
+    fn from_spec(spec: &FingerSpec, key: &str, first_dof: usize) -> Result<Self, ModelError> {
+        finite(&format!("{key}.base_m[0]"), spec.base_m[0])?;
+        finite(&format!("{key}.base_m[1]"), spec.base_m[1])?;
+        finite(&format!("{key}.base_angle_rad"), spec.base_angle_rad)?;
+        positive(&format!("{key}.tip_radius_m"), spec.tip_radius_m)?;
+        if spec.links.is_empty() {
+            return Err(ModelError::NoLinks {
+                key: format!("{key}.links"),
+            });
+        }
+        let mut links = Vec::with_capacity(spec.links.len());
+        for (j, l) in spec.links.iter().enumerate() {
+            let k = format!("{key}.links[{j}]");
+            positive(&format!("{k}.length_m"), l.length_m)?;
+            positive(&format!("{k}.mass_kg"), l.mass_kg)?;
+            positive(&format!("{k}.inertia_kgm2"), l.inertia_kgm2)?;
+            non_negative(&format!("{k}.com_m"), l.com_m)?;
+            if l.com_m > l.length_m {
+                return Err(ModelError::ComOffLink {
+                    key: format!("{k}.com_m"),
+                    com_m: l.com_m,
+                    length_m: l.length_m,
+                });
+            }
+            non_negative(&format!("{k}.viscous_nms_per_rad"), l.viscous_nms_per_rad)?;
+            non_negative(&format!("{k}.coulomb_nm"), l.coulomb_nm)?;
+            positive(&format!("{k}.coulomb_gain_s_per_rad"), l.coulomb_gain_s_per_rad)?;
+            links.push(Link {
+                length_m: l.length_m,
+                com_m: l.com_m,
+                mass_kg: l.mass_kg,
+                inertia_kgm2: l.inertia_kgm2,
+                viscous_nms_per_rad: l.viscous_nms_per_rad,
+                coulomb_nm: l.coulomb_nm,
+                coulomb_gain_s_per_rad: l.coulomb_gain_s_per_rad,
+            });
+        }
+        let (base_link_angle_rad, sign) = if spec.mirrored {
+            (std::f64::consts::PI - spec.base_angle_rad, -1.0)
+        } else {
+            (spec.base_angle_rad, 1.0)
+        };
+        Ok(Self {
+            name: spec.name.clone(),
+            base_in_world: Vector2::new(spec.base_m[0], spec.base_m[1]),
+            base_link_angle_rad,
+            sign,
+            tip_radius_m: spec.tip_radius_m,
+            links,
+            first_dof,
+        })
+    }
+}
+
+/// A flat face of an object, in the object frame: the points `x` with `m·x = offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Face {
+    /// Outward unit normal in the object frame.
+    pub normal_in_object: Vector2<f64>,
+    /// Distance of the face from the object's reference point (pivot or centre of mass).
+    pub offset_m: f64,
+}
+
+impl Face {
+    fn new(normal_angle_rad: f64, offset_m: f64) -> Self {
+        Self {
+            normal_in_object: Vector2::new(normal_angle_rad.cos(), normal_angle_rad.sin()),
+            offset_m,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Object {
+    None,
+    Disc {
+        mass_kg: f64,
+        inertia_kgm2: f64,
+        radius_m: f64,
+    },
+    Pivoted {
+        pivot_in_world: Vector2<f64>,
+        inertia_kgm2: f64,
+        face: Face,
+    },
+    Slab {
+        mass_kg: f64,
+        inertia_kgm2: f64,
+        /// `[left, right]`.
+        faces: [Face; 2],
+    },
+}
+
+impl Object {
+    /// Number of object coordinates in `ν`.
+    pub fn dof(&self) -> usize {
+        match self {
+            Object::None => 0,
+            Object::Pivoted { .. } => 1,
+            Object::Disc { .. } | Object::Slab { .. } => 3,
+        }
+    }
+
+    /// Whether the object translates (has x, y coordinates).
+    pub fn is_free(&self) -> bool {
+        self.dof() == 3
+    }
+
+    /// Mass and moment of inertia (about the reference point) — the object's diagonal mass matrix.
+    pub fn mass_and_inertia(&self) -> (f64, f64) {
+        match *self {
+            Object::None => (0.0, 0.0),
+            Object::Disc {
+                mass_kg, inertia_kgm2, ..
+            }
+            | Object::Slab {
+                mass_kg, inertia_kgm2, ..
+            } => (mass_kg, inertia_kgm2),
+            Object::Pivoted { inertia_kgm2, .. } => (0.0, inertia_kgm2),
+        }
+    }
+
+    fn surface_names(&self) -> &'static [&'static str] {
+        match self {
+            Object::None => &[],
+            Object::Disc { .. } => &["disc"],
+            Object::Pivoted { .. } => &["face"],
+            Object::Slab { .. } => &["left", "right"],
+        }
+    }
+
+    fn from_spec(spec: &ObjectSpec) -> Result<Self, ModelError> {
+        let k = "model.object";
+        Ok(match *spec {
+            ObjectSpec::None => Object::None,
+            ObjectSpec::Disc {
+                mass_kg,
+                inertia_kgm2,
+                radius_m,
+            } => {
+                positive(&format!("{k}.mass_kg"), mass_kg)?;
+                positive(&format!("{k}.inertia_kgm2"), inertia_kgm2)?;
+                positive(&format!("{k}.radius_m"), radius_m)?;
+                Object::Disc {
+                    mass_kg,
+                    inertia_kgm2,
+                    radius_m,
+                }
+            }
+            ObjectSpec::Pivoted {
+                pivot_m,
+                inertia_kgm2,
+                face_distance_m,
+                face_normal_angle_rad,
+            } => {
+                finite(&format!("{k}.pivot_m[0]"), pivot_m[0])?;
+                finite(&format!("{k}.pivot_m[1]"), pivot_m[1])?;
+                positive(&format!("{k}.inertia_kgm2"), inertia_kgm2)?;
+                non_negative(&format!("{k}.face_distance_m"), face_distance_m)?;
+                finite(&format!("{k}.face_normal_angle_rad"), face_normal_angle_rad)?;
+                Object::Pivoted {
+                    pivot_in_world: Vector2::new(pivot_m[0], pivot_m[1]),
+                    inertia_kgm2,
+                    face: Face::new(face_normal_angle_rad, face_distance_m),
+                }
+            }
+            ObjectSpec::Slab {
+                mass_kg,
+                inertia_kgm2,
+                left_face_distance_m,
+                right_face_distance_m,
+            } => {
+                positive(&format!("{k}.mass_kg"), mass_kg)?;
+                positive(&format!("{k}.inertia_kgm2"), inertia_kgm2)?;
+                positive(&format!("{k}.left_face_distance_m"), left_face_distance_m)?;
+                positive(&format!("{k}.right_face_distance_m"), right_face_distance_m)?;
+                Object::Slab {
+                    mass_kg,
+                    inertia_kgm2,
+                    faces: [
+                        Face::new(std::f64::consts::PI, left_face_distance_m),
+                        Face::new(0.0, right_face_distance_m),
+                    ],
+                }
+            }
+        })
+    }
+}
+
+/// Which surface of the object a contact touches.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Surface {
+    Disc { radius_m: f64 },
+    Face(Face),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ContactLaw {
+    Soft { stiffness_n_per_m2: f64 },
+    Rigid,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contact {
+    pub finger: usize,
+    pub surface: Surface,
+    pub law: ContactLaw,
+    pub rolling: RollingForm,
+    pub friction_coefficient: f64,
+}
+
+impl Contact {
+    /// Whether the rolling row is the derivative of a position constraint (see `contact.rs`).
+    pub fn rolling_is_holonomic(&self) -> bool {
+        matches!(self.law, ContactLaw::Rigid) || self.rolling == RollingForm::Paper
+    }
+}
+
+/// The validated model. Immutable once built.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    pub gravity_m_per_s2: f64,
+    pub fingers: Vec<Finger>,
+    pub object: Object,
+    pub contacts: Vec<Contact>,
+    /// Index of the object's first coordinate in `ν` (= number of joints).
+    pub object_first_dof: usize,
+    /// Length of `ν`.
+    pub dof: usize,
+    /// The spec this model was built from (kept for reports and controllers' defaults).
+    pub spec: ModelSpec,
+}
+
+impl Model {
+    /// Validates a spec ⇒ the model, or the first offending value.
+    pub fn new(spec: &ModelSpec) -> Result<Self, ModelError> {
+        non_negative("model.gravity_m_per_s2", spec.gravity_m_per_s2)?;
+        if spec.fingers.is_empty() {
+            return Err(ModelError::NoFingers);
+        }
+        let mut fingers: Vec<Finger> = Vec::with_capacity(spec.fingers.len());
+        let mut first_dof = 0;
+        for (i, f) in spec.fingers.iter().enumerate() {
+            let key = format!("model.fingers[{i}]");
+            if fingers.iter().any(|g| g.name == f.name) {
+                return Err(ModelError::DuplicateFinger {
+                    key: format!("{key}.name"),
+                    name: f.name.clone(),
+                });
+            }
+            let finger = Finger::from_spec(f, &key, first_dof)?;
+            first_dof += finger.dof();
+            fingers.push(finger);
+        }
+        let object = Object::from_spec(&spec.object)?;
+        let mut contacts: Vec<Contact> = Vec::with_capacity(spec.contacts.len());
+        for (c, cs) in spec.contacts.iter().enumerate() {
+            let contact = Self::contact_from_spec(cs, &format!("model.contacts[{c}]"), &fingers, &object)?;
+            if contacts.iter().any(|o| o.finger == contact.finger) {
+                return Err(ModelError::DuplicateContact {
+                    key: format!("model.contacts[{c}].finger"),
+                    name: cs.finger.clone(),
+                });
+            }
+            contacts.push(contact);
+        }
+        let dof = first_dof + object.dof();
+        Ok(Self {
+            gravity_m_per_s2: spec.gravity_m_per_s2,
+            fingers,
+            object,
+            contacts,
+            object_first_dof: first_dof,
+            dof,
+            spec: spec.clone(),
+        })
+    }
+
+    fn contact_from_spec(
+        cs: &ContactSpec,
+        key: &str,
+        fingers: &[Finger],
+        object: &Object,
+    ) -> Result<Contact, ModelError> {
+        let finger = fingers
+            .iter()
+            .position(|f| f.name == cs.finger)
+            .ok_or_else(|| ModelError::UnknownFinger {
+                key: format!("{key}.finger"),
+                name: cs.finger.clone(),
+                known: fingers.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+            })?;
+        let names = object.surface_names();
+        if names.is_empty() {
+            return Err(ModelError::ContactWithoutObject { key: key.to_string() });
+        }
+        let index = match &cs.surface {
+            None if names.len() == 1 => 0,
+            None => {
+                return Err(ModelError::UnknownSurface {
+                    key: format!("{key}.surface"),
+                    surface: String::new(),
+                    known: names.join(", "),
+                })
+            }
+            Some(s) => names
+                .iter()
+                .position(|n| n == s)
+                .ok_or_else(|| ModelError::UnknownSurface {
+                    key: format!("{key}.surface"),
+                    surface: s.clone(),
+                    known: names.join(", "),
+                })?,
+        };
+        let surface = match object {
+            Object::Disc { radius_m, .. } => Surface::Disc { radius_m: *radius_m },
+            Object::Pivoted { face, .. } => Surface::Face(*face),
+            Object::Slab { faces, .. } => Surface::Face(faces[index]),
+            Object::None => unreachable!("checked above: no surfaces"),
+        };
+        let law = match (cs.model, cs.stiffness_n_per_m2) {
+            (ContactModelSpec::Soft, Some(k)) => {
+                positive(&format!("{key}.stiffness_n_per_m2"), k)?;
+                ContactLaw::Soft { stiffness_n_per_m2: k }
+            }
+            (ContactModelSpec::Soft, None) => return Err(ModelError::MissingStiffness { key: key.to_string() }),
+            (ContactModelSpec::Rigid, None) => ContactLaw::Rigid,
+            (ContactModelSpec::Rigid, Some(_)) => {
+                return Err(ModelError::StiffnessOnRigid {
+                    key: format!("{key}.stiffness_n_per_m2"),
+                })
+            }
+        };
+        positive(&format!("{key}.friction_coefficient"), cs.friction_coefficient)?;
+        Ok(Contact {
+            finger,
+            surface,
+            law,
+            rolling: cs.rolling,
+            friction_coefficient: cs.friction_coefficient,
+        })
+    }
+
+    /// Number of joints of all fingers.
+    pub fn joint_count(&self) -> usize {
+        self.object_first_dof
+    }
+
+    /// The contact made by finger `finger`, if any.
+    pub fn contact_of(&self, finger: usize) -> Option<usize> {
+        self.contacts.iter().position(|c| c.finger == finger)
+    }
+}
+
+fn finite(key: &str, value: f64) -> Result<(), ModelError> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(ModelError::NotFinite {
+            key: key.to_string(),
+            value,
+        })
+    }
+}
+
+fn positive(key: &str, value: f64) -> Result<(), ModelError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::NotPositive {
+            key: key.to_string(),
+            value,
+        })
+    }
+}
+
+fn non_negative(key: &str, value: f64) -> Result<(), ModelError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ModelError::Negative {
+            key: key.to_string(),
+            value,
+        })
+    }
+}

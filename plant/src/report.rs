@@ -1,0 +1,115 @@
+//! What the plant reports after every control step: the full state (ground truth), every
+//! contact's forces and geometry, energies, residuals and events.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct StepReport {
+    /// Control steps taken so far (0 = the initial state).
+    pub step: u64,
+    pub time_ns: u64,
+    /// All joint angles, finger after finger.
+    pub q_rad: Vec<f64>,
+    pub qdot_rad_per_s: Vec<f64>,
+    /// `None` without object.
+    pub object: Option<ObjectReport>,
+    /// One per finger.
+    pub tips: Vec<TipReport>,
+    /// One per contact, in model order.
+    pub contacts: Vec<ContactReport>,
+    pub energy: EnergyReport,
+    pub residuals: ResidualReport,
+    /// Events of the step that led to this state.
+    pub events: Vec<PlantEvent>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct ObjectReport {
+    /// Centre (disc, slab) or pivot.
+    pub position_m: [f64; 2],
+    pub angle_rad: f64,
+    pub velocity_m_per_s: [f64; 2],
+    pub angular_velocity_rad_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct TipReport {
+    pub tip_center_in_world: [f64; 2],
+    /// Absolute angle of the last link.
+    pub tip_angle_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct ContactReport {
+    pub finger: String,
+    /// Rolling is enforced (a soft contact with δ ≤ 0 is lost; rigid contacts never are).
+    pub in_contact: bool,
+    /// `f`, force of the tip on the object along the normal (positive = pushing).
+    pub normal_force_n: f64,
+    /// `λ`, tangential force of the tip on the object along `t = s·n⊥`.
+    pub tangential_force_n: f64,
+    /// `δ`.
+    pub deformation_m: f64,
+    /// Paper 000's `α`.
+    pub alpha_rad: f64,
+    /// Disc: `D` (tip centre to object centre); face: tip centre to the face.
+    pub distance_m: f64,
+    pub contact_point_in_world: [f64; 2],
+    pub normal_in_world: [f64; 2],
+    /// `|λ|/(μ·f)`; above 1 a real contact would slip; infinite when `f ≤ 0` with `λ ≠ 0`.
+    pub friction_cone_ratio: f64,
+    /// Relative tangential velocity of the material points at the contact point.
+    pub slip_velocity_m_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct EnergyReport {
+    pub kinetic_j: f64,
+    pub gravity_j: f64,
+    pub elastic_j: f64,
+    /// Kinetic + gravity + elastic.
+    pub total_j: f64,
+    /// Work dissipated by joint friction since the start (≥ 0).
+    pub dissipated_j: f64,
+    /// Work done by the joint torques since the start.
+    pub input_work_j: f64,
+    /// Kinetic energy removed by rolling re-established on regained contacts.
+    pub impact_loss_j: f64,
+    /// `total − (total(0) + input − dissipated − impact loss)`: zero for an exact integration.
+    pub balance_error_j: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct ResidualReport {
+    /// Largest |value| of the holonomic constraints (rigid contact, holonomic rolling).
+    pub position_max_m: f64,
+    /// Largest |G·ν̇| of the enforced constraint rows.
+    pub velocity_max_m_per_s: f64,
+    /// Largest |slip velocity| over contacts in contact (exact no-slip, whatever form is imposed).
+    pub no_slip_max_m_per_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum PlantEvent {
+    /// A soft tip's deformation reached zero: rolling released, the object moves freely.
+    ContactLost { finger: String, time_ns: u64 },
+    /// A lost soft contact pressed in again: rolling re-established (with an impulse).
+    ContactRegained {
+        finger: String,
+        time_ns: u64,
+        impact_loss_j: f64,
+    },
+    /// A rigid contact's normal multiplier became negative: a real contact would separate.
+    ContactPulling {
+        finger: String,
+        time_ns: u64,
+        normal_force_n: f64,
+    },
+    /// A pulling rigid contact pushes again.
+    ContactPushing {
+        finger: String,
+        time_ns: u64,
+        normal_force_n: f64,
+    },
+}

@@ -1,0 +1,749 @@
+//! The plant: a validated [`Model`] and its [`Data`], advanced one control period at a time.
+//!
+//! [`Plant::step`] reads as its stages:
+//! 1. `check_torques`       — torques ⇒ error unless one finite value per joint;
+//! 2. `integrate_period`    — state, held torques ⇒ state one period later (RK4 substeps or
+//!    adaptive steps, each followed by `after_substep`: contact set update, then projection);
+//! 3. `update_report`       — final state ⇒ forces, energies, residuals, events.
+
+use nalgebra::{DMatrix, DVector};
+use thiserror::Error;
+
+use crate::contact::{self, RollingReference};
+use crate::dynamics::{self, RowKind, Workspace};
+use crate::integrate;
+use crate::model::{ContactLaw, Model};
+use crate::report::{ContactReport, EnergyReport, ObjectReport, PlantEvent, ResidualReport, StepReport, TipReport};
+use crate::spec::{InconsistentInitial, InitialSpec, IntegratorSpec, SolverSpec, Stabilization};
+
+/// Tolerance on an initial rigid contact's distance from the surface, and on initial
+/// constraint velocities, beyond which the initial state is called inconsistent.
+const INITIAL_POSITION_TOLERANCE_M: f64 = 1e-9;
+const INITIAL_VELOCITY_TOLERANCE_M_PER_S: f64 = 1e-9;
+/// Position projection stops below this residual (or after `PROJECTION_ITERATIONS`).
+const PROJECTION_TOLERANCE_M: f64 = 1e-15;
+const PROJECTION_ITERATIONS: usize = 4;
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum InitError {
+    #[error("initial.q: {got} joint lists given, the model has {expected} fingers")]
+    FingerCount { expected: usize, got: usize },
+    #[error("initial.{key}[{finger_index}] (finger {finger:?}): {got} values given, the finger has {expected} joints")]
+    JointCount {
+        key: &'static str,
+        finger_index: usize,
+        finger: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error("initial: give either {rad} or {deg}, not both")]
+    RadAndDeg { rad: &'static str, deg: &'static str },
+    #[error("initial.q_rad: joint angles are missing")]
+    MissingJointAngles,
+    #[error("initial.object_position_m: a free object needs its initial position")]
+    MissingObjectPosition,
+    #[error("initial.{key} = {value}: must be finite")]
+    NotFinite { key: String, value: f64 },
+    #[error(
+        "finger {finger:?}: a soft grasp is claimed but the tip does not press into the object \
+         (deformation δ = {deformation_m:.6e} m ≤ 0; the tip is {gap_mm:.3} mm outside)",
+        gap_mm = -deformation_m * 1e3
+    )]
+    NoDeformation { finger: String, deformation_m: f64 },
+    #[error(
+        "finger {finger:?}: rigid contact is not on the surface (distance off by {gap_m:.6e} m); \
+         fix the initial state or set initial.inconsistent = \"project\""
+    )]
+    OffSurface { finger: String, gap_m: f64 },
+    #[error(
+        "the initial velocity violates the contact constraints by {velocity_m_per_s:.3e} m/s; \
+         fix it or set initial.inconsistent = \"project\""
+    )]
+    InconsistentVelocity { velocity_m_per_s: f64 },
+    #[error("the initial contact constraints are dependent (singular grasp)")]
+    Singular,
+    #[error("projecting the initial state onto the constraints did not converge (residual {residual_m:.3e} m)")]
+    ProjectionFailed { residual_m: f64 },
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StepError {
+    #[error("torque vector has {got} values, the plant has {expected} joints")]
+    TorqueLength { expected: usize, got: usize },
+    #[error("torque[{index}] = {value} is not finite")]
+    NonFiniteTorque { index: usize, value: f64 },
+    #[error("control period must be longer than 0 ns")]
+    ZeroPeriod,
+    #[error("at t = {time_ns} ns the contact constraints became dependent (singular grasp)")]
+    SingularConstraints { time_ns: u64 },
+    #[error("at t = {time_ns} ns the state became non-finite (the simulation diverged)")]
+    Diverged { time_ns: u64 },
+    #[error("at t = {time_ns} ns the adaptive step fell to {step_s:.3e} s without meeting the tolerances")]
+    StepSizeUnderflow { time_ns: u64, step_s: f64 },
+}
+
+/// How far `initial.inconsistent = "project"` moved the initial state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct InitialAdjustment {
+    /// Norm of the change of `ν`.
+    pub position_change: f64,
+    /// Norm of the change of `ν̇`.
+    pub velocity_change: f64,
+}
+
+/// Everything that changes during a run.
+#[derive(Debug, Clone)]
+pub struct Data {
+    pub step: u64,
+    pub time_ns: u64,
+    /// `[ν, ν̇, dissipated work, input work]`.
+    pub state: DVector<f64>,
+    /// Whether each contact's rolling is enforced.
+    pub active: Vec<bool>,
+    pub references: Vec<RollingReference>,
+    /// Whether each rigid contact was last seen pulling.
+    pub pulling: Vec<bool>,
+    pub impact_loss_j: f64,
+    pub initial_energy_j: f64,
+    /// Last accepted step of the adaptive integrator.
+    pub adaptive_step_s: f64,
+    pub initial_adjustment: InitialAdjustment,
+    ws: Workspace,
+    report: StepReport,
+}
+
+pub struct Plant {
+    model: Model,
+    solver: SolverSpec,
+    data: Data,
+}
+
+impl Plant {
+    /// Model, solver and initial spec ⇒ a plant at step 0, or why the initial state is impossible.
+    pub fn new(model: Model, solver: SolverSpec, initial: &InitialSpec) -> Result<Self, InitError> {
+        let n = model.dof;
+        let mut state = DVector::zeros(2 * n + 2);
+        fill_initial_state(&model, initial, &mut state)?;
+        let mut plant = Self {
+            data: Data {
+                step: 0,
+                time_ns: 0,
+                state,
+                active: vec![true; model.contacts.len()],
+                references: vec![RollingReference::default(); model.contacts.len()],
+                pulling: vec![false; model.contacts.len()],
+                impact_loss_j: 0.0,
+                initial_energy_j: 0.0,
+                adaptive_step_s: 0.0,
+                initial_adjustment: InitialAdjustment::default(),
+                ws: Workspace::new(&model),
+                report: StepReport::default(),
+            },
+            model,
+            solver,
+        };
+        plant.make_initial_state_consistent(initial.inconsistent)?;
+        let zero = vec![0.0; plant.model.joint_count()];
+        plant
+            .update_report(&zero, Vec::new())
+            .map_err(|_| InitError::Singular)?;
+        plant.data.initial_energy_j = plant.data.report.energy.total_j;
+        plant.data.report.energy.balance_error_j = 0.0;
+        Ok(plant)
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+
+    pub fn solver(&self) -> &SolverSpec {
+        &self.solver
+    }
+
+    /// The report of the current state.
+    pub fn report(&self) -> &StepReport {
+        &self.data.report
+    }
+
+    /// Advances one control period of `dt_ns` with `torques_nm` held ⇒ the new report.
+    pub fn step(&mut self, dt_ns: u64, torques_nm: &[f64]) -> Result<&StepReport, StepError> {
+        self.check_torques(torques_nm)?;
+        if dt_ns == 0 {
+            return Err(StepError::ZeroPeriod);
+        }
+        let mut events = Vec::new();
+        self.integrate_period(dt_ns as f64 * 1e-9, torques_nm, &mut events)?;
+        self.data.time_ns += dt_ns;
+        self.data.step += 1;
+        self.update_report(torques_nm, events)?;
+        Ok(&self.data.report)
+    }
+
+    /// Torques ⇒ error unless one finite value per joint.
+    fn check_torques(&self, torques_nm: &[f64]) -> Result<(), StepError> {
+        let expected = self.model.joint_count();
+        if torques_nm.len() != expected {
+            return Err(StepError::TorqueLength {
+                expected,
+                got: torques_nm.len(),
+            });
+        }
+        match torques_nm.iter().position(|t| !t.is_finite()) {
+            Some(index) => Err(StepError::NonFiniteTorque {
+                index,
+                value: torques_nm[index],
+            }),
+            None => Ok(()),
+        }
+    }
+
+    /// State, held torques ⇒ state `dt_s` later.
+    fn integrate_period(
+        &mut self,
+        dt_s: f64,
+        torques_nm: &[f64],
+        events: &mut Vec<PlantEvent>,
+    ) -> Result<(), StepError> {
+        match self.solver.integrator {
+            IntegratorSpec::Rk4 { substeps } => {
+                let h = dt_s / f64::from(substeps.max(1));
+                for _ in 0..substeps.max(1) {
+                    let y = self.data.state.clone();
+                    let next = {
+                        let mut f = self.derivative_fn(torques_nm);
+                        integrate::rk4(&y, h, &mut f)?
+                    };
+                    self.accept(next, events)?;
+                }
+            }
+            IntegratorSpec::Adaptive {
+                relative_tolerance,
+                absolute_tolerance,
+            } => {
+                let mut done_s = 0.0;
+                if self.data.adaptive_step_s <= 0.0 {
+                    self.data.adaptive_step_s = dt_s * 0.1;
+                }
+                while dt_s - done_s > dt_s * 1e-12 {
+                    let h = self.data.adaptive_step_s.min(dt_s - done_s);
+                    let y = self.data.state.clone();
+                    let (next, err) = {
+                        let mut f = self.derivative_fn(torques_nm);
+                        integrate::dopri5_attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)?
+                    };
+                    let proposal = integrate::next_step_size(h, err);
+                    if err <= 1.0 {
+                        self.accept(next, events)?;
+                        done_s += h;
+                        // Clipping to the period end must not shrink the step for the next period.
+                        if h == self.data.adaptive_step_s || proposal > self.data.adaptive_step_s {
+                            self.data.adaptive_step_s = proposal;
+                        }
+                    } else {
+                        self.data.adaptive_step_s = proposal;
+                        if proposal < dt_s * 1e-12 {
+                            return Err(StepError::StepSizeUnderflow {
+                                time_ns: self.data.time_ns,
+                                step_s: proposal,
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `y ⇒ ẏ = [ν̇, ν̈, dissipated power, input power]` with the active set of the substep start.
+    fn derivative_fn<'a>(
+        &'a mut self,
+        torques_nm: &'a [f64],
+    ) -> impl FnMut(&DVector<f64>) -> Result<DVector<f64>, StepError> + 'a {
+        let model = &self.model;
+        let stabilization = self.solver.stabilization;
+        let data = &mut self.data;
+        let time_ns = data.time_ns;
+        move |y: &DVector<f64>| {
+            let n = model.dof;
+            let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
+            evaluate(
+                model,
+                &mut data.ws,
+                &data.active,
+                &data.references,
+                stabilization,
+                torques_nm,
+                pos,
+                vel,
+            )
+            .map_err(|_| StepError::SingularConstraints { time_ns })?;
+            let mut dy = DVector::zeros(y.len());
+            dy.rows_mut(0, n).copy_from_slice(vel);
+            dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
+            dy[2 * n] = data.ws.dissipated_power_w;
+            dy[2 * n + 1] = data.ws.input_power_w;
+            Ok(dy)
+        }
+    }
+
+    /// A new substep state ⇒ stored, contact set updated (events), projected.
+    fn accept(&mut self, next: DVector<f64>, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+        if next.iter().any(|v| !v.is_finite()) {
+            return Err(StepError::Diverged {
+                time_ns: self.data.time_ns,
+            });
+        }
+        self.data.state = next;
+        self.update_contact_set(events)?;
+        if self.solver.stabilization == Stabilization::Projection {
+            let time_ns = self.data.time_ns;
+            let singular = |_| StepError::SingularConstraints { time_ns };
+            self.project_positions().map_err(singular)?;
+            self.project_velocities().map_err(singular)?;
+        }
+        Ok(())
+    }
+
+    /// State ⇒ soft contacts lost (δ ≤ 0) or regained (δ > 0, rolling re-established with an
+    /// impulse whose kinetic-energy loss is accounted).
+    fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+        let n = self.model.dof;
+        {
+            let s = self.data.state.as_slice();
+            dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+        }
+        let mut regained = false;
+        for (c, contact) in self.model.contacts.iter().enumerate() {
+            if !matches!(contact.law, ContactLaw::Soft { .. }) {
+                continue;
+            }
+            let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
+            let finger = self.model.fingers[contact.finger].name.clone();
+            if self.data.active[c] && !pressed {
+                self.data.active[c] = false;
+                events.push(PlantEvent::ContactLost {
+                    finger,
+                    time_ns: self.data.time_ns,
+                });
+            } else if !self.data.active[c] && pressed {
+                self.data.active[c] = true;
+                self.data.references[c] = contact::rolling_reference(
+                    contact,
+                    &self.data.ws.fingers[contact.finger],
+                    &self.data.ws.object,
+                    &self.data.ws.contacts[c],
+                );
+                regained = true;
+                events.push(PlantEvent::ContactRegained {
+                    finger,
+                    time_ns: self.data.time_ns,
+                    impact_loss_j: 0.0,
+                });
+            }
+        }
+        if regained {
+            let time_ns = self.data.time_ns;
+            let singular = |_| StepError::SingularConstraints { time_ns };
+            let before = self.kinetic_energy();
+            self.project_velocities().map_err(singular)?;
+            let loss = before - self.kinetic_energy();
+            self.data.impact_loss_j += loss;
+            if let Some(PlantEvent::ContactRegained { impact_loss_j, .. }) = events.last_mut() {
+                *impact_loss_j = loss;
+            }
+        }
+        Ok(())
+    }
+
+    fn kinetic_energy(&mut self) -> f64 {
+        let n = self.model.dof;
+        let s = self.data.state.as_slice();
+        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+        dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
+        dynamics::kinetic_energy_j(&self.data.ws, &s[n..2 * n])
+    }
+
+    /// `ν` ⇒ `ν` on the holonomic constraints (mass-weighted Gauss–Newton); returns the residual.
+    fn project_positions(&mut self) -> Result<f64, dynamics::SingularConstraints> {
+        let n = self.model.dof;
+        let mut residual = 0.0;
+        for _ in 0..PROJECTION_ITERATIONS {
+            let (mass, jac, values) = {
+                let s = self.data.state.as_slice();
+                dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+                dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
+                dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
+                let ws = &self.data.ws;
+                let all = dynamics::row_positions(&self.model, ws, &self.data.references);
+                let keep: Vec<usize> = (0..ws.rows.len())
+                    .filter(|&i| dynamics::row_is_holonomic(&self.model, &ws.rows[i]))
+                    .collect();
+                if keep.is_empty() {
+                    return Ok(0.0);
+                }
+                let jac = ws.jacobian.select_rows(keep.iter());
+                let values = DVector::from_iterator(keep.len(), keep.iter().map(|&i| all[i]));
+                (ws.mass.clone(), jac, values)
+            };
+            residual = values.amax();
+            if residual <= PROJECTION_TOLERANCE_M {
+                break;
+            }
+            let correction = mass_weighted_correction(mass, &jac, &values)?;
+            let mut pos = self.data.state.rows_mut(0, n);
+            pos -= correction;
+        }
+        Ok(residual)
+    }
+
+    /// `ν̇` ⇒ `ν̇` satisfying every enforced row (mass-weighted, i.e. the impulsive solution).
+    fn project_velocities(&mut self) -> Result<(), dynamics::SingularConstraints> {
+        let n = self.model.dof;
+        let s = self.data.state.as_slice();
+        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+        dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
+        dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
+        if self.data.ws.rows.is_empty() {
+            return Ok(());
+        }
+        let ws = &self.data.ws;
+        let rate = &ws.jacobian * self.data.state.rows(n, n);
+        let correction = mass_weighted_correction(ws.mass.clone(), &ws.jacobian, &rate)?;
+        let mut vel = self.data.state.rows_mut(n, n);
+        vel -= correction;
+        Ok(())
+    }
+
+    /// Initial state ⇒ consistent with the contacts (checked, or projected when allowed), and
+    /// rolling references taken from it.
+    fn make_initial_state_consistent(&mut self, policy: InconsistentInitial) -> Result<(), InitError> {
+        let n = self.model.dof;
+        let before = self.data.state.clone();
+        {
+            let s = self.data.state.as_slice();
+            dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+        }
+        for (c, contact) in self.model.contacts.iter().enumerate() {
+            let finger = self.model.fingers[contact.finger].name.clone();
+            let deformation_m = self.data.ws.contacts[c].deformation_m;
+            match contact.law {
+                ContactLaw::Soft { .. } if deformation_m <= 0.0 => {
+                    return Err(InitError::NoDeformation { finger, deformation_m })
+                }
+                ContactLaw::Rigid
+                    if deformation_m.abs() > INITIAL_POSITION_TOLERANCE_M && policy == InconsistentInitial::Error =>
+                {
+                    return Err(InitError::OffSurface {
+                        finger,
+                        gap_m: -deformation_m,
+                    })
+                }
+                _ => {}
+            }
+        }
+        // Rolling references must exist before projecting (rolling rows are then zero).
+        self.take_rolling_references();
+        let residual = self.project_positions().map_err(|_| InitError::Singular)?;
+        if residual > INITIAL_POSITION_TOLERANCE_M * 1e-3 {
+            return Err(InitError::ProjectionFailed { residual_m: residual });
+        }
+        self.take_rolling_references();
+        let velocity_violation = {
+            let s = self.data.state.as_slice();
+            dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+            dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
+            (&self.data.ws.jacobian * self.data.state.rows(n, n)).amax()
+        };
+        if velocity_violation > INITIAL_VELOCITY_TOLERANCE_M_PER_S && policy == InconsistentInitial::Error {
+            return Err(InitError::InconsistentVelocity {
+                velocity_m_per_s: velocity_violation,
+            });
+        }
+        self.project_velocities().map_err(|_| InitError::Singular)?;
+        self.data.initial_adjustment = InitialAdjustment {
+            position_change: (self.data.state.rows(0, n) - before.rows(0, n)).norm(),
+            velocity_change: (self.data.state.rows(n, n) - before.rows(n, n)).norm(),
+        };
+        Ok(())
+    }
+
+    fn take_rolling_references(&mut self) {
+        let n = self.model.dof;
+        let s = self.data.state.as_slice();
+        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
+        let ws = &self.data.ws;
+        for (c, contact) in self.model.contacts.iter().enumerate() {
+            self.data.references[c] =
+                contact::rolling_reference(contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
+        }
+    }
+
+    /// Final state and held torques ⇒ the report (forces are those at the end of the period).
+    fn update_report(&mut self, torques_nm: &[f64], mut events: Vec<PlantEvent>) -> Result<(), StepError> {
+        let model = &self.model;
+        let n = model.dof;
+        let time_ns = self.data.time_ns;
+        let data = &mut self.data;
+        let s = data.state.as_slice();
+        let (pos, vel) = (&s[..n], &s[n..2 * n]);
+        evaluate(
+            model,
+            &mut data.ws,
+            &data.active,
+            &data.references,
+            self.solver.stabilization,
+            torques_nm,
+            pos,
+            vel,
+        )
+        .map_err(|_| StepError::SingularConstraints { time_ns })?;
+        let ws = &data.ws;
+        let row_positions = dynamics::row_positions(model, ws, &data.references);
+        let row_rates = &ws.jacobian * DVector::from_column_slice(vel);
+
+        let mut contacts = Vec::with_capacity(model.contacts.len());
+        let mut residuals = ResidualReport::default();
+        for (c, contact) in model.contacts.iter().enumerate() {
+            let k = &ws.contacts[c];
+            let mut normal_force_n = dynamics::soft_normal_force_n(contact.law, k.deformation_m);
+            let mut tangential_force_n = 0.0;
+            for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
+                match row.kind {
+                    RowKind::Rolling => tangential_force_n = ws.multipliers[i],
+                    RowKind::Normal => normal_force_n = ws.multipliers[i],
+                }
+                residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(row_rates[i].abs());
+                if dynamics::row_is_holonomic(model, row) {
+                    residuals.position_max_m = residuals.position_max_m.max(row_positions[i].abs());
+                }
+            }
+            if data.active[c] {
+                residuals.no_slip_max_m_per_s = residuals.no_slip_max_m_per_s.max(k.slip_velocity_m_per_s.abs());
+            }
+            let finger = model.fingers[contact.finger].name.clone();
+            if matches!(contact.law, ContactLaw::Rigid) {
+                let pulling = normal_force_n < 0.0;
+                if pulling != data.pulling[c] {
+                    data.pulling[c] = pulling;
+                    events.push(if pulling {
+                        PlantEvent::ContactPulling {
+                            finger: finger.clone(),
+                            time_ns,
+                            normal_force_n,
+                        }
+                    } else {
+                        PlantEvent::ContactPushing {
+                            finger: finger.clone(),
+                            time_ns,
+                            normal_force_n,
+                        }
+                    });
+                }
+            }
+            let friction_cone_ratio = if tangential_force_n == 0.0 {
+                0.0
+            } else if normal_force_n > 0.0 {
+                tangential_force_n.abs() / (contact.friction_coefficient * normal_force_n)
+            } else {
+                f64::INFINITY
+            };
+            contacts.push(ContactReport {
+                finger,
+                in_contact: data.active[c],
+                normal_force_n,
+                tangential_force_n,
+                deformation_m: k.deformation_m,
+                alpha_rad: k.alpha_rad,
+                distance_m: k.distance_m,
+                contact_point_in_world: k.contact_point_in_world.into(),
+                normal_in_world: k.normal_in_world.into(),
+                friction_cone_ratio,
+                slip_velocity_m_per_s: k.slip_velocity_m_per_s,
+            });
+        }
+
+        let kinetic_j = dynamics::kinetic_energy_j(ws, vel);
+        let gravity_j = dynamics::gravity_energy_j(model, ws);
+        let elastic_j = dynamics::elastic_energy_j(model, ws);
+        let total_j = kinetic_j + gravity_j + elastic_j;
+        let dissipated_j = s[2 * n];
+        let input_work_j = s[2 * n + 1];
+        let energy = EnergyReport {
+            kinetic_j,
+            gravity_j,
+            elastic_j,
+            total_j,
+            dissipated_j,
+            input_work_j,
+            impact_loss_j: data.impact_loss_j,
+            balance_error_j: total_j - (data.initial_energy_j + input_work_j - dissipated_j - data.impact_loss_j),
+        };
+        let object = (model.object.dof() > 0).then(|| ObjectReport {
+            position_m: ws.object.position_in_world.into(),
+            angle_rad: ws.object.angle_rad,
+            velocity_m_per_s: ws.object.velocity_in_world.into(),
+            angular_velocity_rad_per_s: ws.object.angular_velocity_rad_per_s,
+        });
+        data.report = StepReport {
+            step: data.step,
+            time_ns,
+            q_rad: pos[..model.joint_count()].to_vec(),
+            qdot_rad_per_s: vel[..model.joint_count()].to_vec(),
+            object,
+            tips: ws
+                .fingers
+                .iter()
+                .map(|k| TipReport {
+                    tip_center_in_world: k.tip_center_in_world.into(),
+                    tip_angle_rad: k.tip_angle_rad(),
+                })
+                .collect(),
+            contacts,
+            energy,
+            residuals,
+            events,
+        };
+        Ok(())
+    }
+}
+
+/// One full evaluation: state, torques, active set ⇒ accelerations and multipliers in `ws`.
+#[allow(clippy::too_many_arguments)]
+fn evaluate(
+    model: &Model,
+    ws: &mut Workspace,
+    active: &[bool],
+    references: &[RollingReference],
+    stabilization: Stabilization,
+    torques_nm: &[f64],
+    position: &[f64],
+    velocity: &[f64],
+) -> Result<(), dynamics::SingularConstraints> {
+    dynamics::update_kinematics(model, position, velocity, ws);
+    dynamics::update_mass_matrix(model, ws);
+    dynamics::update_forces(model, torques_nm, velocity, ws);
+    dynamics::update_rows(model, active, ws);
+    dynamics::solve_accelerations(model, ws, velocity, stabilization, references)
+}
+
+/// `H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`: the smallest mass-weighted change that removes `G`-residual `r`.
+fn mass_weighted_correction(
+    mass: DMatrix<f64>,
+    jac: &DMatrix<f64>,
+    residual: &DVector<f64>,
+) -> Result<DVector<f64>, dynamics::SingularConstraints> {
+    let chol = mass.cholesky().ok_or(dynamics::SingularConstraints)?;
+    let minv_gt = chol.solve(&jac.transpose());
+    let schur = jac * &minv_gt;
+    let mult = schur.cholesky().ok_or(dynamics::SingularConstraints)?.solve(residual);
+    Ok(minv_gt * mult)
+}
+
+/// Initial spec ⇒ `[ν, ν̇, 0, 0]`, checking counts and units.
+fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<f64>) -> Result<(), InitError> {
+    let n = model.dof;
+    let q = match (&initial.q_rad, &initial.q_deg) {
+        (Some(_), Some(_)) => {
+            return Err(InitError::RadAndDeg {
+                rad: "q_rad",
+                deg: "q_deg",
+            })
+        }
+        (Some(q), None) => q.clone(),
+        (None, Some(q)) => q.iter().map(|f| f.iter().map(|v| v.to_radians()).collect()).collect(),
+        (None, None) => return Err(InitError::MissingJointAngles),
+    };
+    let key = if initial.q_rad.is_some() { "q_rad" } else { "q_deg" };
+    write_joint_lists(model, &q, key, state, 0)?;
+    if let Some(qd) = &initial.qdot_rad_per_s {
+        write_joint_lists(model, qd, "qdot_rad_per_s", state, n)?;
+    }
+    let angle = match (initial.object_angle_rad, initial.object_angle_deg) {
+        (Some(_), Some(_)) => {
+            return Err(InitError::RadAndDeg {
+                rad: "object_angle_rad",
+                deg: "object_angle_deg",
+            })
+        }
+        (Some(a), None) => a,
+        (None, Some(a)) => a.to_radians(),
+        (None, None) => 0.0,
+    };
+    let o = model.object_first_dof;
+    let omega = initial.object_angular_velocity_rad_per_s.unwrap_or(0.0);
+    let values = [("object_angle", angle), ("object_angular_velocity_rad_per_s", omega)];
+    for (key, value) in values {
+        if !value.is_finite() {
+            return Err(InitError::NotFinite {
+                key: key.to_string(),
+                value,
+            });
+        }
+    }
+    match model.object.dof() {
+        0 => {}
+        1 => {
+            state[o] = angle;
+            state[n + o] = omega;
+        }
+        _ => {
+            let p = initial.object_position_m.ok_or(InitError::MissingObjectPosition)?;
+            let v = initial.object_velocity_m_per_s.unwrap_or([0.0, 0.0]);
+            for (key, value) in [("object_position_m", p), ("object_velocity_m_per_s", v)] {
+                if let Some(bad) = value.iter().find(|x| !x.is_finite()) {
+                    return Err(InitError::NotFinite {
+                        key: key.to_string(),
+                        value: *bad,
+                    });
+                }
+            }
+            state[o] = p[0];
+            state[o + 1] = p[1];
+            state[o + 2] = angle;
+            state[n + o] = v[0];
+            state[n + o + 1] = v[1];
+            state[n + o + 2] = omega;
+        }
+    }
+    Ok(())
+}
+
+fn write_joint_lists(
+    model: &Model,
+    lists: &[Vec<f64>],
+    key: &'static str,
+    state: &mut DVector<f64>,
+    offset: usize,
+) -> Result<(), InitError> {
+    if lists.len() != model.fingers.len() {
+        return Err(InitError::FingerCount {
+            expected: model.fingers.len(),
+            got: lists.len(),
+        });
+    }
+    for (i, (finger, values)) in model.fingers.iter().zip(lists).enumerate() {
+        if values.len() != finger.dof() {
+            return Err(InitError::JointCount {
+                key,
+                finger_index: i,
+                finger: finger.name.clone(),
+                expected: finger.dof(),
+                got: values.len(),
+            });
+        }
+        for (j, v) in values.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(InitError::NotFinite {
+                    key: format!("{key}[{i}][{j}]"),
+                    value: *v,
+                });
+            }
+            state[offset + finger.first_dof + j] = *v;
+        }
+    }
+    Ok(())
+}
