@@ -94,7 +94,7 @@ mod tests {
     #[test]
     fn rk4_is_fourth_order() {
         let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, ()> { Ok(-y) };
-        let err = |steps: usize| {
+        let mut err = |steps: usize| {
             let h = 1.0 / steps as f64;
             let mut y = DVector::from_element(1, 1.0);
             for _ in 0..steps {

@@ -72,3 +72,130 @@ pub fn paper000(gravity: f64, rolling: RollingForm) -> (ModelSpec, InitialSpec) 
     };
     (model, initial)
 }
+
+/// One Table 1 finger of paper 000 hanging from the origin (base angle −π/2), released from a
+/// bent posture: a 4-link pendulum, no object.
+pub fn single_finger(gravity: f64, viscous: f64) -> (ModelSpec, InitialSpec) {
+    let mut links = table1_links();
+    for l in &mut links {
+        l.viscous_nms_per_rad = viscous;
+    }
+    let model = ModelSpec {
+        gravity_m_per_s2: gravity,
+        fingers: vec![FingerSpec {
+            base_angle_rad: -std::f64::consts::FRAC_PI_2,
+            ..finger("finger", [0.0, 0.0], false, 0.02, links)
+        }],
+        object: ObjectSpec::None,
+        contacts: vec![],
+    };
+    let initial = InitialSpec {
+        q_rad: Some(vec![vec![0.9, 0.4, 0.3, 0.2]]),
+        ..Default::default()
+    };
+    (model, initial)
+}
+
+/// Uniform rods: paper 001's tables give I = m·L²/12, i.e. the COM at mid-link.
+fn rods(lengths: &[f64], masses: &[f64]) -> Vec<LinkSpec> {
+    lengths
+        .iter()
+        .zip(masses)
+        .map(|(&l, &m)| LinkSpec {
+            length_m: l,
+            com_m: l / 2.0,
+            mass_kg: m,
+            inertia_kgm2: m * l * l / 12.0,
+            viscous_nms_per_rad: 0.0,
+            coulomb_nm: 0.0,
+            coulomb_gain_s_per_rad: 100.0,
+        })
+        .collect()
+}
+
+fn rigid(finger: &str, surface: Option<&str>) -> ContactSpec {
+    ContactSpec {
+        finger: finger.into(),
+        surface: surface.map(str::to_string),
+        model: ContactModelSpec::Rigid,
+        stiffness_n_per_m2: None,
+        rolling: RollingForm::Exact,
+        friction_coefficient: 1.0,
+    }
+}
+
+/// Paper 001 §2, Tables 1–2: a 3-DoF finger on a pivoted object with a flat face.
+pub fn paper001_pivoted() -> (ModelSpec, InitialSpec) {
+    let model = ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![finger(
+            "finger",
+            [0.0, 0.0],
+            true,
+            0.010,
+            rods(&[0.04; 3], &[0.045, 0.030, 0.015]),
+        )],
+        object: ObjectSpec::Pivoted {
+            pivot_m: [0.032, 0.080],
+            inertia_kgm2: 1.42e-5,
+            face_distance_m: 0.015,
+            face_normal_angle_rad: std::f64::consts::PI,
+        },
+        contacts: vec![rigid("finger", None)],
+    };
+    let initial = InitialSpec {
+        q_deg: Some(vec![vec![45.0, 41.7508, 73.0979]]),
+        object_angle_deg: Some(0.0),
+        inconsistent: handsim_plant::spec::InconsistentInitial::Project,
+        ..Default::default()
+    };
+    (model, initial)
+}
+
+/// Paper 001 §5, Tables 5–6: two 2-DoF fingers pinching a slab of width 0.03 m.
+pub fn paper001_pinching() -> (ModelSpec, InitialSpec) {
+    let model = ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![
+            finger("left", [0.0, 0.0], true, 0.010, rods(&[0.04; 2], &[0.04; 2])),
+            finger("right", [0.07, 0.0], false, 0.010, rods(&[0.04; 2], &[0.04; 2])),
+        ],
+        object: ObjectSpec::Slab {
+            mass_kg: 0.02,
+            inertia_kgm2: 7.5e-6,
+            left_face_distance_m: 0.015,
+            right_face_distance_m: 0.015,
+        },
+        contacts: vec![rigid("left", Some("left")), rigid("right", Some("right"))],
+    };
+    let initial = InitialSpec {
+        q_deg: Some(vec![vec![55.4469, 89.3554], vec![58.0387, 83.1619]]),
+        object_position_m: Some([0.035, 0.060]),
+        object_angle_deg: Some(0.0),
+        inconsistent: handsim_plant::spec::InconsistentInitial::Project,
+        ..Default::default()
+    };
+    (model, initial)
+}
+
+pub fn rk4(substeps: u32) -> handsim_plant::SolverSpec {
+    handsim_plant::SolverSpec {
+        integrator: handsim_plant::IntegratorSpec::Rk4 { substeps },
+        stabilization: handsim_plant::Stabilization::Projection,
+    }
+}
+
+pub fn adaptive(tol: f64) -> handsim_plant::SolverSpec {
+    handsim_plant::SolverSpec {
+        integrator: handsim_plant::IntegratorSpec::Adaptive {
+            relative_tolerance: tol,
+            absolute_tolerance: tol * 1e-2,
+        },
+        stabilization: handsim_plant::Stabilization::Projection,
+    }
+}
+
+pub fn plant(spec: &(ModelSpec, InitialSpec), solver: handsim_plant::SolverSpec) -> handsim_plant::Plant {
+    let model = handsim_plant::Model::new(&spec.0).expect("valid model");
+    handsim_plant::Plant::new(model, solver, &spec.1).expect("consistent initial state")
+}
