@@ -7,7 +7,7 @@
 //!
 //! with the saddle point eliminated through the Schur complement `G·H⁻¹·Gᵀ`.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::kinematics::FingerKinematics;
@@ -37,11 +37,23 @@ pub struct Workspace {
     pub fingers: Vec<FingerKinematics>,
     pub contacts: Vec<ContactKinematics>,
     pub object: ObjectState,
-    pub mass: DMatrix<f64>,
+    /// Each finger's mass matrix `H_i(q_i)` (the plant's `H` is block diagonal).
+    pub finger_mass: Vec<DMatrix<f64>>,
+    /// Cholesky factors of `finger_mass` (storage reused across evaluations).
+    finger_factor: Vec<Option<Cholesky<f64, Dyn>>>,
+    /// Diagonal of the object's mass matrix.
+    pub object_mass: [f64; 3],
     /// Generalised forces except constraint forces, minus Coriolis.
     pub force: DVector<f64>,
     pub rows: Vec<ActiveRow>,
+    /// `G`, one row per active constraint.
     pub jacobian: DMatrix<f64>,
+    /// `H⁻¹·Gᵀ`.
+    minv_gt: DMatrix<f64>,
+    /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ`.
+    schur_factor: Option<Cholesky<f64, Dyn>>,
+    /// Scratch of the row count.
+    row_scratch: DVector<f64>,
     pub acceleration: DVector<f64>,
     /// Multipliers of `rows`, in order.
     pub multipliers: DVector<f64>,
@@ -64,10 +76,15 @@ impl Workspace {
                 .map(|c| ContactKinematics::new(model.fingers[c.finger].dof()))
                 .collect(),
             object: ObjectState::default(),
-            mass: DMatrix::zeros(n, n),
+            finger_mass: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
+            finger_factor: model.fingers.iter().map(|_| None).collect(),
+            object_mass: [0.0; 3],
             force: DVector::zeros(n),
             rows: Vec::new(),
             jacobian: DMatrix::zeros(0, n),
+            minv_gt: DMatrix::zeros(n, 0),
+            schur_factor: None,
+            row_scratch: DVector::zeros(0),
             acceleration: DVector::zeros(n),
             multipliers: DVector::zeros(0),
             dissipated_power_w: 0.0,
@@ -121,22 +138,43 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
     }
 }
 
-/// Kinematics ⇒ the block-diagonal mass matrix `H(ν)` in `ws.mass`.
-pub fn update_mass_matrix(model: &Model, ws: &mut Workspace) {
-    ws.mass.fill(0.0);
-    for (finger, kin) in model.fingers.iter().zip(&ws.fingers) {
-        kin.add_mass_matrix(finger, &mut ws.mass, finger.first_dof);
+/// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, their Cholesky
+/// factors, and the object's diagonal.
+pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
+    for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
+        kin.add_mass_matrix(finger, &mut ws.finger_mass[i], 0);
+        let mut storage = match ws.finger_factor[i].take() {
+            Some(factor) => factor.unpack_dirty(),
+            None => DMatrix::zeros(finger.dof(), finger.dof()),
+        };
+        storage.copy_from(&ws.finger_mass[i]);
+        ws.finger_factor[i] = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
+    }
+    let (mass, inertia) = model.object.mass_and_inertia();
+    ws.object_mass = match model.object {
+        Object::None => [0.0; 3],
+        Object::Pivoted { .. } => [inertia, 0.0, 0.0],
+        Object::Disc { .. } | Object::Slab { .. } => [mass, mass, inertia],
+    };
+    Ok(())
+}
+
+/// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
+fn solve_mass<S>(
+    model: &Model,
+    ws_factor: &[Option<Cholesky<f64, Dyn>>],
+    object_mass: &[f64; 3],
+    v: &mut nalgebra::Matrix<f64, Dyn, nalgebra::U1, S>,
+) where
+    S: nalgebra::StorageMut<f64, Dyn, nalgebra::U1>,
+{
+    for (finger, factor) in model.fingers.iter().zip(ws_factor) {
+        let factor = factor.as_ref().expect("mass factored before solving");
+        factor.solve_mut(&mut v.rows_mut(finger.first_dof, finger.dof()));
     }
     let o = model.object_first_dof;
-    let (mass, inertia) = model.object.mass_and_inertia();
-    match model.object {
-        Object::None => {}
-        Object::Pivoted { .. } => ws.mass[(o, o)] = inertia,
-        Object::Disc { .. } | Object::Slab { .. } => {
-            ws.mass[(o, o)] = mass;
-            ws.mass[(o + 1, o + 1)] = mass;
-            ws.mass[(o + 2, o + 2)] = inertia;
-        }
+    for j in 0..model.object.dof() {
+        v[o + j] /= object_mass[j];
     }
 }
 
@@ -215,7 +253,10 @@ pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
         for (j, link) in finger.links.iter().enumerate() {
             let i = finger.first_dof + j;
             let qd = velocity[i];
-            let friction = link.viscous_nms_per_rad * qd + link.coulomb_nm * (link.coulomb_gain_s_per_rad * qd).tanh();
+            let mut friction = link.viscous_nms_per_rad * qd;
+            if link.coulomb_nm != 0.0 {
+                friction += link.coulomb_nm * (link.coulomb_gain_s_per_rad * qd).tanh();
+            }
             dissipated += friction * qd;
             input += torques_nm[i] * qd;
             ws.force[i] = torques_nm[i] - friction - ws.coriolis[i] - ws.gravity[i];
@@ -285,55 +326,97 @@ pub fn row_is_holonomic(model: &Model, row: &ActiveRow) -> bool {
     }
 }
 
-/// Mass matrix, forces and rows ⇒ `ws.acceleration` and `ws.multipliers`.
+/// Rows and mass factors ⇒ `H⁻¹·Gᵀ` and the factored Schur complement `G·H⁻¹·Gᵀ`.
+pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
+    let (n, m) = (model.dof, ws.rows.len());
+    if ws.minv_gt.ncols() != m {
+        ws.minv_gt = DMatrix::zeros(n, m);
+        ws.row_scratch = DVector::zeros(m);
+        ws.multipliers = DVector::zeros(m);
+        ws.schur_factor = None;
+    }
+    if m == 0 {
+        return Ok(());
+    }
+    ws.jacobian.transpose_to(&mut ws.minv_gt);
+    for j in 0..m {
+        solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.minv_gt.column_mut(j));
+    }
+    let mut storage = match ws.schur_factor.take() {
+        Some(factor) => factor.unpack_dirty(),
+        None => DMatrix::zeros(m, m),
+    };
+    storage.gemm(1.0, &ws.jacobian, &ws.minv_gt, 0.0);
+    ws.schur_factor = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
+    Ok(())
+}
+
+/// Factors, forces and row biases ⇒ `ws.acceleration` and `ws.multipliers`.
 pub fn solve_accelerations(
     model: &Model,
     ws: &mut Workspace,
     velocity: &[f64],
     stabilization: Stabilization,
     references: &[contact::RollingReference],
-) -> Result<(), SingularConstraints> {
-    let chol = ws.mass.clone().cholesky().ok_or(SingularConstraints)?;
-    let free = chol.solve(&ws.force);
-    let m = ws.rows.len();
-    if m == 0 {
-        ws.acceleration.copy_from(&free);
-        ws.multipliers = DVector::zeros(0);
-        return Ok(());
+) {
+    ws.acceleration.copy_from(&ws.force);
+    solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.acceleration);
+    if ws.rows.is_empty() {
+        return;
     }
-    let mut rhs = DVector::from_iterator(
-        m,
-        ws.rows.iter().map(|row| {
-            let k = &ws.contacts[row.contact];
-            match row.kind {
-                RowKind::Rolling => -k.rolling.bias,
-                RowKind::Normal => -k.normal.bias,
-            }
-        }),
-    );
+    for (i, row) in ws.rows.iter().enumerate() {
+        let k = &ws.contacts[row.contact];
+        ws.row_scratch[i] = match row.kind {
+            RowKind::Rolling => -k.rolling.bias,
+            RowKind::Normal => -k.normal.bias,
+        };
+    }
     if let Stabilization::Baumgarte {
         alpha_per_s,
         beta_per_s,
     } = stabilization
     {
         let v = nalgebra::DVectorView::from_slice(velocity, velocity.len());
-        let rate = &ws.jacobian * v;
         let pos = row_positions(model, ws, references);
-        rhs -= 2.0 * alpha_per_s * rate + beta_per_s * beta_per_s * pos;
+        ws.row_scratch.gemv(-2.0 * alpha_per_s, &ws.jacobian, &v, 1.0);
+        ws.row_scratch.axpy(-beta_per_s * beta_per_s, &pos, 1.0);
     }
-    rhs -= &ws.jacobian * &free;
-    let minv_gt = chol.solve(&ws.jacobian.transpose());
-    let schur = &ws.jacobian * &minv_gt;
-    let lambda = schur.cholesky().ok_or(SingularConstraints)?.solve(&rhs);
-    ws.acceleration.copy_from(&(free + minv_gt * &lambda));
-    ws.multipliers = lambda;
-    Ok(())
+    ws.row_scratch.gemv(-1.0, &ws.jacobian, &ws.acceleration, 1.0);
+    ws.multipliers.copy_from(&ws.row_scratch);
+    ws.schur_factor
+        .as_ref()
+        .expect("constraints factored")
+        .solve_mut(&mut ws.multipliers);
+    ws.acceleration.gemv(1.0, &ws.minv_gt, &ws.multipliers, 1.0);
 }
 
-/// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs an up-to-date mass matrix).
-pub fn kinetic_energy_j(ws: &Workspace, velocity: &[f64]) -> f64 {
-    let v = nalgebra::DVectorView::from_slice(velocity, velocity.len());
-    0.5 * v.dot(&(&ws.mass * v))
+/// Factors and a residual `r` of every row ⇒ `H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest
+/// mass-weighted change of `ν` or `ν̇` that removes it.
+pub fn constraint_correction(ws: &Workspace, residual: &DVector<f64>) -> DVector<f64> {
+    let mut mult = residual.clone();
+    ws.schur_factor
+        .as_ref()
+        .expect("constraints factored")
+        .solve_mut(&mut mult);
+    &ws.minv_gt * mult
+}
+
+/// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).
+pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 {
+    let fingers: f64 = model
+        .fingers
+        .iter()
+        .zip(&ws.finger_mass)
+        .map(|(f, h)| {
+            let v = nalgebra::DVectorView::from_slice(&velocity[f.dofs()], f.dof());
+            0.5 * v.dot(&(h * v))
+        })
+        .sum();
+    let o = model.object_first_dof;
+    let object: f64 = (0..model.object.dof())
+        .map(|j| 0.5 * ws.object_mass[j] * velocity[o + j].powi(2))
+        .sum();
+    fingers + object
 }
 
 /// Gravitational potential of fingers and object.

@@ -3,17 +3,42 @@
 
 use nalgebra::DVector;
 
-/// One classical RK4 step of size `h`.
-pub fn rk4<E>(
-    y: &DVector<f64>,
-    h: f64,
-    f: &mut impl FnMut(&DVector<f64>) -> Result<DVector<f64>, E>,
-) -> Result<DVector<f64>, E> {
-    let k1 = f(y)?;
-    let k2 = f(&(y + (0.5 * h) * &k1))?;
-    let k3 = f(&(y + (0.5 * h) * &k2))?;
-    let k4 = f(&(y + h * &k3))?;
-    Ok(y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+/// Stage buffers of RK4, kept between steps so that a step allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct Rk4 {
+    k: [DVector<f64>; 4],
+    stage: DVector<f64>,
+}
+
+impl Rk4 {
+    /// `y` ⇒ `y` one classical RK4 step of size `h` later. `f(y, out)` writes the derivative.
+    pub fn step<E>(
+        &mut self,
+        y: &mut DVector<f64>,
+        h: f64,
+        f: &mut impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let n = y.len();
+        if self.stage.len() != n {
+            self.stage = DVector::zeros(n);
+            self.k = std::array::from_fn(|_| DVector::zeros(n));
+        }
+        let [k1, k2, k3, k4] = &mut self.k;
+        f(y, k1)?;
+        self.stage.copy_from(y);
+        self.stage.axpy(0.5 * h, k1, 1.0);
+        f(&self.stage, k2)?;
+        self.stage.copy_from(y);
+        self.stage.axpy(0.5 * h, k2, 1.0);
+        f(&self.stage, k3)?;
+        self.stage.copy_from(y);
+        self.stage.axpy(h, k3, 1.0);
+        f(&self.stage, k4)?;
+        for i in 0..n {
+            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        Ok(())
+    }
 }
 
 // Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODEs I, Table 5.2); the nodes
@@ -53,8 +78,13 @@ pub fn dopri5_attempt<E>(
     h: f64,
     relative_tolerance: f64,
     absolute_tolerance: f64,
-    f: &mut impl FnMut(&DVector<f64>) -> Result<DVector<f64>, E>,
+    f: &mut impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), E>,
 ) -> Result<(DVector<f64>, f64), E> {
+    let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, E> {
+        let mut out = DVector::zeros(y.len());
+        f(y, &mut out)?;
+        Ok(out)
+    };
     let k1 = f(y)?;
     let k2 = f(&(y + h * (A21 * &k1)))?;
     let k3 = f(&(y + h * (A31 * &k1 + A32 * &k2)))?;
@@ -93,12 +123,16 @@ mod tests {
     /// y' = −y: RK4's local error is O(h⁵), so its global error falls 16× per halving.
     #[test]
     fn rk4_is_fourth_order() {
-        let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, ()> { Ok(-y) };
+        let mut f = |y: &DVector<f64>, out: &mut DVector<f64>| -> Result<(), ()> {
+            out.copy_from(&-y);
+            Ok(())
+        };
+        let mut rk4 = Rk4::default();
         let mut err = |steps: usize| {
             let h = 1.0 / steps as f64;
             let mut y = DVector::from_element(1, 1.0);
             for _ in 0..steps {
-                y = rk4(&y, h, &mut f).unwrap();
+                rk4.step(&mut y, h, &mut f).unwrap();
             }
             (y[0] - (-1.0f64).exp()).abs()
         };
@@ -109,7 +143,10 @@ mod tests {
     /// The embedded pair's 5th-order solution on y' = −y matches exp(−h) to O(h⁶).
     #[test]
     fn dopri5_accuracy_and_error_estimate() {
-        let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, ()> { Ok(-y) };
+        let mut f = |y: &DVector<f64>, out: &mut DVector<f64>| -> Result<(), ()> {
+            out.copy_from(&-y);
+            Ok(())
+        };
         let y = DVector::from_element(1, 1.0);
         let (y5, err) = dopri5_attempt(&y, 0.1, 1e-12, 1e-12, &mut f).unwrap();
         assert!((y5[0] - (-0.1f64).exp()).abs() < 1e-9);

@@ -6,7 +6,7 @@
 //!    adaptive steps, each followed by `after_substep`: contact set update, then projection);
 //! 3. `update_report`       — final state ⇒ forces, energies, residuals, events.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 use thiserror::Error;
 
 use crate::contact::{self, RollingReference};
@@ -108,6 +108,9 @@ pub struct Data {
     /// Last accepted step of the adaptive integrator.
     pub adaptive_step_s: f64,
     pub initial_adjustment: InitialAdjustment,
+    /// `ws` holds the mass and constraint factors of the current position.
+    factored: bool,
+    rk4: integrate::Rk4,
     ws: Workspace,
     report: StepReport,
 }
@@ -136,6 +139,8 @@ impl Plant {
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
+                factored: false,
+                rk4: integrate::Rk4::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -212,12 +217,15 @@ impl Plant {
             IntegratorSpec::Rk4 { substeps } => {
                 let h = dt_s / f64::from(substeps.max(1));
                 for _ in 0..substeps.max(1) {
-                    let y = self.data.state.clone();
-                    let next = {
-                        let mut f = self.derivative_fn(torques_nm);
-                        integrate::rk4(&y, h, &mut f)?
-                    };
-                    self.accept(next, events)?;
+                    let mut y = std::mem::take(&mut self.data.state);
+                    let mut rk4 = std::mem::take(&mut self.data.rk4);
+                    let result = rk4.step(&mut y, h, &mut self.derivative_fn(torques_nm));
+                    self.data.rk4 = rk4;
+                    if let Err(e) = result {
+                        self.data.state = y; // a failed step leaves `y` untouched
+                        return Err(e);
+                    }
+                    self.accept(y, events)?;
                 }
             }
             IntegratorSpec::Adaptive {
@@ -262,12 +270,12 @@ impl Plant {
     fn derivative_fn<'a>(
         &'a mut self,
         torques_nm: &'a [f64],
-    ) -> impl FnMut(&DVector<f64>) -> Result<DVector<f64>, StepError> + 'a {
+    ) -> impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), StepError> + 'a {
         let model = &self.model;
         let stabilization = self.solver.stabilization;
         let data = &mut self.data;
         let time_ns = data.time_ns;
-        move |y: &DVector<f64>| {
+        move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof;
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
             evaluate(
@@ -281,16 +289,15 @@ impl Plant {
                 vel,
             )
             .map_err(|_| StepError::SingularConstraints { time_ns })?;
-            let mut dy = DVector::zeros(y.len());
             dy.rows_mut(0, n).copy_from_slice(vel);
             dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
             dy[2 * n] = data.ws.dissipated_power_w;
             dy[2 * n + 1] = data.ws.input_power_w;
-            Ok(dy)
+            Ok(())
         }
     }
 
-    /// A new substep state ⇒ stored, contact set updated (events), projected.
+    /// A new substep state ⇒ stored, factored, contact set updated (events), projected.
     fn accept(&mut self, next: DVector<f64>, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
         if next.iter().any(|v| !v.is_finite()) {
             return Err(StepError::Diverged {
@@ -298,121 +305,139 @@ impl Plant {
             });
         }
         self.data.state = next;
-        self.update_contact_set(events)?;
+        let time_ns = self.data.time_ns;
+        let singular = |_| StepError::SingularConstraints { time_ns };
+        self.factor_at_state().map_err(singular)?;
+        let (changed, regained) = self.update_contact_set(events);
+        if changed {
+            self.factor_at_state().map_err(singular)?;
+        }
+        if regained {
+            // Rolling re-established: the mass-weighted velocity projection is the impulsive
+            // (perfectly inelastic tangential) impact; its kinetic-energy loss is accounted.
+            let before = self.kinetic_energy();
+            self.project_velocities().map_err(singular)?;
+            let loss = before - self.kinetic_energy();
+            self.data.impact_loss_j += loss;
+            for e in events.iter_mut() {
+                if let PlantEvent::ContactRegained {
+                    impact_loss_j,
+                    time_ns: t,
+                    ..
+                } = e
+                {
+                    if *t == time_ns && *impact_loss_j == 0.0 {
+                        *impact_loss_j = loss;
+                    }
+                }
+            }
+        }
         if self.solver.stabilization == Stabilization::Projection {
-            let time_ns = self.data.time_ns;
-            let singular = |_| StepError::SingularConstraints { time_ns };
             self.project_positions().map_err(singular)?;
             self.project_velocities().map_err(singular)?;
         }
         Ok(())
     }
 
-    /// State ⇒ soft contacts lost (δ ≤ 0) or regained (δ > 0, rolling re-established with an
-    /// impulse whose kinetic-energy loss is accounted).
-    fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
-        let n = self.model.dof;
-        {
-            let s = self.data.state.as_slice();
-            dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
-        }
-        let mut regained = false;
+    /// Contact kinematics of the current state ⇒ soft contacts lost (δ ≤ 0) or regained
+    /// (δ > 0, with a new rolling reference); returns (set changed, some contact regained).
+    fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
+        let (mut changed, mut regained) = (false, false);
         for (c, contact) in self.model.contacts.iter().enumerate() {
             if !matches!(contact.law, ContactLaw::Soft { .. }) {
                 continue;
             }
             let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
+            if self.data.active[c] == pressed {
+                continue;
+            }
+            changed = true;
+            self.data.active[c] = pressed;
             let finger = self.model.fingers[contact.finger].name.clone();
-            if self.data.active[c] && !pressed {
-                self.data.active[c] = false;
-                events.push(PlantEvent::ContactLost {
-                    finger,
-                    time_ns: self.data.time_ns,
-                });
-            } else if !self.data.active[c] && pressed {
-                self.data.active[c] = true;
-                self.data.references[c] = contact::rolling_reference(
-                    contact,
-                    &self.data.ws.fingers[contact.finger],
-                    &self.data.ws.object,
-                    &self.data.ws.contacts[c],
-                );
+            let time_ns = self.data.time_ns;
+            if pressed {
+                let ws = &self.data.ws;
+                self.data.references[c] =
+                    contact::rolling_reference(contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
                 regained = true;
                 events.push(PlantEvent::ContactRegained {
                     finger,
-                    time_ns: self.data.time_ns,
+                    time_ns,
                     impact_loss_j: 0.0,
                 });
+            } else {
+                events.push(PlantEvent::ContactLost { finger, time_ns });
             }
         }
-        if regained {
-            let time_ns = self.data.time_ns;
-            let singular = |_| StepError::SingularConstraints { time_ns };
-            let before = self.kinetic_energy();
-            self.project_velocities().map_err(singular)?;
-            let loss = before - self.kinetic_energy();
-            self.data.impact_loss_j += loss;
-            if let Some(PlantEvent::ContactRegained { impact_loss_j, .. }) = events.last_mut() {
-                *impact_loss_j = loss;
-            }
-        }
+        (changed, regained)
+    }
+
+    /// Kinetic energy of the current state (needs the mass factored at this position).
+    fn kinetic_energy(&self) -> f64 {
+        let n = self.model.dof;
+        dynamics::kinetic_energy_j(&self.model, &self.data.ws, &self.data.state.as_slice()[n..2 * n])
+    }
+
+    /// Current position ⇒ kinematics, factored mass matrix and constraint rows.
+    fn factor_at_state(&mut self) -> Result<(), dynamics::SingularConstraints> {
+        let n = self.model.dof;
+        let s = self.data.state.as_slice();
+        let ws = &mut self.data.ws;
+        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
+        dynamics::factor_mass(&self.model, ws)?;
+        dynamics::update_rows(&self.model, &self.data.active, ws);
+        dynamics::factor_constraints(&self.model, ws)?;
+        self.data.factored = true;
         Ok(())
     }
 
-    fn kinetic_energy(&mut self) -> f64 {
-        let n = self.model.dof;
-        let s = self.data.state.as_slice();
-        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
-        dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
-        dynamics::kinetic_energy_j(&self.data.ws, &s[n..2 * n])
-    }
-
-    /// `ν` ⇒ `ν` on the holonomic constraints (mass-weighted Gauss–Newton); returns the residual.
+    /// `ν` ⇒ `ν` on the holonomic constraints (mass-weighted Gauss–Newton; non-holonomic rows
+    /// are held at zero change); returns the residual.
     fn project_positions(&mut self) -> Result<f64, dynamics::SingularConstraints> {
         let n = self.model.dof;
+        let any_holonomic = |model: &Model, active: &[bool]| {
+            model
+                .contacts
+                .iter()
+                .zip(active)
+                .any(|(c, &a)| matches!(c.law, ContactLaw::Rigid) || (a && c.rolling_is_holonomic()))
+        };
+        if !any_holonomic(&self.model, &self.data.active) {
+            return Ok(0.0);
+        }
         let mut residual = 0.0;
         for _ in 0..PROJECTION_ITERATIONS {
-            let (mass, jac, values) = {
-                let s = self.data.state.as_slice();
-                dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
-                dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
-                dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
-                let ws = &self.data.ws;
-                let all = dynamics::row_positions(&self.model, ws, &self.data.references);
-                let keep: Vec<usize> = (0..ws.rows.len())
-                    .filter(|&i| dynamics::row_is_holonomic(&self.model, &ws.rows[i]))
-                    .collect();
-                if keep.is_empty() {
-                    return Ok(0.0);
-                }
-                let jac = ws.jacobian.select_rows(keep.iter());
-                let values = DVector::from_iterator(keep.len(), keep.iter().map(|&i| all[i]));
-                (ws.mass.clone(), jac, values)
-            };
+            if !self.data.factored {
+                self.factor_at_state()?;
+            }
+            let values = dynamics::row_positions(&self.model, &self.data.ws, &self.data.references);
             residual = values.amax();
             if residual <= PROJECTION_TOLERANCE_M {
                 break;
             }
-            let correction = mass_weighted_correction(mass, &jac, &values)?;
+            let correction = dynamics::constraint_correction(&self.data.ws, &values);
             let mut pos = self.data.state.rows_mut(0, n);
             pos -= correction;
+            self.data.factored = false;
+        }
+        if !self.data.factored {
+            self.factor_at_state()?;
         }
         Ok(residual)
     }
 
     /// `ν̇` ⇒ `ν̇` satisfying every enforced row (mass-weighted, i.e. the impulsive solution).
     fn project_velocities(&mut self) -> Result<(), dynamics::SingularConstraints> {
+        if !self.data.factored {
+            self.factor_at_state()?;
+        }
         let n = self.model.dof;
-        let s = self.data.state.as_slice();
-        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
-        dynamics::update_mass_matrix(&self.model, &mut self.data.ws);
-        dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
-        if self.data.ws.rows.is_empty() {
+        let ws = &self.data.ws;
+        if ws.rows.is_empty() {
             return Ok(());
         }
-        let ws = &self.data.ws;
         let rate = &ws.jacobian * self.data.state.rows(n, n);
-        let correction = mass_weighted_correction(ws.mass.clone(), &ws.jacobian, &rate)?;
+        let correction = dynamics::constraint_correction(ws, &rate);
         let mut vel = self.data.state.rows_mut(n, n);
         vel -= correction;
         Ok(())
@@ -490,22 +515,44 @@ impl Plant {
         let data = &mut self.data;
         let s = data.state.as_slice();
         let (pos, vel) = (&s[..n], &s[n..2 * n]);
-        evaluate(
-            model,
-            &mut data.ws,
-            &data.active,
-            &data.references,
-            self.solver.stabilization,
-            torques_nm,
-            pos,
-            vel,
-        )
-        .map_err(|_| StepError::SingularConstraints { time_ns })?;
+        let singular = |_| StepError::SingularConstraints { time_ns };
+        if data.factored {
+            // The projection left the factors of this position: only velocity terms change.
+            let ws = &mut data.ws;
+            dynamics::update_kinematics(model, pos, vel, ws);
+            dynamics::update_forces(model, torques_nm, vel, ws);
+            dynamics::update_rows(model, &data.active, ws);
+            dynamics::solve_accelerations(model, ws, vel, self.solver.stabilization, &data.references);
+        } else {
+            evaluate(
+                model,
+                &mut data.ws,
+                &data.active,
+                &data.references,
+                self.solver.stabilization,
+                torques_nm,
+                pos,
+                vel,
+            )
+            .map_err(singular)?;
+            data.factored = true;
+        }
         let ws = &data.ws;
         let row_positions = dynamics::row_positions(model, ws, &data.references);
         let row_rates = &ws.jacobian * DVector::from_column_slice(vel);
 
-        let mut contacts = Vec::with_capacity(model.contacts.len());
+        let report = &mut data.report;
+        // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
+        if report.contacts.len() != model.contacts.len() {
+            report.contacts = model
+                .contacts
+                .iter()
+                .map(|c| ContactReport {
+                    finger: model.fingers[c.finger].name.clone(),
+                    ..ContactReport::default()
+                })
+                .collect();
+        }
         let mut residuals = ResidualReport::default();
         for (c, contact) in model.contacts.iter().enumerate() {
             let k = &ws.contacts[c];
@@ -524,8 +571,8 @@ impl Plant {
             if data.active[c] {
                 residuals.no_slip_max_m_per_s = residuals.no_slip_max_m_per_s.max(k.slip_velocity_m_per_s.abs());
             }
-            let finger = model.fingers[contact.finger].name.clone();
             if matches!(contact.law, ContactLaw::Rigid) {
+                let finger = model.fingers[contact.finger].name.clone();
                 let pulling = normal_force_n < 0.0;
                 if pulling != data.pulling[c] {
                     data.pulling[c] = pulling;
@@ -551,22 +598,20 @@ impl Plant {
             } else {
                 f64::INFINITY
             };
-            contacts.push(ContactReport {
-                finger,
-                in_contact: data.active[c],
-                normal_force_n,
-                tangential_force_n,
-                deformation_m: k.deformation_m,
-                alpha_rad: k.alpha_rad,
-                distance_m: k.distance_m,
-                contact_point_in_world: k.contact_point_in_world.into(),
-                normal_in_world: k.normal_in_world.into(),
-                friction_cone_ratio,
-                slip_velocity_m_per_s: k.slip_velocity_m_per_s,
-            });
+            let out = &mut report.contacts[c];
+            out.in_contact = data.active[c];
+            out.normal_force_n = normal_force_n;
+            out.tangential_force_n = tangential_force_n;
+            out.deformation_m = k.deformation_m;
+            out.alpha_rad = k.alpha_rad;
+            out.distance_m = k.distance_m;
+            out.contact_point_in_world = k.contact_point_in_world.into();
+            out.normal_in_world = k.normal_in_world.into();
+            out.friction_cone_ratio = friction_cone_ratio;
+            out.slip_velocity_m_per_s = k.slip_velocity_m_per_s;
         }
 
-        let kinetic_j = dynamics::kinetic_energy_j(ws, vel);
+        let kinetic_j = dynamics::kinetic_energy_j(model, ws, vel);
         let gravity_j = dynamics::gravity_energy_j(model, ws);
         let elastic_j = dynamics::elastic_energy_j(model, ws);
         let total_j = kinetic_j + gravity_j + elastic_j;
@@ -588,25 +633,21 @@ impl Plant {
             velocity_m_per_s: ws.object.velocity_in_world.into(),
             angular_velocity_rad_per_s: ws.object.angular_velocity_rad_per_s,
         });
-        data.report = StepReport {
-            step: data.step,
-            time_ns,
-            q_rad: pos[..model.joint_count()].to_vec(),
-            qdot_rad_per_s: vel[..model.joint_count()].to_vec(),
-            object,
-            tips: ws
-                .fingers
-                .iter()
-                .map(|k| TipReport {
-                    tip_center_in_world: k.tip_center_in_world.into(),
-                    tip_angle_rad: k.tip_angle_rad(),
-                })
-                .collect(),
-            contacts,
-            energy,
-            residuals,
-            events,
-        };
+        report.step = data.step;
+        report.time_ns = time_ns;
+        report.q_rad.clear();
+        report.q_rad.extend_from_slice(&pos[..model.joint_count()]);
+        report.qdot_rad_per_s.clear();
+        report.qdot_rad_per_s.extend_from_slice(&vel[..model.joint_count()]);
+        report.object = object;
+        report.tips.clear();
+        report.tips.extend(ws.fingers.iter().map(|k| TipReport {
+            tip_center_in_world: k.tip_center_in_world.into(),
+            tip_angle_rad: k.tip_angle_rad(),
+        }));
+        report.energy = energy;
+        report.residuals = residuals;
+        report.events = events;
         Ok(())
     }
 }
@@ -624,23 +665,12 @@ fn evaluate(
     velocity: &[f64],
 ) -> Result<(), dynamics::SingularConstraints> {
     dynamics::update_kinematics(model, position, velocity, ws);
-    dynamics::update_mass_matrix(model, ws);
+    dynamics::factor_mass(model, ws)?;
     dynamics::update_forces(model, torques_nm, velocity, ws);
     dynamics::update_rows(model, active, ws);
-    dynamics::solve_accelerations(model, ws, velocity, stabilization, references)
-}
-
-/// `H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`: the smallest mass-weighted change that removes `G`-residual `r`.
-fn mass_weighted_correction(
-    mass: DMatrix<f64>,
-    jac: &DMatrix<f64>,
-    residual: &DVector<f64>,
-) -> Result<DVector<f64>, dynamics::SingularConstraints> {
-    let chol = mass.cholesky().ok_or(dynamics::SingularConstraints)?;
-    let minv_gt = chol.solve(&jac.transpose());
-    let schur = jac * &minv_gt;
-    let mult = schur.cholesky().ok_or(dynamics::SingularConstraints)?.solve(residual);
-    Ok(minv_gt * mult)
+    dynamics::factor_constraints(model, ws)?;
+    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
+    Ok(())
 }
 
 /// Initial spec ⇒ `[ν, ν̇, 0, 0]`, checking counts and units.

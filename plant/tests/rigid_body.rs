@@ -27,9 +27,9 @@ fn coms(f: &Finger, q: &[f64]) -> Vec<(Vector2<f64>, f64)> {
     for j in 0..q.len() {
         let mut p = Vector2::zeros();
         let mut sum = 0.0;
-        for k in 0..j {
-            sum += q[k];
-            p += f.links[k].length_m * Vector2::new(-sum.cos(), sum.sin());
+        for (qk, link) in q.iter().zip(&f.links).take(j) {
+            sum += qk;
+            p += link.length_m * Vector2::new(-sum.cos(), sum.sin());
         }
         sum += q[j];
         p += f.links[j].com_m * Vector2::new(-sum.cos(), sum.sin());
