@@ -275,20 +275,19 @@ impl Plant {
         let stabilization = self.solver.stabilization;
         let data = &mut self.data;
         let time_ns = data.time_ns;
+        // The first evaluation is at the accepted state, whose factors are usually known.
+        let mut first = true;
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof;
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
-            evaluate(
-                model,
-                &mut data.ws,
-                &data.active,
-                &data.references,
-                stabilization,
-                torques_nm,
-                pos,
-                vel,
-            )
-            .map_err(|_| StepError::SingularConstraints { time_ns })?;
+            let (ws, active, refs) = (&mut data.ws, &data.active, &data.references);
+            if std::mem::replace(&mut first, false) && data.factored {
+                evaluate_factored(model, ws, active, refs, stabilization, torques_nm, pos, vel);
+            } else {
+                data.factored = false;
+                evaluate(model, ws, active, refs, stabilization, torques_nm, pos, vel)
+                    .map_err(|_| StepError::SingularConstraints { time_ns })?;
+            }
             dy.rows_mut(0, n).copy_from_slice(vel);
             dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
             dy[2 * n] = data.ws.dissipated_power_w;
@@ -518,11 +517,16 @@ impl Plant {
         let singular = |_| StepError::SingularConstraints { time_ns };
         if data.factored {
             // The projection left the factors of this position: only velocity terms change.
-            let ws = &mut data.ws;
-            dynamics::update_kinematics(model, pos, vel, ws);
-            dynamics::update_forces(model, torques_nm, vel, ws);
-            dynamics::update_rows(model, &data.active, ws);
-            dynamics::solve_accelerations(model, ws, vel, self.solver.stabilization, &data.references);
+            evaluate_factored(
+                model,
+                &mut data.ws,
+                &data.active,
+                &data.references,
+                self.solver.stabilization,
+                torques_nm,
+                pos,
+                vel,
+            );
         } else {
             evaluate(
                 model,
@@ -650,6 +654,25 @@ impl Plant {
         report.events = events;
         Ok(())
     }
+}
+
+/// An evaluation at a position whose mass and constraint factors are already in `ws`:
+/// velocities, torques ⇒ accelerations and multipliers.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_factored(
+    model: &Model,
+    ws: &mut Workspace,
+    active: &[bool],
+    references: &[RollingReference],
+    stabilization: Stabilization,
+    torques_nm: &[f64],
+    position: &[f64],
+    velocity: &[f64],
+) {
+    dynamics::update_kinematics(model, position, velocity, ws);
+    dynamics::update_forces(model, torques_nm, velocity, ws);
+    dynamics::update_rows(model, active, ws);
+    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
 }
 
 /// One full evaluation: state, torques, active set ⇒ accelerations and multipliers in `ws`.
