@@ -1,1 +1,24 @@
-//! handsim bridge
+//! # handsim-bridge
+//!
+//! Scenario files, runs and their outputs, and the `handsim` command line.
+//!
+//! * [`scenario`] — the scenario format (v1): [`Scenario::load`] reads and validates a TOML
+//!   file; every error names the key path and the line;
+//! * [`run`] — [`run_in_process`]: plant and controller in one loop;
+//! * [`record`] — reports ⇒ named signal rows, statistics and expectation trackers (fed by the
+//!   in-process loop here, by bus messages in a co-simulation);
+//! * [`expect`] — evaluation of `[[expect]]` entries;
+//! * [`output`] — `trajectory.csv`, `summary.json` and the text summary.
+
+pub mod expect;
+mod locate;
+pub mod output;
+pub mod record;
+pub mod run;
+pub mod scenario;
+
+pub use expect::ExpectationResult;
+pub use output::Summary;
+pub use record::{Layout, Recorder, Recording};
+pub use run::{run_in_process, Progress, RunError, RunOptions, RunResult, StepFailure};
+pub use scenario::{Criterion, Expectation, Scenario, ScenarioError, Sensors, Timing};

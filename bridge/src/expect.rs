@@ -1,0 +1,304 @@
+//! Evaluation of `[[expect]]` entries, streaming: each criterion is a [`Tracker`] fed every
+//! recorded sample `(time, value)` of its signal, so nothing but the worst sample is kept.
+
+use serde::Serialize;
+
+use crate::scenario::{Criterion, Expectation};
+
+/// The outcome of one criterion of one `[[expect]]` entry.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExpectationResult {
+    /// Position of the entry in the file's `[[expect]]` list (0-based).
+    pub index: usize,
+    pub signal: String,
+    /// `min`, `max`, `max_abs` or `decay_factor`.
+    pub criterion: &'static str,
+    pub bound: f64,
+    pub from_s: f64,
+    pub to_s: f64,
+    /// The worst sample (`min`, `max`), the largest |x| (`max_abs`) or the achieved factor
+    /// |x(from)|/|x(to)| (`decay_factor`). `null` in JSON when not finite.
+    pub measured: f64,
+    /// Time of the worst sample (`None` for `decay_factor` or without samples).
+    pub at_s: Option<f64>,
+    pub passed: bool,
+    pub message: String,
+    pub note: Option<String>,
+}
+
+/// Streaming evaluation of one criterion.
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    index: usize,
+    signal: String,
+    column: usize,
+    from_ns: u64,
+    to_ns: u64,
+    criterion: Criterion,
+    note: Option<String>,
+    /// Worst `(value, time)`: lowest (min), highest (max), largest |x| (max_abs).
+    worst: Option<(f64, u64)>,
+    first: Option<(f64, u64)>,
+    last: Option<(f64, u64)>,
+    nan_at: Option<u64>,
+    last_seen_ns: Option<u64>,
+}
+
+impl Tracker {
+    /// One tracker for criterion `criterion` of `expectation`, reading column `column`.
+    pub fn new(expectation: &Expectation, criterion: Criterion, column: usize) -> Self {
+        Self {
+            index: expectation.index,
+            signal: expectation.signal.clone(),
+            column,
+            from_ns: expectation.from_ns,
+            to_ns: expectation.to_ns,
+            criterion,
+            note: expectation.note.clone(),
+            worst: None,
+            first: None,
+            last: None,
+            nan_at: None,
+            last_seen_ns: None,
+        }
+    }
+
+    /// Column of the row this tracker reads.
+    pub fn column(&self) -> usize {
+        self.column
+    }
+
+    /// One sample of the signal at `time_ns`.
+    pub fn observe(&mut self, time_ns: u64, value: f64) {
+        self.last_seen_ns = Some(time_ns);
+        if time_ns < self.from_ns || time_ns > self.to_ns {
+            return;
+        }
+        if value.is_nan() {
+            self.nan_at.get_or_insert(time_ns);
+        }
+        if self.first.is_none() {
+            self.first = Some((value, time_ns));
+        }
+        self.last = Some((value, time_ns));
+        let worse = |new: f64, old: f64| match self.criterion {
+            Criterion::Min(_) => new < old,
+            Criterion::Max(_) => new > old,
+            Criterion::MaxAbs(_) | Criterion::DecayFactor(_) => new.abs() > old.abs(),
+        };
+        match self.worst {
+            Some((old, _)) if !worse(value, old) => {}
+            _ if value.is_nan() => {}
+            _ => self.worst = Some((value, time_ns)),
+        }
+    }
+
+    /// The verdict on the samples seen so far.
+    pub fn result(&self) -> ExpectationResult {
+        let s = |ns: u64| ns as f64 / 1e9;
+        let bound = self.criterion.bound();
+        let mut out = ExpectationResult {
+            index: self.index,
+            signal: self.signal.clone(),
+            criterion: self.criterion.key(),
+            bound,
+            from_s: s(self.from_ns),
+            to_s: s(self.to_ns),
+            measured: f64::NAN,
+            at_s: None,
+            passed: false,
+            message: String::new(),
+            note: self.note.clone(),
+        };
+        let window = format!("over [{}, {}] s", out.from_s, out.to_s);
+        if self.last_seen_ns.is_none_or(|t| t < self.to_ns) {
+            let stopped = self
+                .last_seen_ns
+                .map_or("before the first sample".to_string(), |t| format!("at t = {} s", s(t)));
+            out.message = format!("the run stopped {stopped}, before the window {window} ended");
+            if let Some((v, t)) = self.worst {
+                out.measured = v;
+                out.at_s = Some(s(t));
+            }
+            return out;
+        }
+        if let Some(t) = self.nan_at {
+            out.at_s = Some(s(t));
+            out.message = format!("{} is NaN at t = {} s", self.signal, s(t));
+            return out;
+        }
+        let Some((worst, worst_t)) = self.worst else {
+            out.message = format!("no sample of {} {window}", self.signal);
+            return out;
+        };
+        match self.criterion {
+            Criterion::Min(b) | Criterion::Max(b) | Criterion::MaxAbs(b) => {
+                let (measured, passed, relation, name) = match self.criterion {
+                    Criterion::Min(_) => (worst, worst >= b, "≥", "min"),
+                    Criterion::Max(_) => (worst, worst <= b, "≤", "max"),
+                    _ => (worst.abs(), worst.abs() <= b, "≤", "max |x|"),
+                };
+                out.measured = measured;
+                out.at_s = Some(s(worst_t));
+                out.passed = passed;
+                out.message = format!(
+                    "{name} {window} = {measured:.4e} at t = {} s, needed {relation} {b:e}",
+                    s(worst_t)
+                );
+            }
+            Criterion::DecayFactor(factor) => {
+                let ((x0, t0), (x1, t1)) = (self.first.unwrap_or_default(), self.last.unwrap_or_default());
+                let achieved = x0.abs() / x1.abs();
+                out.measured = achieved;
+                out.passed = x1.abs() * factor <= x0.abs();
+                out.message = format!(
+                    "|x| went from {:.4e} (t = {} s) to {:.4e} (t = {} s): decay ×{achieved:.4e}, needed ×{factor:e}",
+                    x0.abs(),
+                    s(t0),
+                    x1.abs(),
+                    s(t1)
+                );
+            }
+        }
+        out
+    }
+}
+
+/// Expectations and the recorded columns ⇒ one tracker per criterion, or the unknown signal.
+pub fn trackers(expectations: &[Expectation], columns: &[String]) -> Result<Vec<Tracker>, UnknownSignal> {
+    let mut out = Vec::new();
+    for e in expectations {
+        let column = columns
+            .iter()
+            .position(|c| c == &e.signal)
+            .ok_or_else(|| UnknownSignal {
+                signal: e.signal.clone(),
+                close: close_names(&e.signal, columns),
+            })?;
+        out.extend(e.criteria.iter().map(|&c| Tracker::new(e, c, column)));
+    }
+    Ok(out)
+}
+
+/// An expectation names a signal that is not recorded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("no signal {signal:?} is recorded (close names: {})", close.join(", "))]
+pub struct UnknownSignal {
+    pub signal: String,
+    pub close: Vec<String>,
+}
+
+/// Names in `candidates` close to `name` (edit distance, then shared prefix), best first, ≤ 5.
+pub fn close_names(name: &str, candidates: &[String]) -> Vec<String> {
+    let limit = (name.chars().count() / 3).max(2);
+    let mut scored: Vec<(usize, &String)> = candidates
+        .iter()
+        .map(|c| (edit_distance(name, c), c))
+        .filter(|(d, _)| *d <= limit)
+        .collect();
+    scored.sort_by_key(|(d, _)| *d);
+    let mut out: Vec<String> = scored.into_iter().take(5).map(|(_, c)| c.clone()).collect();
+    if out.is_empty() {
+        // Same group (`left.`, `energy.`, …): list what it offers.
+        if let Some(prefix) = name.split_once('.').map(|(p, _)| format!("{p}.")) {
+            out = candidates
+                .iter()
+                .filter(|c| c.starts_with(&prefix))
+                .take(8)
+                .cloned()
+                .collect();
+        }
+    }
+    out
+}
+
+/// Levenshtein distance over chars.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    let mut cur = vec![0; b.len() + 1];
+    for (i, ca) in a.chars().enumerate() {
+        cur[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitution = prev[j] + usize::from(ca != cb);
+            cur[j + 1] = substitution.min(prev[j + 1] + 1).min(cur[j] + 1);
+        }
+        std::mem::swap(&mut prev, &mut cur);
+    }
+    prev[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn expectation(criteria: Vec<Criterion>, from_ns: u64, to_ns: u64) -> Expectation {
+        Expectation {
+            index: 0,
+            signal: "x".into(),
+            from_ns,
+            to_ns,
+            criteria,
+            note: None,
+        }
+    }
+
+    fn run(c: Criterion, from_ns: u64, to_ns: u64, samples: &[(u64, f64)]) -> ExpectationResult {
+        let mut t = Tracker::new(&expectation(vec![c], from_ns, to_ns), c, 0);
+        for &(time, v) in samples {
+            t.observe(time, v);
+        }
+        t.result()
+    }
+
+    const SAMPLES: [(u64, f64); 5] = [(0, 5.0), (1, -2.0), (2, 1.0), (3, 0.1), (4, -0.04)];
+
+    #[test]
+    fn bounds_report_the_worst_sample() {
+        let r = run(Criterion::Min(-1.0), 0, 4, &SAMPLES);
+        assert!(!r.passed);
+        assert_eq!((r.measured, r.at_s), (-2.0, Some(1e-9)));
+        let r = run(Criterion::Min(-1.0), 2, 4, &SAMPLES);
+        assert!(r.passed, "{}", r.message);
+        assert_eq!(r.measured, -0.04);
+        let r = run(Criterion::Max(4.0), 0, 4, &SAMPLES);
+        assert!(!r.passed);
+        assert_eq!(r.measured, 5.0);
+        let r = run(Criterion::MaxAbs(2.0), 1, 4, &SAMPLES);
+        assert!(r.passed);
+        assert_eq!(r.measured, 2.0);
+    }
+
+    #[test]
+    fn decay_compares_the_window_ends() {
+        let r = run(Criterion::DecayFactor(100.0), 0, 4, &SAMPLES);
+        assert!(r.passed, "{}", r.message);
+        assert!((r.measured - 125.0).abs() < 1e-9);
+        let r = run(Criterion::DecayFactor(100.0), 1, 3, &SAMPLES);
+        assert!(!r.passed);
+        assert!((r.measured - 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn nan_and_short_runs_fail() {
+        let r = run(Criterion::MaxAbs(1e9), 0, 2, &[(0, 1.0), (1, f64::NAN), (2, 0.0)]);
+        assert!(!r.passed);
+        assert!(r.message.contains("NaN"), "{}", r.message);
+        let r = run(Criterion::MaxAbs(1e9), 0, 10, &SAMPLES);
+        assert!(!r.passed);
+        assert!(r.message.contains("stopped"), "{}", r.message);
+    }
+
+    #[test]
+    fn close_names_suggest_typos() {
+        let cols: Vec<String> = ["object.theta_rad", "object.x_m", "energy.total_j", "energy.kinetic_j"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        assert_eq!(close_names("object.thetaa_rad", &cols), vec!["object.theta_rad"]);
+        assert_eq!(
+            close_names("energy.nothing_like_it", &cols),
+            vec!["energy.total_j", "energy.kinetic_j"]
+        );
+    }
+}

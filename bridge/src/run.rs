@@ -1,0 +1,214 @@
+//! The in-process run: plant and controller in one loop, lockstep by construction.
+//!
+//! For `k = 0 … steps`: observe the report of step `k` (only what the sensors allow) ⇒
+//! controller ⇒ torques; record row `k`; if `k < steps`, advance the plant one control
+//! period with the torques held. Time is simulation time (integer ns); the wall clock only
+//! measures the run for the summary and is never given to the plant or the controller.
+//!
+//! A plant or controller error stops the run; everything recorded so far is still written
+//! and the error ([`RunError::Stopped`]) carries the partial result.
+
+use std::io;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use handsim_controller::ControllerError;
+use handsim_plant::StepError;
+use thiserror::Error;
+
+use crate::output::{self, CsvSink, Summary};
+use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowSink};
+use crate::scenario::{Scenario, ScenarioError};
+
+/// How to run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Write `trajectory.csv` and `summary.json` here (created if needed); `None`: write nothing.
+    pub out_dir: Option<PathBuf>,
+    /// Write every N-th row (and the last); expectations still see every step. 0 counts as 1.
+    pub record_every: u64,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            out_dir: None,
+            record_every: 1,
+        }
+    }
+}
+
+/// Passed to the progress callback after every recorded step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress {
+    pub step: u64,
+    pub steps: u64,
+    pub time_ns: u64,
+}
+
+/// A finished (or stopped) run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunResult {
+    pub summary: Summary,
+    /// Where the outputs were written.
+    pub out_dir: Option<PathBuf>,
+}
+
+impl RunResult {
+    /// No error and every expectation passed.
+    pub fn passed(&self) -> bool {
+        self.summary.passed
+    }
+
+    pub fn trajectory_path(&self) -> Option<PathBuf> {
+        self.out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE))
+    }
+
+    pub fn summary_path(&self) -> Option<PathBuf> {
+        self.out_dir.as_ref().map(|d| d.join(output::SUMMARY_FILE))
+    }
+}
+
+/// What stopped a run mid-way.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StepFailure {
+    #[error("plant: {0}")]
+    Plant(StepError),
+    #[error("controller: {0}")]
+    Controller(ControllerError),
+}
+
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The plant or controller could not be built.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The recorder could not start (an expectation names a signal that is not recorded).
+    #[error("{0}")]
+    Recorder(RecorderError),
+    #[error("{}: {source}", path.display())]
+    Output { path: PathBuf, source: io::Error },
+    /// A plant or controller error at step `step`; outputs up to it were written.
+    #[error("the run stopped at step {step} (t = {time_s} s): {failure}")]
+    Stopped {
+        step: u64,
+        time_s: f64,
+        failure: StepFailure,
+        result: Box<RunResult>,
+    },
+}
+
+impl RunError {
+    /// The partial result of a stopped run.
+    pub fn partial(&self) -> Option<&RunResult> {
+        match self {
+            RunError::Stopped { result, .. } => Some(result),
+            _ => None,
+        }
+    }
+}
+
+/// Runs `scenario` with plant and controller in this process.
+pub fn run_in_process<F: FnMut(&Progress)>(
+    scenario: &Scenario,
+    options: &RunOptions,
+    mut progress: F,
+) -> Result<RunResult, RunError> {
+    let mut plant = scenario.build_plant()?;
+    let mut controller = scenario.build_controller()?;
+    controller.reset();
+    let out_dir = options.out_dir.clone();
+    let out_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| RunError::Output { path, source }
+    };
+    if let Some(dir) = &out_dir {
+        output::create_out_dir(dir).map_err(out_err(dir))?;
+    }
+    let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
+    let record_options = RecordOptions {
+        record_every: options.record_every.max(1),
+    };
+
+    let steps = scenario.timing.steps;
+    let period_ns = scenario.timing.control_period_ns;
+    let mut torques = vec![0.0; plant.model().joint_count()];
+    let mut recorder: Option<Recorder> = None;
+    let mut failure: Option<(u64, u64, StepFailure)> = None;
+    let start = Instant::now();
+    let mut k = 0;
+    loop {
+        let report = plant.report();
+        let observation = scenario.sensors.observe(report);
+        let control = controller.step(&observation, &mut torques);
+        let signals = match control {
+            Ok(()) => controller.signals(),
+            Err(_) => {
+                torques.fill(f64::NAN);
+                Vec::new()
+            }
+        };
+        let rec = match recorder.as_mut() {
+            Some(r) => r,
+            None => {
+                let names: Vec<&str> = signals.iter().map(|(n, _)| *n).collect();
+                let sink: Option<Box<dyn RowSink>> = match &trajectory {
+                    Some(path) => Some(Box::new(CsvSink::create(path).map_err(out_err(path))?)),
+                    None => None,
+                };
+                let layout = Layout::new(plant.model(), &names);
+                let r = Recorder::new(layout, &scenario.expectations, record_options, sink).map_err(|e| match e {
+                    RecorderError::Io(source) => RunError::Output {
+                        path: trajectory.clone().unwrap_or_default(),
+                        source,
+                    },
+                    e => RunError::Recorder(e),
+                })?;
+                recorder.insert(r)
+            }
+        };
+        let time_ns = report.time_ns;
+        rec.record(report, &torques, &signals)
+            .map_err(out_err(trajectory.as_deref().unwrap_or(Path::new(""))))?;
+        progress(&Progress {
+            step: k,
+            steps,
+            time_ns,
+        });
+        if let Err(e) = control {
+            failure = Some((k, time_ns, StepFailure::Controller(e)));
+            break;
+        }
+        if k == steps {
+            break;
+        }
+        if let Err(e) = plant.step(period_ns, &torques) {
+            failure = Some((k, time_ns, StepFailure::Plant(e)));
+            break;
+        }
+        k += 1;
+    }
+    let wall = start.elapsed();
+
+    let recorder = recorder.expect("step 0 is always recorded");
+    let recording = recorder
+        .finish()
+        .map_err(out_err(trajectory.as_deref().unwrap_or(Path::new(""))))?;
+    let error = failure
+        .as_ref()
+        .map(|(step, time_ns, f)| format!("step {step} (t = {} s): {f}", *time_ns as f64 / 1e9));
+    let summary = Summary::new(scenario, &recording, wall, error);
+    if let Some(dir) = &out_dir {
+        output::write_summary(dir, &summary).map_err(out_err(&dir.join(output::SUMMARY_FILE)))?;
+    }
+    let result = RunResult { summary, out_dir };
+    match failure {
+        None => Ok(result),
+        Some((step, time_ns, failure)) => Err(RunError::Stopped {
+            step,
+            time_s: time_ns as f64 / 1e9,
+            failure,
+            result: Box::new(result),
+        }),
+    }
+}

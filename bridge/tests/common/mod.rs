@@ -1,0 +1,147 @@
+//! A small valid scenario (paper 000's two-finger soft grasp of a disc, 50 ms) and helpers
+//! to break it one key at a time.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+pub const BASE: &str = r#"description = "test grasp"
+
+[model]
+gravity_m_per_s2 = 0.0
+
+[[model.fingers]]
+name = "left"
+base_m = [0.0, 0.0]
+mirrored = true
+tip_radius_m = 0.02
+
+[[model.fingers.links]]
+length_m = 0.1
+com_m = 0.045
+mass_kg = 0.5
+inertia_kgm2 = 6.5e-4
+
+[[model.fingers.links]]
+length_m = 0.08
+com_m = 0.035
+mass_kg = 0.3
+inertia_kgm2 = 2.5e-4
+
+[[model.fingers.links]]
+length_m = 0.06
+com_m = 0.025
+mass_kg = 0.15
+inertia_kgm2 = 5e-5
+
+[[model.fingers.links]]
+length_m = 0.03
+com_m = 0.01
+mass_kg = 0.1
+inertia_kgm2 = 2e-6
+
+[[model.fingers]]
+name = "right"
+base_m = [0.1523, 0.0]
+tip_radius_m = 0.02
+
+[[model.fingers.links]]
+length_m = 0.1
+com_m = 0.045
+mass_kg = 0.5
+inertia_kgm2 = 6.5e-4
+
+[[model.fingers.links]]
+length_m = 0.08
+com_m = 0.035
+mass_kg = 0.3
+inertia_kgm2 = 2.5e-4
+
+[[model.fingers.links]]
+length_m = 0.06
+com_m = 0.025
+mass_kg = 0.15
+inertia_kgm2 = 5e-5
+
+[[model.fingers.links]]
+length_m = 0.03
+com_m = 0.01
+mass_kg = 0.1
+inertia_kgm2 = 2e-6
+
+[model.object]
+kind = "disc"
+mass_kg = 0.1
+inertia_kgm2 = 2e-3
+radius_m = 0.05
+
+[[model.contacts]]
+finger = "left"
+model = "soft"
+stiffness_n_per_m2 = 10000.0
+
+[[model.contacts]]
+finger = "right"
+model = "soft"
+stiffness_n_per_m2 = 10000.0
+
+[initial]
+q_rad = [
+    [0.75, 1.0, 0.65, 0.2],
+    [0.85, 0.8, 0.8, 0.2],
+]
+object_position_m = [0.075, 0.21]
+
+[controller]
+law = "joint_pd"
+kp_nm_per_rad = 5.0
+kd_nms_per_rad = 0.02
+
+[timing]
+control_period_s = 0.0005
+duration_s = 0.05
+integrator = "rk4"
+substeps = 4
+
+[[expect]]
+signal = "residual.no_slip_max_m_per_s"
+max_abs = 1e-10
+
+[[expect]]
+signal = "object.theta_rad"
+max_abs = 0.1
+
+[[expect]]
+signal = "left.in_contact"
+min = 1.0
+"#;
+
+/// `src` with the `n`-th (0-based) occurrence of `old` replaced by `new`.
+pub fn replace_nth(src: &str, old: &str, new: &str, n: usize) -> String {
+    let (start, _) = src
+        .match_indices(old)
+        .nth(n)
+        .unwrap_or_else(|| panic!("{old:?} occurs fewer than {} times", n + 1));
+    format!("{}{new}{}", &src[..start], &src[start + old.len()..])
+}
+
+/// 1-based line of the `n`-th (0-based) occurrence of `needle`.
+pub fn line_of(src: &str, needle: &str, n: usize) -> usize {
+    let (start, _) = src
+        .match_indices(needle)
+        .nth(n)
+        .unwrap_or_else(|| panic!("{needle:?} occurs fewer than {} times", n + 1));
+    src[..start].matches('\n').count() + 1
+}
+
+/// A fresh directory under cargo's per-test-target temporary directory.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("bridge-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The repository's `scenarios/` directory.
+pub fn scenarios_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+}
