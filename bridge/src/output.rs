@@ -98,10 +98,20 @@ pub struct Summary {
     pub energy: EnergySummary,
     pub events: Vec<EventRecord>,
     pub expectations: Vec<ExpectationResult>,
+    /// How far `initial.inconsistent = "project"` moved the initial state onto the contact
+    /// constraints (zero when it was consistent).
+    pub initial_projection: InitialProjection,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
     /// No error and every expectation passed.
     pub passed: bool,
+}
+
+/// Norms of the change of the generalised positions and velocities made at start.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct InitialProjection {
+    pub position_change: f64,
+    pub velocity_change: f64,
 }
 
 impl Summary {
@@ -132,6 +142,7 @@ impl Summary {
             energy: recording.energy,
             events: recording.events.clone(),
             expectations: recording.expectations.clone(),
+            initial_projection: InitialProjection::default(),
             error,
             passed,
         }
@@ -190,6 +201,14 @@ impl Summary {
             "energy balance: max |error| {:.3e} J at t = {} s{relative}; initial total {:.6e} J",
             e.max_abs_balance_error_j, e.max_abs_balance_error_at_s, e.initial_total_j
         );
+        let p = self.initial_projection;
+        if p.position_change != 0.0 || p.velocity_change != 0.0 {
+            let _ = writeln!(
+                out,
+                "initial state projected onto the contacts: |Δν| = {:.3e}, |Δν̇| = {:.3e}",
+                p.position_change, p.velocity_change
+            );
+        }
         if !self.events.is_empty() {
             let _ = writeln!(out, "events: {}", self.events.len());
             for ev in self.events.iter().take(10) {

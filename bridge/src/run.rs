@@ -197,7 +197,12 @@ pub fn run_in_process<F: FnMut(&Progress)>(
     let error = failure
         .as_ref()
         .map(|(step, time_ns, f)| format!("step {step} (t = {} s): {f}", *time_ns as f64 / 1e9));
-    let summary = Summary::new(scenario, &recording, wall, error);
+    let mut summary = Summary::new(scenario, &recording, wall, error);
+    let adjustment = plant.data().initial_adjustment;
+    summary.initial_projection = output::InitialProjection {
+        position_change: adjustment.position_change,
+        velocity_change: adjustment.velocity_change,
+    };
     if let Some(dir) = &out_dir {
         output::write_summary(dir, &summary).map_err(out_err(&dir.join(output::SUMMARY_FILE)))?;
     }

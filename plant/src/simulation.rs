@@ -286,7 +286,7 @@ impl Plant {
             } else {
                 data.factored = false;
                 evaluate(model, ws, active, refs, stabilization, torques_nm, pos, vel)
-                    .map_err(|_| StepError::SingularConstraints { time_ns })?;
+                    .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
             }
             dy.rows_mut(0, n).copy_from_slice(vel);
             dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
@@ -305,8 +305,9 @@ impl Plant {
         }
         self.data.state = next;
         let time_ns = self.data.time_ns;
+        self.factor_at_state()
+            .map_err(|_| failure(time_ns, self.data.state.as_slice(), &self.data.ws))?;
         let singular = |_| StepError::SingularConstraints { time_ns };
-        self.factor_at_state().map_err(singular)?;
         let (changed, regained) = self.update_contact_set(events);
         if changed {
             self.factor_at_state().map_err(singular)?;
@@ -653,6 +654,21 @@ impl Plant {
         report.residuals = residuals;
         report.events = events;
         Ok(())
+    }
+}
+
+/// A failed factorisation ⇒ `Diverged` when the state or the system it produced is not
+/// finite (the integration blew up), else `SingularConstraints` (dependent contact rows).
+fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
+    let finite = state
+        .iter()
+        .chain(ws.force.iter())
+        .chain(ws.jacobian.iter())
+        .all(|v| v.is_finite());
+    if finite {
+        StepError::SingularConstraints { time_ns }
+    } else {
+        StepError::Diverged { time_ns }
     }
 }
 
