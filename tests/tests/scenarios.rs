@@ -1,0 +1,90 @@
+//! Every scenario in `scenarios/` runs in-process and meets its expectations — the papers'
+//! reported behaviour (and the demos' checks) as a test. The scenarios run on two threads
+//! (this machine has two cores) and every failure is reported, not just the first.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use handsim_bridge::run::{run_in_process, RunOptions};
+use handsim_bridge::scenario::Scenario;
+
+fn scenario_files() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("scenarios/ exists")
+        .map(|e| e.expect("readable entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Runs one scenario ⇒ a line for the report and whether it passed.
+fn check(path: &Path) -> (String, bool) {
+    let name = path.file_stem().unwrap().to_string_lossy().to_string();
+    let scenario = match Scenario::load(path) {
+        Ok(s) => s,
+        Err(e) => return (format!("{name}: INVALID {e}"), false),
+    };
+    match run_in_process(
+        &scenario,
+        &RunOptions {
+            out_dir: None,
+            record_every: 1,
+        },
+        |_| {},
+    ) {
+        Ok(result) => {
+            let s = &result.summary;
+            let failed: Vec<String> = s
+                .expectations
+                .iter()
+                .filter(|e| !e.passed)
+                .map(|e| e.message.clone())
+                .collect();
+            let line = format!(
+                "{name}: {}/{} expectations, {} steps{}",
+                s.expectations.len() - failed.len(),
+                s.expectations.len(),
+                s.steps,
+                failed.iter().map(|m| format!("\n    FAIL {m}")).collect::<String>()
+            );
+            (line, s.passed && !s.expectations.is_empty())
+        }
+        Err(e) => (format!("{name}: ERROR {e}"), false),
+    }
+}
+
+#[test]
+fn every_scenario_meets_its_expectations() {
+    let files = scenario_files();
+    assert!(!files.is_empty(), "no scenarios found");
+    let queue = Mutex::new(files.clone());
+    let results = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| loop {
+                let Some(path) = queue.lock().unwrap().pop() else { break };
+                let outcome = check(&path);
+                results.lock().unwrap().push((path, outcome));
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap();
+    results.sort();
+    for (_, (line, _)) in &results {
+        eprintln!("{line}");
+    }
+    let failed: Vec<&String> = results
+        .iter()
+        .filter(|(_, (_, ok))| !ok)
+        .map(|(_, (line, _))| line)
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "{} of {} scenarios failed:\n{}",
+        failed.len(),
+        files.len(),
+        failed.iter().map(|l| l.as_str()).collect::<Vec<_>>().join("\n")
+    );
+}
