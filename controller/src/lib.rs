@@ -7,9 +7,34 @@
 //! A law is chosen by a [`ControllerSpec`] (the scenario's `[controller]` table, tagged by
 //! `law`) and built with [`build`] from the controller's own model knowledge, which defaults to
 //! the plant's model (so that a model-mismatch study changes only the controller's copy).
+//!
+//! | `law` | module | paper, equations | needs |
+//! |---|---|---|---|
+//! | `zero`, `joint_pd`, `gravity_compensation` | [`baseline`] | — | joints |
+//! | `paper000_optimal_grasping` | [`paper000`] | 000 (16)–(20), `ū_θ = 0` | joints, object position |
+//! | `paper000_orientation` | [`paper000`] | 000 (16)–(20) + (17) | joints, object position |
+//! | `paper000_gravity` | [`paper000`] | 000 (30) with (28)–(29), `ū_x = ū_y = 0` | joints, object position |
+//! | `paper000_synergy` | [`paper000`] | 000 (30) with (28)–(29) | joints, object position |
+//! | `paper000_measured_angle` | [`paper000`] | 000 (16) + 001 (84)-style term | + object angle, angular velocity |
+//! | `paper001_pivot_stop` | [`paper001_pivot`] | 001 (16) | joints, object angle |
+//! | `paper001_pivot_posture` | [`paper001_pivot`] | 001 (11) | joints, object angle, angular velocity |
+//! | `paper001_pinch_grasp` | [`paper001_pinch`] | 001 (62) | joints, object angle |
+//! | `paper001_pinch_orientation` | [`paper001_pinch`] | 001 (84) | joints, object angle, angular velocity |
+//!
+//! Both papers measure the object angle **clockwise**, the plant and [`Observation`]
+//! counter-clockwise: the paper laws convert (`θ = −object_angle_rad`), and their `theta_d_rad`
+//! gains and `theta_rad` signals are in the paper's clockwise convention. A law that needs a
+//! sensor the scenario does not fit returns [`ControllerError::MissingSensor`] at its first step.
 
 pub mod baseline;
+mod gains;
+mod manifold;
 pub mod observation;
+pub mod paper000;
+pub mod paper001_pinch;
+pub mod paper001_pivot;
+#[cfg(test)]
+mod testkit;
 
 use handsim_plant::{Model, ModelError, ModelSpec};
 use serde::{Deserialize, Serialize};
@@ -43,6 +68,24 @@ pub enum ControllerSpec {
     JointPd(baseline::JointPdGains),
     /// τ = g(q): the fingers float under gravity.
     GravityCompensation,
+    /// Paper 000 eqs. (16)–(20) with `ū_θ = 0`: optimal grasping without gravity (§4.2.1).
+    Paper000OptimalGrasping(paper000::OptimalGraspingGains),
+    /// Paper 000 eqs. (16)–(20) with (17): orientation without angle measurement (§4.2.2).
+    Paper000Orientation(paper000::OrientationGains),
+    /// Paper 000 eq. (30) with (28)–(29), `ū_x = ū_y = 0`: under gravity (§4.2.3).
+    Paper000Gravity(paper000::GravityGains),
+    /// Paper 000 eq. (30) with (28)–(29) and the position terms `ū_x, ū_y` (Remark 7).
+    Paper000Synergy(paper000::SynergyGains),
+    /// Fig. 10's comparison: eq. (16) plus a measured-angle term (see [`paper000`]).
+    Paper000MeasuredAngle(paper000::MeasuredAngleGains),
+    /// Paper 001 eq. (16): push a pivoted object and stop its rotation (Table 3).
+    Paper001PivotStop(paper001_pivot::PivotStopGains),
+    /// Paper 001 eq. (11): posture control of a pivoted object with measured θ (Table 4).
+    Paper001PivotPosture(paper001_pivot::PivotPostureGains),
+    /// Paper 001 eq. (62): stable pinching of a slab (Table 7).
+    Paper001PinchGrasp(paper001_pinch::PinchGraspGains),
+    /// Paper 001 eq. (84): stable pinching and orientation control (Table 8).
+    Paper001PinchOrientation(paper001_pinch::PinchOrientationGains),
 }
 
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -55,6 +98,9 @@ pub enum ControllerError {
     MissingSensor { law: &'static str, sensor: &'static str },
     #[error("observation has {got} joint values, the controller's model has {expected} joints")]
     ObservationLength { expected: usize, got: usize },
+    /// The controller's model does not have what the law is written for (object kind, fingers).
+    #[error("law {law:?}: {problem}")]
+    Knowledge { law: &'static str, problem: String },
 }
 
 /// Spec and model knowledge ⇒ a ready controller.
@@ -64,5 +110,75 @@ pub fn build(spec: &ControllerSpec, knowledge: &ModelSpec) -> Result<Box<dyn Con
         ControllerSpec::Zero => Box::new(baseline::Zero),
         ControllerSpec::JointPd(gains) => Box::new(baseline::JointPd::new(model, gains.clone())?),
         ControllerSpec::GravityCompensation => Box::new(baseline::GravityCompensation::new(model)),
+        ControllerSpec::Paper000OptimalGrasping(g) => Box::new(paper000::Paper000::optimal_grasping(model, g)?),
+        ControllerSpec::Paper000Orientation(g) => Box::new(paper000::Paper000::orientation(model, g)?),
+        ControllerSpec::Paper000Gravity(g) => Box::new(paper000::Paper000::gravity(model, g)?),
+        ControllerSpec::Paper000Synergy(g) => Box::new(paper000::Paper000::synergy(model, g)?),
+        ControllerSpec::Paper000MeasuredAngle(g) => Box::new(paper000::Paper000::measured_angle(model, g)?),
+        ControllerSpec::Paper001PivotStop(g) => Box::new(paper001_pivot::Paper001Pivot::stop(model, g)?),
+        ControllerSpec::Paper001PivotPosture(g) => Box::new(paper001_pivot::Paper001Pivot::posture(model, g)?),
+        ControllerSpec::Paper001PinchGrasp(g) => Box::new(paper001_pinch::Paper001Pinch::grasp(model, g)?),
+        ControllerSpec::Paper001PinchOrientation(g) => Box::new(paper001_pinch::Paper001Pinch::orientation(model, g)?),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<ControllerSpec, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    #[test]
+    fn every_law_parses_by_name_with_the_paper_defaults() {
+        let names = [
+            "paper000_optimal_grasping",
+            "paper000_orientation",
+            "paper000_gravity",
+            "paper000_measured_angle",
+            "paper001_pivot_stop",
+            "paper001_pivot_posture",
+            "paper001_pinch_grasp",
+            "paper001_pinch_orientation",
+        ];
+        for name in names {
+            let spec = parse(&format!("law = \"{name}\"")).unwrap_or_else(|e| panic!("{name}: {e}"));
+            let back = toml::to_string(&spec).unwrap();
+            assert!(back.contains(&format!("law = \"{name}\"")), "{back}");
+        }
+        match parse("law = \"paper000_orientation\"").unwrap() {
+            ControllerSpec::Paper000Orientation(g) => assert_eq!(g, paper000::OrientationGains::default()),
+            other => panic!("{other:?}"),
+        }
+        match parse("law = \"paper001_pivot_posture\"\ntheta_d_rad = 0.1").unwrap() {
+            ControllerSpec::Paper001PivotPosture(g) => {
+                assert_eq!(g.theta_d_rad, 0.1);
+                assert_eq!(g.beta_n_per_rad, 3.0);
+                assert_eq!(g.c_damping_nms_per_rad, 0.003);
+            }
+            other => panic!("{other:?}"),
+        }
+        let text = "law = \"paper000_synergy\"\ngamma_x_n_per_m = 10.0\ngamma_y_n_per_m = 10.0\n\
+                    x_d_m = 0.09\ny_d_m = 0.22\ngrasp_target = \"printed\"";
+        match parse(text).unwrap() {
+            ControllerSpec::Paper000Synergy(g) => {
+                assert_eq!(g.grasp_target, paper000::GraspTarget::Printed);
+                assert_eq!(g.f_d_n, 2.5);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn unknown_or_missing_keys_are_errors() {
+        let e = parse("law = \"paper000_orientation\"\nbeta_theta = 0.5").unwrap_err();
+        assert!(e.to_string().contains("beta_theta"), "{e}");
+        let e = parse("law = \"paper001_pinch_grasp\"\nf_d = 0.5").unwrap_err();
+        assert!(e.to_string().contains("f_d"), "{e}");
+        let e = parse("law = \"paper000_synergy\"\ngamma_x_n_per_m = 1.0").unwrap_err();
+        assert!(e.to_string().contains("gamma_y_n_per_m"), "{e}");
+        let e = parse("law = \"paper002\"").unwrap_err();
+        assert!(e.to_string().contains("paper002"), "{e}");
+    }
 }
