@@ -32,6 +32,7 @@ pub struct Tracker {
     index: usize,
     signal: String,
     column: usize,
+    minus_column: Option<usize>,
     from_ns: u64,
     to_ns: u64,
     criterion: Criterion,
@@ -45,12 +46,18 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    /// One tracker for criterion `criterion` of `expectation`, reading column `column`.
-    pub fn new(expectation: &Expectation, criterion: Criterion, column: usize) -> Self {
+    /// One tracker for criterion `criterion` of `expectation`, reading column `column`
+    /// (minus column `minus_column`).
+    pub fn new(expectation: &Expectation, criterion: Criterion, column: usize, minus_column: Option<usize>) -> Self {
+        let signal = match &expectation.minus {
+            Some(minus) => format!("{} − {minus}", expectation.signal),
+            None => expectation.signal.clone(),
+        };
         Self {
             index: expectation.index,
-            signal: expectation.signal.clone(),
+            signal,
             column,
+            minus_column,
             from_ns: expectation.from_ns,
             to_ns: expectation.to_ns,
             criterion,
@@ -63,9 +70,9 @@ impl Tracker {
         }
     }
 
-    /// Column of the row this tracker reads.
-    pub fn column(&self) -> usize {
-        self.column
+    /// The value this tracker checks in a recorded row.
+    pub fn value(&self, row: &[f64]) -> f64 {
+        row[self.column] - self.minus_column.map_or(0.0, |m| row[m])
     }
 
     /// One sample of the signal at `time_ns`.
@@ -167,15 +174,16 @@ impl Tracker {
 /// Expectations and the recorded columns ⇒ one tracker per criterion, or the unknown signal.
 pub fn trackers(expectations: &[Expectation], columns: &[String]) -> Result<Vec<Tracker>, UnknownSignal> {
     let mut out = Vec::new();
+    let find = |name: &String| {
+        columns.iter().position(|c| c == name).ok_or_else(|| UnknownSignal {
+            signal: name.clone(),
+            close: close_names(name, columns),
+        })
+    };
     for e in expectations {
-        let column = columns
-            .iter()
-            .position(|c| c == &e.signal)
-            .ok_or_else(|| UnknownSignal {
-                signal: e.signal.clone(),
-                close: close_names(&e.signal, columns),
-            })?;
-        out.extend(e.criteria.iter().map(|&c| Tracker::new(e, c, column)));
+        let column = find(&e.signal)?;
+        let minus = e.minus.as_ref().map(find).transpose()?;
+        out.extend(e.criteria.iter().map(|&c| Tracker::new(e, c, column, minus)));
     }
     Ok(out)
 }
@@ -236,6 +244,7 @@ mod tests {
         Expectation {
             index: 0,
             signal: "x".into(),
+            minus: None,
             from_ns,
             to_ns,
             criteria,
@@ -244,7 +253,7 @@ mod tests {
     }
 
     fn run(c: Criterion, from_ns: u64, to_ns: u64, samples: &[(u64, f64)]) -> ExpectationResult {
-        let mut t = Tracker::new(&expectation(vec![c], from_ns, to_ns), c, 0);
+        let mut t = Tracker::new(&expectation(vec![c], from_ns, to_ns), c, 0, None);
         for &(time, v) in samples {
             t.observe(time, v);
         }
@@ -300,5 +309,22 @@ mod tests {
             close_names("energy.nothing_like_it", &cols),
             vec!["energy.total_j", "energy.kinetic_j"]
         );
+    }
+
+    #[test]
+    fn minus_checks_the_difference_of_two_columns() {
+        let mut e = expectation(vec![Criterion::MaxAbs(0.1)], 0, 10);
+        e.minus = Some("y".into());
+        let columns = vec!["x".to_string(), "y".to_string()];
+        let all = trackers(&[e], &columns).unwrap();
+        let (mut ok, mut bad) = (all[0].clone(), all[0].clone());
+        assert_eq!(ok.value(&[5.0, 4.95]), 5.0 - 4.95);
+        for t in [0, 10] {
+            ok.observe(t, ok.value(&[5.0, 4.95]));
+            bad.observe(t, bad.value(&[5.0, 4.0]));
+        }
+        assert!(ok.result().passed, "{:?}", ok.result());
+        let r = bad.result();
+        assert!(!r.passed && r.signal == "x − y" && r.measured == 1.0, "{r:?}");
     }
 }

@@ -373,7 +373,7 @@ impl Recorder {
     ) -> io::Result<()> {
         self.layout.fill_row(report, torques, signals, &mut self.row);
         for t in &mut self.trackers {
-            t.observe(report.time_ns, self.row[t.column()]);
+            t.observe(report.time_ns, t.value(&self.row));
         }
         let t_s = report.time_ns as f64 / 1e9;
         let r = &report.residuals;

@@ -29,6 +29,7 @@
 //!
 //! [[expect]]                    # any number
 //! signal = "energy.balance_error_j"  # a trajectory.csv column (record::Layout)
+//! minus = "controller.f_d_left_n"     # optional: check signal − minus
 //! from_s = 0.0                  # window, default [0, end of run]
 //! to_s = 1.0
 //! min = -1.0                    # one or more of: min, max, max_abs, decay_factor
@@ -128,6 +129,8 @@ struct TimingFile {
 #[serde(deny_unknown_fields)]
 struct ExpectFile {
     signal: String,
+    #[serde(default)]
+    minus: Option<String>,
     #[serde(default)]
     from_s: Option<f64>,
     #[serde(default)]
@@ -243,6 +246,9 @@ pub struct Expectation {
     pub index: usize,
     /// A column of `trajectory.csv`.
     pub signal: String,
+    /// Another column subtracted from `signal` (e.g. a plant force minus the controller's
+    /// desired value).
+    pub minus: Option<String>,
     pub from_ns: u64,
     /// Window end (default, or clipped to, the end of the run).
     pub to_ns: u64,
@@ -798,18 +804,21 @@ fn validate_expectation(
     columns: &[String],
 ) -> Result<Expectation, SpecError> {
     let key = format!("expect[{index}]");
-    if !columns.iter().any(|c| c == &e.signal) {
-        let close = expect::close_names(&e.signal, columns);
-        let hint = if close.is_empty() {
-            String::new()
-        } else {
-            format!("; close names: {}", close.join(", "))
-        };
-        return Err(SpecError::UnknownSignal {
-            key: format!("{key}.signal"),
-            signal: e.signal.clone(),
-            hint,
-        });
+    for (field, name) in [("signal", Some(&e.signal)), ("minus", e.minus.as_ref())] {
+        let Some(name) = name else { continue };
+        if !columns.iter().any(|c| c == name) {
+            let close = expect::close_names(name, columns);
+            let hint = if close.is_empty() {
+                String::new()
+            } else {
+                format!("; close names: {}", close.join(", "))
+            };
+            return Err(SpecError::UnknownSignal {
+                key: format!("{key}.{field}"),
+                signal: name.clone(),
+                hint,
+            });
+        }
     }
     let from_s = finite(&format!("{key}.from_s"), e.from_s.unwrap_or(0.0))?;
     let end_s = timing.end_ns() as f64 / 1e9;
@@ -867,6 +876,7 @@ fn validate_expectation(
     Ok(Expectation {
         index,
         signal: e.signal.clone(),
+        minus: e.minus.clone(),
         from_ns: ((from_s * 1e9).round() as u64).min(to_ns),
         to_ns,
         criteria,
