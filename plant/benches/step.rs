@@ -1,10 +1,12 @@
 //! Time per 1 ms control step of the paper 000 two-finger soft-contact model (2 × 4 joints +
-//! disc, gravity), with RK4 (1 and 4 substeps) and the adaptive pair. Run with
+//! disc, gravity 9.81), with RK4 (1 and 4 substeps) and the adaptive pair. Run with
 //! `cargo bench -p handsim-plant`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
+use nalgebra::DVector;
 
 fn finger(name: &str, base_x: f64, mirrored: bool) -> FingerSpec {
     let (l, lc, m, i) = (
@@ -35,7 +37,7 @@ fn finger(name: &str, base_x: f64, mirrored: bool) -> FingerSpec {
 
 fn plant(integrator: IntegratorSpec) -> Plant {
     let spec = ModelSpec {
-        gravity_m_per_s2: 0.0,
+        gravity_m_per_s2: 9.81,
         fingers: vec![finger("left", 0.0, true), finger("right", 0.1523, false)],
         object: ObjectSpec::Disc {
             mass_kg: 0.1,
@@ -66,13 +68,19 @@ fn plant(integrator: IntegratorSpec) -> Plant {
     Plant::new(Model::new(&spec).unwrap(), solver, &initial).unwrap()
 }
 
-/// A joint PD hold of the initial posture (kp 0.2 N·m/rad, kd 0.002 N·m·s/rad: below the
-/// 2·H₄₄/period limit where a zero-order-held damping term turns unstable), so the benchmark
-/// measures steps with both soft contacts pressed and rolling.
+/// A gravity-compensated joint PD hold of the initial posture (kp 1 N·m/rad, kd 0.002
+/// N·m·s/rad: below the 2·H₄₄/period limit where a zero-order-held damping term turns
+/// unstable): the disc stays wedged between the tips, so every step has both soft contacts
+/// pressed and rolling.
 fn hold(p: &Plant, q0: &[f64], tau: &mut [f64]) {
-    let r = p.report();
+    let (model, r) = (p.model(), p.report());
+    let mut g = DVector::zeros(model.joint_count());
+    for f in &model.fingers {
+        let k = FingerKinematics::at(f, &r.q_rad[f.dofs()], &r.qdot_rad_per_s[f.dofs()]);
+        k.gravity(f, model.gravity_m_per_s2, &mut g, f.first_dof);
+    }
     for (i, t) in tau.iter_mut().enumerate() {
-        *t = -0.2 * (r.q_rad[i] - q0[i]) - 0.002 * r.qdot_rad_per_s[i];
+        *t = g[i] - (r.q_rad[i] - q0[i]) - 0.002 * r.qdot_rad_per_s[i];
     }
 }
 
