@@ -51,6 +51,8 @@ pub struct Layout {
     columns: Vec<String>,
     /// Joints per finger, model order.
     joints: Vec<usize>,
+    /// The object is a disc: per-finger link clearance columns.
+    disc: bool,
     has_object: bool,
     contacts: usize,
     controller_signals: Vec<String>,
@@ -101,11 +103,13 @@ pub const RESIDUAL_COLUMNS: [&str; 3] = [
 
 impl Layout {
     /// Columns: `step`, `t_s`; per finger `<f>.q<j>_rad`…, `<f>.qdot<j>_rad_per_s`…,
-    /// `<f>.tau<j>_nm`… (the torque the controller commanded), `<f>.tip_x_m`, `<f>.tip_y_m`;
+    /// `<f>.tau<j>_nm`… (the torque the controller commanded), `<f>.tip_x_m`, `<f>.tip_y_m`,
+    /// `<f>.link_clearance_m` (disc objects only);
     /// the object (when there is one); per contact [`CONTACT_COLUMNS`]; energies; residuals;
     /// `controller.<name>` per controller signal.
     pub fn new(model: &Model, controller_signals: &[&str]) -> Self {
         let mut columns = vec!["step".to_string(), "t_s".to_string()];
+        let disc = matches!(model.object, handsim_plant::model::Object::Disc { .. });
         for f in &model.fingers {
             let n = f.dof();
             columns.extend((1..=n).map(|j| format!("{}.q{j}_rad", f.name)));
@@ -113,6 +117,9 @@ impl Layout {
             columns.extend((1..=n).map(|j| format!("{}.tau{j}_nm", f.name)));
             columns.push(format!("{}.tip_x_m", f.name));
             columns.push(format!("{}.tip_y_m", f.name));
+            if disc {
+                columns.push(format!("{}.link_clearance_m", f.name));
+            }
         }
         let has_object = model.object.dof() > 0;
         if has_object {
@@ -128,6 +135,7 @@ impl Layout {
         Self {
             columns,
             joints: model.fingers.iter().map(|f| f.dof()).collect(),
+            disc,
             has_object,
             contacts: model.contacts.len(),
             controller_signals: controller_signals.iter().map(|s| s.to_string()).collect(),
@@ -164,9 +172,13 @@ impl Layout {
             for j in r {
                 put(torques.get(j).copied().unwrap_or(f64::NAN));
             }
-            let tip = report.tips.get(f).map_or([f64::NAN; 2], |t| t.tip_center_in_world);
-            put(tip[0]);
-            put(tip[1]);
+            let tip = report.tips.get(f);
+            let centre = tip.map_or([f64::NAN; 2], |t| t.tip_center_in_world);
+            put(centre[0]);
+            put(centre[1]);
+            if self.disc {
+                put(tip.map_or(f64::NAN, |t| t.link_clearance_m));
+            }
             first += n;
         }
         if self.has_object {

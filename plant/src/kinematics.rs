@@ -169,6 +169,25 @@ impl FingerKinematics {
         }
     }
 
+    /// Smallest distance from `point` to the links (segments joint to joint, the last ending at
+    /// the tip centre).
+    pub fn links_distance_to(&self, point: Vector2<f64>) -> f64 {
+        let n = self.dof();
+        (0..n)
+            .map(|j| {
+                let a = self.joint_in_world[j];
+                let b = if j + 1 < n {
+                    self.joint_in_world[j + 1]
+                } else {
+                    self.tip_center_in_world
+                };
+                let ab = b - a;
+                let t = ((point - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+                (a + t * ab - point).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Gravitational potential `Σ m_j·g·y_{c_j}`.
     pub fn gravity_energy_j(&self, finger: &Finger, gravity_m_per_s2: f64) -> f64 {
         finger

@@ -37,6 +37,10 @@ pub struct TipReport {
     pub tip_center_in_world: [f64; 2],
     /// Absolute angle of the last link.
     pub tip_angle_rad: f64,
+    /// Disc object: smallest distance from the disc's surface to this finger's links (negative:
+    /// a link passes through the disc — the plant has no link–object contact, only the tip's,
+    /// so such a state is not physically realisable). Infinite for other objects.
+    pub link_clearance_m: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -112,4 +116,14 @@ pub enum PlantEvent {
         time_ns: u64,
         normal_force_n: f64,
     },
+    /// A link of this finger entered the disc (`link_clearance_m < 0`; the tip centre itself
+    /// when the deformation exceeds the tip radius): the plant models tip–object contact
+    /// only, so from here the state is not physically realisable until `LinkClear`.
+    LinkInsideObject {
+        finger: String,
+        time_ns: u64,
+        link_clearance_m: f64,
+    },
+    /// Every link of this finger is outside the disc again.
+    LinkClear { finger: String, time_ns: u64 },
 }

@@ -103,6 +103,8 @@ pub struct Data {
     pub references: Vec<RollingReference>,
     /// Whether each rigid contact was last seen pulling.
     pub pulling: Vec<bool>,
+    /// Whether each finger was last seen with a link inside the object.
+    pub link_inside: Vec<bool>,
     pub impact_loss_j: f64,
     pub initial_energy_j: f64,
     /// Last accepted step of the adaptive integrator.
@@ -135,6 +137,7 @@ impl Plant {
                 active: vec![true; model.contacts.len()],
                 references: vec![RollingReference::default(); model.contacts.len()],
                 pulling: vec![false; model.contacts.len()],
+                link_inside: vec![false; model.fingers.len()],
                 impact_loss_j: 0.0,
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
@@ -646,10 +649,31 @@ impl Plant {
         report.qdot_rad_per_s.extend_from_slice(&vel[..model.joint_count()]);
         report.object = object;
         report.tips.clear();
+        let clearance = |k: &crate::kinematics::FingerKinematics| match model.object {
+            crate::model::Object::Disc { radius_m, .. } => k.links_distance_to(ws.object.position_in_world) - radius_m,
+            _ => f64::INFINITY,
+        };
         report.tips.extend(ws.fingers.iter().map(|k| TipReport {
             tip_center_in_world: k.tip_center_in_world.into(),
             tip_angle_rad: k.tip_angle_rad(),
+            link_clearance_m: clearance(k),
         }));
+        for (f, tip) in report.tips.iter().enumerate() {
+            let inside = tip.link_clearance_m < 0.0;
+            if inside != data.link_inside[f] {
+                data.link_inside[f] = inside;
+                let finger = model.fingers[f].name.clone();
+                events.push(if inside {
+                    PlantEvent::LinkInsideObject {
+                        finger,
+                        time_ns,
+                        link_clearance_m: tip.link_clearance_m,
+                    }
+                } else {
+                    PlantEvent::LinkClear { finger, time_ns }
+                });
+            }
+        }
         report.energy = energy;
         report.residuals = residuals;
         report.events = events;

@@ -71,3 +71,51 @@ fn opened_fingers_drop_the_disc_which_then_falls_freely() {
         assert!(ax.abs() <= 1e-9 && alpha.abs() <= 1e-9, "ẍ = {ax}, θ̈ = {alpha}");
     }
 }
+
+/// Squeezing the soft tips beyond their radius puts the tip centre (a link end) inside the
+/// disc: the plant reports it with `LinkInsideObject` / `LinkClear`, consistent with the
+/// reported clearance at every step.
+#[test]
+fn a_link_inside_the_disc_is_reported() {
+    let mut plant = common::plant(&common::paper000(0.0, RollingForm::Exact), common::rk4(4));
+    let normals: Vec<[f64; 2]> = plant.report().contacts.iter().map(|c| c.normal_in_world).collect();
+    let mut inside = [false; 2];
+    let mut entered = 0;
+    for k in 0..200 {
+        // Push (negative pull) hard for 0.1 s, then release.
+        let push = if k < 100 { -6.0 } else { 0.0 };
+        let mut tau = opening_torques(&plant, push, &normals);
+        for (t, qd) in tau.iter_mut().zip(&plant.report().qdot_rad_per_s) {
+            *t -= 0.01 * qd;
+        }
+        let r = plant.step(PERIOD_NS, &tau).unwrap().clone();
+        for e in &r.events {
+            match e {
+                PlantEvent::LinkInsideObject { finger, .. } => {
+                    inside[usize::from(finger == "right")] = true;
+                    entered += 1;
+                }
+                PlantEvent::LinkClear { finger, .. } => inside[usize::from(finger == "right")] = false,
+                _ => {}
+            }
+        }
+        for (tip, flag) in r.tips.iter().zip(inside) {
+            assert_eq!(
+                tip.link_clearance_m < 0.0,
+                flag,
+                "step {k}: clearance {}",
+                tip.link_clearance_m
+            );
+        }
+        for (c, tip) in r.contacts.iter().zip(&r.tips) {
+            // The tip centre is a link end: a deformation beyond the tip radius means negative clearance.
+            if c.deformation_m > 0.02 + 1e-12 {
+                assert!(tip.link_clearance_m < 0.0);
+            }
+        }
+    }
+    assert!(
+        entered >= 1,
+        "a 6 N squeeze on k = 10000 tips must crush them past their radius"
+    );
+}
