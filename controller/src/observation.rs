@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::ControllerError;
+
 /// One sample of the scenario's sensors at simulation time `time_ns`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Observation {
@@ -22,5 +24,25 @@ pub struct Observation {
 impl Observation {
     pub fn time_s(&self) -> f64 {
         self.time_ns as f64 * 1e-9
+    }
+
+    /// The measured object angle and (when `with_rate`) angular velocity in the papers'
+    /// clockwise convention (`θ_paper = −θ_plant`); a missing sensor is an error naming `law`.
+    /// Without `with_rate` the rate is 0.
+    pub fn clockwise_angle(&self, law: &'static str, with_rate: bool) -> Result<(f64, f64), ControllerError> {
+        let theta = self.object_angle_rad.ok_or(ControllerError::MissingSensor {
+            law,
+            sensor: "object angle",
+        })?;
+        let rate = if with_rate {
+            self.object_angular_velocity_rad_per_s
+                .ok_or(ControllerError::MissingSensor {
+                    law,
+                    sensor: "object angular velocity",
+                })?
+        } else {
+            0.0
+        };
+        Ok((-theta, -rate))
     }
 }

@@ -637,19 +637,7 @@ impl Controller for Paper000 {
         let p = Vector2::new(p[0], p[1]);
         // θ, θ̇ in the paper's (clockwise) convention, read only by the measured-angle law.
         let measured = match self.cfg.orientation {
-            Orientation::Measured { .. } => {
-                let theta = obs.object_angle_rad.ok_or(ControllerError::MissingSensor {
-                    law,
-                    sensor: "object angle",
-                })?;
-                let rate = obs
-                    .object_angular_velocity_rad_per_s
-                    .ok_or(ControllerError::MissingSensor {
-                        law,
-                        sensor: "object angular velocity",
-                    })?;
-                Some((-theta, -rate))
-            }
+            Orientation::Measured { .. } => Some(obs.clockwise_angle(law, true)?),
             _ => None,
         };
         let p_dot = self.estimate_velocity(obs.time_ns, p);

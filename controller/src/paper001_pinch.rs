@@ -263,21 +263,7 @@ impl Controller for Paper001Pinch {
     fn step(&mut self, obs: &Observation, torques_nm: &mut [f64]) -> Result<(), ControllerError> {
         let law = self.law;
         check_length(&self.model, obs)?;
-        let theta_plant = obs.object_angle_rad.ok_or(ControllerError::MissingSensor {
-            law,
-            sensor: "object angle",
-        })?;
-        let rate_plant = match self.orientation {
-            Some(_) => obs
-                .object_angular_velocity_rad_per_s
-                .ok_or(ControllerError::MissingSensor {
-                    law,
-                    sensor: "object angular velocity",
-                })?,
-            None => 0.0,
-        };
-        let theta = -theta_plant;
-        let theta_rate = -rate_plant;
+        let (theta, theta_rate) = obs.clockwise_angle(law, self.orientation.is_some())?;
         let (sin, cos) = theta.sin_cos();
 
         let kin: Vec<FingerKinematics> = self

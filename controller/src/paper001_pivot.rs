@@ -253,22 +253,8 @@ impl Controller for Paper001Pivot {
     fn step(&mut self, obs: &Observation, torques_nm: &mut [f64]) -> Result<(), ControllerError> {
         let law = self.law;
         check_length(&self.model, obs)?;
-        let theta_plant = obs.object_angle_rad.ok_or(ControllerError::MissingSensor {
-            law,
-            sensor: "object angle",
-        })?;
-        let rate_plant = match self.posture {
-            Some(_) => obs
-                .object_angular_velocity_rad_per_s
-                .ok_or(ControllerError::MissingSensor {
-                    law,
-                    sensor: "object angular velocity",
-                })?,
-            None => 0.0,
-        };
-        let theta = -theta_plant; // paper convention (clockwise)
-        let theta_rate = -rate_plant;
-        let th = std::f64::consts::PI - self.face_normal_angle - theta_plant; // θ of eqs. (2)–(9)
+        let (theta, theta_rate) = obs.clockwise_angle(law, self.posture.is_some())?;
+        let th = std::f64::consts::PI - self.face_normal_angle + theta; // θ of eqs. (2)–(9)
         let (sin, cos) = th.sin_cos();
 
         let finger = &self.model.fingers[self.finger];
