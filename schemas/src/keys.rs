@@ -1,0 +1,141 @@
+//! Zenoh key expressions, all under `handsim/<session>/…`.
+//!
+//! | key | publisher | payload |
+//! | --- | --- | --- |
+//! | `handsim/<s>/description` | plant (also a queryable) | [`Description`](crate::Description) |
+//! | `handsim/<s>/state` | plant | [`State`](crate::State) |
+//! | `handsim/<s>/command` | controllers | [`Command`](crate::Command) |
+//! | `handsim/<s>/event` | plant | [`Event`](crate::Event) |
+//! | `handsim/<s>/ground_truth` | plant | [`GroundTruth`](crate::GroundTruth) |
+//! | `handsim/<s>/control/active` | anyone (swap requests) | [`ActivateRequest`](crate::ActivateRequest) |
+//! | `handsim/<s>/controllers/<id>` | controllers (liveliness tokens) | none |
+//!
+//! Session names and controller ids are single key chunks: see [`is_valid_name`].
+
+/// First chunk of every handsim key.
+pub const ROOT: &str = "handsim";
+/// Default session name.
+pub const DEFAULT_SESSION: &str = "default";
+
+pub const DESCRIPTION: &str = "description";
+pub const STATE: &str = "state";
+pub const COMMAND: &str = "command";
+pub const EVENT: &str = "event";
+pub const GROUND_TRUTH: &str = "ground_truth";
+pub const CONTROL_ACTIVE: &str = "control/active";
+pub const CONTROLLERS: &str = "controllers";
+
+fn key(session: &str, suffix: &str) -> String {
+    format!("{ROOT}/{session}/{suffix}")
+}
+
+/// `handsim/<s>/description`.
+pub fn description(session: &str) -> String {
+    key(session, DESCRIPTION)
+}
+/// `handsim/<s>/state`.
+pub fn state(session: &str) -> String {
+    key(session, STATE)
+}
+/// `handsim/<s>/command`.
+pub fn command(session: &str) -> String {
+    key(session, COMMAND)
+}
+/// `handsim/<s>/event`.
+pub fn event(session: &str) -> String {
+    key(session, EVENT)
+}
+/// `handsim/<s>/ground_truth`.
+pub fn ground_truth(session: &str) -> String {
+    key(session, GROUND_TRUTH)
+}
+/// `handsim/<s>/control/active`: swap requests ([`ActivateRequest`](crate::ActivateRequest)).
+pub fn control_active(session: &str) -> String {
+    key(session, CONTROL_ACTIVE)
+}
+/// `handsim/<s>/controllers/<id>`: the liveliness token of controller `id`.
+pub fn controller_token(session: &str, controller_id: &str) -> String {
+    format!("{ROOT}/{session}/{CONTROLLERS}/{controller_id}")
+}
+/// `handsim/<s>/controllers/*`: every controller's liveliness token.
+pub fn controller_tokens(session: &str) -> String {
+    key(session, &format!("{CONTROLLERS}/*"))
+}
+/// `handsim/<s>/**`: everything of a session (recorders).
+pub fn everything(session: &str) -> String {
+    key(session, "**")
+}
+
+/// Controller id of a liveliness token key of `session`, or `None` for another key.
+pub fn controller_id_of_token<'a>(session: &str, token_key: &'a str) -> Option<&'a str> {
+    let id = token_key
+        .strip_prefix(ROOT)?
+        .strip_prefix('/')?
+        .strip_prefix(session)?
+        .strip_prefix('/')?
+        .strip_prefix(CONTROLLERS)?
+        .strip_prefix('/')?;
+    is_valid_name(id).then_some(id)
+}
+
+/// Whether `name` can be a session name or a controller id: one key chunk of 1 to 64 ASCII
+/// letters, digits, `-`, `_` or `.` (no `/`, no wildcard or special character of Zenoh key
+/// expressions).
+pub fn is_valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 64
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.'))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_under_the_session() {
+        assert_eq!(description("s1"), "handsim/s1/description");
+        assert_eq!(state("s1"), "handsim/s1/state");
+        assert_eq!(command("s1"), "handsim/s1/command");
+        assert_eq!(event("s1"), "handsim/s1/event");
+        assert_eq!(ground_truth("s1"), "handsim/s1/ground_truth");
+        assert_eq!(control_active("s1"), "handsim/s1/control/active");
+        assert_eq!(controller_token("s1", "pd"), "handsim/s1/controllers/pd");
+        assert_eq!(controller_tokens("s1"), "handsim/s1/controllers/*");
+        assert_eq!(everything("s1"), "handsim/s1/**");
+    }
+
+    #[test]
+    fn token_keys_give_back_the_controller_id() {
+        assert_eq!(
+            controller_id_of_token("s1", &controller_token("s1", "pd-2")),
+            Some("pd-2")
+        );
+        assert_eq!(controller_id_of_token("s2", &controller_token("s1", "pd")), None);
+        assert_eq!(controller_id_of_token("s1", "handsim/s1/controllers/a/b"), None);
+        assert_eq!(controller_id_of_token("s1", "handsim/s1/state"), None);
+    }
+
+    #[test]
+    fn names_are_single_plain_chunks() {
+        for ok in ["default", "pd", "run-3", "a_b.c", "X9"] {
+            assert!(is_valid_name(ok), "{ok}");
+        }
+        for bad in [
+            "",
+            "a/b",
+            "*",
+            "a*",
+            "**",
+            "$x",
+            "a?",
+            "a#",
+            "a b",
+            "é",
+            &"x".repeat(65),
+        ] {
+            assert!(!is_valid_name(bad), "{bad}");
+        }
+    }
+}

@@ -1,0 +1,322 @@
+//! The bus messages. Field names carry their units; vectors of joint values are "all joints,
+//! finger after finger in model order" (the order of [`Description::fingers`]).
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// What the plant is: published on `handsim/<s>/description` before the run (periodically
+/// until a controller is active, and on query), so that a controller can check it fits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Description {
+    /// [`SCHEMA_VERSION`](crate::SCHEMA_VERSION) of the plant; a client refuses another one.
+    pub schema_version: u32,
+    /// The Zenoh session name (second key chunk).
+    pub session: String,
+    /// The scenario's name.
+    pub scenario: String,
+    /// Simulation time between two states; torques are held over it (zero-order hold).
+    pub control_period_ns: u64,
+    /// In model order.
+    pub fingers: Vec<FingerDescription>,
+    /// Sum of the fingers' `dof`: the length of `q_rad`, `qdot_rad_per_s` and `torques_nm`.
+    pub joint_count: u32,
+    /// The grasped object (its coordinates are never commanded).
+    pub object: ObjectKind,
+    /// Which object measurements [`State`] carries.
+    pub sensors: Sensors,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct FingerDescription {
+    pub name: String,
+    /// Joint names, proximal to distal.
+    pub joints: Vec<String>,
+    /// Number of joints.
+    pub dof: u32,
+}
+
+/// The kind of grasped object.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ObjectKind {
+    /// Fingers alone.
+    None,
+    /// Free disc (paper 000).
+    Disc,
+    /// Body on a fixed pivot with one flat face (paper 001 §2).
+    Pivoted,
+    /// Free body with two parallel faces (paper 001 §5).
+    Slab,
+}
+
+/// The object sensors of the scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct Sensors {
+    /// `State::object_position_m` is given (object centre, or the pivot).
+    pub object_position: bool,
+    /// `State::object_angle_rad` and `object_angular_velocity_rad_per_s` are given.
+    pub object_angle: bool,
+}
+
+/// The measured state at step `k`: exactly what a controller may see. Published on
+/// `handsim/<s>/state`; answered by one [`Command`] with the same `k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
+pub struct State {
+    /// Step index (0 = initial state).
+    pub k: u64,
+    /// Simulation time, `k·control_period_ns`.
+    pub time_ns: u64,
+    /// The controller expected to answer this state. A controller that sees its id here for
+    /// the first time (or again after another one) takes over at this `k` and resets.
+    pub active_controller: String,
+    /// All joint angles.
+    pub q_rad: Vec<f64>,
+    /// All joint velocities.
+    pub qdot_rad_per_s: Vec<f64>,
+    /// Object centre (disc, slab) or pivot; `nil` without a position sensor.
+    pub object_position_m: Option<[f64; 2]>,
+    /// Object angle (counter-clockwise); `nil` without an angle sensor.
+    pub object_angle_rad: Option<f64>,
+    /// Object angular velocity; `nil` without an angle sensor.
+    pub object_angular_velocity_rad_per_s: Option<f64>,
+}
+
+/// Torques answering [`State`] `k`, published by a controller on `handsim/<s>/command`.
+/// The decoder accepts any number (NaN included): the plant checks `k`, the sender, the length
+/// and finiteness, and rejects a bad command with an [`Event::CommandRejected`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct Command {
+    /// The `k` of the state this answers.
+    pub k: u64,
+    /// The sender (the id of its liveliness token).
+    pub controller_id: String,
+    /// One torque per joint, held over the next control period.
+    pub torques_nm: Vec<f64>,
+    /// An id the sending process chooses once (e.g. its Zenoh session id). Optional; with it
+    /// the plant tells apart two processes claiming the same `controller_id` (the second is
+    /// rejected with `duplicate_id`); liveliness cannot, as equal tokens merge into one.
+    #[serde(default)]
+    pub instance: Option<String>,
+}
+
+/// A request (on `handsim/<s>/control/active`) to make another live controller active; the
+/// plant switches at the next step boundary and publishes [`Event::ControllerActivated`].
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+pub struct ActivateRequest {
+    pub controller_id: String,
+}
+
+/// Something noteworthy, published on `handsim/<s>/event` (plant events also appear in
+/// [`GroundTruth::events`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "event", rename_all = "snake_case")]
+#[schemars(transform = every_property_required)]
+pub enum Event {
+    /// A soft tip's deformation reached zero: rolling released, the object moves freely.
+    ContactLost { finger: String, time_ns: u64 },
+    /// A lost soft contact pressed in again (rolling re-established with an impulse).
+    ContactRegained {
+        finger: String,
+        time_ns: u64,
+        impact_loss_j: f64,
+    },
+    /// A rigid contact's normal multiplier became negative: a real contact would separate.
+    ContactPulling {
+        finger: String,
+        time_ns: u64,
+        normal_force_n: f64,
+    },
+    /// A pulling rigid contact pushes again.
+    ContactPushing {
+        finger: String,
+        time_ns: u64,
+        normal_force_n: f64,
+    },
+    /// A link of this finger entered the disc (`link_clearance_m < 0`): the plant models
+    /// tip–object contact only, so the state is not physically realisable until `link_clear`.
+    LinkInsideObject {
+        finger: String,
+        time_ns: u64,
+        link_clearance_m: f64,
+    },
+    /// Every link of this finger is outside the disc again.
+    LinkClear { finger: String, time_ns: u64 },
+    /// A controller's liveliness token appeared (at plant step `k`).
+    ControllerJoined { controller_id: String, k: u64 },
+    /// A controller's liveliness token disappeared (it exited, was killed, or its link lease expired).
+    ControllerLeft { controller_id: String, k: u64 },
+    /// From state `k` on, `controller_id` answers.
+    ControllerActivated { controller_id: String, k: u64 },
+    /// A swap request (or scheduled swap) to `controller_id` was not carried out at step `k`.
+    SwapRefused {
+        controller_id: String,
+        k: u64,
+        detail: String,
+    },
+    /// The active controller did not answer state `k` within the wall-clock deadline.
+    DeadlineMissed {
+        controller_id: String,
+        k: u64,
+        waited_ns: u64,
+    },
+    /// A command was dropped; `k` is the step the plant was waiting on. `controller_id` is
+    /// `nil` when the payload could not be decoded.
+    CommandRejected {
+        controller_id: Option<String>,
+        k: u64,
+        reason: RejectReason,
+    },
+    /// Lockstep paused at state `k` (no active controller: policy `pause`).
+    RunPaused { k: u64, detail: String },
+    /// Lockstep resumed at state `k` with `controller_id`.
+    RunResumed { k: u64, controller_id: String },
+    /// The run ended at state `k`; the last message of a run.
+    RunFinished { k: u64, reason: FinishReason },
+}
+
+/// Why a [`Command`] was rejected.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum RejectReason {
+    /// Not a MessagePack [`Command`].
+    Undecodable { detail: String },
+    /// Answers another step than the one awaited (late, early or repeated).
+    WrongStep { expected: u64, got: u64 },
+    /// Not one torque per joint.
+    WrongLength { expected: u32, got: u32 },
+    /// `torques_nm[index]` is NaN or infinite.
+    NonFinite { index: u32 },
+    /// Sent by a controller that is not the active one.
+    NotActive { active: String },
+    /// Another process (another `Command::instance`) claims the active controller's id.
+    DuplicateId,
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum FinishReason {
+    /// The scenario's duration was reached.
+    Completed,
+    /// Stopped by a fault policy (`abort`) or by the user.
+    Aborted { detail: String },
+    /// The plant could not integrate (diverged, singular constraints, …).
+    PlantError { detail: String },
+}
+
+/// The full state after step `k`, for recording: published on `handsim/<s>/ground_truth`
+/// just before [`State`] `k`. Never shown to controllers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
+pub struct GroundTruth {
+    pub k: u64,
+    pub time_ns: u64,
+    /// All joint angles.
+    pub q_rad: Vec<f64>,
+    pub qdot_rad_per_s: Vec<f64>,
+    /// Torques held over the period that ended at this state (zeros at `k = 0`).
+    pub torques_nm: Vec<f64>,
+    /// Who commanded `torques_nm` (`nil` at `k = 0`).
+    pub controller_id: Option<String>,
+    /// `nil` without object.
+    pub object: Option<ObjectTruth>,
+    /// One per finger.
+    pub tips: Vec<TipTruth>,
+    /// One per contact, in model order.
+    pub contacts: Vec<ContactTruth>,
+    pub energy: EnergyTruth,
+    pub residuals: ResidualTruth,
+    /// Plant events (`contact_*`, `link_*`) of the step that led to this state.
+    pub events: Vec<Event>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct ObjectTruth {
+    /// Centre (disc, slab) or pivot.
+    pub position_m: [f64; 2],
+    pub angle_rad: f64,
+    pub velocity_m_per_s: [f64; 2],
+    pub angular_velocity_rad_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct TipTruth {
+    pub tip_center_in_world: [f64; 2],
+    /// Absolute angle of the last link.
+    pub tip_angle_rad: f64,
+    /// Disc object: smallest distance from the disc's surface to this finger's links
+    /// (negative: a link passes through the disc). Infinite for other objects.
+    pub link_clearance_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct ContactTruth {
+    pub finger: String,
+    /// Rolling is enforced (a soft contact with `δ ≤ 0` is lost).
+    pub in_contact: bool,
+    /// `f`, force of the tip on the object along the normal (positive = pushing).
+    pub normal_force_n: f64,
+    /// `λ`, tangential force of the tip on the object.
+    pub tangential_force_n: f64,
+    /// `δ`.
+    pub deformation_m: f64,
+    /// Paper 000's `α`.
+    pub alpha_rad: f64,
+    /// `D`: tip centre to object centre (disc) or to the face.
+    pub distance_m: f64,
+    pub contact_point_in_world: [f64; 2],
+    pub normal_in_world: [f64; 2],
+    /// `|λ|/(μ·f)`; above 1 a real contact would slip; infinite when `f ≤ 0` with `λ ≠ 0`.
+    pub friction_cone_ratio: f64,
+    /// Relative tangential velocity of the material points at the contact point.
+    pub slip_velocity_m_per_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct EnergyTruth {
+    pub kinetic_j: f64,
+    pub gravity_j: f64,
+    pub elastic_j: f64,
+    /// Kinetic + gravity + elastic.
+    pub total_j: f64,
+    /// Work dissipated by joint friction since the start.
+    pub dissipated_j: f64,
+    /// Work done by the joint torques since the start.
+    pub input_work_j: f64,
+    /// Kinetic energy removed when rolling is re-established.
+    pub impact_loss_j: f64,
+    /// `total − (total(0) + input − dissipated − impact loss)`.
+    pub balance_error_j: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct ResidualTruth {
+    /// Largest |holonomic constraint value|.
+    pub position_max_m: f64,
+    /// Largest |constraint velocity|.
+    pub velocity_max_m_per_s: f64,
+    /// Largest |slip velocity| over contacts in contact.
+    pub no_slip_max_m_per_s: f64,
+}
+
+/// Marks every property required, `Option`s included (they stay nullable): what the plant
+/// publishes always carries every field, `nil` for an absent value. (schemars' own
+/// `#[schemars(required)]` would also drop the `null` alternative.) Recurses into `oneOf`.
+fn every_property_required(schema: &mut schemars::Schema) {
+    if let Some(variants) = schema.get_mut("oneOf").and_then(|v| v.as_array_mut()) {
+        for variant in variants {
+            if let Ok(variant) = <&mut schemars::Schema>::try_from(variant) {
+                every_property_required(variant);
+            }
+        }
+    }
+    let names = match schema.get("properties").and_then(|p| p.as_object()) {
+        Some(properties) => properties.keys().cloned().collect::<Vec<String>>(),
+        None => return,
+    };
+    schema.insert("required".into(), names.into());
+}
+
+#[cfg(test)]
+mod tests;
