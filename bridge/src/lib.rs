@@ -8,8 +8,13 @@
 //! * [`record`] — reports ⇒ named signal rows, statistics and expectation trackers (fed by the
 //!   in-process loop here, by bus messages in a co-simulation);
 //! * [`expect`] — evaluation of `[[expect]]` entries;
-//! * [`output`] — `trajectory.csv`, `summary.json` and the text summary.
+//! * [`output`] — `trajectory.csv`, `summary.json` and the text summary;
+//! * [`bus`] — the Zenoh lockstep: configuration, codec, conversions, plant and controller
+//!   services;
+//! * [`cosim`] — those services built from a scenario (same recording as [`run_in_process`]).
 
+pub mod bus;
+pub mod cosim;
 pub mod expect;
 mod locate;
 pub mod output;

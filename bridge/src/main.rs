@@ -7,6 +7,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use handsim_bridge::bus::controller_service::ControllerOptions;
+use handsim_bridge::bus::plant_service::FaultPolicy;
+use handsim_bridge::bus::{BusConfig, WaitStrategy};
+use handsim_bridge::cosim::{self, request_swap, LawChoice, PlantRunOptions};
 use handsim_bridge::{run_in_process, RunError, RunOptions, RunResult, Scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -44,6 +48,103 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run a scenario's plant as a bus service (lockstep over Zenoh) and check its expectations.
+    ///
+    /// Publishes the plant description, waits for a controller (with a [[schedule]]: for
+    /// "controller" and every scheduled one), then runs lockstep: state k ⇒ command k ⇒ one
+    /// control period. Writes the same DIR/trajectory.csv and DIR/summary.json as `sim`; the
+    /// summary also carries the lockstep figures (steps/s, round-trip percentiles, rejected
+    /// commands by reason, bus events). Exit status as `sim`.
+    Plant {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        #[command(flatten)]
+        bus: BusArgs,
+        /// Wait strategy of the lockstep loop: block (no CPU while waiting) or spin
+        /// (busy-polling: lowest latency, one core busy).
+        #[arg(long, value_name = "block|spin", default_value = "block")]
+        wait: WaitStrategy,
+        /// What to do when the active controller leaves or misses the deadline: pause (wait for
+        /// a new controller, a swap request or the late command, then continue at the same
+        /// step) or abort (stop cleanly, outputs written).
+        #[arg(long, value_name = "pause|abort", default_value = "pause")]
+        on_fault: FaultArg,
+        /// Wall-clock time (ms) the active controller has to answer a state.
+        #[arg(long, value_name = "N", default_value_t = 1000)]
+        deadline_ms: u64,
+        /// Abort a pause that lasts longer than this (seconds) [default: wait for ever].
+        #[arg(long, value_name = "S")]
+        pause_timeout_s: Option<f64>,
+        /// How long to wait for the controllers at start (seconds).
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        start_timeout_s: f64,
+        /// Output directory [default: out/NAME, with NAME the scenario's name].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Print only the verdict line and errors.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Run a controller as a bus service: it answers the plant's states while it is the active
+    /// controller, and stands by otherwise (ready for a swap).
+    ///
+    /// A law needs the plant's link lengths, masses and inertias, which the plant description
+    /// does not carry: the model knowledge always comes from the scenario ([controller_model],
+    /// else [model]). Without --law the law is the scenario's [controllers.<ID>] table if it
+    /// has one, else its [controller] table (so the same law can run under several ids).
+    Controller {
+        /// Scenario file: model knowledge, and the law unless --law is given.
+        #[arg(long, value_name = "SCENARIO")]
+        scenario: PathBuf,
+        /// A law of the controller crate (e.g. paper000_orientation) instead of the scenario's.
+        #[arg(long, value_name = "NAME")]
+        law: Option<String>,
+        /// TOML file of the law's gains (the keys of a [controller] table, without `law`).
+        #[arg(long, value_name = "FILE", requires = "law")]
+        gains: Option<PathBuf>,
+        /// This controller's id (its liveliness token).
+        #[arg(long, value_name = "ID", default_value = "controller")]
+        id: String,
+        #[command(flatten)]
+        bus: BusArgs,
+        /// Wait strategy: block or spin.
+        #[arg(long, value_name = "block|spin", default_value = "block")]
+        wait: WaitStrategy,
+    },
+    /// Run a scenario as a co-simulation: `handsim plant` and one `handsim controller` per
+    /// controller of the scenario, as separate processes on a free loopback port.
+    ///
+    /// Same outputs, summary and exit status as `sim`, plus the lockstep figures; the
+    /// trajectory is the one of `sim`, bit for bit. The plant uses the pause policy with a
+    /// 20 s pause timeout, so a crashed controller ends the run. Children are killed if
+    /// anything fails.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory [default: out/NAME, with NAME the scenario's name].
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Wait strategy of every process: block or spin.
+        #[arg(long, value_name = "block|spin", default_value = "block")]
+        wait: WaitStrategy,
+        /// Print only the verdict line and errors.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Print the JSON Schema of every bus message as one JSON document ({"name": schema, …}).
+    Schema,
+    /// Ask a running plant to make another live controller active at the next step boundary.
+    Swap {
+        /// The plant's session.
+        #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
+        session: String,
+        /// The controller id to activate.
+        #[arg(long, value_name = "ID")]
+        to: String,
+        /// The plant's loopback port.
+        #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT)]
+        port: u16,
+    },
     /// List the scenarios in a directory with their one-line descriptions.
     ///
     /// Every *.toml file is loaded and validated; a file with an error is listed with it.
@@ -53,6 +154,39 @@ enum Command {
         #[arg(default_value = "scenarios")]
         dir: PathBuf,
     },
+}
+
+/// Default loopback port of the plant (Zenoh's usual one).
+const DEFAULT_PORT: u16 = 7447;
+
+/// Where the bus is.
+#[derive(clap::Args, Debug, Clone)]
+struct BusArgs {
+    /// Session name (the second chunk of every key, handsim/<session>/…).
+    #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
+    session: String,
+    /// Loopback port: the plant listens on tcp/127.0.0.1:P, controllers connect to it.
+    #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT, conflicts_with = "zenoh_config")]
+    port: u16,
+    /// A Zenoh config file (JSON5) used verbatim instead of the loopback defaults (routers,
+    /// TLS, access control…).
+    #[arg(long, value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
+}
+
+impl BusArgs {
+    fn config(&self) -> BusConfig {
+        BusConfig {
+            user_file: self.zenoh_config.clone(),
+            ..BusConfig::loopback(self.port)
+        }
+    }
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+enum FaultArg {
+    Pause,
+    Abort,
 }
 
 fn main() -> ExitCode {
@@ -65,6 +199,52 @@ fn main() -> ExitCode {
             quiet,
         } => sim(&scenario, out, record_every, quiet),
         Command::List { dir } => list(&dir),
+        Command::Plant {
+            scenario,
+            bus,
+            wait,
+            on_fault,
+            deadline_ms,
+            pause_timeout_s,
+            start_timeout_s,
+            out,
+            quiet,
+        } => {
+            let options = PlantRunOptions {
+                bus: bus.config(),
+                session: bus.session.clone(),
+                wait,
+                on_fault: match on_fault {
+                    FaultArg::Pause => FaultPolicy::Pause,
+                    FaultArg::Abort => FaultPolicy::Abort,
+                },
+                deadline: Duration::from_millis(deadline_ms),
+                pause_timeout: pause_timeout_s.map(Duration::from_secs_f64),
+                start_timeout: Duration::from_secs_f64(start_timeout_s),
+                out_dir: None,
+            };
+            plant(&scenario, out, options, quiet)
+        }
+        Command::Controller {
+            scenario,
+            law,
+            gains,
+            id,
+            bus,
+            wait,
+        } => controller(&scenario, law, gains, id, &bus, wait),
+        Command::Run {
+            scenario,
+            out,
+            wait,
+            quiet,
+        } => cosim_run(&scenario, out, wait, quiet),
+        Command::Schema => schema(),
+        Command::Swap { session, to, port } => {
+            request_swap(&BusConfig::loopback(port), &session, &to, Duration::from_secs(10))
+                .map(|()| ExitCode::from(0))
+                .map_err(anyhow::Error::new)
+        }
     };
     match outcome {
         Ok(code) => code,
@@ -75,16 +255,199 @@ fn main() -> ExitCode {
     }
 }
 
-fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> anyhow::Result<ExitCode> {
-    let scenario = match Scenario::load(path) {
-        Ok(s) => s,
+/// Loads a scenario, printing its error (with the offending line) on failure.
+fn load(path: &Path) -> Option<Scenario> {
+    match Scenario::load(path) {
+        Ok(s) => Some(s),
         Err(e) => {
             eprintln!("error: {e}");
             if let Some(snippet) = e.snippet() {
                 eprintln!("{snippet}");
             }
-            return Ok(ExitCode::from(1));
+            None
         }
+    }
+}
+
+fn print_result(name: &str, result: &RunResult, out_dir: &Path, quiet: bool) {
+    if quiet {
+        let verdict = if result.passed() { "PASSED" } else { "FAILED" };
+        println!("{name}: {verdict}");
+    } else {
+        print!("{}", result.summary.table());
+        println!("outputs: {}", out_dir.display());
+    }
+}
+
+fn plant(path: &Path, out: Option<PathBuf>, mut options: PlantRunOptions, quiet: bool) -> anyhow::Result<ExitCode> {
+    let Some(scenario) = load(path) else {
+        return Ok(ExitCode::from(1));
+    };
+    let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
+    options.out_dir = Some(out_dir.clone());
+    let result =
+        cosim::run_plant(&scenario, &options).with_context(|| format!("plant service for {}", path.display()))?;
+    print_result(&scenario.name, &result, &out_dir, quiet);
+    if let Some(err) = &result.summary.error {
+        eprintln!("error: {}: {err}", path.display());
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::from(if result.passed() { 0 } else { 2 }))
+}
+
+fn controller(
+    path: &Path,
+    law: Option<String>,
+    gains: Option<PathBuf>,
+    id: String,
+    bus: &BusArgs,
+    wait: WaitStrategy,
+) -> anyhow::Result<ExitCode> {
+    let Some(scenario) = load(path) else {
+        return Ok(ExitCode::from(1));
+    };
+    let choice = match &law {
+        // The scenario's [controllers.<ID>] if it has one, else its [controller].
+        None if scenario.controller_spec(&id).is_some() => LawChoice::Scenario(id.clone()),
+        None => LawChoice::Scenario(handsim_bridge::scenario::PRIMARY_CONTROLLER.into()),
+        Some(name) => {
+            let text = match &gains {
+                Some(file) => {
+                    Some(std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?)
+                }
+                None => None,
+            };
+            LawChoice::Spec(Box::new(cosim::spec_from_law(name, text.as_deref())?))
+        }
+    };
+    let options = ControllerOptions {
+        session: bus.session.clone(),
+        id,
+        wait,
+        ..ControllerOptions::default()
+    };
+    let summary = cosim::run_controller(&scenario, &choice, &bus.config(), &options)?;
+    eprintln!(
+        "controller {}: answered {} states ({} takeovers), finished: {:?}",
+        options.id, summary.answered, summary.takeovers, summary.finished
+    );
+    Ok(ExitCode::from(0))
+}
+
+/// Children killed (and reaped) when dropped, so that nothing is left running on an error.
+struct Children(Vec<(String, std::process::Child)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.0 {
+            if let Ok(None) = child.try_wait() {
+                let _ = child.kill();
+            }
+            let _ = child.wait();
+        }
+    }
+}
+
+/// A free loopback port: bind 127.0.0.1:0, read the port, release it.
+fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn cosim_run(path: &Path, out: Option<PathBuf>, wait: WaitStrategy, quiet: bool) -> anyhow::Result<ExitCode> {
+    use std::process::{Command as Process, Stdio};
+    let Some(scenario) = load(path) else {
+        return Ok(ExitCode::from(1));
+    };
+    let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
+    let exe = std::env::current_exe().context("locating the handsim executable")?;
+    let port = free_port().context("choosing a free loopback port")?.to_string();
+    let session = format!("run{}", std::process::id());
+    let wait = match wait {
+        WaitStrategy::Spin => "spin",
+        _ => "block",
+    };
+    let mut children = Children(Vec::new());
+    let mut plant = Process::new(&exe);
+    plant
+        .arg("plant")
+        .arg(path)
+        .args(["--session", &session, "--port", &port, "--wait", wait])
+        .args([
+            "--on-fault",
+            "pause",
+            "--pause-timeout-s",
+            "20",
+            "--start-timeout-s",
+            "30",
+        ])
+        .arg("--out")
+        .arg(&out_dir)
+        .stdout(Stdio::piped());
+    if quiet {
+        plant.arg("--quiet");
+    }
+    children
+        .0
+        .push(("plant".into(), plant.spawn().context("starting the plant process")?));
+    for id in scenario.controller_ids() {
+        let child = Process::new(&exe)
+            .arg("controller")
+            .arg("--scenario")
+            .arg(path)
+            .args(["--id", &id, "--session", &session, "--port", &port, "--wait", wait])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .with_context(|| format!("starting the controller process {id}"))?;
+        children.0.push((id, child));
+    }
+    let plant = &mut children.0[0].1;
+    let mut plant_out = String::new();
+    if let Some(mut stdout) = plant.stdout.take() {
+        std::io::Read::read_to_string(&mut stdout, &mut plant_out).context("reading the plant's output")?;
+    }
+    let status = plant.wait().context("waiting for the plant process")?;
+    // The controllers leave on the plant's run_finished: give them a moment, then kill.
+    let until = Instant::now() + Duration::from_secs(5);
+    for (id, child) in children.0.iter_mut().skip(1) {
+        loop {
+            match child.try_wait() {
+                Ok(Some(s)) => {
+                    if !s.success() && status.success() {
+                        eprintln!("warning: controller {id} exited with {s}");
+                    }
+                    break;
+                }
+                Ok(None) if Instant::now() < until => std::thread::sleep(Duration::from_millis(20)),
+                _ => {
+                    let _ = child.kill();
+                    break;
+                }
+            }
+        }
+    }
+    print!("{plant_out}");
+    Ok(match status.code() {
+        Some(code @ 0..=2) => ExitCode::from(code as u8),
+        _ => {
+            eprintln!("error: the plant process ended with {status}");
+            ExitCode::from(1)
+        }
+    })
+}
+
+fn schema() -> anyhow::Result<ExitCode> {
+    let all: serde_json::Map<String, serde_json::Value> = handsim_schemas::all_schemas()
+        .into_iter()
+        .map(|(name, schema)| Ok((name.to_string(), serde_json::to_value(schema)?)))
+        .collect::<Result<_, serde_json::Error>>()?;
+    println!("{}", serde_json::to_string_pretty(&serde_json::Value::Object(all))?);
+    Ok(ExitCode::from(0))
+}
+
+fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> anyhow::Result<ExitCode> {
+    let Some(scenario) = load(path) else {
+        return Ok(ExitCode::from(1));
     };
     let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
     let options = RunOptions {

@@ -105,6 +105,24 @@ pub struct Summary {
     pub error: Option<String>,
     /// No error and every expectation passed.
     pub passed: bool,
+    /// Co-simulation figures (`handsim plant` / `handsim run` only; absent for `handsim sim`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lockstep: Option<Lockstep>,
+}
+
+/// What the lockstep over the bus did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Lockstep {
+    /// Control steps per wall-clock second of the lockstep loop.
+    pub steps_per_s: f64,
+    /// Wall time from publishing State k to receiving the accepted Command k.
+    pub round_trip_us: crate::bus::stats::Percentiles,
+    /// Rejected commands by reason (`wrong_step`, `wrong_length`, `non_finite`, `not_active`,
+    /// `undecodable`, `duplicate_id`).
+    pub rejected: std::collections::BTreeMap<String, u64>,
+    pub deadline_misses: u64,
+    /// Bus events (controllers joined/left/activated, swaps, pauses, rejections), in order.
+    pub bus_events: Vec<handsim_schemas::Event>,
 }
 
 /// Norms of the change of the generalised positions and velocities made at start.
@@ -145,6 +163,7 @@ impl Summary {
             initial_projection: InitialProjection::default(),
             error,
             passed,
+            lockstep: None,
         }
     }
 
@@ -229,6 +248,15 @@ impl Summary {
                     x.signal, x.criterion, x.bound, x.message
                 );
             }
+        }
+        if let Some(l) = &self.lockstep {
+            let r = &l.round_trip_us;
+            let rejected: u64 = l.rejected.values().sum();
+            let _ = writeln!(
+                out,
+                "lockstep: {:.0} steps/s, round trip p50 {:.1} µs, p90 {:.1} µs, p99 {:.1} µs; {rejected} commands rejected {:?}, {} deadline misses",
+                l.steps_per_s, r.p50_us, r.p90_us, r.p99_us, l.rejected, l.deadline_misses
+            );
         }
         if let Some(err) = &self.error {
             let _ = writeln!(out, "error: {err}");

@@ -115,8 +115,17 @@ pub fn run_in_process<F: FnMut(&Progress)>(
     mut progress: F,
 ) -> Result<RunResult, RunError> {
     let mut plant = scenario.build_plant()?;
-    let mut controller = scenario.build_controller()?;
-    controller.reset();
+    // Every controller the scenario names; only the active one is stepped. A `[[schedule]]`
+    // entry takes effect at the first step boundary at or after its time (one entry per
+    // boundary, as the plant service does), and the new controller is reset when it takes over.
+    let ids = scenario.controller_ids();
+    let mut controllers = ids
+        .iter()
+        .map(|id| scenario.build_controller_by_id(id))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut schedule = scenario.schedule.clone();
+    let mut active = 0;
+    controllers[active].reset();
     let out_dir = options.out_dir.clone();
     let out_err = |path: &Path| {
         let path = path.to_path_buf();
@@ -139,6 +148,15 @@ pub fn run_in_process<F: FnMut(&Progress)>(
     let mut k = 0;
     loop {
         let report = plant.report();
+        if let Some(i) = schedule.iter().position(|e| e.at_ns <= report.time_ns) {
+            let entry = schedule.remove(i);
+            let next = ids.iter().position(|id| *id == entry.controller).unwrap_or(active);
+            if next != active {
+                active = next;
+                controllers[active].reset();
+            }
+        }
+        let controller = &mut controllers[active];
         let observation = scenario.sensors.observe(report);
         let control = controller.step(&observation, &mut torques);
         let signals = match control {
@@ -151,7 +169,7 @@ pub fn run_in_process<F: FnMut(&Progress)>(
         let rec = match recorder.as_mut() {
             Some(r) => r,
             None => {
-                let names: Vec<&str> = signals.iter().map(|(n, _)| *n).collect();
+                let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
                 let sink: Option<Box<dyn RowSink>> = match &trajectory {
                     Some(path) => Some(Box::new(CsvSink::create(path).map_err(out_err(path))?)),
                     None => None,

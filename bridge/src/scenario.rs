@@ -37,10 +37,26 @@
 //! max_abs = 1e-9
 //! decay_factor = 100.0
 //! note = "why: e.g. the paper's claim"
+//!
+//! [controllers.orientation]    # optional extra controllers, by id: each a ControllerSpec
+//! law = "paper000_orientation"  #   (the `[controller]` table is the controller with id
+//!                               #   "controller", active from step 0)
+//!
+//! [[schedule]]                  # any number: at the first step boundary with t ≥ at_s,
+//! at_s = 5.0                    #   make `controller` the active one (reset on takeover);
+//! controller = "orientation"    #   "controller" or a key of [controllers]
 //! ```
 //!
+//! `handsim sim` honours `[[schedule]]` in process (every controller built, only the active one
+//! stepped, the new one reset when it takes over); `handsim run` starts one controller process
+//! per id (`[controller]` as id "controller", each `[controllers.<id>]` under its id) and the
+//! plant service makes the swaps at the same step boundaries, so both give the same trajectory.
+//! The controller signals recorded (`controller.<name>` columns) are the union of every
+//! controller's, in id order ("controller" first); a signal the active controller does not
+//! give is NaN.
+//!
 //! Keys that do not apply (a tolerance with rk4, a Baumgarte gain without Baumgarte) are
-//! errors; `[[schedule]]` is reserved for a later version and rejected.
+//! errors.
 //!
 //! Every error names the key path (e.g. `model.fingers[1].links[0].mass_kg`) and, when the
 //! key is written in the file, its line: `scenario.toml:12: model.fingers[1]… = -1: must be …`.
@@ -82,9 +98,28 @@ struct ScenarioFile {
     sensors: Sensors,
     #[serde(default)]
     expect: Vec<ExpectFile>,
-    /// Reserved for later work: rejected with a clear message when present.
     #[serde(default)]
-    schedule: Option<toml::Value>,
+    controllers: std::collections::BTreeMap<String, ControllerSpec>,
+    #[serde(default)]
+    schedule: Vec<ScheduleFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScheduleFile {
+    at_s: f64,
+    controller: String,
+}
+
+/// The id of the `[controller]` table's controller.
+pub const PRIMARY_CONTROLLER: &str = "controller";
+
+/// One `[[schedule]]` entry: at the first step boundary with `time_ns ≥ at_ns`, `controller`
+/// becomes the active controller.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScheduleEntry {
+    pub at_ns: u64,
+    pub controller: String,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -270,6 +305,10 @@ pub struct Scenario {
     pub controller: ControllerSpec,
     /// The controller's own model knowledge, when it differs from `model`.
     pub controller_model: Option<ModelSpec>,
+    /// `[controllers.<id>]`: further controllers a schedule can activate.
+    pub controllers: std::collections::BTreeMap<String, ControllerSpec>,
+    /// `[[schedule]]`, sorted by time.
+    pub schedule: Vec<ScheduleEntry>,
     pub timing: Timing,
     pub sensors: Sensors,
     pub expectations: Vec<Expectation>,
@@ -289,8 +328,10 @@ pub enum SpecError {
     Description,
     #[error("name = {name:?}: must be non-empty and made of letters, digits, '-', '_' and '.' (it names the output directory)")]
     Name { name: String },
-    #[error("schedule: [[schedule]] is reserved for a later format version and not supported yet")]
-    Schedule,
+    #[error("schedule[{index}].{detail}")]
+    Schedule { index: usize, detail: String },
+    #[error("controllers.{id}: not a valid controller id (letters, digits, '-', '_')")]
+    ControllerId { id: String },
     #[error("{key} = {value}: must be a finite number greater than 0")]
     NotPositive { key: String, value: f64 },
     #[error("{key} = {value}: must be a finite number, 0 or more")]
@@ -340,7 +381,8 @@ impl SpecError {
         match self {
             SpecError::Description => "description".into(),
             SpecError::Name { .. } => "name".into(),
-            SpecError::Schedule => "schedule".into(),
+            SpecError::Schedule { index, .. } => format!("schedule[{index}]"),
+            SpecError::ControllerId { id } => format!("controllers.{id}"),
             SpecError::PeriodNotWholeNs { .. } | SpecError::PeriodBelowNs { .. } => "timing.control_period_s".into(),
             SpecError::NoSteps { .. } => "timing.duration_s".into(),
             SpecError::ZeroSubsteps => "timing.substeps".into(),
@@ -506,10 +548,30 @@ impl Scenario {
         if !valid_name(&name) {
             return Err(spec_err(SpecError::Name { name }));
         }
-        if file.schedule.is_some() {
-            return Err(spec_err(SpecError::Schedule));
-        }
         let timing = validate_timing(&file.timing).map_err(spec_err)?;
+        for id in file.controllers.keys() {
+            if !handsim_schemas::keys::is_valid_name(id) || id == PRIMARY_CONTROLLER {
+                return Err(spec_err(SpecError::ControllerId { id: id.clone() }));
+            }
+        }
+        let mut schedule = Vec::new();
+        for (index, e) in file.schedule.iter().enumerate() {
+            let err = |detail: String| spec_err(SpecError::Schedule { index, detail });
+            if !(e.at_s.is_finite() && e.at_s >= 0.0 && e.at_s <= timing.duration_s) {
+                return Err(err(format!("at_s = {}: must be in [0, duration_s]", e.at_s)));
+            }
+            if e.controller != PRIMARY_CONTROLLER && !file.controllers.contains_key(&e.controller) {
+                return Err(err(format!(
+                    "controller = {:?}: not \"{PRIMARY_CONTROLLER}\" nor a [controllers.<id>] table",
+                    e.controller
+                )));
+            }
+            schedule.push(ScheduleEntry {
+                at_ns: (e.at_s * 1e9).round() as u64,
+                controller: e.controller.clone(),
+            });
+        }
+        schedule.sort_by_key(|e| e.at_ns);
 
         let mut scenario = Scenario {
             name,
@@ -520,6 +582,8 @@ impl Scenario {
             initial: file.initial,
             controller: file.controller,
             controller_model: file.controller_model,
+            controllers: file.controllers,
+            schedule,
             timing,
             sensors: file.sensors,
             expectations: Vec::new(),
@@ -545,12 +609,18 @@ impl Scenario {
                 return Err(spec_err(SpecError::ControllerJoints { expected, got }));
             }
         }
-        let mut controller = scenario.build_controller_with(&map)?;
         let mut torques = vec![0.0; plant.model().joint_count()];
-        controller
-            .step(&scenario.sensors.observe(plant.report()), &mut torques)
-            .map_err(|e| controller_error(path, &map, &scenario, e))?;
-        scenario.controller_signals = controller.signals().iter().map(|(n, _)| n.to_string()).collect();
+        for id in scenario.controller_ids() {
+            let mut controller = scenario.build_controller_by_id_with(&map, &id)?;
+            controller
+                .step(&scenario.sensors.observe(plant.report()), &mut torques)
+                .map_err(|e| controller_error(path, &map, &scenario, e))?;
+            for (n, _) in controller.signals() {
+                if !scenario.controller_signals.iter().any(|s| s == n) {
+                    scenario.controller_signals.push(n.to_string());
+                }
+            }
+        }
 
         let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
         let columns = record::Layout::new(plant.model(), &names).columns().to_vec();
@@ -594,6 +664,40 @@ impl Scenario {
     fn build_controller_with(&self, map: &SourceMap<'_>) -> Result<Box<dyn Controller>, ScenarioError> {
         handsim_controller::build(&self.controller, self.controller_knowledge())
             .map_err(|e| controller_error(&self.path, map, self, e))
+    }
+
+    /// Every controller id: "controller" (the `[controller]` table), then `[controllers]`'s.
+    pub fn controller_ids(&self) -> Vec<String> {
+        std::iter::once(PRIMARY_CONTROLLER.to_string())
+            .chain(self.controllers.keys().cloned())
+            .collect()
+    }
+
+    /// The spec of controller `id` ("controller" or a key of `[controllers]`).
+    pub fn controller_spec(&self, id: &str) -> Option<&ControllerSpec> {
+        if id == PRIMARY_CONTROLLER {
+            Some(&self.controller)
+        } else {
+            self.controllers.get(id)
+        }
+    }
+
+    /// A fresh controller `id`, built from the scenario's model knowledge.
+    pub fn build_controller_by_id(&self, id: &str) -> Result<Box<dyn Controller>, ScenarioError> {
+        self.build_controller_by_id_with(&SourceMap::new(&self.source), id)
+    }
+
+    fn build_controller_by_id_with(&self, map: &SourceMap<'_>, id: &str) -> Result<Box<dyn Controller>, ScenarioError> {
+        match self.controller_spec(id) {
+            Some(spec) => handsim_controller::build(spec, self.controller_knowledge())
+                .map_err(|e| controller_error(&self.path, map, self, e)),
+            None => Err(ScenarioError::at(
+                &self.path,
+                map,
+                "controllers",
+                Problem::Spec(SpecError::ControllerId { id: id.into() }),
+            )),
+        }
     }
 }
 

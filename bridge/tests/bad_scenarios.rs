@@ -232,10 +232,21 @@ fn syntax_error_has_its_line() {
 }
 
 #[test]
-fn schedule_is_reserved() {
-    let src = format!("{BASE}\n[[schedule]]\nat_s = 0.1\n");
+fn schedule_names_a_known_controller_within_the_run() {
+    let src = format!("{BASE}\n[[schedule]]\nat_s = 0.01\ncontroller = \"nobody\"\n");
     let e = load_err(&src);
-    assert_located(&e, "schedule", line_of(&src, "[[schedule]]", 0));
+    assert_located(&e, "schedule[0]", line_of(&src, "[[schedule]]", 0));
+    assert!(e.to_string().contains("nobody"), "{e}");
+    let src =
+        format!("{BASE}\n[controllers.other]\nlaw = \"zero\"\n\n[[schedule]]\nat_s = 1e3\ncontroller = \"other\"\n");
+    let e = load_err(&src);
+    assert_located(&e, "schedule[0]", line_of(&src, "[[schedule]]", 0));
+    let src =
+        format!("{BASE}\n[controllers.other]\nlaw = \"zero\"\n\n[[schedule]]\nat_s = 0.01\ncontroller = \"other\"\n");
+    let s = Scenario::from_source(&src, FILE).unwrap();
+    assert_eq!(s.schedule.len(), 1);
+    assert_eq!(s.schedule[0].at_ns, 10_000_000);
+    assert_eq!(s.controller_ids(), vec!["controller".to_string(), "other".to_string()]);
 }
 
 #[test]

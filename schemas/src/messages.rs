@@ -98,6 +98,11 @@ pub struct Command {
     /// rejected with `duplicate_id`); liveliness cannot, as equal tokens merge into one.
     #[serde(default)]
     pub instance: Option<String>,
+    /// Optional named diagnostic values of the law at this step (`[name, value]` pairs, e.g.
+    /// `["f_d_left_n", 1.2]`), recorded by the plant as `controller.<name>` columns. Omitted
+    /// when empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub signals: Vec<(String, f64)>,
 }
 
 /// A request (on `handsim/<s>/control/active`) to make another live controller active; the

@@ -207,12 +207,14 @@ fn every_message_round_trips_through_named_msgpack() {
         controller_id: "pd".into(),
         torques_nm: vec![0.1, -0.2, 0.0],
         instance: None,
+        signals: Vec::new(),
     });
     round_trip(&Command {
         k: 3,
         controller_id: "pd".into(),
         torques_nm: vec![0.1],
         instance: Some("a1b2".into()),
+        signals: vec![("f_d_n".into(), 1.5)],
     });
     round_trip(&ActivateRequest {
         controller_id: "orientation".into(),
@@ -279,6 +281,7 @@ fn a_command_with_nan_decodes_and_keeps_its_nan() {
         controller_id: "bad".into(),
         torques_nm: vec![0.0, f64::NAN, f64::INFINITY],
         instance: None,
+        signals: Vec::new(),
     });
     let back: Command = rmp_serde::from_slice(&bytes).expect("the decoder does not judge values");
     assert_eq!(back.k, 1);
@@ -293,6 +296,7 @@ fn truncated_or_foreign_payloads_fail_to_decode() {
         controller_id: "pd".into(),
         torques_nm: vec![0.1, 0.2, 0.3, 0.4],
         instance: Some("x".into()),
+        signals: Vec::new(),
     });
     for cut in 0..bytes.len() {
         assert!(

@@ -1,0 +1,15 @@
+//! MessagePack with named fields (maps keyed by field name), as every handsim client expects.
+
+use serde::{de::DeserializeOwned, Serialize};
+
+pub use handsim_schemas::ENCODING;
+
+/// Message ⇒ MessagePack bytes (named fields).
+pub fn encode<T: Serialize>(message: &T) -> Result<Vec<u8>, rmp_serde::encode::Error> {
+    rmp_serde::to_vec_named(message)
+}
+
+/// MessagePack bytes ⇒ message, or a one-line reason.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, String> {
+    rmp_serde::from_slice(bytes).map_err(|e| e.to_string())
+}

@@ -1,0 +1,292 @@
+//! Plant and controller types ⇄ schema messages. Pure functions, bit-exact copies of `f64`s
+//! (the determinism test relies on it: MessagePack float64 is lossless).
+
+use handsim_controller::Observation;
+use handsim_plant::model::Object;
+use handsim_plant::report::{ContactReport, EnergyReport, ObjectReport, ResidualReport, TipReport};
+use handsim_plant::{Model, PlantEvent, StepReport};
+use handsim_schemas::{
+    ContactTruth, Description, EnergyTruth, Event, FingerDescription, GroundTruth, ObjectKind, ObjectTruth,
+    ResidualTruth, Sensors, State, TipTruth, SCHEMA_VERSION,
+};
+
+/// Joint `j` (0-based) of finger `finger` ⇒ its name on the bus, `"<finger>.q<j+1>"`.
+pub fn joint_name(finger: &str, j: usize) -> String {
+    format!("{finger}.q{}", j + 1)
+}
+
+pub fn object_kind(object: &Object) -> ObjectKind {
+    match object {
+        Object::None => ObjectKind::None,
+        Object::Disc { .. } => ObjectKind::Disc,
+        Object::Pivoted { .. } => ObjectKind::Pivoted,
+        Object::Slab { .. } => ObjectKind::Slab,
+    }
+}
+
+/// The plant's description.
+pub fn description(
+    model: &Model,
+    session: &str,
+    scenario: &str,
+    control_period_ns: u64,
+    sensors: Sensors,
+) -> Description {
+    Description {
+        schema_version: SCHEMA_VERSION,
+        session: session.into(),
+        scenario: scenario.into(),
+        control_period_ns,
+        fingers: model
+            .fingers
+            .iter()
+            .map(|f| FingerDescription {
+                name: f.name.clone(),
+                joints: (0..f.dof()).map(|j| joint_name(&f.name, j)).collect(),
+                dof: f.dof() as u32,
+            })
+            .collect(),
+        joint_count: model.joint_count() as u32,
+        object: object_kind(&model.object),
+        sensors,
+    }
+}
+
+/// What the controller may see of a report: the joints, and the object only through the
+/// scenario's sensors.
+pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> State {
+    let object = report.object.as_ref();
+    let angle = |f: fn(&ObjectReport) -> f64| object.filter(|_| sensors.object_angle).map(f);
+    State {
+        k: report.step,
+        time_ns: report.time_ns,
+        active_controller: active_controller.into(),
+        q_rad: report.q_rad.clone(),
+        qdot_rad_per_s: report.qdot_rad_per_s.clone(),
+        object_position_m: object.filter(|_| sensors.object_position).map(|o| o.position_m),
+        object_angle_rad: angle(|o| o.angle_rad),
+        object_angular_velocity_rad_per_s: angle(|o| o.angular_velocity_rad_per_s),
+    }
+}
+
+/// A state ⇒ the controller's observation (the same numbers, bit for bit).
+pub fn observation(state: &State) -> Observation {
+    Observation {
+        step: state.k,
+        time_ns: state.time_ns,
+        q_rad: state.q_rad.clone(),
+        qdot_rad_per_s: state.qdot_rad_per_s.clone(),
+        object_position_m: state.object_position_m,
+        object_angle_rad: state.object_angle_rad,
+        object_angular_velocity_rad_per_s: state.object_angular_velocity_rad_per_s,
+    }
+}
+
+pub fn event(e: &PlantEvent) -> Event {
+    match e.clone() {
+        PlantEvent::ContactLost { finger, time_ns } => Event::ContactLost { finger, time_ns },
+        PlantEvent::ContactRegained {
+            finger,
+            time_ns,
+            impact_loss_j,
+        } => Event::ContactRegained {
+            finger,
+            time_ns,
+            impact_loss_j,
+        },
+        PlantEvent::ContactPulling {
+            finger,
+            time_ns,
+            normal_force_n,
+        } => Event::ContactPulling {
+            finger,
+            time_ns,
+            normal_force_n,
+        },
+        PlantEvent::ContactPushing {
+            finger,
+            time_ns,
+            normal_force_n,
+        } => Event::ContactPushing {
+            finger,
+            time_ns,
+            normal_force_n,
+        },
+        PlantEvent::LinkInsideObject {
+            finger,
+            time_ns,
+            link_clearance_m,
+        } => Event::LinkInsideObject {
+            finger,
+            time_ns,
+            link_clearance_m,
+        },
+        PlantEvent::LinkClear { finger, time_ns } => Event::LinkClear { finger, time_ns },
+    }
+}
+
+/// A report, the torques held over the step that led to it and who sent them ⇒ ground truth.
+pub fn ground_truth(report: &StepReport, torques_nm: &[f64], controller_id: Option<&str>) -> GroundTruth {
+    GroundTruth {
+        k: report.step,
+        time_ns: report.time_ns,
+        q_rad: report.q_rad.clone(),
+        qdot_rad_per_s: report.qdot_rad_per_s.clone(),
+        torques_nm: torques_nm.to_vec(),
+        controller_id: controller_id.map(Into::into),
+        object: report.object.as_ref().map(object_truth),
+        tips: report.tips.iter().map(tip_truth).collect(),
+        contacts: report.contacts.iter().map(contact_truth).collect(),
+        energy: energy_truth(&report.energy),
+        residuals: residual_truth(&report.residuals),
+        events: report.events.iter().map(event).collect(),
+    }
+}
+
+fn object_truth(o: &ObjectReport) -> ObjectTruth {
+    ObjectTruth {
+        position_m: o.position_m,
+        angle_rad: o.angle_rad,
+        velocity_m_per_s: o.velocity_m_per_s,
+        angular_velocity_rad_per_s: o.angular_velocity_rad_per_s,
+    }
+}
+
+fn tip_truth(t: &TipReport) -> TipTruth {
+    TipTruth {
+        tip_center_in_world: t.tip_center_in_world,
+        tip_angle_rad: t.tip_angle_rad,
+        link_clearance_m: t.link_clearance_m,
+    }
+}
+
+fn contact_truth(c: &ContactReport) -> ContactTruth {
+    ContactTruth {
+        finger: c.finger.clone(),
+        in_contact: c.in_contact,
+        normal_force_n: c.normal_force_n,
+        tangential_force_n: c.tangential_force_n,
+        deformation_m: c.deformation_m,
+        alpha_rad: c.alpha_rad,
+        distance_m: c.distance_m,
+        contact_point_in_world: c.contact_point_in_world,
+        normal_in_world: c.normal_in_world,
+        friction_cone_ratio: c.friction_cone_ratio,
+        slip_velocity_m_per_s: c.slip_velocity_m_per_s,
+    }
+}
+
+fn energy_truth(e: &EnergyReport) -> EnergyTruth {
+    EnergyTruth {
+        kinetic_j: e.kinetic_j,
+        gravity_j: e.gravity_j,
+        elastic_j: e.elastic_j,
+        total_j: e.total_j,
+        dissipated_j: e.dissipated_j,
+        input_work_j: e.input_work_j,
+        impact_loss_j: e.impact_loss_j,
+        balance_error_j: e.balance_error_j,
+    }
+}
+
+fn residual_truth(r: &ResidualReport) -> ResidualTruth {
+    ResidualTruth {
+        position_max_m: r.position_max_m,
+        velocity_max_m_per_s: r.velocity_max_m_per_s,
+        no_slip_max_m_per_s: r.no_slip_max_m_per_s,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handsim_plant::report::ContactReport;
+
+    fn report() -> StepReport {
+        StepReport {
+            step: 3,
+            time_ns: 3_000_000,
+            q_rad: vec![0.1, 0.2],
+            qdot_rad_per_s: vec![0.3, 0.4],
+            object: Some(ObjectReport {
+                position_m: [0.075, 0.21],
+                angle_rad: 0.5,
+                velocity_m_per_s: [0.0, 0.1],
+                angular_velocity_rad_per_s: 0.6,
+            }),
+            tips: vec![TipReport::default()],
+            contacts: vec![ContactReport {
+                finger: "left".into(),
+                friction_cone_ratio: f64::INFINITY,
+                ..ContactReport::default()
+            }],
+            energy: EnergyReport {
+                total_j: 1.5,
+                ..EnergyReport::default()
+            },
+            residuals: ResidualReport::default(),
+            events: vec![PlantEvent::ContactLost {
+                finger: "left".into(),
+                time_ns: 3_000_000,
+            }],
+        }
+    }
+
+    #[test]
+    fn state_shows_only_what_the_sensors_give() {
+        let r = report();
+        let none = state(&r, Sensors::default(), "pd");
+        assert_eq!((none.object_position_m, none.object_angle_rad), (None, None));
+        let pos = state(
+            &r,
+            Sensors {
+                object_position: true,
+                object_angle: false,
+            },
+            "pd",
+        );
+        assert_eq!(pos.object_position_m, Some([0.075, 0.21]));
+        assert_eq!(pos.object_angle_rad, None);
+        let all = state(
+            &r,
+            Sensors {
+                object_position: true,
+                object_angle: true,
+            },
+            "pd",
+        );
+        assert_eq!(all.object_angle_rad, Some(0.5));
+        assert_eq!(all.object_angular_velocity_rad_per_s, Some(0.6));
+        let obs = observation(&all);
+        assert_eq!(
+            (obs.step, obs.time_ns, obs.q_rad.clone()),
+            (3, 3_000_000, vec![0.1, 0.2])
+        );
+        assert_eq!(obs.object_angle_rad, Some(0.5));
+    }
+
+    #[test]
+    fn ground_truth_copies_every_field() {
+        let gt = ground_truth(&report(), &[1.0, 2.0], Some("pd"));
+        assert_eq!(gt.k, 3);
+        assert_eq!(gt.torques_nm, vec![1.0, 2.0]);
+        assert_eq!(gt.object.unwrap().angular_velocity_rad_per_s, 0.6);
+        assert_eq!(gt.contacts[0].friction_cone_ratio, f64::INFINITY);
+        assert_eq!(gt.energy.total_j, 1.5);
+        assert!(matches!(&gt.events[0], Event::ContactLost { finger, .. } if finger == "left"));
+        // The schema's field set mirrors the report's: same JSON keys for the shared parts.
+        let report_json = serde_json::to_value(report().contacts[0].clone()).unwrap();
+        let truth_json = serde_json::to_value(gt.contacts[0].clone()).unwrap();
+        let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+        assert_eq!(keys(&report_json), keys(&truth_json));
+        assert_eq!(
+            keys(&serde_json::to_value(report().tips[0]).unwrap()),
+            keys(&serde_json::to_value(gt.tips[0]).unwrap())
+        );
+        let e = |v: serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+        assert_eq!(
+            e(serde_json::to_value(report().energy).unwrap()),
+            e(serde_json::to_value(gt.energy).unwrap())
+        );
+    }
+}

@@ -1,0 +1,287 @@
+//! Co-simulation services built from a scenario: the plant service with the same recording as
+//! [`crate::run_in_process`], a controller service for any controller the scenario names, and
+//! the swap request.
+//!
+//! The plant records row k from its report k and the accepted command k (torques and the
+//! law's signals, which the controller sends with each command), so `trajectory.csv` is the
+//! in-process one, bit for bit: the state crosses the bus as MessagePack float64 (lossless),
+//! and the controller computes from the same numbers.
+//!
+//! Model knowledge: a law needs the link lengths, masses and inertias, which the plant's
+//! [`handsim_schemas::Description`] does not carry (it names fingers and joints only). The
+//! controller service therefore takes its model from the scenario file (`[controller_model]`,
+//! else `[model]`), exactly as `handsim sim` does, and checks it against the description
+//! (schema version, joint count).
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use handsim_controller::ControllerSpec;
+use handsim_schemas::{keys, ActivateRequest};
+use thiserror::Error;
+use zenoh::Wait;
+
+use crate::bus::controller_service::{self, ControllerOptions, ControllerSummary};
+use crate::bus::plant_service::{FaultPolicy, PlantOptions, PlantService};
+use crate::bus::{convert, stats, BusConfig, BusError, Role, WaitStrategy};
+use crate::output::{self, CsvSink, Lockstep, Summary};
+use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowSink};
+use crate::run::RunResult;
+use crate::scenario::{Scenario, ScenarioError};
+
+#[derive(Debug, Error)]
+pub enum CosimError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error(transparent)]
+    Bus(#[from] BusError),
+    #[error("{0}")]
+    Recorder(RecorderError),
+    #[error("{}: {source}", path.display())]
+    Output { path: PathBuf, source: std::io::Error },
+    #[error("the scenario has no controller {0:?}")]
+    NoController(String),
+    #[error("controller spec: {0}")]
+    Spec(String),
+}
+
+/// How to run the plant service.
+#[derive(Debug, Clone)]
+pub struct PlantRunOptions {
+    pub bus: BusConfig,
+    pub session: String,
+    pub wait: WaitStrategy,
+    pub on_fault: FaultPolicy,
+    /// Wall-clock time the active controller has to answer a state.
+    pub deadline: Duration,
+    /// How long a pause may last before the run is aborted (`None`: for ever).
+    pub pause_timeout: Option<Duration>,
+    /// How long to wait for the controllers at start.
+    pub start_timeout: Duration,
+    /// Write trajectory.csv and summary.json here.
+    pub out_dir: Option<PathBuf>,
+}
+
+impl Default for PlantRunOptions {
+    fn default() -> Self {
+        Self {
+            bus: BusConfig::default(),
+            session: keys::DEFAULT_SESSION.into(),
+            wait: WaitStrategy::Block,
+            on_fault: FaultPolicy::Pause,
+            deadline: Duration::from_secs(1),
+            pause_timeout: None,
+            start_timeout: Duration::from_secs(30),
+            out_dir: None,
+        }
+    }
+}
+
+/// Runs `scenario`'s plant as a bus service until the run finishes; writes the same outputs as
+/// `handsim sim`, plus [`Summary::lockstep`].
+///
+/// With a `[[schedule]]`, the controller "controller" is activated first and the plant waits
+/// at start until every scheduled controller is live; without one, the first controller to
+/// appear is activated.
+pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunResult, CosimError> {
+    let mut plant = scenario.build_plant()?;
+    let out_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| CosimError::Output { path, source }
+    };
+    let out_dir = options.out_dir.clone();
+    if let Some(dir) = &out_dir {
+        output::create_out_dir(dir).map_err(out_err(dir))?;
+    }
+    let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
+    let sink: Option<Box<dyn RowSink>> = match &trajectory {
+        Some(path) => Some(Box::new(CsvSink::create(path).map_err(out_err(path))?)),
+        None => None,
+    };
+    let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
+    let layout = Layout::new(plant.model(), &names);
+    let mut recorder = Recorder::new(layout, &scenario.expectations, RecordOptions { record_every: 1 }, sink).map_err(
+        |e| match e {
+            RecorderError::Io(source) => CosimError::Output {
+                path: trajectory.clone().unwrap_or_default(),
+                source,
+            },
+            e => CosimError::Recorder(e),
+        },
+    )?;
+
+    let scheduled: Vec<String> = scenario.schedule.iter().map(|e| e.controller.clone()).collect();
+    let plant_options = PlantOptions {
+        session: options.session.clone(),
+        scenario: scenario.name.clone(),
+        control_period_ns: scenario.timing.control_period_ns,
+        steps: scenario.timing.steps,
+        sensors: handsim_schemas::Sensors {
+            object_position: scenario.sensors.object_position,
+            object_angle: scenario.sensors.object_angle,
+        },
+        wait: options.wait,
+        deadline: options.deadline,
+        on_fault: options.on_fault.clone(),
+        controller: (!scheduled.is_empty()).then(|| crate::scenario::PRIMARY_CONTROLLER.to_string()),
+        start_timeout: options.start_timeout,
+        pause_timeout: options.pause_timeout,
+        schedule: scenario
+            .schedule
+            .iter()
+            .map(|e| (e.at_ns, e.controller.clone()))
+            .collect(),
+        wait_for: scheduled,
+        ..PlantOptions::default()
+    };
+    let description = convert::description(
+        plant.model(),
+        &options.session,
+        &scenario.name,
+        scenario.timing.control_period_ns,
+        plant_options.sensors,
+    );
+    let session = options.bus.open(Role::Plant)?;
+    let service = PlantService::new(&session, description, plant_options)?;
+    let mut io_error = None;
+    let started = Instant::now();
+    let bus_summary = service.run(&mut plant, |report, command| {
+        if io_error.is_none() {
+            if let Err(e) = recorder.record(report, &command.torques_nm, &command.signals) {
+                io_error = Some(e);
+            }
+        }
+    });
+    let wall = started.elapsed();
+    let _ = session.close().wait();
+    let bus_summary = bus_summary?;
+    if let Some(e) = io_error {
+        return Err(out_err(trajectory.as_deref().unwrap_or(Path::new("")))(e));
+    }
+    let recording = recorder
+        .finish()
+        .map_err(out_err(trajectory.as_deref().unwrap_or(Path::new(""))))?;
+    let error = match &bus_summary.reason {
+        handsim_schemas::FinishReason::Completed => None,
+        handsim_schemas::FinishReason::Aborted { detail } => Some(format!("aborted: {detail}")),
+        handsim_schemas::FinishReason::PlantError { detail } => Some(format!("plant: {detail}")),
+    };
+    let mut summary = Summary::new(scenario, &recording, wall, error);
+    let adjustment = plant.data().initial_adjustment;
+    summary.initial_projection = output::InitialProjection {
+        position_change: adjustment.position_change,
+        velocity_change: adjustment.velocity_change,
+    };
+    summary.lockstep = Some(Lockstep {
+        steps_per_s: bus_summary.steps_per_s(),
+        round_trip_us: stats::percentiles(&bus_summary.round_trips_ns),
+        rejected: bus_summary.rejected.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+        deadline_misses: bus_summary.deadline_misses,
+        bus_events: bus_summary
+            .events
+            .into_iter()
+            .filter(|e| {
+                use handsim_schemas::Event as E;
+                !matches!(
+                    e,
+                    E::ContactLost { .. }
+                        | E::ContactRegained { .. }
+                        | E::ContactPulling { .. }
+                        | E::ContactPushing { .. }
+                        | E::LinkInsideObject { .. }
+                        | E::LinkClear { .. }
+                )
+            })
+            .collect(),
+    });
+    if let Some(dir) = &out_dir {
+        output::write_summary(dir, &summary).map_err(out_err(&dir.join(output::SUMMARY_FILE)))?;
+    }
+    Ok(RunResult { summary, out_dir })
+}
+
+/// Which law a controller service runs.
+#[derive(Debug, Clone)]
+pub enum LawChoice {
+    /// The scenario's controller with this id ("controller" or a `[controllers]` key).
+    Scenario(String),
+    /// An explicit spec (e.g. `--law NAME --gains FILE`).
+    Spec(Box<ControllerSpec>),
+}
+
+/// Builds a [`ControllerSpec`] from a law name and an optional TOML table of gains.
+pub fn spec_from_law(law: &str, gains_toml: Option<&str>) -> Result<ControllerSpec, CosimError> {
+    let mut table: toml::Table = match gains_toml {
+        Some(text) => toml::from_str(text).map_err(|e| CosimError::Spec(e.to_string()))?,
+        None => toml::Table::new(),
+    };
+    table.insert("law".into(), toml::Value::String(law.into()));
+    ControllerSpec::deserialize(toml::Value::Table(table)).map_err(|e| CosimError::Spec(e.to_string()))
+}
+
+use serde::Deserialize;
+
+/// Runs a controller service with the scenario's model knowledge until the plant finishes.
+pub fn run_controller(
+    scenario: &Scenario,
+    law: &LawChoice,
+    bus: &BusConfig,
+    options: &ControllerOptions,
+) -> Result<ControllerSummary, CosimError> {
+    let mut controller = match law {
+        LawChoice::Scenario(id) => {
+            if scenario.controller_spec(id).is_none() {
+                return Err(CosimError::NoController(id.clone()));
+            }
+            scenario.build_controller_by_id(id)?
+        }
+        LawChoice::Spec(spec) => handsim_controller::build(spec, scenario.controller_knowledge())
+            .map_err(|e| CosimError::Spec(e.to_string()))?,
+    };
+    let joint_count = handsim_plant::Model::new(scenario.controller_knowledge())
+        .map_err(|e| CosimError::Spec(e.to_string()))?
+        .joint_count();
+    let session = bus.open(Role::Controller)?;
+    let result = controller_service::run(&session, controller.as_mut(), joint_count, options);
+    let _ = session.close().wait();
+    Ok(result?)
+}
+
+/// Asks the plant of `session_name` to make `controller_id` active at the next step boundary.
+/// Waits (up to `timeout`) for the plant's subscriber so that the request is not lost.
+pub fn request_swap(
+    bus: &BusConfig,
+    session_name: &str,
+    controller_id: &str,
+    timeout: Duration,
+) -> Result<(), CosimError> {
+    let session = bus.open(Role::Controller)?;
+    let result = (|| {
+        let publisher = session
+            .declare_publisher(keys::control_active(session_name))
+            .encoding(handsim_schemas::ENCODING)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .map_err(BusError::zenoh)?;
+        let give_up = Instant::now() + timeout;
+        while !publisher.matching_status().wait().map_err(BusError::zenoh)?.matching() {
+            if Instant::now() >= give_up {
+                return Err(BusError::Timeout(format!(
+                    "no plant listens on {} within {timeout:?}",
+                    keys::control_active(session_name)
+                )));
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let request = ActivateRequest {
+            controller_id: controller_id.into(),
+        };
+        publisher
+            .put(crate::bus::codec::encode(&request)?)
+            .wait()
+            .map_err(BusError::zenoh)?;
+        Ok(())
+    })();
+    let _ = session.close().wait();
+    Ok(result?)
+}

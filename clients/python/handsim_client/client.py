@@ -1,0 +1,324 @@
+"""The lockstep loop over Zenoh (the Python twin of the Rust controller service).
+
+```
+open a peer session (multicast scouting off) that connects to the plant's endpoint
+fetch the Description (query on handsim/<s>/description, retried) and check it
+declare: state subscriber, event subscriber, command publisher (congestion control Block)
+declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so that
+  the plant, which waits for the token, never publishes a state nobody receives)
+for each State: if state.active_controller == id → (reset on takeover) → step → Command k
+on run_finished: undeclare the token, close the session, return a Summary
+```
+States addressed to another controller are only counted (standby): this controller is ready
+to take over at a step boundary.
+"""
+
+import json
+import queue
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import zenoh
+
+from .protocol import (
+    ENCODING,
+    SCHEMA_VERSION,
+    ProtocolError,
+    decode_description,
+    decode_event,
+    decode_state,
+    encode_command,
+    is_valid_name,
+    keys,
+    validate_signals,
+    validate_torques,
+)
+
+#: The plant's default loopback endpoint (``bus::config::DEFAULT_ENDPOINT``).
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+class HandsimError(Exception):
+    """The run could not be carried out (no plant, incompatible plant, …)."""
+
+
+class RunTimeout(HandsimError):
+    """No plant answered, or no state arrived, within the given time."""
+
+
+@dataclass
+class Summary:
+    """What :func:`run` did."""
+
+    controller_id: str
+    #: Commands sent.
+    answered: int = 0
+    first_k: Optional[int] = None
+    last_k: Optional[int] = None
+    #: Times this controller became the active one (each followed by ``reset()``).
+    takeovers: int = 0
+    #: States addressed to another controller.
+    standby_states: int = 0
+    undecodable_states: int = 0
+    #: The ``run_finished`` event's ``reason`` (e.g. ``{"kind": "completed"}``), or ``None``.
+    finished: Optional[dict] = None
+    #: The ``k`` of the ``run_finished`` event.
+    finished_k: Optional[int] = None
+    #: The plant's Description (``None`` when not fetched).
+    description: Optional[dict] = field(default=None, repr=False)
+    #: Wall-clock seconds from the first to the last command sent.
+    active_s: float = 0.0
+
+    @property
+    def completed(self):
+        return self.finished is not None and self.finished.get("kind") == "completed"
+
+    @property
+    def steps_per_s(self):
+        """Commands per wall-clock second while active (0 with fewer than two commands)."""
+        if self.answered < 2 or self.active_s <= 0:
+            return 0.0
+        return (self.answered - 1) / self.active_s
+
+    def as_dict(self):
+        return {
+            "controller_id": self.controller_id,
+            "answered": self.answered,
+            "first_k": self.first_k,
+            "last_k": self.last_k,
+            "takeovers": self.takeovers,
+            "standby_states": self.standby_states,
+            "undecodable_states": self.undecodable_states,
+            "finished": self.finished,
+            "finished_k": self.finished_k,
+            "steps_per_s": round(self.steps_per_s, 1),
+        }
+
+
+def zenoh_config(endpoint=DEFAULT_ENDPOINT, low_latency=False, link_lease_ms=None, config_file=None):
+    """The Zenoh config of a controller session, as ``bus::config`` builds it for
+    ``Role::Controller``: peer mode, multicast scouting off, listen nowhere, connect to
+    ``endpoint`` (retrying quickly for up to 10 s, then fail). ``low_latency`` must match the
+    plant's. A ``config_file`` (JSON5) is used verbatim instead of all of this."""
+    if config_file is not None:
+        return zenoh.Config.from_file(str(config_file))
+    c = zenoh.Config()
+    settings = [
+        ("mode", '"peer"'),
+        ("scouting/multicast/enabled", "false"),
+        ("listen/endpoints", "[]"),
+        ("connect/endpoints", json.dumps([endpoint])),
+        ("connect/timeout_ms", "10000"),
+        ("connect/exit_on_failure", "true"),
+        ("connect/retry", "{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }"),
+    ]
+    if low_latency:
+        settings += [("transport/unicast/lowlatency", "true"), ("transport/unicast/qos/enabled", "false")]
+    if link_lease_ms is not None:
+        settings.append(("transport/link/tx/lease", str(int(link_lease_ms))))
+    for key, value in settings:
+        try:
+            c.insert_json5(key, value)
+        except Exception as e:
+            raise HandsimError(f"zenoh config {key} = {value}: {e}") from None
+    return c
+
+
+def fetch_description(session, session_name, timeout_s):
+    """Queries ``handsim/<s>/description`` until a plant answers (or ``timeout_s`` passes)."""
+    key = keys.description(session_name)
+    give_up = time.monotonic() + timeout_s
+    while True:
+        for reply in session.get(key, timeout=0.5):
+            if reply.ok is not None:
+                return decode_description(reply.ok.payload.to_bytes())
+        if time.monotonic() >= give_up:
+            raise RunTimeout(f"no plant answered on {key} within {timeout_s} s")
+        time.sleep(0.02)
+
+
+def check_description(description, joint_count=None):
+    if description["schema_version"] != SCHEMA_VERSION:
+        raise ProtocolError(
+            f"plant speaks schema version {description['schema_version']}, this client {SCHEMA_VERSION}")
+    if joint_count is not None and description["joint_count"] != joint_count:
+        raise ProtocolError(
+            f"plant has {description['joint_count']} joints, the controller expects {joint_count}")
+
+
+def _split(result):
+    """``torques`` or ``(torques, signals)`` with ``signals`` a mapping."""
+    if isinstance(result, tuple) and len(result) == 2 and hasattr(result[1], "items"):
+        return result[0], result[1]
+    return result, None
+
+
+def _call_step(controller):
+    if callable(getattr(controller, "step", None)):
+        return controller.step
+    if callable(controller):
+        return controller
+    raise TypeError("run() needs a function step(obs) -> torques, or an object with a step(obs) method")
+
+
+def run(
+    step,
+    endpoint=DEFAULT_ENDPOINT,
+    controller_id="python",
+    session="default",
+    reset=None,
+    joint_count=None,
+    fetch_description_first=True,
+    start_timeout_s=30.0,
+    idle_timeout_s=None,
+    wait="block",
+    low_latency=False,
+    link_lease_ms=None,
+    zenoh_config_file=None,
+    express=True,
+    signals=None,
+):
+    """Runs ``step`` as controller ``controller_id`` of the plant at ``endpoint`` until the run
+    finishes; returns a :class:`Summary`.
+
+    ``step(obs) -> torques``: ``obs`` is an :class:`~handsim_client.Observation`; return one
+    torque (N·m) per joint (list, tuple, numpy array). A wrong length or a NaN/infinite value
+    raises :class:`~handsim_client.CommandError` here, before anything is sent. ``step`` may
+    also be an object with ``step(obs)`` and optionally ``reset()``; ``reset`` (or the object's
+    ``reset``) is called each time this controller takes over, before its first ``step``.
+
+    Diagnostic signals (recorded by the plant as ``controller.<name>`` columns, so that a
+    scenario's expectations on them can be checked): return ``(torques, {name: value})`` from
+    ``step``, or pass ``signals`` (a function of no argument returning such a mapping, called
+    after each ``step``), or give the controller object a ``signals()`` method.
+
+    An exception from ``step`` (or Ctrl-C) ends the run: the liveliness token is withdrawn,
+    the session closed (the plant sees ``controller_left``) and the exception propagates.
+    """
+    if not is_valid_name(controller_id) or not is_valid_name(session):
+        raise ValueError(f"invalid session {session!r} or controller id {controller_id!r} "
+                         "(1-64 of A-Z a-z 0-9 - _ .)")
+    if wait not in ("block", "spin"):
+        raise ValueError(f"wait must be 'block' or 'spin', not {wait!r}")
+    step_fn = _call_step(step)
+    if reset is None and callable(getattr(step, "reset", None)):
+        reset = step.reset
+    if signals is None and callable(getattr(step, "signals", None)):
+        signals = step.signals
+
+    conf = zenoh_config(endpoint, low_latency, link_lease_ms, zenoh_config_file)
+    try:
+        z = zenoh.open(conf)
+    except Exception as e:
+        raise HandsimError(f"cannot open a Zenoh session to {endpoint}: {e}") from None
+    token = None
+    declared = []
+    try:
+        description = None
+        if fetch_description_first:
+            description = fetch_description(z, session, start_timeout_s)
+            check_description(description, joint_count)
+            n = description["joint_count"]
+        else:
+            n = joint_count
+
+        inbox = queue.SimpleQueue()
+        put = inbox.put
+
+        def on_state(sample):
+            put((0, sample.payload.to_bytes()))
+
+        def on_event(sample):
+            put((1, sample.payload.to_bytes()))
+
+        declared.append(z.declare_subscriber(keys.state(session), on_state))
+        declared.append(z.declare_subscriber(keys.event(session), on_event))
+        pub = z.declare_publisher(
+            keys.command(session),
+            encoding=zenoh.Encoding(ENCODING),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=express,
+        )
+        declared.append(pub)
+        token = z.liveliness().declare_token(keys.controller_token(session, controller_id))
+        instance = str(z.zid())
+
+        summary = Summary(controller_id=controller_id, description=description)
+        was_active = False
+        first_t = last_t = None
+        get = inbox.get
+        get_nowait = inbox.get_nowait
+        Empty = queue.Empty
+        spin = wait == "spin"
+        sleep0 = time.sleep
+        waited_since = time.monotonic()
+        while True:
+            try:
+                if spin:
+                    while True:
+                        try:
+                            kind, payload = get_nowait()
+                            break
+                        except Empty:
+                            sleep0(0)  # releases the GIL so the Zenoh callback can run
+                            if idle_timeout_s is not None and time.monotonic() - waited_since > idle_timeout_s:
+                                raise
+                else:
+                    kind, payload = get(timeout=idle_timeout_s)
+            except Empty:
+                raise RunTimeout(f"no state for {idle_timeout_s} s") from None
+            if kind == 1:
+                try:
+                    ev = decode_event(payload)
+                except ProtocolError:
+                    continue
+                if ev["event"] == "run_finished":
+                    summary.finished = ev.get("reason")
+                    summary.finished_k = ev.get("k")
+                    break
+                continue
+            if idle_timeout_s is not None:
+                waited_since = time.monotonic()
+            try:
+                obs = decode_state(payload, description)
+            except ProtocolError:
+                summary.undecodable_states += 1
+                continue
+            if obs.active_controller != controller_id:
+                was_active = False
+                summary.standby_states += 1
+                continue
+            if n is None:
+                n = len(obs.q_rad)
+            if not was_active:
+                if reset is not None:
+                    reset()
+                summary.takeovers += 1
+                was_active = True
+            torques, sig = _split(step_fn(obs))
+            torques = validate_torques(torques, n)
+            if signals is not None:
+                sig = signals()
+            pub.put(encode_command(obs.k, controller_id, torques, instance, validate_signals(sig) if sig else None))
+            last_t = time.perf_counter()
+            if first_t is None:
+                first_t = last_t
+                summary.first_k = obs.k
+            summary.answered += 1
+            summary.last_k = obs.k
+        if first_t is not None:
+            summary.active_s = last_t - first_t
+        return summary
+    finally:
+        if token is not None:
+            try:
+                token.undeclare()
+            except Exception:
+                pass
+        for d in reversed(declared):
+            try:
+                d.undeclare()
+            except Exception:
+                pass
+        z.close()
