@@ -11,8 +11,10 @@
 //! * [`output`] — `trajectory.csv`, `summary.json` and the text summary;
 //! * [`bus`] — the Zenoh lockstep: configuration, codec, conversions, plant and controller
 //!   services;
-//! * [`cosim`] — those services built from a scenario (same recording as [`run_in_process`]).
+//! * [`cosim`] — those services built from a scenario (same recording as [`run_in_process`]);
+//! * [`bench`] — `handsim bench lockstep`: lockstep rate beside a raw Zenoh ping-pong.
 
+pub mod bench;
 pub mod bus;
 pub mod cosim;
 pub mod expect;

@@ -66,10 +66,22 @@ enum Command {
         wait: WaitStrategy,
         /// What to do when the active controller leaves or misses the deadline: pause (wait for
         /// a new controller, a swap request or the late command, then continue at the same
-        /// step) or abort (stop cleanly, outputs written).
-        #[arg(long, value_name = "pause|abort", default_value = "pause")]
+        /// step), hold (keep stepping with the last accepted torque until a new controller or a
+        /// swap request takes over), abort (stop cleanly, outputs written, exit status 1) or
+        /// fallback:ID (activate the live controller ID at the same step; not live: as pause;
+        /// `--on-fault fallback --fallback ID` is the same).
+        ///
+        /// Detection time: a controller process that exits or is killed is seen within
+        /// milliseconds (its liveliness token disappears with its TCP link); a hung one
+        /// (SIGSTOP, deadlock) only by --deadline-ms (or, much later, the Zenoh link lease,
+        /// 10 s by default).
+        #[arg(long, value_name = "pause|hold|abort|fallback:ID", default_value = "pause")]
         on_fault: FaultArg,
-        /// Wall-clock time (ms) the active controller has to answer a state.
+        /// The controller of `--on-fault fallback`.
+        #[arg(long, value_name = "ID")]
+        fallback: Option<String>,
+        /// Wall-clock time (ms) the active controller has to answer a state: the bound on
+        /// detecting a hung controller.
         #[arg(long, value_name = "N", default_value_t = 1000)]
         deadline_ms: u64,
         /// Abort a pause that lasts longer than this (seconds) [default: wait for ever].
@@ -124,15 +136,24 @@ enum Command {
         /// Output directory [default: out/NAME, with NAME the scenario's name].
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// Wait strategy of every process: block or spin.
+        /// Wait strategy of every process: block or spin (spin also gives the processes
+        /// ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set).
         #[arg(long, value_name = "block|spin", default_value = "block")]
         wait: WaitStrategy,
+        /// Zenoh low-latency transport (lowlatency, qos off) for every process.
+        #[arg(long)]
+        low_latency: bool,
         /// Print only the verdict line and errors.
         #[arg(long, short)]
         quiet: bool,
     },
     /// Print the JSON Schema of every bus message as one JSON document ({"name": schema, …}).
     Schema,
+    /// Benchmarks (`handsim bench lockstep`).
+    Bench {
+        #[command(subcommand)]
+        what: BenchCommand,
+    },
     /// Ask a running plant to make another live controller active at the next step boundary.
     Swap {
         /// The plant's session.
@@ -172,21 +193,103 @@ struct BusArgs {
     /// TLS, access control…).
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    /// Zenoh transport knobs for latency: `transport/unicast/lowlatency = true` and
+    /// `transport/unicast/qos/enabled = false` (plant and controllers must agree).
+    #[arg(long, conflicts_with = "zenoh_config")]
+    low_latency: bool,
 }
 
 impl BusArgs {
     fn config(&self) -> BusConfig {
         BusConfig {
             user_file: self.zenoh_config.clone(),
+            low_latency: self.low_latency,
             ..BusConfig::loopback(self.port)
         }
     }
 }
 
-#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+/// `handsim bench …`.
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Lockstep steps/s and round-trip percentiles beside a raw Zenoh pub/sub ping-pong of a
+    /// State-sized payload, per wait strategy, measured in the same run; prints a table.
+    ///
+    /// Each measurement runs separate processes on a free loopback port: `handsim bench
+    /// ping` + `handsim bench pong` for the raw round trip, then `handsim plant` + `handsim
+    /// controller` on the built-in demo grasp (lengthened to --steps). With spin, the children
+    /// get ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set. Use a
+    /// release build (`cargo run --release -- bench lockstep`) for meaningful figures.
+    Lockstep {
+        /// Lockstep steps per wait strategy.
+        #[arg(long, value_name = "N", default_value_t = 20_000)]
+        steps: u64,
+        /// Raw round trips per wait strategy (after a tenth as many warm-up ones).
+        #[arg(long, value_name = "N", default_value_t = 20_000)]
+        pings: usize,
+        /// Only this wait strategy [default: block and spin].
+        #[arg(long, value_name = "block|spin")]
+        wait: Option<WaitStrategy>,
+        /// Zenoh low-latency transport (lowlatency, qos off) for every process.
+        #[arg(long)]
+        low_latency: bool,
+    },
+    /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
+    #[command(hide = true)]
+    Ping {
+        #[arg(long)]
+        port: u16,
+        #[arg(long, default_value = "block")]
+        wait: WaitStrategy,
+        #[arg(long)]
+        low_latency: bool,
+        #[arg(long, default_value_t = 200)]
+        size: usize,
+        #[arg(long, default_value_t = 20_000)]
+        count: usize,
+    },
+    /// (internal) The echoing end of the raw ping-pong: connects.
+    #[command(hide = true)]
+    Pong {
+        #[arg(long)]
+        port: u16,
+        #[arg(long, default_value = "block")]
+        wait: WaitStrategy,
+        #[arg(long)]
+        low_latency: bool,
+    },
+}
+
+/// `--on-fault`: a [`FaultPolicy`], or `fallback` with the id given by `--fallback`.
+#[derive(Debug, Clone)]
 enum FaultArg {
-    Pause,
-    Abort,
+    Policy(FaultPolicy),
+    Fallback,
+}
+
+impl std::str::FromStr for FaultArg {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s == "fallback" {
+            return Ok(Self::Fallback);
+        }
+        s.parse().map(Self::Policy)
+    }
+}
+
+impl FaultArg {
+    fn policy(self, fallback: Option<String>) -> Result<FaultPolicy, String> {
+        match (self, fallback) {
+            (FaultArg::Policy(FaultPolicy::Fallback(id)), Some(other)) if id != other => {
+                Err(format!("--on-fault fallback:{id} and --fallback {other} disagree"))
+            }
+            (FaultArg::Policy(p @ FaultPolicy::Fallback(_)), _) => Ok(p),
+            (FaultArg::Policy(_), Some(_)) => Err("--fallback needs --on-fault fallback".into()),
+            (FaultArg::Policy(p), None) => Ok(p),
+            (FaultArg::Fallback, Some(id)) => format!("fallback:{id}").parse(),
+            (FaultArg::Fallback, None) => Err("--on-fault fallback needs --fallback ID".into()),
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -204,20 +307,21 @@ fn main() -> ExitCode {
             bus,
             wait,
             on_fault,
+            fallback,
             deadline_ms,
             pause_timeout_s,
             start_timeout_s,
             out,
             quiet,
         } => {
+            let on_fault = on_fault.policy(fallback).unwrap_or_else(|e| {
+                clap::Error::raw(clap::error::ErrorKind::ArgumentConflict, format!("{e}\n")).exit()
+            });
             let options = PlantRunOptions {
                 bus: bus.config(),
                 session: bus.session.clone(),
                 wait,
-                on_fault: match on_fault {
-                    FaultArg::Pause => FaultPolicy::Pause,
-                    FaultArg::Abort => FaultPolicy::Abort,
-                },
+                on_fault,
                 deadline: Duration::from_millis(deadline_ms),
                 pause_timeout: pause_timeout_s.map(Duration::from_secs_f64),
                 start_timeout: Duration::from_secs_f64(start_timeout_s),
@@ -237,9 +341,11 @@ fn main() -> ExitCode {
             scenario,
             out,
             wait,
+            low_latency,
             quiet,
-        } => cosim_run(&scenario, out, wait, quiet),
+        } => cosim_run(&scenario, out, wait, low_latency, quiet),
         Command::Schema => schema(),
+        Command::Bench { what } => bench(what),
         Command::Swap { session, to, port } => {
             request_swap(&BusConfig::loopback(port), &session, &to, Duration::from_secs(10))
                 .map(|()| ExitCode::from(0))
@@ -353,7 +459,13 @@ fn free_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
-fn cosim_run(path: &Path, out: Option<PathBuf>, wait: WaitStrategy, quiet: bool) -> anyhow::Result<ExitCode> {
+fn cosim_run(
+    path: &Path,
+    out: Option<PathBuf>,
+    wait_strategy: WaitStrategy,
+    low_latency: bool,
+    quiet: bool,
+) -> anyhow::Result<ExitCode> {
     use std::process::{Command as Process, Stdio};
     let Some(scenario) = load(path) else {
         return Ok(ExitCode::from(1));
@@ -362,14 +474,20 @@ fn cosim_run(path: &Path, out: Option<PathBuf>, wait: WaitStrategy, quiet: bool)
     let exe = std::env::current_exe().context("locating the handsim executable")?;
     let port = free_port().context("choosing a free loopback port")?.to_string();
     let session = format!("run{}", std::process::id());
-    let wait = match wait {
+    let wait = match wait_strategy {
         WaitStrategy::Spin => "spin",
         _ => "block",
     };
+    let runtime_env = handsim_bridge::bench::child_env(wait_strategy);
+    let latency: &[&str] = if low_latency { &["--low-latency"] } else { &[] };
     let mut children = Children(Vec::new());
     let mut plant = Process::new(&exe);
+    if let Some((key, value)) = runtime_env {
+        plant.env(key, value);
+    }
     plant
         .arg("plant")
+        .args(latency)
         .arg(path)
         .args(["--session", &session, "--port", &port, "--wait", wait])
         .args([
@@ -390,8 +508,13 @@ fn cosim_run(path: &Path, out: Option<PathBuf>, wait: WaitStrategy, quiet: bool)
         .0
         .push(("plant".into(), plant.spawn().context("starting the plant process")?));
     for id in scenario.controller_ids() {
-        let child = Process::new(&exe)
+        let mut controller = Process::new(&exe);
+        if let Some((key, value)) = runtime_env {
+            controller.env(key, value);
+        }
+        let child = controller
             .arg("controller")
+            .args(latency)
             .arg("--scenario")
             .arg(path)
             .args(["--id", &id, "--session", &session, "--port", &port, "--wait", wait])
@@ -434,6 +557,58 @@ fn cosim_run(path: &Path, out: Option<PathBuf>, wait: WaitStrategy, quiet: bool)
             ExitCode::from(1)
         }
     })
+}
+
+fn bench(what: BenchCommand) -> anyhow::Result<ExitCode> {
+    use handsim_bridge::bench;
+    match what {
+        BenchCommand::Lockstep {
+            steps,
+            pings,
+            wait,
+            low_latency,
+        } => {
+            let exe = std::env::current_exe().context("locating the handsim executable")?;
+            let work = std::env::temp_dir().join(format!("handsim-bench-{}", std::process::id()));
+            let options = bench::BenchOptions {
+                steps,
+                pings,
+                waits: wait.map_or_else(|| vec![WaitStrategy::Block, WaitStrategy::Spin], |w| vec![w]),
+                low_latency,
+            };
+            let report = bench::run(&exe, &work, &options);
+            let _ = std::fs::remove_dir_all(&work);
+            print!("{}", report?.table());
+            Ok(ExitCode::from(0))
+        }
+        BenchCommand::Ping {
+            port,
+            wait,
+            low_latency,
+            size,
+            count,
+        } => {
+            let config = BusConfig {
+                low_latency,
+                ..BusConfig::loopback(port)
+            };
+            let result = bench::ping(&config, wait, size, count)?;
+            println!("{}", serde_json::to_string(&result)?);
+            Ok(ExitCode::from(0))
+        }
+        BenchCommand::Pong {
+            port,
+            wait,
+            low_latency,
+        } => {
+            let config = BusConfig {
+                low_latency,
+                ..BusConfig::loopback(port)
+            };
+            bench::pong(&config, wait)?;
+            Ok(ExitCode::from(0))
+        }
+    }
 }
 
 fn schema() -> anyhow::Result<ExitCode> {

@@ -21,7 +21,12 @@
 //! [`FaultPolicy`]: `Pause` (default) publishes `run_paused` and waits for a *new* controller
 //! token, a swap request naming a live controller, or (after a missed deadline) the late
 //! command itself, then resumes at the same `k` (the state is re-published with the new
-//! active id); `Abort` ends the run with `run_finished {aborted}`.
+//! active id); `Abort` ends the run with `run_finished {aborted}`; `Hold` publishes
+//! `run_paused` (detail `holding …`), drops the active controller and keeps stepping with the
+//! last accepted torque (zeros before the first), states published with an empty active id,
+//! until a *new* controller token or a swap request naming a live controller activates it
+//! (`run_resumed`); `Fallback(id)` activates `id` at the same `k` if it is live (and, should
+//! it fail too, falls back to `Pause`), else behaves as `Pause`.
 //!
 //! Detection time: a controller process that exits or is killed closes its TCP link, and its
 //! token's deletion reaches the plant within milliseconds (measured: see the tests); a hung
@@ -53,6 +58,30 @@ pub enum FaultPolicy {
     Pause,
     /// End the run cleanly (`run_finished {aborted}`).
     Abort,
+    /// Keep stepping with the last accepted torque until a new controller (a new token or a
+    /// swap request) takes over.
+    Hold,
+    /// Activate this live controller at the same step; if it is not live, as `Pause`.
+    Fallback(String),
+}
+
+impl std::str::FromStr for FaultPolicy {
+    type Err = String;
+    /// `pause`, `hold`, `abort` or `fallback:ID`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "pause" => Ok(Self::Pause),
+            "hold" => Ok(Self::Hold),
+            "abort" => Ok(Self::Abort),
+            _ => match s.strip_prefix("fallback:") {
+                Some(id) if keys::is_valid_name(id) => Ok(Self::Fallback(id.into())),
+                Some(id) => Err(format!("invalid fallback controller id {id:?}")),
+                None => Err(format!(
+                    "unknown fault policy {s:?} (pause, hold, abort or fallback:ID)"
+                )),
+            },
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -170,6 +199,10 @@ pub struct PlantService {
     /// `Command::instance` of the process that drives the active id (bound by its first
     /// accepted command after each activation).
     active_instance: Option<Option<String>>,
+    /// Policy `hold` in force: the controllers live when it began (they do not end it).
+    holding: Option<Vec<String>>,
+    /// Why a fault policy stopped the run (the `aborted` detail).
+    stop_detail: Option<String>,
     summary: RunSummary,
 }
 
@@ -260,6 +293,8 @@ impl PlantService {
             active: None,
             pending_swap: None,
             active_instance: None,
+            holding: None,
+            stop_detail: None,
             summary: RunSummary {
                 steps: 0,
                 reason: FinishReason::Completed,
@@ -319,18 +354,23 @@ impl PlantService {
                     })?;
                 }
             }
-            let active = self.active.clone().expect("a controller is active in lockstep");
-            let published = Instant::now();
-            self.put(
-                &self.state_pub,
-                &convert::state(plant.report(), self.options.sensors, &active),
-            )?;
-            let command = match self.await_command(k, published, Some(published + self.options.deadline))? {
+            let outcome = if self.holding.is_some() {
+                self.hold_step(k, plant, &torques)?
+            } else {
+                let active = self.active.clone().expect("a controller is active in lockstep");
+                let published = Instant::now();
+                self.put(
+                    &self.state_pub,
+                    &convert::state(plant.report(), self.options.sensors, &active),
+                )?;
+                self.await_command(k, published, Some(published + self.options.deadline))?
+            };
+            let command = match outcome {
                 Ok(command) => command,
-                Err(fault) => match self.handle_fault(fault, k, plant)? {
+                Err(fault) => match self.handle_fault(fault, k, plant, &torques)? {
                     Some(command) => command,
                     None => {
-                        let detail = "fault policy abort".to_string();
+                        let detail = self.stop_detail.take().unwrap_or_else(|| "fault policy abort".into());
                         break FinishReason::Aborted { detail };
                     }
                 },
@@ -372,6 +412,7 @@ impl PlantService {
     fn activate(&mut self, id: String, k: u64) -> Result<(), BusError> {
         self.active = Some(id.clone());
         self.active_instance = None;
+        self.holding = None;
         self.publish_event(Event::ControllerActivated { controller_id: id, k })
     }
 
@@ -488,19 +529,126 @@ impl PlantService {
         }
     }
 
-    /// Applies the fault policy at state `k` ⇒ the command to continue with, or `None` to stop.
-    fn handle_fault(&mut self, fault: Fault, k: u64, plant: &Plant) -> Result<Option<Command>, BusError> {
-        let detail = match &fault {
-            Fault::Left(id) => format!("controller {id} left"),
-            Fault::Deadline(id) => format!("controller {id} missed the deadline"),
+    /// The held command answering state `k` (policy `hold`, no active controller).
+    fn held(k: u64, torques: &[f64]) -> Command {
+        Command {
+            k,
+            controller_id: String::new(),
+            torques_nm: torques.to_vec(),
+            instance: None,
+            signals: Vec::new(),
+        }
+    }
+
+    /// One step under policy `hold`: publishes state `k` with no active controller, handles
+    /// what arrived meanwhile (without waiting), and either activates a new controller (a new
+    /// token or a swap request for a live one) and waits for its command, or holds `torques`.
+    fn hold_step(&mut self, k: u64, plant: &Plant, torques: &[f64]) -> Result<Result<Command, Fault>, BusError> {
+        self.put(
+            &self.state_pub,
+            &convert::state(plant.report(), self.options.sensors, ""),
+        )?;
+        let mut candidate = self.pending_swap.take().filter(|id| self.live.contains(id));
+        while candidate.is_none() {
+            let Some(input) = self.inbox.pop(Some(Instant::now())) else {
+                break;
+            };
+            candidate = match input {
+                Input::Command(Ok(command)) => {
+                    let reason = RejectReason::NotActive { active: String::new() };
+                    self.reject(Some(command.controller_id), k, reason)?;
+                    None
+                }
+                Input::Command(Err(detail)) => {
+                    self.reject(None, k, RejectReason::Undecodable { detail })?;
+                    None
+                }
+                Input::Joined(id) => {
+                    let fresh = !self.holding.as_ref().is_some_and(|s| s.contains(&id));
+                    self.handle_membership(Input::Joined(id.clone()), k)?;
+                    let wanted = self.options.controller.as_ref().is_none_or(|c| c == &id);
+                    (fresh && wanted).then_some(id)
+                }
+                Input::Activate(Ok(request)) => {
+                    let id = request.controller_id;
+                    self.live.contains(&id).then_some(id)
+                }
+                other => {
+                    self.handle_membership(other, k)?;
+                    None
+                }
+            };
+        }
+        let Some(id) = candidate else {
+            return Ok(Ok(Self::held(k, torques)));
         };
-        if self.options.on_fault == FaultPolicy::Abort {
-            return Ok(None);
+        self.holding = None;
+        self.activate(id.clone(), k)?;
+        self.publish_event(Event::RunResumed {
+            k,
+            controller_id: id.clone(),
+        })?;
+        let published = Instant::now();
+        self.put(
+            &self.state_pub,
+            &convert::state(plant.report(), self.options.sensors, &id),
+        )?;
+        self.await_command(k, published, Some(published + self.options.deadline))
+    }
+
+    /// Applies the fault policy at state `k` ⇒ the command to continue with, or `None` to stop.
+    fn handle_fault(
+        &mut self,
+        fault: Fault,
+        k: u64,
+        plant: &Plant,
+        torques: &[f64],
+    ) -> Result<Option<Command>, BusError> {
+        let (failed, detail) = match &fault {
+            Fault::Left(id) => (id.clone(), format!("controller {id} left")),
+            Fault::Deadline(id) => (id.clone(), format!("controller {id} missed the deadline")),
+        };
+        match self.options.on_fault.clone() {
+            FaultPolicy::Abort => {
+                self.stop_detail = Some(format!("{detail} (fault policy abort)"));
+                return Ok(None);
+            }
+            FaultPolicy::Hold => {
+                self.active = None;
+                self.active_instance = None;
+                let standby = self.live.clone();
+                self.holding = Some(standby);
+                let detail = format!("{detail}; holding the last torque");
+                self.publish_event(Event::RunPaused { k, detail })?;
+                return Ok(Some(Self::held(k, torques)));
+            }
+            FaultPolicy::Fallback(id) if id != failed && self.live.contains(&id) => {
+                let detail = format!("{detail}; falling back to {id}");
+                self.publish_event(Event::RunPaused { k, detail })?;
+                self.activate(id.clone(), k)?;
+                self.publish_event(Event::RunResumed {
+                    k,
+                    controller_id: id.clone(),
+                })?;
+                let published = Instant::now();
+                self.put(
+                    &self.state_pub,
+                    &convert::state(plant.report(), self.options.sensors, &id),
+                )?;
+                return match self.await_command(k, published, Some(published + self.options.deadline))? {
+                    Ok(command) => Ok(Some(command)),
+                    Err(fault) => self.handle_fault(fault, k, plant, torques),
+                };
+            }
+            FaultPolicy::Pause | FaultPolicy::Fallback(_) => {}
         }
         if let Fault::Left(_) = fault {
             self.active = None;
         }
-        self.publish_event(Event::RunPaused { k, detail })?;
+        self.publish_event(Event::RunPaused {
+            k,
+            detail: detail.clone(),
+        })?;
         let paused = Instant::now();
         let give_up = self.options.pause_timeout.map(|t| paused + t);
         // Tokens present when the pause starts do not resume it: only a new one, a swap
@@ -508,6 +656,7 @@ impl PlantService {
         let standby: Vec<String> = self.live.clone();
         loop {
             let Some(input) = self.inbox.pop(give_up) else {
+                self.stop_detail = Some(format!("{detail}; pause timeout"));
                 return Ok(None);
             };
             let candidate = match input {
@@ -562,7 +711,7 @@ impl PlantService {
                 )?;
                 match self.await_command(k, published, Some(published + self.options.deadline))? {
                     Ok(command) => return Ok(Some(command)),
-                    Err(fault) => return self.handle_fault(fault, k, plant),
+                    Err(fault) => return self.handle_fault(fault, k, plant, torques),
                 }
             }
         }
@@ -640,5 +789,21 @@ impl PlantService {
                 None => break,
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::FaultPolicy;
+
+    #[test]
+    fn fault_policies_parse() {
+        assert_eq!("pause".parse(), Ok(FaultPolicy::Pause));
+        assert_eq!("hold".parse(), Ok(FaultPolicy::Hold));
+        assert_eq!("abort".parse(), Ok(FaultPolicy::Abort));
+        assert_eq!("fallback:pd2".parse(), Ok(FaultPolicy::Fallback("pd2".into())));
+        assert!("fallback:".parse::<FaultPolicy>().is_err());
+        assert!("fallback:a/b".parse::<FaultPolicy>().is_err());
+        assert!("stop".parse::<FaultPolicy>().is_err());
     }
 }

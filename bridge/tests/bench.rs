@@ -1,0 +1,63 @@
+//! Smoke test of `handsim bench lockstep`: the table's fields, not its timings.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+#[test]
+fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args(["bench", "lockstep", "--steps", "200", "--pings", "200"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn handsim bench");
+    let give_up = Instant::now() + Duration::from_secs(60);
+    while child.try_wait().unwrap().is_none() {
+        if Instant::now() > give_up {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("handsim bench lockstep took more than 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{:?}", out.status);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    let first = lines.next().unwrap();
+    assert!(
+        first.starts_with("state message: ") && first.contains(" bytes"),
+        "{text}"
+    );
+    let header: Vec<&str> = lines.next().unwrap().split_whitespace().filter(|f| *f != "|").collect();
+    let expected = [
+        "wait",
+        "raw_p50_us",
+        "raw_p90_us",
+        "raw_p99_us",
+        "raw_mean_us",
+        "raw_per_s",
+        "steps",
+        "steps_per_s",
+        "rt_p50_us",
+        "rt_p90_us",
+        "rt_p99_us",
+        "rt_mean_us",
+        "p50_ratio",
+        "rejected",
+        "zenoh_runtime",
+    ];
+    assert_eq!(header, expected, "{text}");
+    let rows: Vec<Vec<&str>> = lines
+        .map(|l| l.split_whitespace().filter(|f| *f != "|").collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    for (row, wait) in rows.iter().zip(["block", "spin"]) {
+        assert_eq!(row[0], wait, "{text}");
+        for (name, value) in expected[1..14].iter().zip(&row[1..14]) {
+            let v: f64 = value.parse().unwrap_or_else(|_| panic!("{name} = {value:?} in {text}"));
+            assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
+        }
+        assert_eq!(row[6], "200", "steps: {text}");
+        assert_eq!(row[13], "0", "rejected: {text}");
+    }
+}
