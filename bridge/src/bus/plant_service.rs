@@ -231,22 +231,16 @@ impl PlantService {
         let event_pub = publisher(keys::event(s))?;
         let description_pub = publisher(keys::description(s))?;
 
-        let command_sub = {
+        let subscriber = |key: String, to_input: fn(&[u8]) -> Input| {
             let inbox = inbox.clone();
             session
-                .declare_subscriber(keys::command(s))
-                .callback(move |sample| inbox.push(Input::Command(decode(&sample.payload().to_bytes()))))
+                .declare_subscriber(key)
+                .callback(move |sample| inbox.push(to_input(&sample.payload().to_bytes())))
                 .wait()
-                .map_err(BusError::zenoh)?
+                .map_err(BusError::zenoh)
         };
-        let activate_sub = {
-            let inbox = inbox.clone();
-            session
-                .declare_subscriber(keys::control_active(s))
-                .callback(move |sample| inbox.push(Input::Activate(decode(&sample.payload().to_bytes()))))
-                .wait()
-                .map_err(BusError::zenoh)?
-        };
+        let command_sub = subscriber(keys::command(s), |bytes| Input::Command(decode(bytes)))?;
+        let activate_sub = subscriber(keys::control_active(s), |bytes| Input::Activate(decode(bytes)))?;
         let liveliness_sub = {
             let inbox = inbox.clone();
             let session_name = s.clone();
