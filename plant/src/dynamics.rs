@@ -7,7 +7,7 @@
 //!
 //! with the saddle point eliminated through the Schur complement `G·H⁻¹·Gᵀ`.
 
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::kinematics::FingerKinematics;
@@ -39,20 +39,22 @@ pub struct Workspace {
     pub object: ObjectState,
     /// Each finger's mass matrix `H_i(q_i)` (the plant's `H` is block diagonal).
     pub finger_mass: Vec<DMatrix<f64>>,
-    /// Cholesky factors of `finger_mass` (storage reused across evaluations).
-    finger_factor: Vec<Option<Cholesky<f64, Dyn>>>,
+    /// Cholesky factors `L_i` of `finger_mass` (`H_i = L_i·L_iᵀ`, lower triangles).
+    finger_factor: Vec<DMatrix<f64>>,
     /// Diagonal of the object's mass matrix.
     pub object_mass: [f64; 3],
-    /// Generalised forces except constraint forces, minus Coriolis.
+    /// Generalised forces except joint torques and constraint forces, minus Coriolis.
+    pub passive_force: DVector<f64>,
+    /// `passive_force` plus the joint torques.
     pub force: DVector<f64>,
     pub rows: Vec<ActiveRow>,
     /// `G`, one row per active constraint.
     pub jacobian: DMatrix<f64>,
     /// `H⁻¹·Gᵀ`.
     minv_gt: DMatrix<f64>,
-    /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ`.
-    schur_factor: Option<Cholesky<f64, Dyn>>,
-    /// Scratch of the row count.
+    /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ` (lower triangle).
+    schur_factor: DMatrix<f64>,
+    /// A value per row: right-hand sides and residuals.
     row_scratch: DVector<f64>,
     pub acceleration: DVector<f64>,
     /// Multipliers of `rows`, in order.
@@ -77,13 +79,14 @@ impl Workspace {
                 .collect(),
             object: ObjectState::default(),
             finger_mass: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
-            finger_factor: model.fingers.iter().map(|_| None).collect(),
+            finger_factor: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
             object_mass: [0.0; 3],
+            passive_force: DVector::zeros(n),
             force: DVector::zeros(n),
             rows: Vec::new(),
             jacobian: DMatrix::zeros(0, n),
             minv_gt: DMatrix::zeros(n, 0),
-            schur_factor: None,
+            schur_factor: DMatrix::zeros(0, 0),
             row_scratch: DVector::zeros(0),
             acceleration: DVector::zeros(n),
             multipliers: DVector::zeros(0),
@@ -122,8 +125,16 @@ pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> Object
 /// `ν, ν̇` ⇒ finger, object and contact kinematics in `ws`.
 pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
-        let r = finger.dofs();
-        kin.update(finger, &position[r.clone()], &velocity[r]);
+        kin.update_positions(finger, &position[finger.dofs()]);
+    }
+    update_rate_kinematics(model, position, velocity, ws);
+}
+
+/// `ν̇` at the `ν` of the last [`update_kinematics`] ⇒ finger rates, object and contact
+/// kinematics in `ws` (no trigonometry: the finger positions are kept).
+pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
+        kin.update_rates(finger, &velocity[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
     for (c, contact) in model.contacts.iter().enumerate() {
@@ -143,12 +154,8 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
 pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
     for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
         kin.add_mass_matrix(finger, &mut ws.finger_mass[i], 0);
-        let mut storage = match ws.finger_factor[i].take() {
-            Some(factor) => factor.unpack_dirty(),
-            None => DMatrix::zeros(finger.dof(), finger.dof()),
-        };
-        storage.copy_from(&ws.finger_mass[i]);
-        ws.finger_factor[i] = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
+        ws.finger_factor[i].copy_from(&ws.finger_mass[i]);
+        cholesky_in_place(&mut ws.finger_factor[i])?;
     }
     let (mass, inertia) = model.object.mass_and_inertia();
     ws.object_mass = match model.object {
@@ -159,23 +166,65 @@ pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularCons
     Ok(())
 }
 
-/// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
-fn solve_mass<S>(
-    model: &Model,
-    ws_factor: &[Option<Cholesky<f64, Dyn>>],
-    object_mass: &[f64; 3],
-    v: &mut nalgebra::Matrix<f64, Dyn, nalgebra::U1, S>,
-) where
-    S: nalgebra::StorageMut<f64, Dyn, nalgebra::U1>,
-{
-    for (finger, factor) in model.fingers.iter().zip(ws_factor) {
-        let factor = factor.as_ref().expect("mass factored before solving");
-        factor.solve_mut(&mut v.rows_mut(finger.first_dof, finger.dof()));
+/// Symmetric positive definite `a` ⇒ its Cholesky factor `L` (`a = L·Lᵀ`) in the lower
+/// triangle, in place (only the lower triangle is read); error unless positive definite.
+fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
+    let n = a.nrows();
+    let l = a.as_mut_slice(); // column-major: (i, j) at i + j·n
+    for j in 0..n {
+        let mut diagonal = l[j + j * n];
+        for k in 0..j {
+            diagonal -= l[j + k * n] * l[j + k * n];
+        }
+        if diagonal.is_nan() || diagonal <= 0.0 {
+            return Err(SingularConstraints);
+        }
+        let diagonal = diagonal.sqrt();
+        l[j + j * n] = diagonal;
+        for i in j + 1..n {
+            let mut v = l[i + j * n];
+            for k in 0..j {
+                v -= l[i + k * n] * l[j + k * n];
+            }
+            l[i + j * n] = v / diagonal;
+        }
     }
+    Ok(())
+}
+
+/// Cholesky factor `L` and `b` ⇒ `(L·Lᵀ)⁻¹·b` in place.
+fn cholesky_solve(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = b.len();
+    let columns = l.as_slice().chunks_exact(n);
+    for (i, column) in columns.clone().enumerate() {
+        let (head, tail) = b.split_at_mut(i + 1);
+        let x = head[i] / column[i];
+        head[i] = x;
+        for (b_k, l_ki) in tail.iter_mut().zip(&column[i + 1..]) {
+            *b_k -= l_ki * x;
+        }
+    }
+    for (i, column) in columns.enumerate().rev() {
+        let (head, tail) = b.split_at_mut(i + 1);
+        let dot: f64 = tail.iter().zip(&column[i + 1..]).map(|(b_k, l_ki)| l_ki * b_k).sum();
+        head[i] = (head[i] - dot) / column[i];
+    }
+}
+
+/// `v ⇒` its object part divided by the object's masses, in place.
+fn solve_object_mass(model: &Model, object_mass: &[f64; 3], v: &mut [f64]) {
     let o = model.object_first_dof;
     for j in 0..model.object.dof() {
         v[o + j] /= object_mass[j];
     }
+}
+
+/// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
+fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64; 3], v: &mut [f64]) {
+    for (finger, factor) in model.fingers.iter().zip(finger_factor) {
+        cholesky_solve(factor, &mut v[finger.dofs()]);
+    }
+    solve_object_mass(model, object_mass, v);
 }
 
 /// Active set ⇒ the list of constraint rows (rolling for every active contact, normal for rigid).
@@ -198,6 +247,7 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
     let n = model.dof;
     if ws.jacobian.nrows() != ws.rows.len() {
         ws.jacobian = DMatrix::zeros(ws.rows.len(), n);
+        ws.row_scratch = DVector::zeros(ws.rows.len());
     }
     ws.jacobian.fill(0.0);
     for (i, row) in ws.rows.iter().enumerate() {
@@ -239,16 +289,15 @@ pub fn soft_normal_force_n(law: ContactLaw, deformation_m: f64) -> f64 {
     }
 }
 
-/// Kinematics, torques and `q̇` ⇒ `ws.force` (all generalised forces but constraint forces,
-/// minus `C·ν̇`), friction and input power.
-pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
+/// Kinematics and `q̇` ⇒ `ws.passive_force` (all generalised forces but joint torques and
+/// constraint forces, minus `C·ν̇`) and the friction power.
+pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace) {
     let g = model.gravity_m_per_s2;
     for (finger, kin) in model.fingers.iter().zip(&ws.fingers) {
         kin.coriolis(finger, &mut ws.coriolis, finger.first_dof);
         kin.gravity(finger, g, &mut ws.gravity, finger.first_dof);
     }
     let mut dissipated = 0.0;
-    let mut input = 0.0;
     for finger in &model.fingers {
         for (j, link) in finger.links.iter().enumerate() {
             let i = finger.first_dof + j;
@@ -258,18 +307,17 @@ pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
                 friction += link.coulomb_nm * (link.coulomb_gain_s_per_rad * qd).tanh();
             }
             dissipated += friction * qd;
-            input += torques_nm[i] * qd;
-            ws.force[i] = torques_nm[i] - friction - ws.coriolis[i] - ws.gravity[i];
+            ws.passive_force[i] = -friction - ws.coriolis[i] - ws.gravity[i];
         }
     }
     let o = model.object_first_dof;
     match model.object {
         Object::None => {}
-        Object::Pivoted { .. } => ws.force[o] = 0.0,
+        Object::Pivoted { .. } => ws.passive_force[o] = 0.0,
         Object::Disc { mass_kg, .. } | Object::Slab { mass_kg, .. } => {
-            ws.force[o] = 0.0;
-            ws.force[o + 1] = -mass_kg * g;
-            ws.force[o + 2] = 0.0;
+            ws.passive_force[o] = 0.0;
+            ws.passive_force[o + 1] = -mass_kg * g;
+            ws.passive_force[o + 2] = 0.0;
         }
     }
     for (c, contact) in model.contacts.iter().enumerate() {
@@ -278,44 +326,56 @@ pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
         if f != 0.0 {
             let first = model.fingers[contact.finger].first_dof;
             for (m, &gc) in k.normal.joints.iter().enumerate() {
-                ws.force[first + m] += f * gc;
+                ws.passive_force[first + m] += f * gc;
             }
             match model.object {
                 Object::None => {}
-                Object::Pivoted { .. } => ws.force[o] += f * k.normal.object[2],
+                Object::Pivoted { .. } => ws.passive_force[o] += f * k.normal.object[2],
                 Object::Disc { .. } | Object::Slab { .. } => {
                     for j in 0..3 {
-                        ws.force[o + j] += f * k.normal.object[j];
+                        ws.passive_force[o + j] += f * k.normal.object[j];
                     }
                 }
             }
         }
     }
     ws.dissipated_power_w = dissipated;
+}
+
+/// Passive forces, torques and `q̇` ⇒ `ws.force` (passive forces plus torques) and the input
+/// power.
+pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    ws.force.copy_from(&ws.passive_force);
+    let mut input = 0.0;
+    for (i, &u) in torques_nm.iter().enumerate().take(model.joint_count()) {
+        ws.force[i] += u;
+        input += u * velocity[i];
+    }
     ws.input_power_w = input;
 }
 
-/// Position-level values of the active holonomic rows (0 for non-holonomic rows).
-pub fn row_positions(model: &Model, ws: &Workspace, references: &[contact::RollingReference]) -> DVector<f64> {
-    DVector::from_iterator(
-        ws.rows.len(),
-        ws.rows.iter().map(|row| {
-            let contact = &model.contacts[row.contact];
-            let k = &ws.contacts[row.contact];
-            match row.kind {
-                RowKind::Normal => -k.deformation_m,
-                RowKind::Rolling if contact.rolling_is_holonomic() => contact::rolling_position(
-                    contact,
-                    model.fingers[contact.finger].tip_radius_m,
-                    &ws.fingers[contact.finger],
-                    &ws.object,
-                    k,
-                    &references[row.contact],
-                ),
-                RowKind::Rolling => 0.0,
-            }
-        }),
-    )
+/// Position-level value of an active holonomic row (0 for a non-holonomic row).
+pub fn row_position(model: &Model, ws: &Workspace, references: &[contact::RollingReference], row: &ActiveRow) -> f64 {
+    let contact = &model.contacts[row.contact];
+    let k = &ws.contacts[row.contact];
+    match row.kind {
+        RowKind::Normal => -k.deformation_m,
+        RowKind::Rolling if contact.rolling_is_holonomic() => contact::rolling_position(
+            contact,
+            model.fingers[contact.finger].tip_radius_m,
+            &ws.fingers[contact.finger],
+            &ws.object,
+            k,
+            &references[row.contact],
+        ),
+        RowKind::Rolling => 0.0,
+    }
+}
+
+/// Rows and `ν̇` ⇒ the rate `G_i·ν̇` of row `i`.
+pub fn row_rate(ws: &Workspace, i: usize, velocity: &[f64]) -> f64 {
+    let g = &ws.jacobian;
+    velocity.iter().enumerate().map(|(k, v)| g[(i, k)] * v).sum()
 }
 
 /// Whether row `i` is the derivative of a position constraint.
@@ -331,24 +391,25 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
     let (n, m) = (model.dof, ws.rows.len());
     if ws.minv_gt.ncols() != m {
         ws.minv_gt = DMatrix::zeros(n, m);
-        ws.row_scratch = DVector::zeros(m);
         ws.multipliers = DVector::zeros(m);
-        ws.schur_factor = None;
-    }
-    if m == 0 {
-        return Ok(());
+        ws.schur_factor = DMatrix::zeros(m, m);
     }
     ws.jacobian.transpose_to(&mut ws.minv_gt);
-    for j in 0..m {
-        solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.minv_gt.column_mut(j));
+    for (j, row) in ws.rows.iter().enumerate() {
+        // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
+        let finger = model.contacts[row.contact].finger;
+        let column = &mut ws.minv_gt.as_mut_slice()[j * n..(j + 1) * n];
+        cholesky_solve(&ws.finger_factor[finger], &mut column[model.fingers[finger].dofs()]);
+        solve_object_mass(model, &ws.object_mass, column);
     }
-    let mut storage = match ws.schur_factor.take() {
-        Some(factor) => factor.unpack_dirty(),
-        None => DMatrix::zeros(m, m),
-    };
-    storage.gemm(1.0, &ws.jacobian, &ws.minv_gt, 0.0);
-    ws.schur_factor = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
-    Ok(())
+    // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
+    for j in 0..m {
+        let column = &ws.minv_gt.as_slice()[j * n..(j + 1) * n];
+        for i in j..m {
+            ws.schur_factor[(i, j)] = column.iter().enumerate().map(|(k, x)| ws.jacobian[(i, k)] * x).sum();
+        }
+    }
+    cholesky_in_place(&mut ws.schur_factor)
 }
 
 /// Factors, forces and row biases ⇒ `ws.acceleration` and `ws.multipliers`.
@@ -360,45 +421,68 @@ pub fn solve_accelerations(
     references: &[contact::RollingReference],
 ) {
     ws.acceleration.copy_from(&ws.force);
-    solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.acceleration);
+    solve_mass(
+        model,
+        &ws.finger_factor,
+        &ws.object_mass,
+        ws.acceleration.as_mut_slice(),
+    );
     if ws.rows.is_empty() {
         return;
     }
     for (i, row) in ws.rows.iter().enumerate() {
         let k = &ws.contacts[row.contact];
-        ws.row_scratch[i] = match row.kind {
+        let mut rhs = match row.kind {
             RowKind::Rolling => -k.rolling.bias,
             RowKind::Normal => -k.normal.bias,
         };
+        if let Stabilization::Baumgarte {
+            alpha_per_s,
+            beta_per_s,
+        } = stabilization
+        {
+            rhs -= 2.0 * alpha_per_s * row_rate(ws, i, velocity)
+                + beta_per_s * beta_per_s * row_position(model, ws, references, row);
+        }
+        ws.row_scratch[i] = rhs - row_rate(ws, i, ws.acceleration.as_slice());
     }
-    if let Stabilization::Baumgarte {
-        alpha_per_s,
-        beta_per_s,
-    } = stabilization
-    {
-        let v = nalgebra::DVectorView::from_slice(velocity, velocity.len());
-        let pos = row_positions(model, ws, references);
-        ws.row_scratch.gemv(-2.0 * alpha_per_s, &ws.jacobian, &v, 1.0);
-        ws.row_scratch.axpy(-beta_per_s * beta_per_s, &pos, 1.0);
-    }
-    ws.row_scratch.gemv(-1.0, &ws.jacobian, &ws.acceleration, 1.0);
     ws.multipliers.copy_from(&ws.row_scratch);
-    ws.schur_factor
-        .as_ref()
-        .expect("constraints factored")
-        .solve_mut(&mut ws.multipliers);
+    cholesky_solve(&ws.schur_factor, ws.multipliers.as_mut_slice());
     ws.acceleration.gemv(1.0, &ws.minv_gt, &ws.multipliers, 1.0);
 }
 
-/// Factors and a residual `r` of every row ⇒ `H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest
-/// mass-weighted change of `ν` or `ν̇` that removes it.
-pub fn constraint_correction(ws: &Workspace, residual: &DVector<f64>) -> DVector<f64> {
-    let mut mult = residual.clone();
-    ws.schur_factor
-        .as_ref()
-        .expect("constraints factored")
-        .solve_mut(&mut mult);
-    &ws.minv_gt * mult
+/// Rows and `ν` ⇒ the position of every row in the residual scratch; returns their largest magnitude.
+pub fn load_row_positions(model: &Model, ws: &mut Workspace, references: &[contact::RollingReference]) -> f64 {
+    let mut largest: f64 = 0.0;
+    for (i, row) in ws.rows.iter().enumerate() {
+        let value = row_position(model, ws, references, row);
+        ws.row_scratch[i] = value;
+        largest = largest.max(value.abs());
+    }
+    largest
+}
+
+/// Rows and `ν̇` ⇒ the rate of every row in the residual scratch; returns their largest magnitude.
+pub fn load_row_rates(ws: &mut Workspace, velocity: &[f64]) -> f64 {
+    let mut largest: f64 = 0.0;
+    for i in 0..ws.rows.len() {
+        let value = row_rate(ws, i, velocity);
+        ws.row_scratch[i] = value;
+        largest = largest.max(value.abs());
+    }
+    largest
+}
+
+/// Factors and the residual `r` loaded by [`load_row_positions`] or [`load_row_rates`] ⇒
+/// `x − H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest mass-weighted change of `x` (`ν` or `ν̇`) that
+/// removes it (the scratch is consumed).
+pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
+    if ws.rows.is_empty() {
+        return;
+    }
+    cholesky_solve(&ws.schur_factor, ws.row_scratch.as_mut_slice());
+    let mut x = nalgebra::DVectorViewMut::from_slice(x, ws.minv_gt.nrows());
+    x.gemv(-1.0, &ws.minv_gt, &ws.row_scratch, 1.0);
 }
 
 /// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).
@@ -408,8 +492,9 @@ pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 
         .iter()
         .zip(&ws.finger_mass)
         .map(|(f, h)| {
-            let v = nalgebra::DVectorView::from_slice(&velocity[f.dofs()], f.dof());
-            0.5 * v.dot(&(h * v))
+            let v = &velocity[f.dofs()];
+            let hv = |a: usize| v.iter().enumerate().map(|(b, vb)| h[(a, b)] * vb).sum::<f64>();
+            0.5 * v.iter().enumerate().map(|(a, va)| va * hv(a)).sum::<f64>()
         })
         .sum();
     let o = model.object_first_dof;

@@ -28,6 +28,8 @@ pub struct FingerKinematics {
     pub joint_in_world: Vec<Vector2<f64>>,
     /// `β_j`, absolute angle of link `j`.
     pub link_angle_rad: Vec<f64>,
+    /// `(cos β_j, sin β_j)`, unit vector along link `j`.
+    pub link_direction_in_world: Vec<Vector2<f64>>,
     /// `β̇_j`.
     pub link_rate_rad_per_s: Vec<f64>,
     /// `c_j`, centre of mass of link `j`.
@@ -49,6 +51,7 @@ impl FingerKinematics {
             sign: finger.sign,
             joint_in_world: vec![Vector2::zeros(); n],
             link_angle_rad: vec![0.0; n],
+            link_direction_in_world: vec![Vector2::zeros(); n],
             link_rate_rad_per_s: vec![0.0; n],
             com_in_world: vec![Vector2::zeros(); n],
             com_bias_accel: vec![Vector2::zeros(); n],
@@ -67,28 +70,45 @@ impl FingerKinematics {
 
     /// `(q, q̇)` of this finger ⇒ every field.
     pub fn update(&mut self, finger: &Finger, q: &[f64], qdot: &[f64]) {
+        self.update_positions(finger, q);
+        self.update_rates(finger, qdot);
+    }
+
+    /// `q` ⇒ link angles and directions, joint, centre-of-mass and tip-centre positions.
+    pub fn update_positions(&mut self, finger: &Finger, q: &[f64]) {
         debug_assert_eq!(q.len(), finger.dof());
         let s = finger.sign;
         let mut angle = finger.base_link_angle_rad;
-        let mut rate = 0.0;
         let mut joint = finger.base_in_world;
+        for (j, link) in finger.links.iter().enumerate() {
+            angle += s * q[j];
+            let u = unit(angle);
+            self.joint_in_world[j] = joint;
+            self.link_angle_rad[j] = angle;
+            self.link_direction_in_world[j] = u;
+            self.com_in_world[j] = joint + link.com_m * u;
+            joint += link.length_m * u;
+        }
+        self.tip_center_in_world = joint;
+    }
+
+    /// Link directions (from [`Self::update_positions`]) and `q̇` ⇒ link rates, tip velocity and
+    /// the centripetal (`q̈ = 0`) accelerations.
+    pub fn update_rates(&mut self, finger: &Finger, qdot: &[f64]) {
+        debug_assert_eq!(qdot.len(), finger.dof());
+        let s = finger.sign;
+        let mut rate = 0.0;
         let mut velocity = Vector2::zeros();
         // Centripetal acceleration of the current joint, accumulated link by link.
         let mut bias = Vector2::zeros();
         for (j, link) in finger.links.iter().enumerate() {
-            angle += s * q[j];
             rate += s * qdot[j];
-            let u = unit(angle);
-            self.joint_in_world[j] = joint;
-            self.link_angle_rad[j] = angle;
+            let u = self.link_direction_in_world[j];
             self.link_rate_rad_per_s[j] = rate;
-            self.com_in_world[j] = joint + link.com_m * u;
             self.com_bias_accel[j] = bias - link.com_m * rate * rate * u;
-            joint += link.length_m * u;
             velocity += link.length_m * rate * perp(u);
             bias -= link.length_m * rate * rate * u;
         }
-        self.tip_center_in_world = joint;
         self.tip_velocity = velocity;
         self.tip_bias_accel = bias;
     }
@@ -123,19 +143,32 @@ impl FingerKinematics {
         DMatrix::from_fn(2, n, |r, m| self.tip_jacobian_column(m)[r])
     }
 
-    /// Adds this finger's mass matrix `H(q)` into `mass` at rows/cols `offset..offset+n`:
-    /// `H_ab = Σ_{j ≥ max(a,b)} m_j·(c_j − p_a)·(c_j − p_b) + I_j`.
+    /// `p_{a+1}` for joint `a` (the tip centre after the last joint).
+    fn next_joint(&self, a: usize) -> Vector2<f64> {
+        self.joint_in_world
+            .get(a + 1)
+            .copied()
+            .unwrap_or(self.tip_center_in_world)
+    }
+
+    /// Writes this finger's mass matrix `H(q)` into `mass` at rows/cols `offset..offset+n`:
+    /// `H_ab = Σ_{j ≥ max(a,b)} m_j·(c_j − p_a)·(c_j − p_b) + I_j`, in O(n²) from the distal
+    /// subchains (composite rigid bodies): with `M_b = Σ_{j≥b} m_j`, `S_b = Σ_{j≥b} m_j·(c_j − p_b)`
+    /// and `J_b = Σ_{j≥b} m_j·|c_j − p_b|² + I_j` (parallel axes from joint `b+1` to `b`),
+    /// `H_bb = J_b` and `H_ab = J_b + (p_b − p_a)·S_b` for `a < b`.
     pub fn add_mass_matrix(&self, finger: &Finger, mass: &mut DMatrix<f64>, offset: usize) {
-        let n = self.dof();
-        for a in 0..n {
-            for b in a..n {
-                let mut h = 0.0;
-                for j in b..n {
-                    let link = &finger.links[j];
-                    let c = self.com_in_world[j];
-                    h += link.mass_kg * (c - self.joint_in_world[a]).dot(&(c - self.joint_in_world[b]))
-                        + link.inertia_kgm2;
-                }
+        let (mut mass_kg, mut moment, mut inertia) = (0.0, Vector2::zeros(), 0.0);
+        for (b, link) in finger.links.iter().enumerate().rev() {
+            let p_b = self.joint_in_world[b];
+            let d = self.next_joint(b) - p_b;
+            let c = self.com_in_world[b] - p_b;
+            inertia +=
+                2.0 * d.dot(&moment) + mass_kg * d.norm_squared() + link.mass_kg * c.norm_squared() + link.inertia_kgm2;
+            moment += mass_kg * d + link.mass_kg * c;
+            mass_kg += link.mass_kg;
+            mass[(offset + b, offset + b)] = inertia;
+            for a in 0..b {
+                let h = inertia + (p_b - self.joint_in_world[a]).dot(&moment);
                 mass[(offset + a, offset + b)] = h;
                 mass[(offset + b, offset + a)] = h;
             }
@@ -143,29 +176,31 @@ impl FingerKinematics {
     }
 
     /// Coriolis and centripetal forces `C(q, q̇)·q̇ = Σ_j m_j·J_{c_j}ᵀ·c̈_j|_{q̈=0}` (link
-    /// rotations add nothing: `∂β_j/∂q` is constant), written into `out[offset..offset+n]`.
+    /// rotations add nothing: `∂β_j/∂q` is constant), written into `out[offset..offset+n]`:
+    /// `(C·q̇)_a = s·Σ_{j≥a} m_j·(c_j − p_a)⊥·c̈_j`, accumulated from the tip with
+    /// `B_a = Σ_{j≥a} m_j·c̈_j`.
     pub fn coriolis(&self, finger: &Finger, out: &mut DVector<f64>, offset: usize) {
-        let n = self.dof();
-        for a in 0..n {
-            let mut h = 0.0;
-            for j in a..n {
-                let lever = self.sign * perp(self.com_in_world[j] - self.joint_in_world[a]);
-                h += finger.links[j].mass_kg * lever.dot(&self.com_bias_accel[j]);
-            }
-            out[offset + a] = h;
+        let (mut weighted_accel, mut h) = (Vector2::zeros(), 0.0);
+        for (a, link) in finger.links.iter().enumerate().rev() {
+            let p_a = self.joint_in_world[a];
+            let accel = self.com_bias_accel[a];
+            h += perp(self.next_joint(a) - p_a).dot(&weighted_accel)
+                + link.mass_kg * perp(self.com_in_world[a] - p_a).dot(&accel);
+            weighted_accel += link.mass_kg * accel;
+            out[offset + a] = self.sign * h;
         }
     }
 
     /// Generalised gravity `g(q) = ∂V/∂q` with `V = Σ m_j·g·y_{c_j}` (the sign that appears on
-    /// the left of `H·q̈ + C·q̇ + g = τ`), written into `out[offset..offset+n]`.
+    /// the left of `H·q̈ + C·q̇ + g = τ`), written into `out[offset..offset+n]`:
+    /// `g_a = s·g·Σ_{j≥a} m_j·(c_j − p_a)_x`, accumulated from the tip.
     pub fn gravity(&self, finger: &Finger, gravity_m_per_s2: f64, out: &mut DVector<f64>, offset: usize) {
-        let n = self.dof();
-        for a in 0..n {
-            let mut g = 0.0;
-            for j in a..n {
-                g += finger.links[j].mass_kg * (self.com_in_world[j].x - self.joint_in_world[a].x);
-            }
-            out[offset + a] = self.sign * gravity_m_per_s2 * g;
+        let (mut mass_kg, mut moment_x) = (0.0, 0.0);
+        for (a, link) in finger.links.iter().enumerate().rev() {
+            let p_a = self.joint_in_world[a];
+            moment_x += mass_kg * (self.next_joint(a).x - p_a.x) + link.mass_kg * (self.com_in_world[a].x - p_a.x);
+            mass_kg += link.mass_kg;
+            out[offset + a] = self.sign * gravity_m_per_s2 * moment_x;
         }
     }
 

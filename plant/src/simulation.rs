@@ -110,11 +110,21 @@ pub struct Data {
     /// Last accepted step of the adaptive integrator.
     pub adaptive_step_s: f64,
     pub initial_adjustment: InitialAdjustment,
-    /// `ws` holds the mass and constraint factors of the current position.
-    factored: bool,
+    /// What `ws` holds about the current state.
+    held: Held,
     rk4: integrate::Rk4,
     ws: Workspace,
     report: StepReport,
+}
+
+/// What the workspace holds about the current state, from least to most.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Held {
+    Nothing,
+    /// Position kinematics, constraint rows, mass and constraint factors of the current `ν`.
+    Factors,
+    /// Also rate kinematics and passive forces of the current `ν̇`: only torques are missing.
+    Evaluation,
 }
 
 pub struct Plant {
@@ -142,7 +152,7 @@ impl Plant {
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
-                factored: false,
+                held: Held::Nothing,
                 rk4: integrate::Rk4::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
@@ -278,18 +288,19 @@ impl Plant {
         let stabilization = self.solver.stabilization;
         let data = &mut self.data;
         let time_ns = data.time_ns;
-        // The first evaluation is at the accepted state, whose factors are usually known.
+        // The first evaluation is at the accepted state, of which `ws` usually holds much.
         let mut first = true;
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof;
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
             let (ws, active, refs) = (&mut data.ws, &data.active, &data.references);
-            if std::mem::replace(&mut first, false) && data.factored {
-                evaluate_factored(model, ws, active, refs, stabilization, torques_nm, pos, vel);
-            } else {
-                data.factored = false;
-                evaluate(model, ws, active, refs, stabilization, torques_nm, pos, vel)
-                    .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            let at_state = std::mem::replace(&mut first, false);
+            let held = if at_state { data.held } else { Held::Nothing };
+            data.held = Held::Nothing;
+            evaluate(model, ws, held, active, refs, stabilization, torques_nm, pos, vel)
+                .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            if at_state {
+                data.held = Held::Evaluation;
             }
             dy.rows_mut(0, n).copy_from_slice(vel);
             dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
@@ -390,7 +401,7 @@ impl Plant {
         dynamics::factor_mass(&self.model, ws)?;
         dynamics::update_rows(&self.model, &self.data.active, ws);
         dynamics::factor_constraints(&self.model, ws)?;
-        self.data.factored = true;
+        self.data.held = Held::Factors;
         Ok(())
     }
 
@@ -410,20 +421,17 @@ impl Plant {
         }
         let mut residual = 0.0;
         for _ in 0..PROJECTION_ITERATIONS {
-            if !self.data.factored {
+            if self.data.held == Held::Nothing {
                 self.factor_at_state()?;
             }
-            let values = dynamics::row_positions(&self.model, &self.data.ws, &self.data.references);
-            residual = values.amax();
+            residual = dynamics::load_row_positions(&self.model, &mut self.data.ws, &self.data.references);
             if residual <= PROJECTION_TOLERANCE_M {
                 break;
             }
-            let correction = dynamics::constraint_correction(&self.data.ws, &values);
-            let mut pos = self.data.state.rows_mut(0, n);
-            pos -= correction;
-            self.data.factored = false;
+            dynamics::subtract_correction(&mut self.data.ws, &mut self.data.state.as_mut_slice()[..n]);
+            self.data.held = Held::Nothing;
         }
-        if !self.data.factored {
+        if self.data.held == Held::Nothing {
             self.factor_at_state()?;
         }
         Ok(residual)
@@ -431,18 +439,14 @@ impl Plant {
 
     /// `ν̇` ⇒ `ν̇` satisfying every enforced row (mass-weighted, i.e. the impulsive solution).
     fn project_velocities(&mut self) -> Result<(), dynamics::SingularConstraints> {
-        if !self.data.factored {
+        if self.data.held == Held::Nothing {
             self.factor_at_state()?;
         }
         let n = self.model.dof;
-        let ws = &self.data.ws;
-        if ws.rows.is_empty() {
-            return Ok(());
-        }
-        let rate = &ws.jacobian * self.data.state.rows(n, n);
-        let correction = dynamics::constraint_correction(ws, &rate);
-        let mut vel = self.data.state.rows_mut(n, n);
-        vel -= correction;
+        let velocity = &mut self.data.state.as_mut_slice()[n..2 * n];
+        dynamics::load_row_rates(&mut self.data.ws, velocity);
+        dynamics::subtract_correction(&mut self.data.ws, velocity);
+        self.data.held = Held::Factors;
         Ok(())
     }
 
@@ -484,7 +488,7 @@ impl Plant {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
             dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
-            (&self.data.ws.jacobian * self.data.state.rows(n, n)).amax()
+            dynamics::load_row_rates(&mut self.data.ws, &s[n..2 * n])
         };
         if velocity_violation > INITIAL_VELOCITY_TOLERANCE_M_PER_S && policy == InconsistentInitial::Error {
             return Err(InitError::InconsistentVelocity {
@@ -519,35 +523,21 @@ impl Plant {
         let s = data.state.as_slice();
         let (pos, vel) = (&s[..n], &s[n..2 * n]);
         let singular = |_| StepError::SingularConstraints { time_ns };
-        if data.factored {
-            // The projection left the factors of this position: only velocity terms change.
-            evaluate_factored(
-                model,
-                &mut data.ws,
-                &data.active,
-                &data.references,
-                self.solver.stabilization,
-                torques_nm,
-                pos,
-                vel,
-            );
-        } else {
-            evaluate(
-                model,
-                &mut data.ws,
-                &data.active,
-                &data.references,
-                self.solver.stabilization,
-                torques_nm,
-                pos,
-                vel,
-            )
-            .map_err(singular)?;
-            data.factored = true;
-        }
+        // The projection usually left the factors of this position: only velocity terms change.
+        evaluate(
+            model,
+            &mut data.ws,
+            data.held,
+            &data.active,
+            &data.references,
+            self.solver.stabilization,
+            torques_nm,
+            pos,
+            vel,
+        )
+        .map_err(singular)?;
+        data.held = Held::Evaluation;
         let ws = &data.ws;
-        let row_positions = dynamics::row_positions(model, ws, &data.references);
-        let row_rates = &ws.jacobian * DVector::from_column_slice(vel);
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
@@ -571,9 +561,11 @@ impl Plant {
                     RowKind::Rolling => tangential_force_n = ws.multipliers[i],
                     RowKind::Normal => normal_force_n = ws.multipliers[i],
                 }
-                residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(row_rates[i].abs());
+                let rate = dynamics::row_rate(ws, i, vel);
+                residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(rate.abs());
                 if dynamics::row_is_holonomic(model, row) {
-                    residuals.position_max_m = residuals.position_max_m.max(row_positions[i].abs());
+                    let position = dynamics::row_position(model, ws, &data.references, row);
+                    residuals.position_max_m = residuals.position_max_m.max(position.abs());
                 }
             }
             if data.active[c] {
@@ -686,7 +678,7 @@ impl Plant {
 fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     let finite = state
         .iter()
-        .chain(ws.force.iter())
+        .chain(ws.passive_force.iter())
         .chain(ws.jacobian.iter())
         .all(|v| v.is_finite());
     if finite {
@@ -696,30 +688,13 @@ fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     }
 }
 
-/// An evaluation at a position whose mass and constraint factors are already in `ws`:
-/// velocities, torques ⇒ accelerations and multipliers.
-#[allow(clippy::too_many_arguments)]
-fn evaluate_factored(
-    model: &Model,
-    ws: &mut Workspace,
-    active: &[bool],
-    references: &[RollingReference],
-    stabilization: Stabilization,
-    torques_nm: &[f64],
-    position: &[f64],
-    velocity: &[f64],
-) {
-    dynamics::update_kinematics(model, position, velocity, ws);
-    dynamics::update_forces(model, torques_nm, velocity, ws);
-    dynamics::update_rows(model, active, ws);
-    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
-}
-
-/// One full evaluation: state, torques, active set ⇒ accelerations and multipliers in `ws`.
+/// State, torques, active set and what `ws` already `held` of this state ⇒ accelerations and
+/// multipliers in `ws` (which then holds the whole evaluation of this state).
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &Model,
     ws: &mut Workspace,
+    held: Held,
     active: &[bool],
     references: &[RollingReference],
     stabilization: Stabilization,
@@ -727,11 +702,21 @@ fn evaluate(
     position: &[f64],
     velocity: &[f64],
 ) -> Result<(), dynamics::SingularConstraints> {
-    dynamics::update_kinematics(model, position, velocity, ws);
-    dynamics::factor_mass(model, ws)?;
-    dynamics::update_forces(model, torques_nm, velocity, ws);
-    dynamics::update_rows(model, active, ws);
-    dynamics::factor_constraints(model, ws)?;
+    match held {
+        Held::Nothing => {
+            dynamics::update_kinematics(model, position, velocity, ws);
+            dynamics::factor_mass(model, ws)?;
+            dynamics::update_passive_forces(model, velocity, ws);
+            dynamics::update_rows(model, active, ws);
+            dynamics::factor_constraints(model, ws)?;
+        }
+        Held::Factors => {
+            dynamics::update_rate_kinematics(model, position, velocity, ws);
+            dynamics::update_passive_forces(model, velocity, ws);
+        }
+        Held::Evaluation => {}
+    }
+    dynamics::apply_torques(model, torques_nm, velocity, ws);
     dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
     Ok(())
 }
