@@ -48,8 +48,8 @@ pub struct Workspace {
     /// `passive_force` plus the joint torques.
     pub force: DVector<f64>,
     pub rows: Vec<ActiveRow>,
-    /// `G`, one row per active constraint.
-    pub jacobian: DMatrix<f64>,
+    /// `Gᵀ`: column `i` is active constraint row `i` over `ν`.
+    pub jacobian_transpose: DMatrix<f64>,
     /// `H⁻¹·Gᵀ`.
     minv_gt: DMatrix<f64>,
     /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ` (lower triangle).
@@ -84,7 +84,7 @@ impl Workspace {
             passive_force: DVector::zeros(n),
             force: DVector::zeros(n),
             rows: Vec::new(),
-            jacobian: DMatrix::zeros(0, n),
+            jacobian_transpose: DMatrix::zeros(n, 0),
             minv_gt: DMatrix::zeros(n, 0),
             schur_factor: DMatrix::zeros(0, 0),
             row_scratch: DVector::zeros(0),
@@ -167,7 +167,8 @@ pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularCons
 }
 
 /// Symmetric positive definite `a` ⇒ its Cholesky factor `L` (`a = L·Lᵀ`) in the lower
-/// triangle, in place (only the lower triangle is read); error unless positive definite.
+/// triangle, in place, with `1/L_jj` stored on the diagonal (solves then multiply instead of
+/// divide); only the lower triangle is read. Error unless positive definite.
 fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
     let n = a.nrows();
     let l = a.as_mut_slice(); // column-major: (i, j) at i + j·n
@@ -179,35 +180,38 @@ fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
         if diagonal.is_nan() || diagonal <= 0.0 {
             return Err(SingularConstraints);
         }
-        let diagonal = diagonal.sqrt();
-        l[j + j * n] = diagonal;
+        let inverse_diagonal = 1.0 / diagonal.sqrt();
+        l[j + j * n] = inverse_diagonal;
         for i in j + 1..n {
             let mut v = l[i + j * n];
             for k in 0..j {
                 v -= l[i + k * n] * l[j + k * n];
             }
-            l[i + j * n] = v / diagonal;
+            l[i + j * n] = v * inverse_diagonal;
         }
     }
     Ok(())
 }
 
-/// Cholesky factor `L` and `b` ⇒ `(L·Lᵀ)⁻¹·b` in place.
+/// Factor from [`cholesky_in_place`] and `b` ⇒ `(L·Lᵀ)⁻¹·b` in place.
 fn cholesky_solve(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = b.len();
-    let columns = l.as_slice().chunks_exact(n);
-    for (i, column) in columns.clone().enumerate() {
-        let (head, tail) = b.split_at_mut(i + 1);
-        let x = head[i] / column[i];
-        head[i] = x;
-        for (b_k, l_ki) in tail.iter_mut().zip(&column[i + 1..]) {
-            *b_k -= l_ki * x;
+    let l = &l.as_slice()[..n * n];
+    for i in 0..n {
+        let column = &l[i * n..i * n + n];
+        let x = b[i] * column[i];
+        b[i] = x;
+        for k in i + 1..n {
+            b[k] -= column[k] * x;
         }
     }
-    for (i, column) in columns.enumerate().rev() {
-        let (head, tail) = b.split_at_mut(i + 1);
-        let dot: f64 = tail.iter().zip(&column[i + 1..]).map(|(b_k, l_ki)| l_ki * b_k).sum();
-        head[i] = (head[i] - dot) / column[i];
+    for i in (0..n).rev() {
+        let column = &l[i * n..i * n + n];
+        let mut dot = 0.0;
+        for k in i + 1..n {
+            dot += column[k] * b[k];
+        }
+        b[i] = (b[i] - dot) * column[i];
     }
 }
 
@@ -245,11 +249,11 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
         }
     }
     let n = model.dof;
-    if ws.jacobian.nrows() != ws.rows.len() {
-        ws.jacobian = DMatrix::zeros(ws.rows.len(), n);
+    if ws.jacobian_transpose.ncols() != ws.rows.len() {
+        ws.jacobian_transpose = DMatrix::zeros(n, ws.rows.len());
         ws.row_scratch = DVector::zeros(ws.rows.len());
     }
-    ws.jacobian.fill(0.0);
+    ws.jacobian_transpose.as_mut_slice().fill(0.0);
     for (i, row) in ws.rows.iter().enumerate() {
         let contact = &model.contacts[row.contact];
         let k = &ws.contacts[row.contact];
@@ -257,25 +261,44 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
             RowKind::Rolling => &k.rolling,
             RowKind::Normal => &k.normal,
         };
-        scatter_row(model, contact.finger, r, &mut ws.jacobian, i);
+        scatter_row(model, contact.finger, r, column_mut(&mut ws.jacobian_transpose, i));
     }
 }
 
-/// A contact row over one finger's joints and the object ⇒ row `i` of a matrix over `ν`.
-fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut DMatrix<f64>, i: usize) {
-    let first = model.fingers[finger].first_dof;
-    for (m, &c) in row.joints.iter().enumerate() {
-        out[(i, first + m)] = c;
+/// Column `j` of a (column-major) matrix.
+fn column(a: &DMatrix<f64>, j: usize) -> &[f64] {
+    let n = a.nrows();
+    &a.as_slice()[j * n..(j + 1) * n]
+}
+
+fn column_mut(a: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
+    let n = a.nrows();
+    &mut a.as_mut_slice()[j * n..(j + 1) * n]
+}
+
+/// `x ⇒ x + scale·A·c`, column by column.
+fn add_columns(a: &DMatrix<f64>, scale: f64, c: &[f64], x: &mut [f64]) {
+    for (j, &c_j) in c.iter().enumerate() {
+        let f = scale * c_j;
+        for (x_k, a_kj) in x.iter_mut().zip(column(a, j)) {
+            *x_k += f * a_kj;
+        }
     }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// A contact row over one finger's joints and the object ⇒ the same row over `ν`.
+fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut [f64]) {
+    let first = model.fingers[finger].first_dof;
+    out[first..first + row.joints.len()].copy_from_slice(&row.joints);
     let o = model.object_first_dof;
     match model.object {
         Object::None => {}
-        Object::Pivoted { .. } => out[(i, o)] = row.object[2],
-        Object::Disc { .. } | Object::Slab { .. } => {
-            for (j, &c) in row.object.iter().enumerate() {
-                out[(i, o + j)] = c;
-            }
-        }
+        Object::Pivoted { .. } => out[o] = row.object[2],
+        Object::Disc { .. } | Object::Slab { .. } => out[o..o + 3].copy_from_slice(&row.object),
     }
 }
 
@@ -297,6 +320,8 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
         kin.coriolis(finger, &mut ws.coriolis, finger.first_dof);
         kin.gravity(finger, g, &mut ws.gravity, finger.first_dof);
     }
+    let force = ws.passive_force.as_mut_slice();
+    let (coriolis, gravity) = (ws.coriolis.as_slice(), ws.gravity.as_slice());
     let mut dissipated = 0.0;
     for finger in &model.fingers {
         for (j, link) in finger.links.iter().enumerate() {
@@ -307,33 +332,32 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
                 friction += link.coulomb_nm * (link.coulomb_gain_s_per_rad * qd).tanh();
             }
             dissipated += friction * qd;
-            ws.passive_force[i] = -friction - ws.coriolis[i] - ws.gravity[i];
+            force[i] = -friction - coriolis[i] - gravity[i];
         }
     }
     let o = model.object_first_dof;
     match model.object {
         Object::None => {}
-        Object::Pivoted { .. } => ws.passive_force[o] = 0.0,
+        Object::Pivoted { .. } => force[o] = 0.0,
         Object::Disc { mass_kg, .. } | Object::Slab { mass_kg, .. } => {
-            ws.passive_force[o] = 0.0;
-            ws.passive_force[o + 1] = -mass_kg * g;
-            ws.passive_force[o + 2] = 0.0;
+            force[o] = 0.0;
+            force[o + 1] = -mass_kg * g;
+            force[o + 2] = 0.0;
         }
     }
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let k = &ws.contacts[c];
+    for (contact, k) in model.contacts.iter().zip(&ws.contacts) {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
             let first = model.fingers[contact.finger].first_dof;
-            for (m, &gc) in k.normal.joints.iter().enumerate() {
-                ws.passive_force[first + m] += f * gc;
+            for (out, gc) in force[first..].iter_mut().zip(&k.normal.joints) {
+                *out += f * gc;
             }
             match model.object {
                 Object::None => {}
-                Object::Pivoted { .. } => ws.passive_force[o] += f * k.normal.object[2],
+                Object::Pivoted { .. } => force[o] += f * k.normal.object[2],
                 Object::Disc { .. } | Object::Slab { .. } => {
-                    for j in 0..3 {
-                        ws.passive_force[o + j] += f * k.normal.object[j];
+                    for (out, gc) in force[o..o + 3].iter_mut().zip(&k.normal.object) {
+                        *out += f * gc;
                     }
                 }
             }
@@ -345,11 +369,12 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
 /// Passive forces, torques and `q̇` ⇒ `ws.force` (passive forces plus torques) and the input
 /// power.
 pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
-    ws.force.copy_from(&ws.passive_force);
+    let force = ws.force.as_mut_slice();
+    force.copy_from_slice(ws.passive_force.as_slice());
     let mut input = 0.0;
-    for (i, &u) in torques_nm.iter().enumerate().take(model.joint_count()) {
-        ws.force[i] += u;
-        input += u * velocity[i];
+    for ((f, u), qd) in force.iter_mut().zip(&torques_nm[..model.joint_count()]).zip(velocity) {
+        *f += u;
+        input += u * qd;
     }
     ws.input_power_w = input;
 }
@@ -374,8 +399,7 @@ pub fn row_position(model: &Model, ws: &Workspace, references: &[contact::Rollin
 
 /// Rows and `ν̇` ⇒ the rate `G_i·ν̇` of row `i`.
 pub fn row_rate(ws: &Workspace, i: usize, velocity: &[f64]) -> f64 {
-    let g = &ws.jacobian;
-    velocity.iter().enumerate().map(|(k, v)| g[(i, k)] * v).sum()
+    dot(column(&ws.jacobian_transpose, i), velocity)
 }
 
 /// Whether row `i` is the derivative of a position constraint.
@@ -394,19 +418,20 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         ws.multipliers = DVector::zeros(m);
         ws.schur_factor = DMatrix::zeros(m, m);
     }
-    ws.jacobian.transpose_to(&mut ws.minv_gt);
+    ws.minv_gt
+        .as_mut_slice()
+        .copy_from_slice(ws.jacobian_transpose.as_slice());
     for (j, row) in ws.rows.iter().enumerate() {
         // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
         let finger = model.contacts[row.contact].finger;
-        let column = &mut ws.minv_gt.as_mut_slice()[j * n..(j + 1) * n];
-        cholesky_solve(&ws.finger_factor[finger], &mut column[model.fingers[finger].dofs()]);
-        solve_object_mass(model, &ws.object_mass, column);
+        let x = column_mut(&mut ws.minv_gt, j);
+        cholesky_solve(&ws.finger_factor[finger], &mut x[model.fingers[finger].dofs()]);
+        solve_object_mass(model, &ws.object_mass, x);
     }
     // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
     for j in 0..m {
-        let column = &ws.minv_gt.as_slice()[j * n..(j + 1) * n];
         for i in j..m {
-            ws.schur_factor[(i, j)] = column.iter().enumerate().map(|(k, x)| ws.jacobian[(i, k)] * x).sum();
+            ws.schur_factor[(i, j)] = dot(column(&ws.jacobian_transpose, i), column(&ws.minv_gt, j));
         }
     }
     cholesky_in_place(&mut ws.schur_factor)
@@ -420,7 +445,7 @@ pub fn solve_accelerations(
     stabilization: Stabilization,
     references: &[contact::RollingReference],
 ) {
-    ws.acceleration.copy_from(&ws.force);
+    ws.acceleration.as_mut_slice().copy_from_slice(ws.force.as_slice());
     solve_mass(
         model,
         &ws.finger_factor,
@@ -446,9 +471,14 @@ pub fn solve_accelerations(
         }
         ws.row_scratch[i] = rhs - row_rate(ws, i, ws.acceleration.as_slice());
     }
-    ws.multipliers.copy_from(&ws.row_scratch);
+    ws.multipliers.as_mut_slice().copy_from_slice(ws.row_scratch.as_slice());
     cholesky_solve(&ws.schur_factor, ws.multipliers.as_mut_slice());
-    ws.acceleration.gemv(1.0, &ws.minv_gt, &ws.multipliers, 1.0);
+    add_columns(
+        &ws.minv_gt,
+        1.0,
+        ws.multipliers.as_slice(),
+        ws.acceleration.as_mut_slice(),
+    );
 }
 
 /// Rows and `ν` ⇒ the position of every row in the residual scratch; returns their largest magnitude.
@@ -481,8 +511,7 @@ pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
         return;
     }
     cholesky_solve(&ws.schur_factor, ws.row_scratch.as_mut_slice());
-    let mut x = nalgebra::DVectorViewMut::from_slice(x, ws.minv_gt.nrows());
-    x.gemv(-1.0, &ws.minv_gt, &ws.row_scratch, 1.0);
+    add_columns(&ws.minv_gt, -1.0, ws.row_scratch.as_slice(), x);
 }
 
 /// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).

@@ -25,19 +25,23 @@ impl Rk4 {
         }
         let [k1, k2, k3, k4] = &mut self.k;
         f(y, k1)?;
-        self.stage.copy_from(y);
-        self.stage.axpy(0.5 * h, k1, 1.0);
+        stage_state(&mut self.stage, y, 0.5 * h, k1);
         f(&self.stage, k2)?;
-        self.stage.copy_from(y);
-        self.stage.axpy(0.5 * h, k2, 1.0);
+        stage_state(&mut self.stage, y, 0.5 * h, k2);
         f(&self.stage, k3)?;
-        self.stage.copy_from(y);
-        self.stage.axpy(h, k3, 1.0);
+        stage_state(&mut self.stage, y, h, k3);
         f(&self.stage, k4)?;
-        for i in 0..n {
-            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        for (i, y_i) in y.as_mut_slice().iter_mut().enumerate() {
+            *y_i += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
         Ok(())
+    }
+}
+
+/// `y, h, k ⇒ stage = y + h·k`.
+fn stage_state(stage: &mut DVector<f64>, y: &DVector<f64>, h: f64, k: &DVector<f64>) {
+    for ((s, y), k) in stage.as_mut_slice().iter_mut().zip(y.as_slice()).zip(k.as_slice()) {
+        *s = h * k + y;
     }
 }
 

@@ -157,6 +157,8 @@ impl FingerKinematics {
     /// and `J_b = Σ_{j≥b} m_j·|c_j − p_b|² + I_j` (parallel axes from joint `b+1` to `b`),
     /// `H_bb = J_b` and `H_ab = J_b + (p_b − p_a)·S_b` for `a < b`.
     pub fn add_mass_matrix(&self, finger: &Finger, mass: &mut DMatrix<f64>, offset: usize) {
+        let stride = mass.nrows();
+        let mass = mass.as_mut_slice(); // column-major: (r, c) at r + c·stride
         let (mut mass_kg, mut moment, mut inertia) = (0.0, Vector2::zeros(), 0.0);
         for (b, link) in finger.links.iter().enumerate().rev() {
             let p_b = self.joint_in_world[b];
@@ -166,11 +168,12 @@ impl FingerKinematics {
                 2.0 * d.dot(&moment) + mass_kg * d.norm_squared() + link.mass_kg * c.norm_squared() + link.inertia_kgm2;
             moment += mass_kg * d + link.mass_kg * c;
             mass_kg += link.mass_kg;
-            mass[(offset + b, offset + b)] = inertia;
-            for a in 0..b {
-                let h = inertia + (p_b - self.joint_in_world[a]).dot(&moment);
-                mass[(offset + a, offset + b)] = h;
-                mass[(offset + b, offset + a)] = h;
+            let (row_b, column_b) = (offset + b, (offset + b) * stride);
+            mass[row_b + column_b] = inertia;
+            for (a, p_a) in self.joint_in_world[..b].iter().enumerate() {
+                let h = inertia + (p_b - p_a).dot(&moment);
+                mass[offset + a + column_b] = h;
+                mass[row_b + (offset + a) * stride] = h;
             }
         }
     }
@@ -180,6 +183,7 @@ impl FingerKinematics {
     /// `(C·q̇)_a = s·Σ_{j≥a} m_j·(c_j − p_a)⊥·c̈_j`, accumulated from the tip with
     /// `B_a = Σ_{j≥a} m_j·c̈_j`.
     pub fn coriolis(&self, finger: &Finger, out: &mut DVector<f64>, offset: usize) {
+        let out = &mut out.as_mut_slice()[offset..offset + self.dof()];
         let (mut weighted_accel, mut h) = (Vector2::zeros(), 0.0);
         for (a, link) in finger.links.iter().enumerate().rev() {
             let p_a = self.joint_in_world[a];
@@ -187,7 +191,7 @@ impl FingerKinematics {
             h += perp(self.next_joint(a) - p_a).dot(&weighted_accel)
                 + link.mass_kg * perp(self.com_in_world[a] - p_a).dot(&accel);
             weighted_accel += link.mass_kg * accel;
-            out[offset + a] = self.sign * h;
+            out[a] = self.sign * h;
         }
     }
 
@@ -195,12 +199,13 @@ impl FingerKinematics {
     /// the left of `H·q̈ + C·q̇ + g = τ`), written into `out[offset..offset+n]`:
     /// `g_a = s·g·Σ_{j≥a} m_j·(c_j − p_a)_x`, accumulated from the tip.
     pub fn gravity(&self, finger: &Finger, gravity_m_per_s2: f64, out: &mut DVector<f64>, offset: usize) {
+        let out = &mut out.as_mut_slice()[offset..offset + self.dof()];
         let (mut mass_kg, mut moment_x) = (0.0, 0.0);
         for (a, link) in finger.links.iter().enumerate().rev() {
             let p_a = self.joint_in_world[a];
             moment_x += mass_kg * (self.next_joint(a).x - p_a.x) + link.mass_kg * (self.com_in_world[a].x - p_a.x);
             mass_kg += link.mass_kg;
-            out[offset + a] = self.sign * gravity_m_per_s2 * moment_x;
+            out[a] = self.sign * gravity_m_per_s2 * moment_x;
         }
     }
 

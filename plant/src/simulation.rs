@@ -302,8 +302,8 @@ impl Plant {
             if at_state {
                 data.held = Held::Evaluation;
             }
-            dy.rows_mut(0, n).copy_from_slice(vel);
-            dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
+            dy.as_mut_slice()[..n].copy_from_slice(vel);
+            dy.as_mut_slice()[n..2 * n].copy_from_slice(data.ws.acceleration.as_slice());
             dy[2 * n] = data.ws.dissipated_power_w;
             dy[2 * n + 1] = data.ws.input_power_w;
             Ok(())
@@ -312,7 +312,7 @@ impl Plant {
 
     /// A new substep state ⇒ stored, factored, contact set updated (events), projected.
     fn accept(&mut self, next: DVector<f64>, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
-        if next.iter().any(|v| !v.is_finite()) {
+        if next.as_slice().iter().any(|v| !v.is_finite()) {
             return Err(StepError::Diverged {
                 time_ns: self.data.time_ns,
             });
@@ -679,7 +679,7 @@ fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     let finite = state
         .iter()
         .chain(ws.passive_force.iter())
-        .chain(ws.jacobian.iter())
+        .chain(ws.jacobian_transpose.iter())
         .all(|v| v.is_finite());
     if finite {
         StepError::SingularConstraints { time_ns }
