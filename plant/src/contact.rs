@@ -89,8 +89,6 @@ pub struct ContactKinematics {
     pub distance_m: f64,
     /// `δ` (> 0 when pressed in).
     pub deformation_m: f64,
-    /// Paper 000's `α = atan(−n_y/n_x)`, the normal's angle to the horizontal.
-    pub alpha_rad: f64,
     /// Separation rate `ṡ = −δ̇` (row `G_n`, `ṡ = G_n·ν̇`).
     pub normal: Row,
     /// Rolling row of the contact's rolling form.
@@ -100,6 +98,12 @@ pub struct ContactKinematics {
 }
 
 impl ContactKinematics {
+    /// Paper 000's `α = atan(−n_y/n_x)`, the normal's angle to the horizontal (for reports:
+    /// the dynamics never need it).
+    pub fn alpha_rad(&self) -> f64 {
+        (-self.normal_in_world.y / self.normal_in_world.x).atan()
+    }
+
     pub fn new(finger_dof: usize) -> Self {
         Self {
             normal_in_world: Vector2::zeros(),
@@ -107,7 +111,6 @@ impl ContactKinematics {
             contact_point_in_world: Vector2::zeros(),
             distance_m: 0.0,
             deformation_m: 0.0,
-            alpha_rad: 0.0,
             normal: Row::new(finger_dof),
             rolling: Row::new(finger_dof),
             slip_velocity_m_per_s: 0.0,
@@ -150,7 +153,6 @@ pub fn evaluate(
     let o_dot = kin.tip_velocity;
     let a_o = kin.tip_bias_accel;
     let theta_rate = object.angular_velocity_rad_per_s;
-    let n_joints = kin.dof();
     // `w` rows (tip − object along n⊥) are built first, then scaled by −s into `v_t` rows.
     match contact.surface {
         Surface::Disc { radius_m: big_r } => {
@@ -166,8 +168,8 @@ pub fn evaluate(
             out.deformation_m = tip_radius_m + big_r - dist;
             out.contact_point_in_world = object.position_in_world - big_r * n;
             // ṡ = n·(ṗ − Ȯ)
-            for m in 0..n_joints {
-                out.normal.joints[m] = -n.dot(&kin.tip_jacobian_column(m));
+            for (g, column) in out.normal.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
+                *g = -n.dot(&column);
             }
             out.normal.object = [n.x, n.y, 0.0];
             out.normal.bias = dist * gamma_rate * gamma_rate - n.dot(&a_o);
@@ -178,16 +180,16 @@ pub fn evaluate(
             let r = &mut out.rolling;
             match contact.rolling {
                 RollingForm::Exact => {
-                    for m in 0..n_joints {
-                        r.joints[m] = np.dot(&kin.tip_jacobian_column(m)) + rho_tip * s;
+                    for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
+                        *g = np.dot(&column) + rho_tip * s;
                     }
                     r.object = [-np.x, -np.y, big_r];
                     r.bias = dist_rate * (gamma_rate + beta_rate) + np.dot(&a_o);
                 }
                 RollingForm::Paper => {
                     let k = tip_radius_m / dist;
-                    for m in 0..n_joints {
-                        r.joints[m] = k * np.dot(&kin.tip_jacobian_column(m)) + tip_radius_m * s;
+                    for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
+                        *g = k * np.dot(&column) + tip_radius_m * s;
                     }
                     r.object = [-k * np.x, -k * np.y, big_r];
                     r.bias = k * (2.0 * gamma_rate * dist_rate + np.dot(&a_o));
@@ -206,8 +208,8 @@ pub fn evaluate(
             out.deformation_m = tip_radius_m - dist;
             out.contact_point_in_world = o - dist * m_w;
             // ṡ = ḋ = θ̇·m⊥·e + m·(Ȯ − ṗ)
-            for j in 0..n_joints {
-                out.normal.joints[j] = m_w.dot(&kin.tip_jacobian_column(j));
+            for (g, column) in out.normal.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
+                *g = m_w.dot(&column);
             }
             out.normal.object = [-m_w.x, -m_w.y, mp.dot(&e)];
             out.normal.bias =
@@ -217,8 +219,8 @@ pub fn evaluate(
             let u = mp.dot(&e_dot) - dist * beta_rate - face.offset_m * theta_rate;
             out.slip_velocity_m_per_s = s * u;
             let r = &mut out.rolling;
-            for j in 0..n_joints {
-                r.joints[j] = -(mp.dot(&kin.tip_jacobian_column(j)) - dist * s);
+            for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
+                *g = -(mp.dot(&column) - dist * s);
             }
             r.object = [mp.x, mp.y, face.offset_m];
             r.bias = -(-theta_rate * m_w.dot(&e_dot) + mp.dot(&a_o) - dist_rate * beta_rate);
@@ -235,7 +237,6 @@ pub fn evaluate(
     r.bias *= -s;
     let np = perp(out.normal_in_world);
     out.tangent_in_world = s * np;
-    out.alpha_rad = (-out.normal_in_world.y / out.normal_in_world.x).atan();
 }
 
 /// Current geometry ⇒ the reference that makes the holonomic rolling constraint zero now.

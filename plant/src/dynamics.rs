@@ -39,7 +39,7 @@ pub struct Workspace {
     pub object: ObjectState,
     /// Each finger's mass matrix `H_i(q_i)` (the plant's `H` is block diagonal).
     pub finger_mass: Vec<DMatrix<f64>>,
-    /// Cholesky factors `L_i` of `finger_mass` (`H_i = L_i·L_iᵀ`, lower triangles).
+    /// `L_i·D_i·L_iᵀ` factors of `finger_mass` (see [`factor_ldlt`]).
     finger_factor: Vec<DMatrix<f64>>,
     /// Diagonal of the object's mass matrix.
     pub object_mass: [f64; 3],
@@ -52,7 +52,7 @@ pub struct Workspace {
     pub jacobian_transpose: DMatrix<f64>,
     /// `H⁻¹·Gᵀ`.
     minv_gt: DMatrix<f64>,
-    /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ` (lower triangle).
+    /// `L·D·Lᵀ` factors of the Schur complement `G·H⁻¹·Gᵀ`.
     schur_factor: DMatrix<f64>,
     /// A value per row: right-hand sides and residuals.
     row_scratch: DVector<f64>,
@@ -154,8 +154,10 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
 pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
     for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
         kin.add_mass_matrix(finger, &mut ws.finger_mass[i], 0);
-        ws.finger_factor[i].copy_from(&ws.finger_mass[i]);
-        cholesky_in_place(&mut ws.finger_factor[i])?;
+        ws.finger_factor[i]
+            .as_mut_slice()
+            .copy_from_slice(ws.finger_mass[i].as_slice());
+        factor_ldlt(&mut ws.finger_factor[i])?;
     }
     let (mass, inertia) = model.object.mass_and_inertia();
     ws.object_mass = match model.object {
@@ -166,52 +168,54 @@ pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularCons
     Ok(())
 }
 
-/// Symmetric positive definite `a` ⇒ its Cholesky factor `L` (`a = L·Lᵀ`) in the lower
-/// triangle, in place, with `1/L_jj` stored on the diagonal (solves then multiply instead of
-/// divide); only the lower triangle is read. Error unless positive definite.
-fn cholesky_in_place(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
+/// Symmetric positive definite `a` ⇒ its factors `a = L·D·Lᵀ` in place: `D` on the diagonal,
+/// the unit lower-triangular `L` below it (only the lower triangle is read). No square roots,
+/// one division per column. Error unless positive definite.
+fn factor_ldlt(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
     let n = a.nrows();
     let l = a.as_mut_slice(); // column-major: (i, j) at i + j·n
     for j in 0..n {
-        let mut diagonal = l[j + j * n];
+        let mut d = l[j + j * n];
         for k in 0..j {
-            diagonal -= l[j + k * n] * l[j + k * n];
+            d -= l[j + k * n] * l[j + k * n] * l[k + k * n];
         }
-        if diagonal.is_nan() || diagonal <= 0.0 {
+        if d.is_nan() || d <= 0.0 {
             return Err(SingularConstraints);
         }
-        let inverse_diagonal = 1.0 / diagonal.sqrt();
-        l[j + j * n] = inverse_diagonal;
+        l[j + j * n] = d;
+        let inverse_d = 1.0 / d;
         for i in j + 1..n {
             let mut v = l[i + j * n];
             for k in 0..j {
-                v -= l[i + k * n] * l[j + k * n];
+                v -= l[i + k * n] * l[j + k * n] * l[k + k * n];
             }
-            l[i + j * n] = v * inverse_diagonal;
+            l[i + j * n] = v * inverse_d;
         }
     }
     Ok(())
 }
 
-/// Factor from [`cholesky_in_place`] and `b` ⇒ `(L·Lᵀ)⁻¹·b` in place.
-fn cholesky_solve(l: &DMatrix<f64>, b: &mut [f64]) {
+/// Factors from [`factor_ldlt`] and `b` ⇒ `(L·D·Lᵀ)⁻¹·b` in place.
+fn solve_ldlt(l: &DMatrix<f64>, b: &mut [f64]) {
     let n = b.len();
     let l = &l.as_slice()[..n * n];
+    // L·y = b, column by column.
     for i in 0..n {
-        let column = &l[i * n..i * n + n];
-        let x = b[i] * column[i];
-        b[i] = x;
+        let (column, y_i) = (&l[i * n..i * n + n], b[i]);
         for k in i + 1..n {
-            b[k] -= column[k] * x;
+            b[k] -= column[k] * y_i;
         }
     }
+    // D·z = y.
+    for (i, b_i) in b.iter_mut().enumerate() {
+        *b_i /= l[i + i * n];
+    }
+    // Lᵀ·x = z, row by row of L.
     for i in (0..n).rev() {
-        let column = &l[i * n..i * n + n];
-        let mut dot = 0.0;
-        for k in i + 1..n {
-            dot += column[k] * b[k];
+        let x_i = b[i];
+        for k in 0..i {
+            b[k] -= l[i + k * n] * x_i;
         }
-        b[i] = (b[i] - dot) * column[i];
     }
 }
 
@@ -226,7 +230,7 @@ fn solve_object_mass(model: &Model, object_mass: &[f64; 3], v: &mut [f64]) {
 /// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
 fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64; 3], v: &mut [f64]) {
     for (finger, factor) in model.fingers.iter().zip(finger_factor) {
-        cholesky_solve(factor, &mut v[finger.dofs()]);
+        solve_ldlt(factor, &mut v[finger.dofs()]);
     }
     solve_object_mass(model, object_mass, v);
 }
@@ -286,8 +290,17 @@ fn add_columns(a: &DMatrix<f64>, scale: f64, c: &[f64], x: &mut [f64]) {
     }
 }
 
+/// `a·b` with four partial sums (short dependency chains, vectorisable).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let mut partial = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            partial[l] += x[l] * y[l];
+        }
+    }
+    (partial[0] + partial[1]) + (partial[2] + partial[3]) + tail
 }
 
 /// A contact row over one finger's joints and the object ⇒ the same row over `ν`.
@@ -425,7 +438,7 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
         let finger = model.contacts[row.contact].finger;
         let x = column_mut(&mut ws.minv_gt, j);
-        cholesky_solve(&ws.finger_factor[finger], &mut x[model.fingers[finger].dofs()]);
+        solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers[finger].dofs()]);
         solve_object_mass(model, &ws.object_mass, x);
     }
     // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
@@ -434,7 +447,7 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
             ws.schur_factor[(i, j)] = dot(column(&ws.jacobian_transpose, i), column(&ws.minv_gt, j));
         }
     }
-    cholesky_in_place(&mut ws.schur_factor)
+    factor_ldlt(&mut ws.schur_factor)
 }
 
 /// Factors, forces and row biases ⇒ `ws.acceleration` and `ws.multipliers`.
@@ -472,7 +485,7 @@ pub fn solve_accelerations(
         ws.row_scratch[i] = rhs - row_rate(ws, i, ws.acceleration.as_slice());
     }
     ws.multipliers.as_mut_slice().copy_from_slice(ws.row_scratch.as_slice());
-    cholesky_solve(&ws.schur_factor, ws.multipliers.as_mut_slice());
+    solve_ldlt(&ws.schur_factor, ws.multipliers.as_mut_slice());
     add_columns(
         &ws.minv_gt,
         1.0,
@@ -510,7 +523,7 @@ pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
     if ws.rows.is_empty() {
         return;
     }
-    cholesky_solve(&ws.schur_factor, ws.row_scratch.as_mut_slice());
+    solve_ldlt(&ws.schur_factor, ws.row_scratch.as_mut_slice());
     add_columns(&ws.minv_gt, -1.0, ws.row_scratch.as_slice(), x);
 }
 

@@ -76,17 +76,19 @@ impl FingerKinematics {
 
     /// `q` ⇒ link angles and directions, joint, centre-of-mass and tip-centre positions.
     pub fn update_positions(&mut self, finger: &Finger, q: &[f64]) {
-        debug_assert_eq!(q.len(), finger.dof());
+        let n = finger.dof();
+        let (q, joints, angles) = (&q[..n], &mut self.joint_in_world[..n], &mut self.link_angle_rad[..n]);
+        let (directions, coms) = (&mut self.link_direction_in_world[..n], &mut self.com_in_world[..n]);
         let s = finger.sign;
         let mut angle = finger.base_link_angle_rad;
         let mut joint = finger.base_in_world;
         for (j, link) in finger.links.iter().enumerate() {
             angle += s * q[j];
             let u = unit(angle);
-            self.joint_in_world[j] = joint;
-            self.link_angle_rad[j] = angle;
-            self.link_direction_in_world[j] = u;
-            self.com_in_world[j] = joint + link.com_m * u;
+            joints[j] = joint;
+            angles[j] = angle;
+            directions[j] = u;
+            coms[j] = joint + link.com_m * u;
             joint += link.length_m * u;
         }
         self.tip_center_in_world = joint;
@@ -95,7 +97,9 @@ impl FingerKinematics {
     /// Link directions (from [`Self::update_positions`]) and `q̇` ⇒ link rates, tip velocity and
     /// the centripetal (`q̈ = 0`) accelerations.
     pub fn update_rates(&mut self, finger: &Finger, qdot: &[f64]) {
-        debug_assert_eq!(qdot.len(), finger.dof());
+        let n = finger.dof();
+        let (qdot, directions) = (&qdot[..n], &self.link_direction_in_world[..n]);
+        let (rates, com_accels) = (&mut self.link_rate_rad_per_s[..n], &mut self.com_bias_accel[..n]);
         let s = finger.sign;
         let mut rate = 0.0;
         let mut velocity = Vector2::zeros();
@@ -103,9 +107,9 @@ impl FingerKinematics {
         let mut bias = Vector2::zeros();
         for (j, link) in finger.links.iter().enumerate() {
             rate += s * qdot[j];
-            let u = self.link_direction_in_world[j];
-            self.link_rate_rad_per_s[j] = rate;
-            self.com_bias_accel[j] = bias - link.com_m * rate * rate * u;
+            let u = directions[j];
+            rates[j] = rate;
+            com_accels[j] = bias - link.com_m * rate * rate * u;
             velocity += link.length_m * rate * perp(u);
             bias -= link.length_m * rate * rate * u;
         }
@@ -134,7 +138,17 @@ impl FingerKinematics {
 
     /// Column `m` of the tip-centre Jacobian `J_O = ∂O/∂q`.
     pub fn tip_jacobian_column(&self, m: usize) -> Vector2<f64> {
-        self.sign * perp(self.tip_center_in_world - self.joint_in_world[m])
+        self.tip_column_about(self.joint_in_world[m])
+    }
+
+    /// The columns of `J_O = ∂O/∂q`, in joint order.
+    pub fn tip_jacobian_columns(&self) -> impl Iterator<Item = Vector2<f64>> + '_ {
+        self.joint_in_world.iter().map(|&p| self.tip_column_about(p))
+    }
+
+    /// `s·(O − p)⊥`: the tip centre's Jacobian column of the joint at `p`.
+    fn tip_column_about(&self, joint: Vector2<f64>) -> Vector2<f64> {
+        self.sign * perp(self.tip_center_in_world - joint)
     }
 
     /// `J_O = ∂O/∂q` (2 × n).
@@ -159,18 +173,20 @@ impl FingerKinematics {
     pub fn add_mass_matrix(&self, finger: &Finger, mass: &mut DMatrix<f64>, offset: usize) {
         let stride = mass.nrows();
         let mass = mass.as_mut_slice(); // column-major: (r, c) at r + c·stride
+        let n = self.dof();
+        let (links, joints, coms) = (&finger.links[..n], &self.joint_in_world[..n], &self.com_in_world[..n]);
         let (mut mass_kg, mut moment, mut inertia) = (0.0, Vector2::zeros(), 0.0);
-        for (b, link) in finger.links.iter().enumerate().rev() {
-            let p_b = self.joint_in_world[b];
+        for b in (0..n).rev() {
+            let (link, p_b) = (&links[b], joints[b]);
             let d = self.next_joint(b) - p_b;
-            let c = self.com_in_world[b] - p_b;
+            let c = coms[b] - p_b;
             inertia +=
                 2.0 * d.dot(&moment) + mass_kg * d.norm_squared() + link.mass_kg * c.norm_squared() + link.inertia_kgm2;
             moment += mass_kg * d + link.mass_kg * c;
             mass_kg += link.mass_kg;
             let (row_b, column_b) = (offset + b, (offset + b) * stride);
             mass[row_b + column_b] = inertia;
-            for (a, p_a) in self.joint_in_world[..b].iter().enumerate() {
+            for (a, p_a) in joints[..b].iter().enumerate() {
                 let h = inertia + (p_b - p_a).dot(&moment);
                 mass[offset + a + column_b] = h;
                 mass[row_b + (offset + a) * stride] = h;
@@ -183,13 +199,14 @@ impl FingerKinematics {
     /// `(C·q̇)_a = s·Σ_{j≥a} m_j·(c_j − p_a)⊥·c̈_j`, accumulated from the tip with
     /// `B_a = Σ_{j≥a} m_j·c̈_j`.
     pub fn coriolis(&self, finger: &Finger, out: &mut DVector<f64>, offset: usize) {
-        let out = &mut out.as_mut_slice()[offset..offset + self.dof()];
+        let n = self.dof();
+        let out = &mut out.as_mut_slice()[offset..offset + n];
+        let (links, joints, coms) = (&finger.links[..n], &self.joint_in_world[..n], &self.com_in_world[..n]);
+        let accels = &self.com_bias_accel[..n];
         let (mut weighted_accel, mut h) = (Vector2::zeros(), 0.0);
-        for (a, link) in finger.links.iter().enumerate().rev() {
-            let p_a = self.joint_in_world[a];
-            let accel = self.com_bias_accel[a];
-            h += perp(self.next_joint(a) - p_a).dot(&weighted_accel)
-                + link.mass_kg * perp(self.com_in_world[a] - p_a).dot(&accel);
+        for a in (0..n).rev() {
+            let (link, p_a, accel) = (&links[a], joints[a], accels[a]);
+            h += perp(self.next_joint(a) - p_a).dot(&weighted_accel) + link.mass_kg * perp(coms[a] - p_a).dot(&accel);
             weighted_accel += link.mass_kg * accel;
             out[a] = self.sign * h;
         }
@@ -199,11 +216,13 @@ impl FingerKinematics {
     /// the left of `H·q̈ + C·q̇ + g = τ`), written into `out[offset..offset+n]`:
     /// `g_a = s·g·Σ_{j≥a} m_j·(c_j − p_a)_x`, accumulated from the tip.
     pub fn gravity(&self, finger: &Finger, gravity_m_per_s2: f64, out: &mut DVector<f64>, offset: usize) {
-        let out = &mut out.as_mut_slice()[offset..offset + self.dof()];
+        let n = self.dof();
+        let out = &mut out.as_mut_slice()[offset..offset + n];
+        let (links, joints, coms) = (&finger.links[..n], &self.joint_in_world[..n], &self.com_in_world[..n]);
         let (mut mass_kg, mut moment_x) = (0.0, 0.0);
-        for (a, link) in finger.links.iter().enumerate().rev() {
-            let p_a = self.joint_in_world[a];
-            moment_x += mass_kg * (self.next_joint(a).x - p_a.x) + link.mass_kg * (self.com_in_world[a].x - p_a.x);
+        for a in (0..n).rev() {
+            let (link, p_a) = (&links[a], joints[a]);
+            moment_x += mass_kg * (self.next_joint(a).x - p_a.x) + link.mass_kg * (coms[a].x - p_a.x);
             mass_kg += link.mass_kg;
             out[a] = self.sign * gravity_m_per_s2 * moment_x;
         }

@@ -249,7 +249,7 @@ fn paper000_initial_geometry() {
     contact::evaluate(c.contact(), 0.02, &kin, &obj, &mut ck);
     assert!((kin.tip_center_in_world - Vector2::new(0.011041, 0.202876)).norm() < 1e-6);
     assert!((ck.distance_m - 0.064354).abs() < 1e-6);
-    assert!((ck.alpha_rad - -0.11093).abs() < 1e-5);
+    assert!((ck.alpha_rad() - -0.11093).abs() < 1e-5);
 }
 
 /// Link clearance: zero for a point on a link, the distance to the tip centre beyond the end.
