@@ -37,9 +37,8 @@ pub struct Workspace {
     pub fingers: Vec<FingerKinematics>,
     pub contacts: Vec<ContactKinematics>,
     pub object: ObjectState,
-    /// Each finger's mass matrix `H_i(q_i)` (the plant's `H` is block diagonal).
-    pub finger_mass: Vec<DMatrix<f64>>,
-    /// `L_i·D_i·L_iᵀ` factors of `finger_mass` (see [`factor_ldlt`]).
+    /// `L_i·D_i·L_iᵀ` factors (see [`factor_ldlt`]) of each finger's mass matrix `H_i(q_i)` (the
+    /// plant's `H` is block diagonal).
     finger_factor: Vec<DMatrix<f64>>,
     /// Diagonal of the object's mass matrix.
     pub object_mass: [f64; 3],
@@ -78,7 +77,6 @@ impl Workspace {
                 .map(|c| ContactKinematics::new(model.fingers[c.finger].dof()))
                 .collect(),
             object: ObjectState::default(),
-            finger_mass: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
             finger_factor: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
             object_mass: [0.0; 3],
             passive_force: DVector::zeros(n),
@@ -149,14 +147,11 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
     }
 }
 
-/// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, their Cholesky
-/// factors, and the object's diagonal.
+/// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, factored as
+/// `L_i·D_i·L_iᵀ`, and the object's diagonal.
 pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
     for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
-        kin.add_mass_matrix(finger, &mut ws.finger_mass[i], 0);
-        ws.finger_factor[i]
-            .as_mut_slice()
-            .copy_from_slice(ws.finger_mass[i].as_slice());
+        kin.add_mass_matrix(finger, &mut ws.finger_factor[i], 0);
         factor_ldlt(&mut ws.finger_factor[i])?;
     }
     let (mass, inertia) = model.object.mass_and_inertia();
@@ -382,13 +377,15 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
 /// Passive forces, torques and `q̇` ⇒ `ws.force` (passive forces plus torques) and the input
 /// power.
 pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
-    let force = ws.force.as_mut_slice();
-    force.copy_from_slice(ws.passive_force.as_slice());
+    let joints = model.joint_count();
+    let (joint_force, object_force) = ws.force.as_mut_slice().split_at_mut(joints);
+    let (joint_passive, object_passive) = ws.passive_force.as_slice().split_at(joints);
     let mut input = 0.0;
-    for ((f, u), qd) in force.iter_mut().zip(&torques_nm[..model.joint_count()]).zip(velocity) {
-        *f += u;
+    for (((f, p), u), qd) in joint_force.iter_mut().zip(joint_passive).zip(torques_nm).zip(velocity) {
+        *f = p + u;
         input += u * qd;
     }
+    object_force.copy_from_slice(object_passive);
     ws.input_power_w = input;
 }
 
@@ -450,7 +447,9 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
     factor_ldlt(&mut ws.schur_factor)
 }
 
-/// Factors, forces and row biases ⇒ `ws.acceleration` and `ws.multipliers`.
+/// Factors, forces and row biases ⇒ `ws.multipliers` from `G·H⁻¹·Gᵀ·λ = rhs − (H⁻¹·Gᵀ)ᵀ·f`
+/// (`G·H⁻¹·f` without `H⁻¹·f`, so the two solves are independent), then
+/// `ws.acceleration = H⁻¹·f + H⁻¹·Gᵀ·λ`.
 pub fn solve_accelerations(
     model: &Model,
     ws: &mut Workspace,
@@ -458,16 +457,6 @@ pub fn solve_accelerations(
     stabilization: Stabilization,
     references: &[contact::RollingReference],
 ) {
-    ws.acceleration.as_mut_slice().copy_from_slice(ws.force.as_slice());
-    solve_mass(
-        model,
-        &ws.finger_factor,
-        &ws.object_mass,
-        ws.acceleration.as_mut_slice(),
-    );
-    if ws.rows.is_empty() {
-        return;
-    }
     for (i, row) in ws.rows.iter().enumerate() {
         let k = &ws.contacts[row.contact];
         let mut rhs = match row.kind {
@@ -482,16 +471,13 @@ pub fn solve_accelerations(
             rhs -= 2.0 * alpha_per_s * row_rate(ws, i, velocity)
                 + beta_per_s * beta_per_s * row_position(model, ws, references, row);
         }
-        ws.row_scratch[i] = rhs - row_rate(ws, i, ws.acceleration.as_slice());
+        ws.multipliers[i] = rhs - dot(column(&ws.minv_gt, i), ws.force.as_slice());
     }
-    ws.multipliers.as_mut_slice().copy_from_slice(ws.row_scratch.as_slice());
     solve_ldlt(&ws.schur_factor, ws.multipliers.as_mut_slice());
-    add_columns(
-        &ws.minv_gt,
-        1.0,
-        ws.multipliers.as_slice(),
-        ws.acceleration.as_mut_slice(),
-    );
+    let acceleration = ws.acceleration.as_mut_slice();
+    acceleration.copy_from_slice(ws.force.as_slice());
+    solve_mass(model, &ws.finger_factor, &ws.object_mass, acceleration);
+    add_columns(&ws.minv_gt, 1.0, ws.multipliers.as_slice(), acceleration);
 }
 
 /// Rows and `ν` ⇒ the position of every row in the residual scratch; returns their largest magnitude.
@@ -532,11 +518,13 @@ pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 
     let fingers: f64 = model
         .fingers
         .iter()
-        .zip(&ws.finger_mass)
-        .map(|(f, h)| {
-            let v = &velocity[f.dofs()];
-            let hv = |a: usize| v.iter().enumerate().map(|(b, vb)| h[(a, b)] * vb).sum::<f64>();
-            0.5 * v.iter().enumerate().map(|(a, va)| va * hv(a)).sum::<f64>()
+        .zip(&ws.finger_factor)
+        .map(|(f, factor)| {
+            // ½·q̇ᵀ·L·D·Lᵀ·q̇ = ½·Σ D_i·(Lᵀ·q̇)_i²
+            let (v, n) = (&velocity[f.dofs()], f.dof());
+            let column = |i: usize| &factor.as_slice()[i * n..(i + 1) * n];
+            let lt_v = |i: usize| v[i] + dot(&column(i)[i + 1..], &v[i + 1..]);
+            0.5 * (0..n).map(|i| column(i)[i] * lt_v(i).powi(2)).sum::<f64>()
         })
         .sum();
     let o = model.object_first_dof;

@@ -81,13 +81,15 @@ impl FingerKinematics {
         let (directions, coms) = (&mut self.link_direction_in_world[..n], &mut self.com_in_world[..n]);
         let s = finger.sign;
         let mut angle = finger.base_link_angle_rad;
+        for j in 0..n {
+            angle += s * q[j];
+            angles[j] = angle;
+            directions[j] = unit(angle);
+        }
         let mut joint = finger.base_in_world;
         for (j, link) in finger.links.iter().enumerate() {
-            angle += s * q[j];
-            let u = unit(angle);
+            let u = directions[j];
             joints[j] = joint;
-            angles[j] = angle;
-            directions[j] = u;
             coms[j] = joint + link.com_m * u;
             joint += link.length_m * u;
         }
