@@ -158,11 +158,12 @@ pub fn evaluate(
         Surface::Disc { radius_m: big_r } => {
             let d = object.position_in_world - o;
             let dist = d.norm();
-            let n = d / dist;
+            let inverse_dist = 1.0 / dist;
+            let n = d * inverse_dist;
             let np = perp(n);
             let d_dot = object.velocity_in_world - o_dot;
             let dist_rate = n.dot(&d_dot);
-            let gamma_rate = np.dot(&d_dot) / dist;
+            let gamma_rate = np.dot(&d_dot) * inverse_dist;
             out.normal_in_world = n;
             out.distance_m = dist;
             out.deformation_m = tip_radius_m + big_r - dist;
@@ -187,7 +188,7 @@ pub fn evaluate(
                     r.bias = dist_rate * (gamma_rate + beta_rate) + np.dot(&a_o);
                 }
                 RollingForm::Paper => {
-                    let k = tip_radius_m / dist;
+                    let k = tip_radius_m * inverse_dist;
                     for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
                         *g = k * np.dot(&column) + tip_radius_m * s;
                     }

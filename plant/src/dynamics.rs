@@ -448,9 +448,8 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
 }
 
 /// Factors, forces and row biases ⇒ `ws.multipliers` from `G·H⁻¹·Gᵀ·λ = rhs − (H⁻¹·Gᵀ)ᵀ·f`
-/// (`G·H⁻¹·f` without `H⁻¹·f`, so the two solves are independent), then
-/// `ws.acceleration = H⁻¹·f + H⁻¹·Gᵀ·λ`.
-pub fn solve_accelerations(
+/// (`G·H⁻¹·f` without solving for `H⁻¹·f`, which only the accelerations need).
+pub fn solve_multipliers(
     model: &Model,
     ws: &mut Workspace,
     velocity: &[f64],
@@ -474,6 +473,10 @@ pub fn solve_accelerations(
         ws.multipliers[i] = rhs - dot(column(&ws.minv_gt, i), ws.force.as_slice());
     }
     solve_ldlt(&ws.schur_factor, ws.multipliers.as_mut_slice());
+}
+
+/// Factors, forces and multipliers ⇒ `ws.acceleration = H⁻¹·f + H⁻¹·Gᵀ·λ`.
+pub fn solve_accelerations(model: &Model, ws: &mut Workspace) {
     let acceleration = ws.acceleration.as_mut_slice();
     acceleration.copy_from_slice(ws.force.as_slice());
     solve_mass(model, &ws.finger_factor, &ws.object_mass, acceleration);

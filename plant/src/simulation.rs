@@ -293,12 +293,23 @@ impl Plant {
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof;
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
-            let (ws, active, refs) = (&mut data.ws, &data.active, &data.references);
+            let (active, refs) = (&data.active, &data.references);
             let at_state = std::mem::replace(&mut first, false);
             let held = if at_state { data.held } else { Held::Nothing };
             data.held = Held::Nothing;
-            evaluate(model, ws, held, active, refs, stabilization, torques_nm, pos, vel)
-                .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            evaluate(
+                model,
+                &mut data.ws,
+                held,
+                active,
+                refs,
+                stabilization,
+                torques_nm,
+                pos,
+                vel,
+            )
+            .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            dynamics::solve_accelerations(model, &mut data.ws);
             if at_state {
                 data.held = Held::Evaluation;
             }
@@ -688,8 +699,9 @@ fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     }
 }
 
-/// State, torques, active set and what `ws` already `held` of this state ⇒ accelerations and
-/// multipliers in `ws` (which then holds the whole evaluation of this state).
+/// State, torques, active set and what `ws` already `held` of this state ⇒ the multipliers
+/// (constraint forces) in `ws`, which then holds the whole evaluation of this state but the
+/// accelerations ([`dynamics::solve_accelerations`], not needed by the report).
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &Model,
@@ -717,7 +729,7 @@ fn evaluate(
         Held::Evaluation => {}
     }
     dynamics::apply_torques(model, torques_nm, velocity, ws);
-    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
+    dynamics::solve_multipliers(model, ws, velocity, stabilization, references);
     Ok(())
 }
 
