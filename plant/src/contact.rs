@@ -147,23 +147,28 @@ pub fn evaluate(
     object: &ObjectState,
     out: &mut ContactKinematics,
 ) {
+    evaluate_geometry(contact, tip_radius_m, kin, object, out);
+    evaluate_rates(contact, tip_radius_m, kin, object, out);
+}
+
+/// Positions of the tip and the object ⇒ normal, tangent, contact point, distance,
+/// deformation and the rows' coefficients (everything but the rates' terms).
+pub fn evaluate_geometry(
+    contact: &Contact,
+    tip_radius_m: f64,
+    kin: &FingerKinematics,
+    object: &ObjectState,
+    out: &mut ContactKinematics,
+) {
     let s = kin.sign();
-    let beta_rate = kin.tip_rate_rad_per_s();
     let o = kin.tip_center_in_world;
-    let o_dot = kin.tip_velocity;
-    let a_o = kin.tip_bias_accel;
-    let theta_rate = object.angular_velocity_rad_per_s;
     // `w` rows (tip − object along n⊥) are built first, then scaled by −s into `v_t` rows.
     match contact.surface {
         Surface::Disc { radius_m: big_r } => {
             let d = object.position_in_world - o;
             let dist = d.norm();
-            let inverse_dist = 1.0 / dist;
-            let n = d * inverse_dist;
+            let n = d / dist;
             let np = perp(n);
-            let d_dot = object.velocity_in_world - o_dot;
-            let dist_rate = n.dot(&d_dot);
-            let gamma_rate = np.dot(&d_dot) * inverse_dist;
             out.normal_in_world = n;
             out.distance_m = dist;
             out.deformation_m = tip_radius_m + big_r - dist;
@@ -173,11 +178,8 @@ pub fn evaluate(
                 *g = -n.dot(&column);
             }
             out.normal.object = [n.x, n.y, 0.0];
-            out.normal.bias = dist * gamma_rate * gamma_rate - n.dot(&a_o);
 
             let rho_tip = dist - big_r;
-            let w_exact = -np.dot(&d_dot) + rho_tip * beta_rate + big_r * theta_rate;
-            out.slip_velocity_m_per_s = -s * w_exact;
             let r = &mut out.rolling;
             match contact.rolling {
                 RollingForm::Exact => {
@@ -185,26 +187,21 @@ pub fn evaluate(
                         *g = np.dot(&column) + rho_tip * s;
                     }
                     r.object = [-np.x, -np.y, big_r];
-                    r.bias = dist_rate * (gamma_rate + beta_rate) + np.dot(&a_o);
                 }
                 RollingForm::Paper => {
-                    let k = tip_radius_m * inverse_dist;
+                    let k = tip_radius_m / dist;
                     for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
                         *g = k * np.dot(&column) + tip_radius_m * s;
                     }
                     r.object = [-k * np.x, -k * np.y, big_r];
-                    r.bias = k * (2.0 * gamma_rate * dist_rate + np.dot(&a_o));
                 }
             }
         }
         Surface::Face(face) => {
             let (m_w, mp) = face_frame(face.normal_in_object, object.angle_rad);
             let e = o - object.position_in_world;
-            let e_dot = o_dot - object.velocity_in_world;
             let dist = m_w.dot(&e) - face.offset_m;
-            let dist_rate = theta_rate * mp.dot(&e) + m_w.dot(&e_dot);
-            let n = -m_w;
-            out.normal_in_world = n;
+            out.normal_in_world = -m_w;
             out.distance_m = dist;
             out.deformation_m = tip_radius_m - dist;
             out.contact_point_in_world = o - dist * m_w;
@@ -213,18 +210,13 @@ pub fn evaluate(
                 *g = m_w.dot(&column);
             }
             out.normal.object = [-m_w.x, -m_w.y, mp.dot(&e)];
-            out.normal.bias =
-                -theta_rate * theta_rate * m_w.dot(&e) + 2.0 * theta_rate * mp.dot(&e_dot) + m_w.dot(&a_o);
 
             // u = m⊥·(Ȯ − ṗ) − d·β̇ − h·θ̇; w = −u.
-            let u = mp.dot(&e_dot) - dist * beta_rate - face.offset_m * theta_rate;
-            out.slip_velocity_m_per_s = s * u;
             let r = &mut out.rolling;
             for (g, column) in r.joints.iter_mut().zip(kin.tip_jacobian_columns()) {
                 *g = -(mp.dot(&column) - dist * s);
             }
             r.object = [mp.x, mp.y, face.offset_m];
-            r.bias = -(-theta_rate * m_w.dot(&e_dot) + mp.dot(&a_o) - dist_rate * beta_rate);
         }
     }
     // w rows ⇒ v_t rows.
@@ -235,9 +227,61 @@ pub fn evaluate(
     for c in r.object.iter_mut() {
         *c *= -s;
     }
-    r.bias *= -s;
-    let np = perp(out.normal_in_world);
-    out.tangent_in_world = s * np;
+    out.tangent_in_world = s * perp(out.normal_in_world);
+}
+
+/// Geometry from [`evaluate_geometry`] at these positions, tip and object rates ⇒ the rows'
+/// biases (rates' time derivatives at zero acceleration) and the slip velocity.
+pub fn evaluate_rates(
+    contact: &Contact,
+    tip_radius_m: f64,
+    kin: &FingerKinematics,
+    object: &ObjectState,
+    out: &mut ContactKinematics,
+) {
+    let s = kin.sign();
+    let beta_rate = kin.tip_rate_rad_per_s();
+    let o_dot = kin.tip_velocity;
+    let a_o = kin.tip_bias_accel;
+    let theta_rate = object.angular_velocity_rad_per_s;
+    let dist = out.distance_m;
+    // `w` biases first, then scaled by −s into `v_t` biases.
+    let w_bias = match contact.surface {
+        Surface::Disc { radius_m: big_r } => {
+            let n = out.normal_in_world;
+            let np = perp(n);
+            let d_dot = object.velocity_in_world - o_dot;
+            let dist_rate = n.dot(&d_dot);
+            let gamma_rate = np.dot(&d_dot) / dist;
+            out.normal.bias = dist * gamma_rate * gamma_rate - n.dot(&a_o);
+
+            let rho_tip = dist - big_r;
+            let w_exact = -np.dot(&d_dot) + rho_tip * beta_rate + big_r * theta_rate;
+            out.slip_velocity_m_per_s = -s * w_exact;
+            match contact.rolling {
+                RollingForm::Exact => dist_rate * (gamma_rate + beta_rate) + np.dot(&a_o),
+                RollingForm::Paper => {
+                    let k = tip_radius_m / dist;
+                    k * (2.0 * gamma_rate * dist_rate + np.dot(&a_o))
+                }
+            }
+        }
+        Surface::Face(face) => {
+            let m_w = -out.normal_in_world;
+            let mp = perp(m_w);
+            let e = kin.tip_center_in_world - object.position_in_world;
+            let e_dot = o_dot - object.velocity_in_world;
+            let dist_rate = theta_rate * mp.dot(&e) + m_w.dot(&e_dot);
+            out.normal.bias =
+                -theta_rate * theta_rate * m_w.dot(&e) + 2.0 * theta_rate * mp.dot(&e_dot) + m_w.dot(&a_o);
+
+            // u = m⊥·(Ȯ − ṗ) − d·β̇ − h·θ̇; w = −u.
+            let u = mp.dot(&e_dot) - dist * beta_rate - face.offset_m * theta_rate;
+            out.slip_velocity_m_per_s = s * u;
+            -(-theta_rate * m_w.dot(&e_dot) + mp.dot(&a_o) - dist_rate * beta_rate)
+        }
+    };
+    out.rolling.bias = -s * w_bias;
 }
 
 /// Current geometry ⇒ the reference that makes the holonomic rolling constraint zero now.

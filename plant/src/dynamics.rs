@@ -125,25 +125,24 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
         kin.update_positions(finger, &position[finger.dofs()]);
     }
+    ws.object = object_state(model, position, velocity);
+    for (c, contact) in model.contacts.iter().enumerate() {
+        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+        contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
+    }
     update_rate_kinematics(model, position, velocity, ws);
 }
 
-/// `ν̇` at the `ν` of the last [`update_kinematics`] ⇒ finger rates, object and contact
-/// kinematics in `ws` (no trigonometry: the finger positions are kept).
+/// `ν̇` at the `ν` of the last [`update_kinematics`] ⇒ finger rates, object state, contact
+/// biases and slip in `ws` (no trigonometry, no geometry: the positions' terms are kept).
 pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
         kin.update_rates(finger, &velocity[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
     for (c, contact) in model.contacts.iter().enumerate() {
-        let finger = &model.fingers[contact.finger];
-        contact::evaluate(
-            contact,
-            finger.tip_radius_m,
-            &ws.fingers[contact.finger],
-            &ws.object,
-            &mut ws.contacts[c],
-        );
+        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+        contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
     }
 }
 

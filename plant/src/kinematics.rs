@@ -233,20 +233,15 @@ impl FingerKinematics {
     /// Smallest distance from `point` to the links (segments joint to joint, the last ending at
     /// the tip centre).
     pub fn links_distance_to(&self, point: Vector2<f64>) -> f64 {
-        let n = self.dof();
-        (0..n)
+        (0..self.dof())
             .map(|j| {
                 let a = self.joint_in_world[j];
-                let b = if j + 1 < n {
-                    self.joint_in_world[j + 1]
-                } else {
-                    self.tip_center_in_world
-                };
-                let ab = b - a;
+                let ab = self.next_joint(j) - a;
                 let t = ((point - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-                (a + t * ab - point).norm()
+                (a + t * ab - point).norm_squared()
             })
             .fold(f64::INFINITY, f64::min)
+            .sqrt()
     }
 
     /// Gravitational potential `Σ m_j·g·y_{c_j}`.
