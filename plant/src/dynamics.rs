@@ -122,6 +122,13 @@ pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> Object
 
 /// `ν, ν̇` ⇒ finger, object and contact kinematics in `ws`.
 pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    update_position_kinematics(model, position, velocity, ws);
+    update_rate_kinematics(model, position, velocity, ws);
+}
+
+/// `ν` (and `ν̇` for the object state) ⇒ finger positions, object state and contact geometry
+/// in `ws`; finger rates and contact biases are left stale (see [`update_rate_kinematics`]).
+pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
         kin.update_positions(finger, &position[finger.dofs()]);
     }
@@ -130,10 +137,9 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
         let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
         contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
     }
-    update_rate_kinematics(model, position, velocity, ws);
 }
 
-/// `ν̇` at the `ν` of the last [`update_kinematics`] ⇒ finger rates, object state, contact
+/// `ν̇` at the `ν` of the last position update ⇒ finger rates, object state, contact
 /// biases and slip in `ws` (no trigonometry, no geometry: the positions' terms are kept).
 pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {

@@ -403,12 +403,12 @@ impl Plant {
         dynamics::kinetic_energy_j(&self.model, &self.data.ws, &self.data.state.as_slice()[n..2 * n])
     }
 
-    /// Current position ⇒ kinematics, factored mass matrix and constraint rows.
+    /// Current position ⇒ position kinematics, factored mass matrix and constraint rows.
     fn factor_at_state(&mut self) -> Result<(), dynamics::SingularConstraints> {
         let n = self.model.dof;
         let s = self.data.state.as_slice();
         let ws = &mut self.data.ws;
-        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
+        dynamics::update_position_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
         dynamics::factor_mass(&self.model, ws)?;
         dynamics::update_rows(&self.model, &self.data.active, ws);
         dynamics::factor_constraints(&self.model, ws)?;
