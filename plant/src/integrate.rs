@@ -75,39 +75,66 @@ const E5: f64 = -17253.0 / 339200.0;
 const E6: f64 = 22.0 / 525.0;
 const E7: f64 = -1.0 / 40.0;
 
-/// One Dormand–Prince attempt of size `h` ⇒ the 5th-order solution and the scaled error norm
-/// (accept when ≤ 1).
-pub fn dopri5_attempt<E>(
-    y: &DVector<f64>,
-    h: f64,
-    relative_tolerance: f64,
-    absolute_tolerance: f64,
-    f: &mut impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), E>,
-) -> Result<(DVector<f64>, f64), E> {
-    let mut f = |y: &DVector<f64>| -> Result<DVector<f64>, E> {
-        let mut out = DVector::zeros(y.len());
-        f(y, &mut out)?;
-        Ok(out)
-    };
-    let k1 = f(y)?;
-    let k2 = f(&(y + h * (A21 * &k1)))?;
-    let k3 = f(&(y + h * (A31 * &k1 + A32 * &k2)))?;
-    let k4 = f(&(y + h * (A41 * &k1 + A42 * &k2 + A43 * &k3)))?;
-    let k5 = f(&(y + h * (A51 * &k1 + A52 * &k2 + A53 * &k3 + A54 * &k4)))?;
-    let k6 = f(&(y + h * (A61 * &k1 + A62 * &k2 + A63 * &k3 + A64 * &k4 + A65 * &k5)))?;
-    let y5 = y + h * (B1 * &k1 + B3 * &k3 + B4 * &k4 + B5 * &k5 + B6 * &k6);
-    let k7 = f(&y5)?;
-    let err = h * (E1 * &k1 + E3 * &k3 + E4 * &k4 + E5 * &k5 + E6 * &k6 + E7 * &k7);
-    let n = y.len() as f64;
-    let sum: f64 = err
-        .iter()
-        .zip(y.iter().zip(y5.iter()))
-        .map(|(e, (a, b))| {
-            let scale = absolute_tolerance + relative_tolerance * a.abs().max(b.abs());
-            (e / scale).powi(2)
-        })
-        .sum();
-    Ok((y5, (sum / n).sqrt()))
+/// Stage buffers of the Dormand–Prince pair, kept between attempts so that an attempt
+/// allocates only its solution.
+#[derive(Debug, Clone, Default)]
+pub struct Dopri5 {
+    k: [DVector<f64>; 7],
+    stage: DVector<f64>,
+}
+
+impl Dopri5 {
+    /// One attempt of size `h` from `y` ⇒ the 5th-order solution and the scaled error norm
+    /// (accept when ≤ 1). `f(y, out)` writes the derivative.
+    pub fn attempt<E>(
+        &mut self,
+        y: &DVector<f64>,
+        h: f64,
+        relative_tolerance: f64,
+        absolute_tolerance: f64,
+        f: &mut impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), E>,
+    ) -> Result<(DVector<f64>, f64), E> {
+        let n = y.len();
+        if self.stage.len() != n {
+            self.stage = DVector::zeros(n);
+            self.k = std::array::from_fn(|_| DVector::zeros(n));
+        }
+        let [k1, k2, k3, k4, k5, k6, k7] = &mut self.k;
+        let stage = &mut self.stage;
+        f(y, k1)?;
+        offset_state(stage, y, h, |i| A21 * k1[i]);
+        f(stage, k2)?;
+        offset_state(stage, y, h, |i| A31 * k1[i] + A32 * k2[i]);
+        f(stage, k3)?;
+        offset_state(stage, y, h, |i| A41 * k1[i] + A42 * k2[i] + A43 * k3[i]);
+        f(stage, k4)?;
+        offset_state(stage, y, h, |i| A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i]);
+        f(stage, k5)?;
+        offset_state(stage, y, h, |i| {
+            A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]
+        });
+        f(stage, k6)?;
+        let mut y5 = DVector::zeros(n);
+        offset_state(&mut y5, y, h, |i| {
+            B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i]
+        });
+        f(&y5, k7)?;
+        let sum: f64 = (0..n)
+            .map(|i| {
+                let e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]);
+                let scale = absolute_tolerance + relative_tolerance * y[i].abs().max(y5[i].abs());
+                (e / scale).powi(2)
+            })
+            .sum();
+        Ok((y5, (sum / n as f64).sqrt()))
+    }
+}
+
+/// `y, h` and an increment per component ⇒ `out = y + h·increment`.
+fn offset_state(out: &mut DVector<f64>, y: &DVector<f64>, h: f64, increment: impl Fn(usize) -> f64) {
+    for (i, (out_i, y_i)) in out.as_mut_slice().iter_mut().zip(y.as_slice()).enumerate() {
+        *out_i = y_i + h * increment(i);
+    }
 }
 
 /// Step-size update for a 5(4) pair after an attempt with error norm `err`.
@@ -152,13 +179,14 @@ mod tests {
             Ok(())
         };
         let y = DVector::from_element(1, 1.0);
-        let (y5, err) = dopri5_attempt(&y, 0.1, 1e-12, 1e-12, &mut f).unwrap();
+        let mut dopri5 = Dopri5::default();
+        let (y5, err) = dopri5.attempt(&y, 0.1, 1e-12, 1e-12, &mut f).unwrap();
         assert!((y5[0] - (-0.1f64).exp()).abs() < 1e-9);
         assert!(
             err > 1.0,
             "an h = 0.1 step must be rejected at 1e-12 tolerance, err {err}"
         );
-        let (_, err_small) = dopri5_attempt(&y, 1e-3, 1e-12, 1e-12, &mut f).unwrap();
+        let (_, err_small) = dopri5.attempt(&y, 1e-3, 1e-12, 1e-12, &mut f).unwrap();
         assert!(err_small < 1.0, "err {err_small}");
     }
 }

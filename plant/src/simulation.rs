@@ -113,6 +113,7 @@ pub struct Data {
     /// What `ws` holds about the current state.
     held: Held,
     rk4: integrate::Rk4,
+    dopri5: integrate::Dopri5,
     ws: Workspace,
     report: StepReport,
 }
@@ -154,6 +155,7 @@ impl Plant {
                 initial_adjustment: InitialAdjustment::default(),
                 held: Held::Nothing,
                 rk4: integrate::Rk4::default(),
+                dopri5: integrate::Dopri5::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -252,10 +254,13 @@ impl Plant {
                 while dt_s - done_s > dt_s * 1e-12 {
                     let h = self.data.adaptive_step_s.min(dt_s - done_s);
                     let y = self.data.state.clone();
-                    let (next, err) = {
+                    let mut dopri5 = std::mem::take(&mut self.data.dopri5);
+                    let attempt = {
                         let mut f = self.derivative_fn(torques_nm);
-                        integrate::dopri5_attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)?
+                        dopri5.attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)
                     };
+                    self.data.dopri5 = dopri5;
+                    let (next, err) = attempt?;
                     let proposal = integrate::next_step_size(h, err);
                     if err <= 1.0 {
                         self.accept(next, events)?;
