@@ -53,7 +53,7 @@ pub struct Workspace {
     minv_gt: DMatrix<f64>,
     /// `L·D·Lᵀ` factors of the Schur complement `G·H⁻¹·Gᵀ`.
     schur_factor: DMatrix<f64>,
-    /// A value per row: right-hand sides and residuals.
+    /// A residual per row, removed by [`subtract_correction`].
     row_scratch: DVector<f64>,
     pub acceleration: DVector<f64>,
     /// Multipliers of `rows`, in order.
@@ -275,6 +275,7 @@ fn column(a: &DMatrix<f64>, j: usize) -> &[f64] {
     &a.as_slice()[j * n..(j + 1) * n]
 }
 
+/// Column `j` of a (column-major) matrix, mutable.
 fn column_mut(a: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
     let n = a.nrows();
     &mut a.as_mut_slice()[j * n..(j + 1) * n]
