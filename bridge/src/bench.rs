@@ -168,12 +168,17 @@ pub struct BenchOptions {
     pub pings: usize,
     pub waits: Vec<WaitStrategy>,
     pub low_latency: bool,
+    /// Lockstep runs per wait strategy: without (`false`) and/or with (`true`) the bus
+    /// recorder (run.mcap + run.rrd), to measure what recording costs the lockstep rate.
+    pub recording: Vec<bool>,
 }
 
 /// One row of the table: one wait strategy.
 #[derive(Debug, Clone)]
 pub struct BenchRow {
     pub wait: WaitStrategy,
+    /// The plant recorded run.mcap and run.rrd.
+    pub recording: bool,
     pub raw: PingResult,
     pub steps: u64,
     pub steps_per_s: f64,
@@ -304,49 +309,56 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
         let _ = finish(&mut children.0[1], Duration::from_secs(10));
         drop(children);
 
-        // Lockstep: plant and controller processes.
-        let port = free_port()?.to_string();
-        let session = format!("bench{}{name}", std::process::id());
-        let out_dir = work.join(format!("out-{name}"));
-        let bus = vec!["--port".to_string(), port, "--session".into(), session];
-        let mut args = vec!["plant".into(), scenario_path.display().to_string()];
-        args.extend(bus.clone());
-        args.extend(common.clone());
-        args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
-        args.extend(["--out".into(), out_dir.display().to_string()]);
-        let mut children = Children(vec![spawn(args)?]);
-        let mut args = vec![
-            "controller".into(),
-            "--scenario".into(),
-            scenario_path.display().to_string(),
-        ];
-        args.extend(bus);
-        args.extend(common);
-        children.0.push(spawn(args)?);
-        let (code, _) = finish(&mut children.0[0], Duration::from_secs(600))?;
-        // 2: the expectations of the shortened scenario failed; the lockstep ran.
-        anyhow::ensure!(matches!(code, Some(0 | 2)), "handsim plant ({name}) failed: {code:?}");
-        let _ = finish(&mut children.0[1], Duration::from_secs(10));
-        drop(children);
-        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json"))?)?;
-        let lockstep = &summary["lockstep"];
-        let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-        let rt = &lockstep["round_trip_us"];
-        rows.push(BenchRow {
-            wait,
-            raw,
-            steps: summary["steps"].as_u64().unwrap_or(0),
-            steps_per_s: number(&lockstep["steps_per_s"]),
-            round_trip_us: PingPercentiles {
-                mean_us: number(&rt["mean_us"]),
-                p50_us: number(&rt["p50_us"]),
-                p90_us: number(&rt["p90_us"]),
-                p99_us: number(&rt["p99_us"]),
-            },
-            rejected: lockstep["rejected"]
-                .as_object()
-                .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
-        });
+        // Lockstep: plant and controller processes, without and/or with recording.
+        for &recording in &options.recording {
+            let port = free_port()?.to_string();
+            let session = format!("bench{}{name}{recording}", std::process::id());
+            let out_dir = work.join(format!("out-{name}-{recording}"));
+            let bus = vec!["--port".to_string(), port, "--session".into(), session];
+            let mut args = vec!["plant".into(), scenario_path.display().to_string()];
+            args.extend(bus.clone());
+            args.extend(common.clone());
+            args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
+            args.extend(["--out".into(), out_dir.display().to_string()]);
+            if !recording {
+                args.push("--no-record".into());
+            }
+            let mut children = Children(vec![spawn(args)?]);
+            let mut args = vec![
+                "controller".into(),
+                "--scenario".into(),
+                scenario_path.display().to_string(),
+            ];
+            args.extend(bus);
+            args.extend(common.clone());
+            children.0.push(spawn(args)?);
+            let (code, _) = finish(&mut children.0[0], Duration::from_secs(600))?;
+            // 2: the expectations of the shortened scenario failed; the lockstep ran.
+            anyhow::ensure!(matches!(code, Some(0 | 2)), "handsim plant ({name}) failed: {code:?}");
+            let _ = finish(&mut children.0[1], Duration::from_secs(10));
+            drop(children);
+            let summary: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json"))?)?;
+            let lockstep = &summary["lockstep"];
+            let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+            let rt = &lockstep["round_trip_us"];
+            rows.push(BenchRow {
+                wait,
+                recording,
+                raw: raw.clone(),
+                steps: summary["steps"].as_u64().unwrap_or(0),
+                steps_per_s: number(&lockstep["steps_per_s"]),
+                round_trip_us: PingPercentiles {
+                    mean_us: number(&rt["mean_us"]),
+                    p50_us: number(&rt["p50_us"]),
+                    p90_us: number(&rt["p90_us"]),
+                    p99_us: number(&rt["p99_us"]),
+                },
+                rejected: lockstep["rejected"]
+                    .as_object()
+                    .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
+            });
+        }
     }
     Ok(BenchReport {
         state_bytes,
@@ -373,8 +385,9 @@ impl BenchReport {
             }
         );
         s += &format!(
-            "{:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>8}  {}\n",
+            "{:<6} {:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>8}  {}\n",
             "wait",
+            "record",
             "raw_p50_us",
             "raw_p90_us",
             "raw_p99_us",
@@ -394,8 +407,9 @@ impl BenchReport {
             let raw = &r.raw.round_trip_us;
             let rt = &r.round_trip_us;
             s += &format!(
-                "{:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
+                "{:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
                 wait_name(r.wait),
+                if r.recording { "on" } else { "off" },
                 raw.p50_us,
                 raw.p90_us,
                 raw.p99_us,
@@ -411,6 +425,17 @@ impl BenchReport {
                 r.rejected,
                 runtime(r.wait),
             );
+        }
+        for on in self.rows.iter().filter(|r| r.recording) {
+            if let Some(off) = self.rows.iter().find(|r| r.wait == on.wait && !r.recording) {
+                s += &format!(
+                    "recording cost ({}): {:.1} % of the lockstep rate ({:.0} vs {:.0} steps/s)\n",
+                    wait_name(on.wait),
+                    100.0 * (1.0 - on.steps_per_s / off.steps_per_s),
+                    on.steps_per_s,
+                    off.steps_per_s
+                );
+            }
         }
         s
     }

@@ -24,10 +24,13 @@ use zenoh::Wait;
 use crate::bus::controller_service::{self, ControllerOptions, ControllerSummary};
 use crate::bus::plant_service::{FaultPolicy, PlantOptions, PlantService};
 use crate::bus::{convert, stats, BusConfig, BusError, Role, WaitStrategy};
+use crate::mcap_log::LogHeader;
 use crate::output::{self, CsvSink, Lockstep, Summary};
 use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowSink};
 use crate::run::RunResult;
 use crate::scenario::{Scenario, ScenarioError};
+use crate::tap::{BusTap, TapError, TapOptions};
+use crate::viewer::{ViewerOptions, ViewerSinks};
 
 #[derive(Debug, Error)]
 pub enum CosimError {
@@ -43,6 +46,8 @@ pub enum CosimError {
     NoController(String),
     #[error("controller spec: {0}")]
     Spec(String),
+    #[error("recorder: {0}")]
+    Tap(#[from] TapError),
 }
 
 /// How to run the plant service.
@@ -58,8 +63,68 @@ pub struct PlantRunOptions {
     pub pause_timeout: Option<Duration>,
     /// How long to wait for the controllers at start.
     pub start_timeout: Duration,
-    /// Write trajectory.csv and summary.json here.
+    /// Write trajectory.csv and summary.json here (and run.mcap, run.rrd with `observe.record`).
     pub out_dir: Option<PathBuf>,
+    pub observe: Observe,
+}
+
+/// What the plant service records and shows besides trajectory.csv and summary.json.
+#[derive(Debug, Clone)]
+pub struct Observe {
+    /// Write run.mcap (every bus message) and run.rrd (the Rerun view) in the output directory.
+    pub record: bool,
+    /// Spawn a Rerun viewer (the `rerun` binary of `rerun-sdk==0.36.3`).
+    pub spawn_viewer: bool,
+    /// Stream to the Rerun viewer at this URL (e.g. `rerun+http://127.0.0.1:9876/proxy`).
+    pub connect_url: Option<String>,
+    pub viewer: ViewerOptions,
+}
+
+impl Default for Observe {
+    fn default() -> Self {
+        Self {
+            record: true,
+            spawn_viewer: false,
+            connect_url: None,
+            viewer: ViewerOptions::default(),
+        }
+    }
+}
+
+impl Observe {
+    fn tap_options(&self, scenario: &Scenario, session: &str, out_dir: Option<&Path>) -> Option<TapOptions> {
+        let in_out = |file: &str| out_dir.filter(|_| self.record).map(|d| d.join(file));
+        let rrd = in_out(output::RRD_FILE);
+        let sinks = ViewerSinks {
+            rrd,
+            connect_url: self.connect_url.clone(),
+            spawn_viewer: self.spawn_viewer,
+        };
+        let viewer = (sinks.rrd.is_some() || sinks.connect_url.is_some() || sinks.spawn_viewer).then(|| {
+            let mut options = self.viewer.clone();
+            options.recording_name = scenario.name.clone();
+            (sinks, options)
+        });
+        let mcap = in_out(output::MCAP_FILE);
+        if mcap.is_none() && viewer.is_none() {
+            return None;
+        }
+        let header = LogHeader {
+            session: session.into(),
+            scenario_name: scenario.name.clone(),
+            scenario_file: scenario.path.file_name().map_or_else(
+                || format!("{}.toml", scenario.name),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            scenario_source: scenario.source.clone(),
+            control_period_ns: scenario.timing.control_period_ns,
+        };
+        Some(TapOptions {
+            mcap,
+            header: Some(header),
+            viewer,
+        })
+    }
 }
 
 impl Default for PlantRunOptions {
@@ -73,6 +138,7 @@ impl Default for PlantRunOptions {
             pause_timeout: None,
             start_timeout: Duration::from_secs(30),
             out_dir: None,
+            observe: Observe::default(),
         }
     }
 }
@@ -142,6 +208,23 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
         plant_options.sensors,
     );
     let session = options.bus.open(Role::Plant)?;
+    // The recorder subscribes before the service declares anything, so it sees every message.
+    let tap = match options
+        .observe
+        .tap_options(scenario, &options.session, out_dir.as_deref())
+    {
+        Some(tap_options) => Some(BusTap::start(&session, &options.session, &description, &tap_options)?),
+        None => None,
+    };
+    let recorded_files = tap.as_ref().map(|_| {
+        let path = |file: &str| {
+            out_dir
+                .as_ref()
+                .filter(|_| options.observe.record)
+                .map(|d| d.join(file).display().to_string())
+        };
+        (path(output::MCAP_FILE), path(output::RRD_FILE))
+    });
     let service = PlantService::new(&session, description, plant_options)?;
     let mut io_error = None;
     let started = Instant::now();
@@ -153,6 +236,8 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
         }
     });
     let wall = started.elapsed();
+    // Stop the recorder before the session: it drains what the run published.
+    let tapped = tap.map(BusTap::finish);
     let _ = session.close().wait();
     let bus_summary = bus_summary?;
     if let Some(e) = io_error {
@@ -166,7 +251,21 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
         handsim_schemas::FinishReason::Aborted { detail } => Some(format!("aborted: {detail}")),
         handsim_schemas::FinishReason::PlantError { detail } => Some(format!("plant: {detail}")),
     };
-    let mut summary = Summary::new(scenario, &recording, wall, error);
+    let (tap_summary, tap_error) = match tapped {
+        Some(Ok(t)) => (Some(t), None),
+        Some(Err(e)) => (None, Some(format!("recording: {e}"))),
+        None => (None, None),
+    };
+    let mut summary = Summary::new(scenario, &recording, wall, error.or(tap_error));
+    if let Some((mcap, rrd)) = recorded_files {
+        let tap_summary = tap_summary.unwrap_or_default();
+        summary.recording = Some(output::BusRecording {
+            mcap,
+            rrd,
+            messages_logged: tap_summary.logged,
+            viewer_dropped: tap_summary.viewer_dropped,
+        });
+    }
     let adjustment = plant.data().initial_adjustment;
     summary.initial_projection = output::InitialProjection {
         position_change: adjustment.position_change,
@@ -284,4 +383,66 @@ pub fn request_swap(
     })();
     let _ = session.close().wait();
     Ok(result?)
+}
+
+/// Attaches a Rerun view to the running plant of `session_name` (`handsim view`): fetches its
+/// description, then shows its ground truths and events until the run finishes or nothing has
+/// arrived for `idle_timeout`. Returns the recorder's summary (steps the view dropped).
+///
+/// A tool connected to the plant sees the plant's publications, not the controllers' (see
+/// [`handsim_schemas`]' topology note), so the view has no lockstep round-trip series.
+pub fn attach_viewer(
+    bus: &BusConfig,
+    session_name: &str,
+    sinks: ViewerSinks,
+    options: ViewerOptions,
+    idle_timeout: Duration,
+) -> Result<crate::tap::TapSummary, CosimError> {
+    let session = bus.open(Role::Controller)?;
+    let result = (|| {
+        let description = controller_service::fetch_description(&session, session_name, Duration::from_secs(10))?;
+        let (finished_tx, finished_rx) = std::sync::mpsc::channel::<()>();
+        let finished_sub = session
+            .declare_subscriber(keys::event(session_name))
+            .callback(move |sample| {
+                let event = crate::bus::codec::decode::<handsim_schemas::Event>(&sample.payload().to_bytes());
+                if matches!(event, Ok(handsim_schemas::Event::RunFinished { .. })) {
+                    let _ = finished_tx.send(());
+                }
+            })
+            .wait()
+            .map_err(BusError::zenoh)?;
+        let alive = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let counter = alive.clone();
+        let heartbeat_sub = session
+            .declare_subscriber(keys::ground_truth(session_name))
+            .callback(move |_| {
+                counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            })
+            .wait()
+            .map_err(BusError::zenoh)?;
+        let tap_options = TapOptions {
+            mcap: None,
+            header: None,
+            viewer: Some((sinks, options)),
+        };
+        let tap = BusTap::start(&session, session_name, &description, &tap_options)?;
+        let mut seen = 0;
+        loop {
+            match finished_rx.recv_timeout(idle_timeout) {
+                Ok(()) | Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    let now = alive.load(std::sync::atomic::Ordering::Relaxed);
+                    if now == seen {
+                        break;
+                    }
+                    seen = now;
+                }
+            }
+        }
+        drop((finished_sub, heartbeat_sub));
+        Ok::<_, CosimError>(tap.finish()?)
+    })();
+    let _ = session.close().wait();
+    result
 }

@@ -11,7 +11,8 @@ use handsim_bridge::bus::controller_service::ControllerOptions;
 use handsim_bridge::bus::plant_service::FaultPolicy;
 use handsim_bridge::bus::{BusConfig, WaitStrategy};
 use handsim_bridge::cosim::{self, request_swap, LawChoice, PlantRunOptions};
-use handsim_bridge::{run_in_process, RunError, RunOptions, RunResult, Scenario};
+use handsim_bridge::viewer::{ViewerOptions, ViewerSinks};
+use handsim_bridge::{mcap_log, replay, run_in_process, RunError, RunOptions, RunResult, Scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Co-simulation server for dexterous robot hands: runs scenario files (TOML) of planar
@@ -93,6 +94,8 @@ enum Command {
         /// Output directory [default: out/NAME, with NAME the scenario's name].
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
+        #[command(flatten)]
+        observe: ObserveArgs,
         /// Print only the verdict line and errors.
         #[arg(long, short)]
         quiet: bool,
@@ -143,9 +146,81 @@ enum Command {
         /// Zenoh low-latency transport (lowlatency, qos off) for every process.
         #[arg(long)]
         low_latency: bool,
+        #[command(flatten)]
+        observe: ObserveArgs,
         /// Print only the verdict line and errors.
         #[arg(long, short)]
         quiet: bool,
+    },
+    /// Attach a Rerun view to a plant that is already running (e.g. halfway through a long run).
+    ///
+    /// Shows the plant's ground truths and events from now on, until the run finishes or
+    /// nothing arrives for --idle-timeout-s. Without --connect, spawns a viewer (the `rerun`
+    /// binary of `pip install rerun-sdk==0.36.3`).
+    View {
+        /// The plant's session.
+        #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
+        session: String,
+        /// The plant's loopback port.
+        #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT)]
+        port: u16,
+        /// Stream to the viewer at URL instead of spawning one.
+        #[arg(long, value_name = "URL")]
+        connect: Option<String>,
+        /// Also write the view to FILE (.rrd).
+        #[arg(long, value_name = "FILE")]
+        rrd: Option<PathBuf>,
+        /// Scene and time-series rate of the view, in simulated-time Hz.
+        #[arg(long, value_name = "HZ", default_value_t = handsim_bridge::viewer::DEFAULT_SCENE_RATE_HZ)]
+        view_rate_hz: f64,
+        /// Stop after this long without a message from the plant (seconds).
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        idle_timeout_s: f64,
+    },
+    /// Stream a recorded run (run.mcap) into Rerun, or re-simulate it and check it bit for bit.
+    ///
+    /// --verify rebuilds the plant from the scenario attached to the log, applies the
+    /// recorded commands and compares every recorded state and ground truth byte for byte;
+    /// it prints the first divergence (message, step, field) and exits 2 if there is one.
+    Replay {
+        /// The log (run.mcap of `handsim run` / `handsim plant`).
+        log: PathBuf,
+        /// Re-simulate and compare instead of viewing.
+        #[arg(long, conflicts_with_all = ["viewer", "connect", "rrd"])]
+        verify: bool,
+        /// Spawn a Rerun viewer.
+        #[arg(long)]
+        viewer: bool,
+        /// Stream to the viewer at URL.
+        #[arg(long, value_name = "URL", conflicts_with = "viewer")]
+        connect: Option<String>,
+        /// Write the view to FILE (.rrd).
+        #[arg(long, value_name = "FILE", required_unless_present_any = ["verify", "viewer", "connect"])]
+        rrd: Option<PathBuf>,
+        /// Scene and time-series rate of the view, in simulated-time Hz.
+        #[arg(long, value_name = "HZ", default_value_t = handsim_bridge::viewer::DEFAULT_SCENE_RATE_HZ)]
+        view_rate_hz: f64,
+    },
+    /// Export a recorded run (run.mcap): one CSV per topic, and/or a JSON copy for Foxglove
+    /// (which cannot decode MessagePack).
+    Export {
+        /// The log.
+        log: PathBuf,
+        /// Write DIR/<topic>.csv (state.csv, command.csv, ground_truth.csv, event.csv, …).
+        #[arg(long, value_name = "DIR", required_unless_present = "foxglove")]
+        csv: Option<PathBuf>,
+        /// Write FILE.mcap with JSON messages (message encoding `json`, JSON Schemas).
+        #[arg(long, value_name = "FILE")]
+        foxglove: Option<PathBuf>,
+    },
+    /// Plot a recorded run (run.mcap) as PNG figures in the layout of the papers' figures
+    /// (force errors, α_i, object coordinates and θ, Δθ̄, energies).
+    Plot {
+        /// The log.
+        log: PathBuf,
+        /// Output directory.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
     },
     /// Print the JSON Schema of every bus message as one JSON document ({"name": schema, …}).
     Schema,
@@ -179,6 +254,58 @@ enum Command {
 
 /// Default loopback port of the plant (Zenoh's usual one).
 const DEFAULT_PORT: u16 = 7447;
+
+/// What a plant run records and shows besides trajectory.csv and summary.json.
+#[derive(clap::Args, Debug, Clone)]
+struct ObserveArgs {
+    /// Don't write run.mcap (every bus message) and run.rrd (the Rerun view).
+    #[arg(long)]
+    no_record: bool,
+    /// Spawn a Rerun viewer (the `rerun` binary of `pip install rerun-sdk==0.36.3`) and
+    /// stream the run to it.
+    #[arg(long, conflicts_with = "connect")]
+    viewer: bool,
+    /// Stream the run to the Rerun viewer at URL (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL")]
+    connect: Option<String>,
+    /// Scene and time-series rate of the Rerun view, in simulated-time Hz (the MCAP log has
+    /// every message).
+    #[arg(long, value_name = "HZ", default_value_t = handsim_bridge::viewer::DEFAULT_SCENE_RATE_HZ)]
+    view_rate_hz: f64,
+}
+
+impl ObserveArgs {
+    fn observe(&self) -> cosim::Observe {
+        cosim::Observe {
+            record: !self.no_record,
+            spawn_viewer: self.viewer,
+            connect_url: self.connect.clone(),
+            viewer: view_options(self.view_rate_hz),
+        }
+    }
+
+    /// The same options as arguments of a child `handsim plant`.
+    fn to_args(&self) -> Vec<String> {
+        let mut args = vec!["--view-rate-hz".to_string(), self.view_rate_hz.to_string()];
+        if self.no_record {
+            args.push("--no-record".into());
+        }
+        if self.viewer {
+            args.push("--viewer".into());
+        }
+        if let Some(url) = &self.connect {
+            args.extend(["--connect".to_string(), url.clone()]);
+        }
+        args
+    }
+}
+
+fn view_options(scene_rate_hz: f64) -> ViewerOptions {
+    ViewerOptions {
+        scene_rate_hz,
+        ..ViewerOptions::default()
+    }
+}
 
 /// Where the bus is.
 #[derive(clap::Args, Debug, Clone)]
@@ -233,6 +360,9 @@ enum BenchCommand {
         /// Zenoh low-latency transport (lowlatency, qos off) for every process.
         #[arg(long)]
         low_latency: bool,
+        /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
+        #[arg(long, value_name = "off|on|both", default_value = "both")]
+        recording: RecordingArg,
     },
     /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
     #[command(hide = true)]
@@ -258,6 +388,14 @@ enum BenchCommand {
         #[arg(long)]
         low_latency: bool,
     },
+}
+
+/// `handsim bench lockstep --recording`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+enum RecordingArg {
+    Off,
+    On,
+    Both,
 }
 
 /// `--on-fault`: a [`FaultPolicy`], or `fallback` with the id given by `--fallback`.
@@ -312,6 +450,7 @@ fn main() -> ExitCode {
             pause_timeout_s,
             start_timeout_s,
             out,
+            observe,
             quiet,
         } => {
             let on_fault = on_fault.policy(fallback).unwrap_or_else(|e| {
@@ -326,6 +465,7 @@ fn main() -> ExitCode {
                 pause_timeout: pause_timeout_s.map(Duration::from_secs_f64),
                 start_timeout: Duration::from_secs_f64(start_timeout_s),
                 out_dir: None,
+                observe: observe.observe(),
             };
             plant(&scenario, out, options, quiet)
         }
@@ -342,8 +482,54 @@ fn main() -> ExitCode {
             out,
             wait,
             low_latency,
+            observe,
             quiet,
-        } => cosim_run(&scenario, out, wait, low_latency, quiet),
+        } => cosim_run(&scenario, out, wait, low_latency, &observe, quiet),
+        Command::View {
+            session,
+            port,
+            connect,
+            rrd,
+            view_rate_hz,
+            idle_timeout_s,
+        } => {
+            let sinks = ViewerSinks {
+                rrd,
+                spawn_viewer: connect.is_none(),
+                connect_url: connect,
+            };
+            cosim::attach_viewer(
+                &BusConfig::loopback(port),
+                &session,
+                sinks,
+                view_options(view_rate_hz),
+                Duration::from_secs_f64(idle_timeout_s),
+            )
+            .map(|summary| {
+                eprintln!("view finished ({} steps dropped by the viewer)", summary.viewer_dropped);
+                ExitCode::from(0)
+            })
+            .map_err(anyhow::Error::new)
+        }
+        Command::Replay {
+            log,
+            verify,
+            viewer,
+            connect,
+            rrd,
+            view_rate_hz,
+        } => replay(
+            &log,
+            verify,
+            ViewerSinks {
+                rrd,
+                connect_url: connect,
+                spawn_viewer: viewer,
+            },
+            view_rate_hz,
+        ),
+        Command::Export { log, csv, foxglove } => export(&log, csv.as_deref(), foxglove.as_deref()),
+        Command::Plot { log, out } => plot(&log, &out),
         Command::Schema => schema(),
         Command::Bench { what } => bench(what),
         Command::Swap { session, to, port } => {
@@ -464,6 +650,7 @@ fn cosim_run(
     out: Option<PathBuf>,
     wait_strategy: WaitStrategy,
     low_latency: bool,
+    observe: &ObserveArgs,
     quiet: bool,
 ) -> anyhow::Result<ExitCode> {
     use std::process::{Command as Process, Stdio};
@@ -500,6 +687,7 @@ fn cosim_run(
         ])
         .arg("--out")
         .arg(&out_dir)
+        .args(observe.to_args())
         .stdout(Stdio::piped());
     if quiet {
         plant.arg("--quiet");
@@ -559,6 +747,72 @@ fn cosim_run(
     })
 }
 
+fn replay(log_path: &Path, verify: bool, sinks: ViewerSinks, view_rate_hz: f64) -> anyhow::Result<ExitCode> {
+    let log = mcap_log::read(log_path)?;
+    if let Some(why) = &log.truncated {
+        eprintln!(
+            "warning: {}: the log ends early ({why}); using its {} complete messages",
+            log_path.display(),
+            log.messages.len()
+        );
+    }
+    if !verify {
+        let rrd = sinks.rrd.clone();
+        let logged = replay::view(&log, &sinks, &view_options(view_rate_hz))?;
+        let into = rrd.map_or_else(|| "the viewer".to_string(), |p| p.display().to_string());
+        println!("{}: {logged} steps streamed into {into}", log_path.display());
+        return Ok(ExitCode::from(0));
+    }
+    let v = replay::verify(&log)?;
+    match &v.divergence {
+        None => {
+            println!(
+                "{}: verified bit for bit: {} states, {} ground truths, {} steps re-simulated",
+                log_path.display(),
+                v.states_checked,
+                v.ground_truths_checked,
+                v.steps_simulated
+            );
+            Ok(ExitCode::from(0))
+        }
+        Some(d) => {
+            println!(
+                "{}: DIVERGES at {d} (after {} states and {} ground truths matched)",
+                log_path.display(),
+                v.states_checked,
+                v.ground_truths_checked
+            );
+            Ok(ExitCode::from(2))
+        }
+    }
+}
+
+fn export(log_path: &Path, csv: Option<&Path>, foxglove: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let log = mcap_log::read(log_path)?;
+    if let Some(why) = &log.truncated {
+        eprintln!("warning: {}: the log ends early ({why})", log_path.display());
+    }
+    if let Some(dir) = csv {
+        let files = handsim_bridge::export::csv(&log, dir)?;
+        println!("{} CSV files in {}", files.len(), dir.display());
+    }
+    if let Some(out) = foxglove {
+        let n = handsim_bridge::export::foxglove(&log, out)?;
+        println!("{n} messages as JSON in {}", out.display());
+    }
+    Ok(ExitCode::from(0))
+}
+
+fn plot(log_path: &Path, out: &Path) -> anyhow::Result<ExitCode> {
+    let log = mcap_log::read(log_path)?;
+    let (description, truths) = replay::ground_truths(&log)?;
+    let figures = handsim_bridge::plot::write_figures(&description, &truths, out)?;
+    for f in &figures {
+        println!("{}", f.path.display());
+    }
+    Ok(ExitCode::from(0))
+}
+
 fn bench(what: BenchCommand) -> anyhow::Result<ExitCode> {
     use handsim_bridge::bench;
     match what {
@@ -567,6 +821,7 @@ fn bench(what: BenchCommand) -> anyhow::Result<ExitCode> {
             pings,
             wait,
             low_latency,
+            recording,
         } => {
             let exe = std::env::current_exe().context("locating the handsim executable")?;
             let work = std::env::temp_dir().join(format!("handsim-bench-{}", std::process::id()));
@@ -575,6 +830,11 @@ fn bench(what: BenchCommand) -> anyhow::Result<ExitCode> {
                 pings,
                 waits: wait.map_or_else(|| vec![WaitStrategy::Block, WaitStrategy::Spin], |w| vec![w]),
                 low_latency,
+                recording: match recording {
+                    RecordingArg::Off => vec![false],
+                    RecordingArg::On => vec![true],
+                    RecordingArg::Both => vec![false, true],
+                },
             };
             let report = bench::run(&exe, &work, &options);
             let _ = std::fs::remove_dir_all(&work);

@@ -16,6 +16,10 @@ use crate::scenario::Scenario;
 
 pub const TRAJECTORY_FILE: &str = "trajectory.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
+/// The MCAP log of the bus (`handsim plant` / `handsim run`).
+pub const MCAP_FILE: &str = "run.mcap";
+/// The Rerun recording (`handsim plant` / `handsim run`).
+pub const RRD_FILE: &str = "run.rrd";
 
 /// Rows to a CSV file. Floats are written with Rust's `{}` (shortest round-trip decimal).
 pub struct CsvSink {
@@ -108,6 +112,20 @@ pub struct Summary {
     /// Co-simulation figures (`handsim plant` / `handsim run` only; absent for `handsim sim`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lockstep: Option<Lockstep>,
+    /// What the bus recorder wrote (`handsim plant` / `handsim run` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<BusRecording>,
+}
+
+/// The bus recorder's outputs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BusRecording {
+    pub mcap: Option<String>,
+    pub rrd: Option<String>,
+    /// Bus messages in the MCAP log.
+    pub messages_logged: u64,
+    /// Steps the Rerun view dropped because it was behind (never dropped from the MCAP log).
+    pub viewer_dropped: u64,
 }
 
 /// What the lockstep over the bus did.
@@ -164,6 +182,7 @@ impl Summary {
             error,
             passed,
             lockstep: None,
+            recording: None,
         }
     }
 

@@ -1,4 +1,6 @@
 //! Smoke test of `handsim bench lockstep`: the table's fields, not its timings.
+//! Per wait strategy, one lockstep run without and one with the bus recorder, then one line
+//! per strategy with the recording's cost.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -10,12 +12,12 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn handsim bench");
-    let give_up = Instant::now() + Duration::from_secs(60);
+    let give_up = Instant::now() + Duration::from_secs(180);
     while child.try_wait().unwrap().is_none() {
         if Instant::now() > give_up {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("handsim bench lockstep took more than 60 s");
+            panic!("handsim bench lockstep took more than 180 s");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -31,6 +33,7 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
     let header: Vec<&str> = lines.next().unwrap().split_whitespace().filter(|f| *f != "|").collect();
     let expected = [
         "wait",
+        "record",
         "raw_p50_us",
         "raw_p90_us",
         "raw_p99_us",
@@ -47,17 +50,25 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
         "zenoh_runtime",
     ];
     assert_eq!(header, expected, "{text}");
-    let rows: Vec<Vec<&str>> = lines
+    let lines: Vec<&str> = lines.collect();
+    let (rows, costs) = lines.split_at(4.min(lines.len()));
+    let rows: Vec<Vec<&str>> = rows
+        .iter()
         .map(|l| l.split_whitespace().filter(|f| *f != "|").collect())
         .collect();
-    assert_eq!(rows.len(), 2, "{text}");
-    for (row, wait) in rows.iter().zip(["block", "spin"]) {
-        assert_eq!(row[0], wait, "{text}");
-        for (name, value) in expected[1..14].iter().zip(&row[1..14]) {
+    assert_eq!(rows.len(), 4, "{text}");
+    let runs = [("block", "off"), ("block", "on"), ("spin", "off"), ("spin", "on")];
+    for (row, (wait, record)) in rows.iter().zip(runs) {
+        assert_eq!((row[0], row[1]), (wait, record), "{text}");
+        for (name, value) in expected[2..15].iter().zip(&row[2..15]) {
             let v: f64 = value.parse().unwrap_or_else(|_| panic!("{name} = {value:?} in {text}"));
             assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
         }
-        assert_eq!(row[6], "200", "steps: {text}");
-        assert_eq!(row[13], "0", "rejected: {text}");
+        assert_eq!(row[7], "200", "steps: {text}");
+        assert_eq!(row[14], "0", "rejected: {text}");
+    }
+    assert_eq!(costs.len(), 2, "{text}");
+    for (line, wait) in costs.iter().zip(["block", "spin"]) {
+        assert!(line.starts_with(&format!("recording cost ({wait}): ")), "{text}");
     }
 }

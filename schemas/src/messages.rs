@@ -22,17 +22,39 @@ pub struct Description {
     pub joint_count: u32,
     /// The grasped object (its coordinates are never commanded).
     pub object: ObjectKind,
+    /// Its outline, for viewers.
+    pub object_geometry: ObjectGeometry,
     /// Which object measurements [`State`] carries.
     pub sensors: Sensors,
 }
 
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FingerDescription {
     pub name: String,
     /// Joint names, proximal to distal.
     pub joints: Vec<String>,
     /// Number of joints.
     pub dof: u32,
+    /// Radius of the hemispherical tip (for viewers).
+    pub tip_radius_m: f64,
+}
+
+/// The object's outline in its own frame (for viewers): a disc and/or flat faces. The frame's
+/// origin is [`ObjectTruth::position_m`] (the centre of mass, or the pivot), rotated by
+/// [`ObjectTruth::angle_rad`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
+pub struct ObjectGeometry {
+    /// Disc radius.
+    pub radius_m: Option<f64>,
+    pub faces: Vec<FaceGeometry>,
+}
+
+/// A flat face: the points `x` of the object frame with `normal_in_object · x = offset_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct FaceGeometry {
+    pub normal_in_object: [f64; 2],
+    pub offset_m: f64,
 }
 
 /// The kind of grasped object.
@@ -234,6 +256,8 @@ pub struct GroundTruth {
     pub residuals: ResidualTruth,
     /// Plant events (`contact_*`, `link_*`) of the step that led to this state.
     pub events: Vec<Event>,
+    /// The law's signals sent with the command applied over that step (empty for step 0).
+    pub signals: Vec<(String, f64)>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
@@ -245,8 +269,11 @@ pub struct ObjectTruth {
     pub angular_velocity_rad_per_s: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
 pub struct TipTruth {
+    /// `p_j`: the finger's joints, base first (the links run from each to the next, the last
+    /// one to the tip centre).
+    pub joints_in_world_m: Vec<[f64; 2]>,
     pub tip_center_in_world: [f64; 2],
     /// Absolute angle of the last link.
     pub tip_angle_rad: f64,

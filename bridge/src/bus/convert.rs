@@ -2,12 +2,13 @@
 //! (the determinism test relies on it: MessagePack float64 is lossless).
 
 use handsim_controller::Observation;
-use handsim_plant::model::Object;
+use handsim_plant::kinematics::FingerKinematics;
+use handsim_plant::model::{Face, Object};
 use handsim_plant::report::{ContactReport, EnergyReport, ObjectReport, ResidualReport, TipReport};
 use handsim_plant::{Model, PlantEvent, StepReport};
 use handsim_schemas::{
-    ContactTruth, Description, EnergyTruth, Event, FingerDescription, GroundTruth, ObjectKind, ObjectTruth,
-    ResidualTruth, Sensors, State, TipTruth, SCHEMA_VERSION,
+    Command, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, FingerDescription, GroundTruth,
+    ObjectGeometry, ObjectKind, ObjectTruth, ResidualTruth, Sensors, State, TipTruth, SCHEMA_VERSION,
 };
 
 /// Joint `j` (0-based) of finger `finger` ⇒ its name on the bus, `"<finger>.q<j+1>"`.
@@ -44,12 +45,51 @@ pub fn description(
                 name: f.name.clone(),
                 joints: (0..f.dof()).map(|j| joint_name(&f.name, j)).collect(),
                 dof: f.dof() as u32,
+                tip_radius_m: f.tip_radius_m,
             })
             .collect(),
         joint_count: model.joint_count() as u32,
         object: object_kind(&model.object),
+        object_geometry: object_geometry(&model.object),
         sensors,
     }
+}
+
+fn object_geometry(object: &Object) -> ObjectGeometry {
+    let face = |f: &Face| FaceGeometry {
+        normal_in_object: f.normal_in_object.into(),
+        offset_m: f.offset_m,
+    };
+    match object {
+        Object::None => ObjectGeometry::default(),
+        Object::Disc { radius_m, .. } => ObjectGeometry {
+            radius_m: Some(*radius_m),
+            faces: vec![],
+        },
+        Object::Pivoted { face: f, .. } => ObjectGeometry {
+            radius_m: None,
+            faces: vec![face(f)],
+        },
+        Object::Slab { faces, .. } => ObjectGeometry {
+            radius_m: None,
+            faces: faces.iter().map(face).collect(),
+        },
+    }
+}
+
+/// `q` of all fingers ⇒ each finger's joint positions in world, base first.
+pub fn joints_in_world(model: &Model, q_rad: &[f64]) -> Vec<Vec<[f64; 2]>> {
+    let mut offset = 0;
+    model
+        .fingers
+        .iter()
+        .map(|f| {
+            let q = &q_rad[offset..offset + f.dof()];
+            offset += f.dof();
+            let kinematics = FingerKinematics::at(f, q, &vec![0.0; f.dof()]);
+            kinematics.joint_in_world.iter().map(|&p| p.into()).collect()
+        })
+        .collect()
 }
 
 /// What the controller may see of a report: the joints, and the object only through the
@@ -126,20 +166,29 @@ pub fn event(e: &PlantEvent) -> Event {
 }
 
 /// A report, the torques held over the step that led to it and who sent them ⇒ ground truth.
-pub fn ground_truth(report: &StepReport, torques_nm: &[f64], controller_id: Option<&str>) -> GroundTruth {
+/// What the plant applied and reached over one step ⇒ its ground truth. `joints_in_world_m` is
+/// [`joints_in_world`] of the report's `q`; `command` is the one whose signals are recorded (the
+/// torques may be held ones).
+pub fn ground_truth(
+    report: &StepReport,
+    joints_in_world_m: Vec<Vec<[f64; 2]>>,
+    torques_nm: &[f64],
+    command: Option<&Command>,
+) -> GroundTruth {
     GroundTruth {
         k: report.step,
         time_ns: report.time_ns,
         q_rad: report.q_rad.clone(),
         qdot_rad_per_s: report.qdot_rad_per_s.clone(),
         torques_nm: torques_nm.to_vec(),
-        controller_id: controller_id.map(Into::into),
+        controller_id: command.map(|c| c.controller_id.clone()),
         object: report.object.as_ref().map(object_truth),
-        tips: report.tips.iter().map(tip_truth).collect(),
+        tips: report.tips.iter().zip(joints_in_world_m).map(tip_truth).collect(),
         contacts: report.contacts.iter().map(contact_truth).collect(),
         energy: energy_truth(&report.energy),
         residuals: residual_truth(&report.residuals),
         events: report.events.iter().map(event).collect(),
+        signals: command.map(|c| c.signals.clone()).unwrap_or_default(),
     }
 }
 
@@ -152,8 +201,9 @@ fn object_truth(o: &ObjectReport) -> ObjectTruth {
     }
 }
 
-fn tip_truth(t: &TipReport) -> TipTruth {
+fn tip_truth((t, joints_in_world_m): (&TipReport, Vec<[f64; 2]>)) -> TipTruth {
     TipTruth {
+        joints_in_world_m,
         tip_center_in_world: t.tip_center_in_world,
         tip_angle_rad: t.tip_angle_rad,
         link_clearance_m: t.link_clearance_m,
@@ -267,8 +317,17 @@ mod tests {
 
     #[test]
     fn ground_truth_copies_every_field() {
-        let gt = ground_truth(&report(), &[1.0, 2.0], Some("pd"));
+        let command = Command {
+            controller_id: "pd".into(),
+            signals: vec![("f_d_left_n".into(), 2.5)],
+            ..Command::default()
+        };
+        let joints = vec![vec![[0.0, 0.0], [0.1, 0.0]]];
+        let gt = ground_truth(&report(), joints.clone(), &[1.0, 2.0], Some(&command));
         assert_eq!(gt.k, 3);
+        assert_eq!(gt.controller_id.as_deref(), Some("pd"));
+        assert_eq!(gt.signals, command.signals);
+        assert_eq!(gt.tips[0].joints_in_world_m, joints[0]);
         assert_eq!(gt.torques_nm, vec![1.0, 2.0]);
         assert_eq!(gt.object.unwrap().angular_velocity_rad_per_s, 0.6);
         assert_eq!(gt.contacts[0].friction_cone_ratio, f64::INFINITY);
@@ -279,10 +338,9 @@ mod tests {
         let truth_json = serde_json::to_value(gt.contacts[0].clone()).unwrap();
         let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
         assert_eq!(keys(&report_json), keys(&truth_json));
-        assert_eq!(
-            keys(&serde_json::to_value(report().tips[0]).unwrap()),
-            keys(&serde_json::to_value(gt.tips[0]).unwrap())
-        );
+        let mut tip_keys = keys(&serde_json::to_value(report().tips[0]).unwrap());
+        tip_keys.insert(0, "joints_in_world_m".into());
+        assert_eq!(tip_keys, keys(&serde_json::to_value(&gt.tips[0]).unwrap()));
         let e = |v: serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
         assert_eq!(
             e(serde_json::to_value(report().energy).unwrap()),

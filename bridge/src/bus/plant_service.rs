@@ -322,7 +322,12 @@ impl PlantService {
         self.wait_for_first_controller(plant.report().step)?;
         let start = Instant::now();
         let mut torques = vec![0.0; joint_count];
-        let gt = convert::ground_truth(plant.report(), &torques, None);
+        let gt = convert::ground_truth(
+            plant.report(),
+            convert::joints_in_world(plant.model(), &plant.report().q_rad),
+            &torques,
+            None,
+        );
         self.put(&self.ground_truth_pub, &gt)?;
         let mut k = plant.report().step;
         let reason = loop {
@@ -374,12 +379,13 @@ impl PlantService {
                 break FinishReason::Completed;
             }
             torques.copy_from_slice(&command.torques_nm);
-            let report = match plant.step(self.options.control_period_ns, &torques) {
-                Ok(report) => report,
-                Err(e) => break FinishReason::PlantError { detail: e.to_string() },
-            };
+            if let Err(e) = plant.step(self.options.control_period_ns, &torques) {
+                break FinishReason::PlantError { detail: e.to_string() };
+            }
+            let report = plant.report();
             k = report.step;
-            let gt = convert::ground_truth(report, &torques, Some(&command.controller_id));
+            let joints = convert::joints_in_world(plant.model(), &report.q_rad);
+            let gt = convert::ground_truth(report, joints, &torques, Some(&command));
             for e in &gt.events {
                 self.publish_event(e.clone())?;
             }

@@ -24,15 +24,24 @@ fn description() -> Description {
                 name: "left".into(),
                 joints: vec!["left.q1".into(), "left.q2".into()],
                 dof: 2,
+                tip_radius_m: 0.02,
             },
             FingerDescription {
                 name: "right".into(),
                 joints: vec!["right.q1".into()],
                 dof: 1,
+                tip_radius_m: 0.02,
             },
         ],
         joint_count: 3,
         object: ObjectKind::Disc,
+        object_geometry: ObjectGeometry {
+            radius_m: Some(0.05),
+            faces: vec![FaceGeometry {
+                normal_in_object: [-1.0, 0.0],
+                offset_m: 0.03,
+            }],
+        },
         sensors: Sensors {
             object_position: true,
             object_angle: false,
@@ -158,6 +167,7 @@ fn ground_truth() -> GroundTruth {
             angular_velocity_rad_per_s: 0.5,
         }),
         tips: vec![TipTruth {
+            joints_in_world_m: vec![[0.0, 0.0], [0.01, 0.1]],
             tip_center_in_world: [0.011041, 0.202876],
             tip_angle_rad: 2.0,
             link_clearance_m: f64::INFINITY,
@@ -194,6 +204,7 @@ fn ground_truth() -> GroundTruth {
             finger: "left".into(),
             time_ns: 7_000_000,
         }],
+        signals: vec![("f_d_left_n".into(), 2.5)],
     }
 }
 
@@ -368,6 +379,7 @@ fn json_schemas_list_the_required_fields() {
             "fingers",
             "joint_count",
             "object",
+            "object_geometry",
             "sensors"
         ])
     );
@@ -405,7 +417,8 @@ fn json_schemas_list_the_required_fields() {
             "contacts",
             "energy",
             "residuals",
-            "events"
+            "events",
+            "signals"
         ])
     );
     // Required does not mean non-null: absent sensors are `nil`.
@@ -431,7 +444,15 @@ fn json_schemas_list_the_required_fields() {
     assert_eq!(required(&defs["ContactTruth"]).len(), 11);
     assert_eq!(required(&defs["EnergyTruth"]).len(), 8);
     let defs = &schemas["description"]["$defs"];
-    assert_eq!(required(&defs["FingerDescription"]), sorted(&["name", "joints", "dof"]));
+    assert_eq!(
+        required(&defs["FingerDescription"]),
+        sorted(&["name", "joints", "dof", "tip_radius_m"])
+    );
+    assert_eq!(required(&defs["ObjectGeometry"]), sorted(&["radius_m", "faces"]));
+    assert_eq!(
+        required(&defs["FaceGeometry"]),
+        sorted(&["normal_in_object", "offset_m"])
+    );
     assert_eq!(required(&defs["Sensors"]), sorted(&["object_position", "object_angle"]));
 
     // Every event variant is one alternative, with its tag and all its fields required.
