@@ -189,14 +189,6 @@ pub struct BenchReport {
     pub rows: Vec<BenchRow>,
 }
 
-fn wait_name(wait: WaitStrategy) -> &'static str {
-    match wait {
-        WaitStrategy::Block => "block",
-        WaitStrategy::Spin => "spin",
-        WaitStrategy::Adaptive => "adaptive",
-    }
-}
-
 /// Children killed (and reaped) when dropped.
 struct Children(Vec<Child>);
 
@@ -264,7 +256,7 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
     let state_bytes = encode(&convert::state(plant.report(), sensors, "controller"))?.len();
     let mut rows = Vec::new();
     for &wait in &options.waits {
-        let name = wait_name(wait);
+        let name = wait.name();
         let mut common = vec!["--wait".to_string(), name.into()];
         if options.low_latency {
             common.push("--low-latency".into());
@@ -395,7 +387,7 @@ impl BenchReport {
             let rt = &r.round_trip_us;
             s += &format!(
                 "{:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
-                wait_name(r.wait),
+                r.wait.name(),
                 raw.p50_us,
                 raw.p90_us,
                 raw.p99_us,

@@ -60,33 +60,8 @@ enum Command {
         scenario: PathBuf,
         #[command(flatten)]
         bus: BusArgs,
-        /// Wait strategy of the lockstep loop: block (no CPU while waiting) or spin
-        /// (busy-polling: lowest latency, one core busy).
-        #[arg(long, value_name = "block|spin", default_value = "block")]
-        wait: WaitStrategy,
-        /// What to do when the active controller leaves or misses the deadline: pause (wait for
-        /// a new controller, a swap request or the late command, then continue at the same
-        /// step), hold (keep stepping with the last accepted torque until a new controller or a
-        /// swap request takes over), abort (stop cleanly, outputs written, exit status 1) or
-        /// fallback:ID (activate the live controller ID at the same step; not live: as pause;
-        /// `--on-fault fallback --fallback ID` is the same).
-        ///
-        /// Detection time: a controller process that exits or is killed is seen within
-        /// milliseconds (its liveliness token disappears with its TCP link); a hung one
-        /// (SIGSTOP, deadlock) only by --deadline-ms (or, much later, the Zenoh link lease,
-        /// 10 s by default).
-        #[arg(long, value_name = "pause|hold|abort|fallback:ID", default_value = "pause")]
-        on_fault: FaultArg,
-        /// The controller of `--on-fault fallback`.
-        #[arg(long, value_name = "ID")]
-        fallback: Option<String>,
-        /// Wall-clock time (ms) the active controller has to answer a state: the bound on
-        /// detecting a hung controller.
-        #[arg(long, value_name = "N", default_value_t = 1000)]
-        deadline_ms: u64,
-        /// Abort a pause that lasts longer than this (seconds) [default: wait for ever].
-        #[arg(long, value_name = "S")]
-        pause_timeout_s: Option<f64>,
+        #[command(flatten)]
+        lockstep: LockstepArgs,
         /// How long to wait for the controllers at start (seconds).
         #[arg(long, value_name = "S", default_value_t = 30.0)]
         start_timeout_s: f64,
@@ -122,24 +97,26 @@ enum Command {
         /// Wait strategy: block or spin.
         #[arg(long, value_name = "block|spin", default_value = "block")]
         wait: WaitStrategy,
+        /// Testing aid: wait N ms before answering each state, i.e. a slow law, to try the
+        /// plant's --deadline-ms and --on-fault policies.
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        delay_ms: u64,
     },
     /// Run a scenario as a co-simulation: `handsim plant` and one `handsim controller` per
     /// controller of the scenario, as separate processes on a free loopback port.
     ///
     /// Same outputs, summary and exit status as `sim`, plus the lockstep figures; the
-    /// trajectory is the one of `sim`, bit for bit. The plant uses the pause policy with a
-    /// 20 s pause timeout, so a crashed controller ends the run. Children are killed if
-    /// anything fails.
+    /// trajectory is the one of `sim`, bit for bit. The lockstep options are passed to the
+    /// plant process (--wait also to the controllers); the pause timeout defaults to 20 s here,
+    /// so a crashed controller ends the run. Children are killed if anything fails.
     Run {
         /// Scenario file (TOML).
         scenario: PathBuf,
         /// Output directory [default: out/NAME, with NAME the scenario's name].
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
-        /// Wait strategy of every process: block or spin (spin also gives the processes
-        /// ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set).
-        #[arg(long, value_name = "block|spin", default_value = "block")]
-        wait: WaitStrategy,
+        #[command(flatten)]
+        lockstep: LockstepArgs,
         /// Zenoh low-latency transport (lowlatency, qos off) for every process.
         #[arg(long)]
         low_latency: bool,
@@ -206,6 +183,68 @@ impl BusArgs {
             low_latency: self.low_latency,
             ..BusConfig::loopback(self.port)
         }
+    }
+}
+
+/// How the plant runs the lockstep: shared by `plant` and `run` (which passes them to its
+/// plant process).
+#[derive(clap::Args, Debug, Clone)]
+struct LockstepArgs {
+    /// Wait strategy of the lockstep loop: block (no CPU while waiting) or spin (busy-polling:
+    /// lowest latency, one core busy). `run` uses it for every process and, with spin, gives
+    /// them ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set.
+    #[arg(long, value_name = "block|spin", default_value = "block")]
+    wait: WaitStrategy,
+    /// What to do when the active controller leaves or misses the deadline: pause (wait for
+    /// a new controller, a swap request or the late command, then continue at the same
+    /// step), hold (keep stepping with the last accepted torque until a new controller or a
+    /// swap request takes over), abort (stop cleanly, outputs written, exit status 1) or
+    /// fallback:ID (activate the live controller ID at the same step; not live: as pause;
+    /// `--on-fault fallback --fallback ID` is the same).
+    ///
+    /// Detection time: a controller process that exits or is killed is seen within
+    /// milliseconds (its liveliness token disappears with its TCP link); a hung one
+    /// (SIGSTOP, deadlock) only by --deadline-ms (or, much later, the Zenoh link lease,
+    /// 10 s by default).
+    #[arg(long, value_name = "pause|hold|abort|fallback:ID", default_value = "pause")]
+    on_fault: FaultArg,
+    /// The controller of `--on-fault fallback`.
+    #[arg(long, value_name = "ID")]
+    fallback: Option<String>,
+    /// Wall-clock time (ms) the active controller has to answer a state: the bound on
+    /// detecting a hung controller.
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    deadline_ms: u64,
+    /// Abort a pause that lasts longer than this (seconds) [default: `plant` waits for ever,
+    /// `run` 20 s].
+    #[arg(long, value_name = "S")]
+    pause_timeout_s: Option<f64>,
+}
+
+impl LockstepArgs {
+    /// The fault policy of `--on-fault` and `--fallback` (exits with a usage error when they
+    /// disagree).
+    fn policy(&self) -> FaultPolicy {
+        self.on_fault
+            .clone()
+            .policy(self.fallback.clone())
+            .unwrap_or_else(|e| clap::Error::raw(clap::error::ErrorKind::ArgumentConflict, format!("{e}\n")).exit())
+    }
+
+    /// The same options as `handsim plant` arguments.
+    fn plant_args(&self, default_pause_timeout_s: f64) -> Vec<String> {
+        let pause_timeout_s = self.pause_timeout_s.unwrap_or(default_pause_timeout_s);
+        [
+            "--wait".into(),
+            self.wait.name().into(),
+            "--on-fault".into(),
+            self.policy().to_string(),
+            "--deadline-ms".into(),
+            self.deadline_ms.to_string(),
+            "--pause-timeout-s".into(),
+            pause_timeout_s.to_string(),
+        ]
+        .into()
     }
 }
 
@@ -305,25 +344,18 @@ fn main() -> ExitCode {
         Command::Plant {
             scenario,
             bus,
-            wait,
-            on_fault,
-            fallback,
-            deadline_ms,
-            pause_timeout_s,
+            lockstep,
             start_timeout_s,
             out,
             quiet,
         } => {
-            let on_fault = on_fault.policy(fallback).unwrap_or_else(|e| {
-                clap::Error::raw(clap::error::ErrorKind::ArgumentConflict, format!("{e}\n")).exit()
-            });
             let options = PlantRunOptions {
                 bus: bus.config(),
                 session: bus.session.clone(),
-                wait,
-                on_fault,
-                deadline: Duration::from_millis(deadline_ms),
-                pause_timeout: pause_timeout_s.map(Duration::from_secs_f64),
+                wait: lockstep.wait,
+                on_fault: lockstep.policy(),
+                deadline: Duration::from_millis(lockstep.deadline_ms),
+                pause_timeout: lockstep.pause_timeout_s.map(Duration::from_secs_f64),
                 start_timeout: Duration::from_secs_f64(start_timeout_s),
                 out_dir: None,
             };
@@ -336,14 +368,24 @@ fn main() -> ExitCode {
             id,
             bus,
             wait,
-        } => controller(&scenario, law, gains, id, &bus, wait),
+            delay_ms,
+        } => {
+            let options = ControllerOptions {
+                session: bus.session.clone(),
+                id,
+                wait,
+                answer_delay: Duration::from_millis(delay_ms),
+                ..ControllerOptions::default()
+            };
+            controller(&scenario, law, gains, &bus, &options)
+        }
         Command::Run {
             scenario,
             out,
-            wait,
+            lockstep,
             low_latency,
             quiet,
-        } => cosim_run(&scenario, out, wait, low_latency, quiet),
+        } => cosim_run(&scenario, out, &lockstep, low_latency, quiet),
         Command::Schema => schema(),
         Command::Bench { what } => bench(what),
         Command::Swap { session, to, port } => {
@@ -405,16 +447,15 @@ fn controller(
     path: &Path,
     law: Option<String>,
     gains: Option<PathBuf>,
-    id: String,
     bus: &BusArgs,
-    wait: WaitStrategy,
+    options: &ControllerOptions,
 ) -> anyhow::Result<ExitCode> {
     let Some(scenario) = load(path) else {
         return Ok(ExitCode::from(1));
     };
     let choice = match &law {
         // The scenario's [controllers.<ID>] if it has one, else its [controller].
-        None if scenario.controller_spec(&id).is_some() => LawChoice::Scenario(id.clone()),
+        None if scenario.controller_spec(&options.id).is_some() => LawChoice::Scenario(options.id.clone()),
         None => LawChoice::Scenario(handsim_bridge::scenario::PRIMARY_CONTROLLER.into()),
         Some(name) => {
             let text = match &gains {
@@ -426,13 +467,7 @@ fn controller(
             LawChoice::Spec(Box::new(cosim::spec_from_law(name, text.as_deref())?))
         }
     };
-    let options = ControllerOptions {
-        session: bus.session.clone(),
-        id,
-        wait,
-        ..ControllerOptions::default()
-    };
-    let summary = cosim::run_controller(&scenario, &choice, &bus.config(), &options)?;
+    let summary = cosim::run_controller(&scenario, &choice, &bus.config(), options)?;
     eprintln!(
         "controller {}: answered {} states ({} takeovers), finished: {:?}",
         options.id, summary.answered, summary.takeovers, summary.finished
@@ -454,6 +489,10 @@ impl Drop for Children {
     }
 }
 
+/// `handsim run`'s pause timeout unless --pause-timeout-s is given: a crashed controller ends
+/// the run instead of leaving it paused for ever.
+const RUN_PAUSE_TIMEOUT_S: f64 = 20.0;
+
 /// A free loopback port: bind 127.0.0.1:0, read the port, release it.
 fn free_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
@@ -462,11 +501,13 @@ fn free_port() -> std::io::Result<u16> {
 fn cosim_run(
     path: &Path,
     out: Option<PathBuf>,
-    wait_strategy: WaitStrategy,
+    lockstep: &LockstepArgs,
     low_latency: bool,
     quiet: bool,
 ) -> anyhow::Result<ExitCode> {
     use std::process::{Command as Process, Stdio};
+    // Before anything starts: exits on a bad --on-fault / --fallback pair.
+    let lockstep_args = lockstep.plant_args(RUN_PAUSE_TIMEOUT_S);
     let Some(scenario) = load(path) else {
         return Ok(ExitCode::from(1));
     };
@@ -474,11 +515,8 @@ fn cosim_run(
     let exe = std::env::current_exe().context("locating the handsim executable")?;
     let port = free_port().context("choosing a free loopback port")?.to_string();
     let session = format!("run{}", std::process::id());
-    let wait = match wait_strategy {
-        WaitStrategy::Spin => "spin",
-        _ => "block",
-    };
-    let runtime_env = handsim_bridge::bench::child_env(wait_strategy);
+    let wait = lockstep.wait.name();
+    let runtime_env = handsim_bridge::bench::child_env(lockstep.wait);
     let latency: &[&str] = if low_latency { &["--low-latency"] } else { &[] };
     let mut children = Children(Vec::new());
     let mut plant = Process::new(&exe);
@@ -489,15 +527,9 @@ fn cosim_run(
         .arg("plant")
         .args(latency)
         .arg(path)
-        .args(["--session", &session, "--port", &port, "--wait", wait])
-        .args([
-            "--on-fault",
-            "pause",
-            "--pause-timeout-s",
-            "20",
-            "--start-timeout-s",
-            "30",
-        ])
+        .args(["--session", &session, "--port", &port])
+        .args(&lockstep_args)
+        .args(["--start-timeout-s", "30"])
         .arg("--out")
         .arg(&out_dir)
         .stdout(Stdio::piped());

@@ -1,6 +1,8 @@
 //! Fault policies of `handsim plant`, driving the real binaries: the active `handsim
-//! controller` is killed (SIGKILL) or hung (SIGSTOP) mid-run, and the plant's `--on-fault`
-//! policy (`abort`, `pause`, `hold`, `fallback:ID`) or `--deadline-ms` decides what follows.
+//! controller` is killed (SIGKILL), hung (SIGSTOP) or slow (`--delay-ms`) mid-run, or a second
+//! process claims its id, and the plant's `--on-fault` policy (`abort`, `pause`, `hold`,
+//! `fallback:ID`) or `--deadline-ms` decides what follows; `handsim run` passes those options
+//! to its plant process.
 //!
 //! The test watches the states on the bus (a Zenoh subscriber of its own) to strike at a known
 //! step, then reads the plant's outputs (`trajectory.csv`, `summary.json`). Every run uses a
@@ -15,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use handsim_bridge::bus::codec::decode;
 use handsim_bridge::bus::{BusConfig, Role};
-use handsim_schemas::{keys, Event, State};
+use handsim_schemas::{keys, Event, RejectReason, State};
 use zenoh::Wait;
 
 const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
@@ -104,6 +106,8 @@ struct Run {
     seen: Arc<AtomicU64>,
     /// Ids of the `controller_joined` events seen.
     joined: Arc<Mutex<Vec<String>>>,
+    /// `command_rejected` events with reason `duplicate_id` seen.
+    duplicates: Arc<AtomicU64>,
     _observer: zenoh::Session,
     _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
 }
@@ -152,16 +156,21 @@ impl Run {
                 .unwrap()
         };
         let joined = Arc::new(Mutex::new(Vec::new()));
+        let duplicates = Arc::new(AtomicU64::new(0));
         let events = {
             let joined = joined.clone();
+            let duplicates = duplicates.clone();
             observer
                 .declare_subscriber(keys::event(&session))
-                .callback(move |sample| {
-                    if let Ok(Event::ControllerJoined { controller_id, .. }) =
-                        decode::<Event>(&sample.payload().to_bytes())
-                    {
-                        joined.lock().unwrap().push(controller_id);
+                .callback(move |sample| match decode::<Event>(&sample.payload().to_bytes()) {
+                    Ok(Event::ControllerJoined { controller_id, .. }) => joined.lock().unwrap().push(controller_id),
+                    Ok(Event::CommandRejected {
+                        reason: RejectReason::DuplicateId,
+                        ..
+                    }) => {
+                        duplicates.fetch_add(1, Ordering::SeqCst);
                     }
+                    _ => {}
                 })
                 .wait()
                 .unwrap()
@@ -175,18 +184,25 @@ impl Run {
             plant,
             seen,
             joined,
+            duplicates,
             _observer: observer,
             _subscribers: [subscriber, events],
         }
     }
 
     fn controller(&self, id: &str) -> Guard {
+        self.controller_with(id, &[])
+    }
+
+    /// A controller with extra arguments (e.g. `--delay-ms`).
+    fn controller_with(&self, id: &str, args: &[&str]) -> Guard {
         Guard(
             Process::new(HANDSIM)
                 .arg("controller")
                 .arg("--scenario")
                 .arg(&self.scenario)
                 .args(["--port", &self.port.to_string(), "--session", &self.session, "--id", id])
+                .args(args)
                 .stdout(Stdio::null())
                 .spawn()
                 .expect("spawn handsim controller"),
@@ -225,6 +241,28 @@ impl Run {
             .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN)).collect())
             .collect();
         (header, rows)
+    }
+
+    /// Asserts that `trajectory.csv` is the one `handsim sim` writes for the same scenario, byte
+    /// for byte (nothing lost, doubled or taken from another controller).
+    fn assert_same_as_sim(&self) {
+        let out = self.dir.join("sim");
+        let status = Process::new(HANDSIM)
+            .arg("sim")
+            .arg(&self.scenario)
+            .arg("--out")
+            .arg(&out)
+            .arg("--quiet")
+            .stdout(Stdio::null())
+            .status()
+            .expect("run handsim sim");
+        assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+        let sim = std::fs::read(out.join("trajectory.csv")).unwrap();
+        let run = std::fs::read(self.out.join("trajectory.csv")).unwrap();
+        assert!(
+            !sim.is_empty() && sim == run,
+            "the trajectory differs from handsim sim's"
+        );
     }
 
     /// Asserts that the trajectory has one row per step 0 … `last`, in order (none lost or
@@ -437,4 +475,256 @@ fn hung_controller_is_detected_by_the_deadline_and_abort_stops_the_run() {
     let k = missed["k"].as_u64().unwrap();
     assert!((STRIKE_AT..STEPS).contains(&k));
     run.assert_contiguous(k - 1);
+}
+
+/// A short run for the slow controllers: 0.01 s at 0.5 ms ⇒ 20 steps (states 0 … 20).
+const SHORT_DURATION_S: f64 = 0.01;
+const SHORT_STEPS: u64 = 20;
+
+#[test]
+fn controller_slower_than_the_deadline_misses_it_at_every_step_and_pause_loses_nothing() {
+    // Every answer comes 150 ms after its state; the deadline is 50 ms.
+    let plant_args = ["--on-fault", "pause", "--deadline-ms", "50", "--pause-timeout-s", "10"];
+    let mut run = Run::start("slow", SHORT_DURATION_S, &plant_args);
+    let mut controller = run.controller_with("controller", &["--delay-ms", "150"]);
+    let status = run.plant.wait(Duration::from_secs(30));
+    assert!(controller.wait(Duration::from_secs(10)).success());
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    assert_eq!(summary["steps"], SHORT_STEPS);
+    let lockstep = &summary["lockstep"];
+    assert_eq!(lockstep["deadline_misses"], SHORT_STEPS + 1, "{lockstep}");
+    assert_eq!(lockstep["rejected"], serde_json::json!({}), "{lockstep}");
+    // Each state: missed (after 50 ms, before the answer), paused, resumed by the late answer.
+    let mut expected = vec![
+        ("controller_joined".to_string(), "controller".to_string(), 0),
+        ("controller_activated".into(), "controller".into(), 0),
+    ];
+    for k in 0..=SHORT_STEPS {
+        expected.push(("deadline_missed".into(), "controller".into(), k));
+        expected.push(("run_paused".into(), String::new(), k));
+        expected.push(("run_resumed".into(), "controller".into(), k));
+    }
+    expected.push(("run_finished".into(), String::new(), SHORT_STEPS));
+    assert_eq!(events(&summary), expected);
+    for missed in lockstep["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "deadline_missed")
+    {
+        let waited = missed["waited_ns"].as_u64().unwrap();
+        assert!((50_000_000..150_000_000).contains(&waited), "{missed}");
+    }
+    run.assert_contiguous(SHORT_STEPS);
+    run.assert_same_as_sim();
+}
+
+#[test]
+fn controller_slower_than_real_time_but_within_the_deadline_only_slows_the_run() {
+    // 30 ms per answer (60 times the 0.5 ms period) against a 1 s deadline; abort would end
+    // the run at the first miss.
+    let plant_args = ["--on-fault", "abort", "--deadline-ms", "1000"];
+    let mut run = Run::start("slowok", SHORT_DURATION_S, &plant_args);
+    let mut controller = run.controller_with("controller", &["--delay-ms", "30"]);
+    let status = run.plant.wait(Duration::from_secs(30));
+    assert!(controller.wait(Duration::from_secs(10)).success());
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    let lockstep = &summary["lockstep"];
+    assert_eq!(lockstep["deadline_misses"], 0, "{lockstep}");
+    assert_eq!(lockstep["rejected"], serde_json::json!({}), "{lockstep}");
+    let names: Vec<String> = events(&summary).into_iter().map(|e| e.0).collect();
+    assert_eq!(names, ["controller_joined", "controller_activated", "run_finished"]);
+    // Every one of the 21 round trips took the controller's 30 ms, and the rate shows it.
+    let rt = &lockstep["round_trip_us"];
+    assert_eq!(rt["count"], SHORT_STEPS + 1, "{rt}");
+    assert!(rt["p50_us"].as_f64().unwrap() >= 30_000.0, "{rt}");
+    let steps_per_s = lockstep["steps_per_s"].as_f64().unwrap();
+    assert!(steps_per_s > 0.0 && steps_per_s < 1000.0 / 30.0, "{steps_per_s}");
+    run.assert_contiguous(SHORT_STEPS);
+    run.assert_same_as_sim();
+}
+
+/// The `command_rejected` events of `summary`, as (controller id, reason kind).
+fn rejections(summary: &serde_json::Value) -> Vec<(String, String)> {
+    summary["lockstep"]["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "command_rejected")
+        .map(|e| {
+            (
+                e["controller_id"].as_str().unwrap_or("").to_string(),
+                e["reason"]["kind"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+/// Starts a second process with the active id once the first is bound, and waits until the
+/// plant has rejected `at_least` of its commands.
+fn start_impostor(run: &Run, at_least: u64) -> Guard {
+    run.wait_for_step(STRIKE_AT);
+    let impostor = run.controller("controller");
+    let give_up = Instant::now() + Duration::from_secs(20);
+    while run.duplicates.load(Ordering::SeqCst) < at_least {
+        assert!(Instant::now() < give_up, "the impostor's commands never arrived");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    impostor
+}
+
+#[test]
+fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_its_exit_goes_unnoticed() {
+    let mut run = Run::start("dupid", DURATION_S, &["--on-fault", "abort"]);
+    let mut first = run.controller("controller");
+    let mut impostor = start_impostor(&run, 100);
+    // The impostor dies mid-run: its token merged with the first's, so nothing is seen.
+    impostor.signal("KILL");
+    impostor.wait(Duration::from_secs(5));
+    let status = run.plant.wait(Duration::from_secs(30));
+    assert!(first.wait(Duration::from_secs(10)).success());
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    let rejected = summary["lockstep"]["rejected"].as_object().unwrap();
+    assert_eq!(rejected.keys().collect::<Vec<_>>(), ["duplicate_id"], "{rejected:?}");
+    let duplicates = rejected["duplicate_id"].as_u64().unwrap();
+    assert!(duplicates >= 100, "{duplicates}");
+    let rejections = rejections(&summary);
+    assert_eq!(rejections.len() as u64, duplicates);
+    assert!(rejections
+        .iter()
+        .all(|r| r == &("controller".into(), "duplicate_id".into())));
+    // One join (equal tokens merge), no leave, no fault: the first process drove every step.
+    let names: Vec<String> = events(&summary)
+        .into_iter()
+        .map(|e| e.0)
+        .filter(|n| n != "command_rejected")
+        .collect();
+    assert_eq!(names, ["controller_joined", "controller_activated", "run_finished"]);
+    run.assert_contiguous(STEPS);
+    // The impostor's law was reset at its late start (another PD target): had one of its
+    // commands been applied, the trajectory would differ.
+    run.assert_same_as_sim();
+}
+
+#[test]
+fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_deadline() {
+    let mut run = Run::start("dupkill", DURATION_S, &["--on-fault", "abort", "--deadline-ms", "300"]);
+    let mut first = run.controller("controller");
+    let _impostor = start_impostor(&run, 100);
+    first.signal("KILL");
+    first.wait(Duration::from_secs(5));
+    let status = run.plant.wait(Duration::from_secs(20));
+    assert_eq!(status.code(), Some(1), "abort exits with status 1");
+    let summary = run.summary();
+    let error = summary["error"].as_str().unwrap();
+    assert!(error.contains("controller controller missed the deadline"), "{error}");
+    // The impostor's token keeps the id live (no controller_left), and its answers to the
+    // last state are still rejected: the plant never switches instances by itself.
+    let events = events(&summary);
+    assert!(!events.iter().any(|e| e.0 == "controller_left"), "{events:?}");
+    let missed = events
+        .iter()
+        .find(|e| e.0 == "deadline_missed")
+        .expect("deadline_missed");
+    let k = missed.2;
+    assert_eq!(events.last().unwrap(), &("run_finished".into(), String::new(), k));
+    let rejected = summary["lockstep"]["rejected"].as_object().unwrap();
+    assert_eq!(rejected.keys().collect::<Vec<_>>(), ["duplicate_id"], "{rejected:?}");
+    run.assert_contiguous(k - 1);
+}
+
+/// The pids of the living children of `parent` whose command line contains `word`.
+fn children_of(parent: u32, word: &str) -> Vec<u32> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …: comm may hold spaces, so split after its ')'.
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1));
+        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+        if ppid == Some(&parent.to_string()) && String::from_utf8_lossy(&cmdline).split('\0').any(|a| a == word) {
+            found.push(pid);
+        }
+    }
+    found
+}
+
+/// SIGKILLs a process by pid when dropped (a grandchild the test stopped).
+struct KillOnDrop(u32);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = Process::new("kill")
+            .args(["-KILL", &self.0.to_string()])
+            .stderr(Stdio::null())
+            .status();
+    }
+}
+
+#[test]
+fn run_passes_on_fault_and_deadline_to_its_plant_process() {
+    // With run's own defaults (pause, 1 s deadline, 20 s pause timeout) a hung controller
+    // would be seen after 1 s and end the run 20 s later, not abort it after 300 ms.
+    let dir = temp_dir("run");
+    let scenario = scenario(&dir, DURATION_S);
+    let out = dir.join("out");
+    let mut run = Guard(
+        Process::new(HANDSIM)
+            .arg("run")
+            .arg(&scenario)
+            .arg("--out")
+            .arg(&out)
+            .args(["--quiet", "--on-fault", "abort", "--deadline-ms", "300"])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("spawn handsim run"),
+    );
+    // Lockstep is under way once rows reach trajectory.csv.
+    let trajectory = out.join("trajectory.csv");
+    let give_up = Instant::now() + Duration::from_secs(20);
+    while std::fs::metadata(&trajectory).map_or(0, |m| m.len()) == 0 {
+        assert!(Instant::now() < give_up, "handsim run did not start stepping");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let controllers = children_of(run.0.id(), "controller");
+    assert_eq!(controllers.len(), 1, "one controller process: {controllers:?}");
+    let controller = KillOnDrop(controllers[0]);
+    let stopped = Process::new("kill")
+        .args(["-STOP", &controller.0.to_string()])
+        .status()
+        .unwrap();
+    assert!(stopped.success());
+    let status = run.wait(Duration::from_secs(30));
+    assert_eq!(status.code(), Some(1), "abort: exit status 1");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let error = summary["error"].as_str().unwrap();
+    assert!(
+        error.contains("controller controller missed the deadline (fault policy abort)"),
+        "{error}"
+    );
+    assert_eq!(summary["lockstep"]["deadline_misses"], 1);
+    let missed = summary["lockstep"]["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["event"] == "deadline_missed")
+        .expect("deadline_missed published")
+        .clone();
+    let waited = missed["waited_ns"].as_u64().unwrap();
+    assert!((300_000_000..1_000_000_000).contains(&waited), "{missed}");
+    drop(controller);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -36,6 +36,9 @@ pub struct ControllerOptions {
     pub idle_timeout: Option<Duration>,
     /// Publish without batching (Zenoh `express`).
     pub express: bool,
+    /// Testing aid: wait this long before computing each answer (a slow law), to exercise the
+    /// plant's deadline and fault policies.
+    pub answer_delay: Duration,
 }
 
 impl Default for ControllerOptions {
@@ -47,6 +50,7 @@ impl Default for ControllerOptions {
             start_timeout: Duration::from_secs(30),
             idle_timeout: None,
             express: true,
+            answer_delay: Duration::ZERO,
         }
     }
 }
@@ -201,6 +205,7 @@ pub fn run(
             summary.takeovers += 1;
             was_active = true;
         }
+        std::thread::sleep(options.answer_delay);
         let observation = convert::observation(&state);
         if let Err(e) = controller.step(&observation, &mut command.torques_nm) {
             break Err(e.into());

@@ -24,6 +24,17 @@ pub enum WaitStrategy {
     Adaptive,
 }
 
+impl WaitStrategy {
+    /// The command-line name (what [`str::parse`] reads back).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Block => "block",
+            Self::Spin => "spin",
+            Self::Adaptive => "adaptive",
+        }
+    }
+}
+
 impl std::str::FromStr for WaitStrategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -28,6 +28,14 @@
 //! (`run_resumed`); `Fallback(id)` activates `id` at the same `k` if it is live (and, should
 //! it fail too, falls back to `Pause`), else behaves as `Pause`.
 //!
+//! Two processes with one id: liveliness merges equal tokens (one `controller_joined`; a
+//! `controller_left` only when the last of them is gone), so the plant tells them apart by
+//! `Command::instance`: after each activation the first valid command binds its instance, and
+//! every command of another instance under that id is rejected (`duplicate_id`). An impostor
+//! that exits therefore goes unnoticed, and the bound process dying while an impostor lives is
+//! seen by the deadline only (then the policy applies; the plant never switches instances by
+//! itself).
+//!
 //! Detection time: a controller process that exits or is killed closes its TCP link, and its
 //! token's deletion reaches the plant within milliseconds (measured: see the tests); a hung
 //! controller (SIGSTOP, deadlock) keeps its link alive until the Zenoh link lease expires
@@ -80,6 +88,18 @@ impl std::str::FromStr for FaultPolicy {
                     "unknown fault policy {s:?} (pause, hold, abort or fallback:ID)"
                 )),
             },
+        }
+    }
+}
+
+impl std::fmt::Display for FaultPolicy {
+    /// What [`str::parse`] reads back.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Pause => f.write_str("pause"),
+            Self::Hold => f.write_str("hold"),
+            Self::Abort => f.write_str("abort"),
+            Self::Fallback(id) => write!(f, "fallback:{id}"),
         }
     }
 }
@@ -791,7 +811,10 @@ mod tests {
     use super::FaultPolicy;
 
     #[test]
-    fn fault_policies_parse() {
+    fn fault_policies_parse_and_print_back() {
+        for text in ["pause", "hold", "abort", "fallback:pd2"] {
+            assert_eq!(text.parse::<FaultPolicy>().map(|p| p.to_string()), Ok(text.into()));
+        }
         assert_eq!("pause".parse(), Ok(FaultPolicy::Pause));
         assert_eq!("hold".parse(), Ok(FaultPolicy::Hold));
         assert_eq!("abort".parse(), Ok(FaultPolicy::Abort));
