@@ -28,8 +28,13 @@ use crate::bus::{convert, BusConfig, BusError, Role};
 use crate::Scenario;
 
 /// The `ZENOH_RUNTIME` value for busy-polling: one worker in the RX pool (Zenoh's default is
-/// two; every other pool already has one). Never set the variable empty: Zenoh panics.
-pub const SINGLE_WORKER_RUNTIME: &str = "(rx: (worker_threads: 1))";
+/// two; every other pool already has one), and the acceptor and application pools handed over
+/// to it. A TCP link's socket is registered with the I/O driver of the pool that opened it
+/// (acceptor in the plant, application in a controller), which then wakes the RX worker for
+/// every message; with one pool for the three, the RX worker polls the socket itself: about
+/// one context switch less per message and process (measured ≈ 2.2 instead of ≈ 3.4 per
+/// lockstep step in the plant with blocking waits). Never set the variable empty: Zenoh panics.
+pub const SINGLE_WORKER_RUNTIME: &str = "(acc: (handover: rx), app: (handover: rx), rx: (worker_threads: 1))";
 
 /// The environment a child process should get for `wait`: `ZENOH_RUNTIME` =
 /// [`SINGLE_WORKER_RUNTIME`] for `spin` when the user has not set it, else nothing.

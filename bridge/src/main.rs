@@ -192,7 +192,8 @@ impl BusArgs {
 struct LockstepArgs {
     /// Wait strategy of the lockstep loop: block (no CPU while waiting) or spin (busy-polling:
     /// lowest latency, one core busy). `run` uses it for every process and, with spin, gives
-    /// them ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set.
+    /// them a single-worker ZENOH_RUNTIME (`handsim bench lockstep` prints it) unless
+    /// ZENOH_RUNTIME is set.
     #[arg(long, value_name = "block|spin", default_value = "block")]
     wait: WaitStrategy,
     /// What to do when the active controller leaves or misses the deadline: pause (wait for
@@ -257,7 +258,7 @@ enum BenchCommand {
     /// Each measurement runs separate processes on a free loopback port: `handsim bench
     /// ping` + `handsim bench pong` for the raw round trip, then `handsim plant` + `handsim
     /// controller` on the built-in demo grasp (lengthened to --steps). With spin, the children
-    /// get ZENOH_RUNTIME='(rx: (worker_threads: 1))' unless ZENOH_RUNTIME is set. Use a
+    /// get a single-worker ZENOH_RUNTIME (last column) unless ZENOH_RUNTIME is set. Use a
     /// release build (`cargo run --release -- bench lockstep`) for meaningful figures.
     Lockstep {
         /// Lockstep steps per wait strategy.

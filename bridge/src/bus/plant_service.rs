@@ -8,12 +8,14 @@
 //!   (and, first, until every controller of `wait_for` is live)
 //! publish GroundTruth 0, then for k = 0, 1, …, steps:
 //!   publish State k (active_controller = the active id)
+//!   the previous step's by-products, while the controller computes: plant Events of step k,
+//!     GroundTruth k (only while someone subscribes to it), on_step(report k-1, command k-1)
 //!   wait for a valid Command k from the active controller (wall-clock `deadline`);
 //!     every other input is handled meanwhile: bad commands rejected (Event), tokens
 //!     joining/leaving (Event), swap requests (applied at the next step boundary)
-//!   on_step(report k, command k)   (the recording hook: row k = state k + its answer)
-//!   if k = steps: stop (the last command is recorded, not applied, as `handsim sim` does)
-//!   plant.step(period, torques) → publish GroundTruth k+1 (+ plant Events)
+//!   if k = steps: on_step(report k, command k), stop (the last command is recorded, not
+//!     applied, as `handsim sim` does)
+//!   plant.step(period, torques)
 //! publish Event::RunFinished; wait (≤ `linger`) for the controllers to leave
 //! ```
 //!
@@ -43,10 +45,11 @@
 //! detection: at most `deadline` after State k was published.
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use handsim_plant::Plant;
+use handsim_plant::{Plant, StepReport};
 use handsim_schemas::{keys, ActivateRequest, Command, Description, Event, FinishReason, RejectReason, Sensors};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -205,6 +208,9 @@ pub struct PlantService {
     inbox: Arc<Inbox<Input>>,
     state_pub: Publisher<'static>,
     ground_truth_pub: Publisher<'static>,
+    /// Someone subscribes to the ground truth (kept by a matching listener): without one, it
+    /// is neither built nor encoded.
+    ground_truth_wanted: Arc<AtomicBool>,
     event_pub: Publisher<'static>,
     description_pub: Publisher<'static>,
     _command_sub: zenoh::pubsub::Subscriber<()>,
@@ -248,6 +254,16 @@ impl PlantService {
         };
         let state_pub = publisher(keys::state(s))?;
         let ground_truth_pub = publisher(keys::ground_truth(s))?;
+        let ground_truth_wanted = Arc::new(AtomicBool::new(false));
+        {
+            let wanted = ground_truth_wanted.clone();
+            ground_truth_pub
+                .matching_listener()
+                .callback(move |status| wanted.store(status.matching(), Ordering::Relaxed))
+                .background()
+                .wait()
+                .map_err(BusError::zenoh)?;
+        }
         let event_pub = publisher(keys::event(s))?;
         let description_pub = publisher(keys::description(s))?;
 
@@ -297,6 +313,7 @@ impl PlantService {
             inbox,
             state_pub,
             ground_truth_pub,
+            ground_truth_wanted,
             event_pub,
             description_pub,
             _command_sub: command_sub,
@@ -331,7 +348,7 @@ impl PlantService {
     pub fn run(
         mut self,
         plant: &mut Plant,
-        mut on_step: impl FnMut(&handsim_plant::StepReport, &Command),
+        mut on_step: impl FnMut(&StepReport, &Command),
     ) -> Result<RunSummary, BusError> {
         let joint_count = plant.model().joint_count();
         if joint_count != self.description.joint_count as usize {
@@ -342,9 +359,15 @@ impl PlantService {
         self.wait_for_first_controller(plant.report().step)?;
         let start = Instant::now();
         let mut torques = vec![0.0; joint_count];
-        let gt = convert::ground_truth(plant.report(), &torques, None);
-        self.put(&self.ground_truth_pub, &gt)?;
+        if self.ground_truth_wanted.load(Ordering::Relaxed) {
+            self.put(
+                &self.ground_truth_pub,
+                &convert::ground_truth(plant.report(), &torques, None),
+            )?;
+        }
         let mut k = plant.report().step;
+        // Report k-1 and command k-1, handled once State k is out (off the lockstep's path).
+        let mut previous: Option<(StepReport, Command)> = None;
         let reason = loop {
             if k > self.options.steps {
                 break FinishReason::Completed;
@@ -369,6 +392,7 @@ impl PlantService {
                 }
             }
             let outcome = if self.holding.is_some() {
+                self.step_outputs(plant, previous.take(), &mut on_step)?;
                 self.hold_step(k, plant, &torques)?
             } else {
                 let active = self.active.clone().expect("a controller is active in lockstep");
@@ -377,6 +401,7 @@ impl PlantService {
                     &self.state_pub,
                     &convert::state(plant.report(), self.options.sensors, &active),
                 )?;
+                self.step_outputs(plant, previous.take(), &mut on_step)?;
                 self.await_command(k, published, Some(published + self.options.deadline))?
             };
             let command = match outcome {
@@ -389,21 +414,20 @@ impl PlantService {
                     }
                 },
             };
-            on_step(plant.report(), &command);
             if k == self.options.steps {
+                on_step(plant.report(), &command);
                 break FinishReason::Completed;
             }
             torques.copy_from_slice(&command.torques_nm);
-            let report = match plant.step(self.options.control_period_ns, &torques) {
-                Ok(report) => report,
-                Err(e) => break FinishReason::PlantError { detail: e.to_string() },
-            };
-            k = report.step;
-            let gt = convert::ground_truth(report, &torques, Some(&command.controller_id));
-            for e in &gt.events {
-                self.publish_event(e.clone())?;
+            let report = plant.report().clone();
+            match plant.step(self.options.control_period_ns, &torques) {
+                Ok(next) => k = next.step,
+                Err(e) => {
+                    on_step(&report, &command);
+                    break FinishReason::PlantError { detail: e.to_string() };
+                }
             }
-            self.put(&self.ground_truth_pub, &gt)?;
+            previous = Some((report, command));
         };
         self.summary.lockstep_wall = start.elapsed();
         self.summary.steps = k;
@@ -411,6 +435,29 @@ impl PlantService {
         self.publish_event(Event::RunFinished { k, reason })?;
         self.linger();
         Ok(self.summary)
+    }
+
+    /// The by-products of the step from `previous` to the plant's current state: its plant
+    /// events, its ground truth (when wanted) and the recording hook of `previous`.
+    fn step_outputs(
+        &mut self,
+        plant: &Plant,
+        previous: Option<(StepReport, Command)>,
+        on_step: &mut impl FnMut(&StepReport, &Command),
+    ) -> Result<(), BusError> {
+        let Some((report, command)) = previous else {
+            return Ok(());
+        };
+        let now = plant.report();
+        for e in &now.events {
+            self.publish_event(convert::event(e))?;
+        }
+        if self.ground_truth_wanted.load(Ordering::Relaxed) {
+            let gt = convert::ground_truth(now, &command.torques_nm, Some(&command.controller_id));
+            self.put(&self.ground_truth_pub, &gt)?;
+        }
+        on_step(&report, &command);
+        Ok(())
     }
 
     fn put<T: serde::Serialize>(&self, publisher: &Publisher<'static>, message: &T) -> Result<(), BusError> {
