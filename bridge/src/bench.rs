@@ -28,8 +28,13 @@ use crate::bus::{convert, BusConfig, BusError, Role};
 use crate::Scenario;
 
 /// The `ZENOH_RUNTIME` value for busy-polling: one worker in the RX pool (Zenoh's default is
-/// two; every other pool already has one). Never set the variable empty: Zenoh panics.
-pub const SINGLE_WORKER_RUNTIME: &str = "(rx: (worker_threads: 1))";
+/// two; every other pool already has one), and the acceptor and application pools handed over
+/// to it. A TCP link's socket is registered with the I/O driver of the pool that opened it
+/// (acceptor in the plant, application in a controller), which then wakes the RX worker for
+/// every message; with one pool for the three, the RX worker polls the socket itself: about
+/// one context switch less per message and process (measured ≈ 2.2 instead of ≈ 3.4 per
+/// lockstep step in the plant with blocking waits). Never set the variable empty: Zenoh panics.
+pub const SINGLE_WORKER_RUNTIME: &str = "(acc: (handover: rx), app: (handover: rx), rx: (worker_threads: 1))";
 
 /// The environment a child process should get for `wait`: `ZENOH_RUNTIME` =
 /// [`SINGLE_WORKER_RUNTIME`] for `spin` when the user has not set it, else nothing.
@@ -194,14 +199,6 @@ pub struct BenchReport {
     pub rows: Vec<BenchRow>,
 }
 
-fn wait_name(wait: WaitStrategy) -> &'static str {
-    match wait {
-        WaitStrategy::Block => "block",
-        WaitStrategy::Spin => "spin",
-        WaitStrategy::Adaptive => "adaptive",
-    }
-}
-
 /// Children killed (and reaped) when dropped.
 struct Children(Vec<Child>);
 
@@ -269,7 +266,7 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
     let state_bytes = encode(&convert::state(plant.report(), sensors, "controller"))?.len();
     let mut rows = Vec::new();
     for &wait in &options.waits {
-        let name = wait_name(wait);
+        let name = wait.name();
         let mut common = vec!["--wait".to_string(), name.into()];
         if options.low_latency {
             common.push("--low-latency".into());
@@ -408,7 +405,7 @@ impl BenchReport {
             let rt = &r.round_trip_us;
             s += &format!(
                 "{:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
-                wait_name(r.wait),
+                r.wait.name(),
                 if r.recording { "on" } else { "off" },
                 raw.p50_us,
                 raw.p90_us,
@@ -430,7 +427,7 @@ impl BenchReport {
             if let Some(off) = self.rows.iter().find(|r| r.wait == on.wait && !r.recording) {
                 s += &format!(
                     "recording cost ({}): {:.1} % of the lockstep rate ({:.0} vs {:.0} steps/s)\n",
-                    wait_name(on.wait),
+                    on.wait.name(),
                     100.0 * (1.0 - on.steps_per_s / off.steps_per_s),
                     on.steps_per_s,
                     off.steps_per_s

@@ -8,12 +8,14 @@
 //!   (and, first, until every controller of `wait_for` is live)
 //! publish GroundTruth 0, then for k = 0, 1, …, steps:
 //!   publish State k (active_controller = the active id)
+//!   the previous step's by-products, while the controller computes: plant Events of step k,
+//!     GroundTruth k (only while someone subscribes to it), on_step(report k-1, command k-1)
 //!   wait for a valid Command k from the active controller (wall-clock `deadline`);
 //!     every other input is handled meanwhile: bad commands rejected (Event), tokens
 //!     joining/leaving (Event), swap requests (applied at the next step boundary)
-//!   on_step(report k, command k)   (the recording hook: row k = state k + its answer)
-//!   if k = steps: stop (the last command is recorded, not applied, as `handsim sim` does)
-//!   plant.step(period, torques) → publish GroundTruth k+1 (+ plant Events)
+//!   if k = steps: on_step(report k, command k), stop (the last command is recorded, not
+//!     applied, as `handsim sim` does)
+//!   plant.step(period, torques)
 //! publish Event::RunFinished; wait (≤ `linger`) for the controllers to leave
 //! ```
 //!
@@ -28,6 +30,14 @@
 //! (`run_resumed`); `Fallback(id)` activates `id` at the same `k` if it is live (and, should
 //! it fail too, falls back to `Pause`), else behaves as `Pause`.
 //!
+//! Two processes with one id: liveliness merges equal tokens (one `controller_joined`; a
+//! `controller_left` only when the last of them is gone), so the plant tells them apart by
+//! `Command::instance`: after each activation the first valid command binds its instance, and
+//! every command of another instance under that id is rejected (`duplicate_id`). An impostor
+//! that exits therefore goes unnoticed, and the bound process dying while an impostor lives is
+//! seen by the deadline only (then the policy applies; the plant never switches instances by
+//! itself).
+//!
 //! Detection time: a controller process that exits or is killed closes its TCP link, and its
 //! token's deletion reaches the plant within milliseconds (measured: see the tests); a hung
 //! controller (SIGSTOP, deadlock) keeps its link alive until the Zenoh link lease expires
@@ -35,10 +45,11 @@
 //! detection: at most `deadline` after State k was published.
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use handsim_plant::Plant;
+use handsim_plant::{Plant, StepReport};
 use handsim_schemas::{keys, ActivateRequest, Command, Description, Event, FinishReason, RejectReason, Sensors};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -80,6 +91,18 @@ impl std::str::FromStr for FaultPolicy {
                     "unknown fault policy {s:?} (pause, hold, abort or fallback:ID)"
                 )),
             },
+        }
+    }
+}
+
+impl std::fmt::Display for FaultPolicy {
+    /// What [`str::parse`] reads back.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Pause => f.write_str("pause"),
+            Self::Hold => f.write_str("hold"),
+            Self::Abort => f.write_str("abort"),
+            Self::Fallback(id) => write!(f, "fallback:{id}"),
         }
     }
 }
@@ -185,6 +208,9 @@ pub struct PlantService {
     inbox: Arc<Inbox<Input>>,
     state_pub: Publisher<'static>,
     ground_truth_pub: Publisher<'static>,
+    /// Someone subscribes to the ground truth (kept by a matching listener): without one, it
+    /// is neither built nor encoded.
+    ground_truth_wanted: Arc<AtomicBool>,
     event_pub: Publisher<'static>,
     description_pub: Publisher<'static>,
     _command_sub: zenoh::pubsub::Subscriber<()>,
@@ -228,6 +254,16 @@ impl PlantService {
         };
         let state_pub = publisher(keys::state(s))?;
         let ground_truth_pub = publisher(keys::ground_truth(s))?;
+        let ground_truth_wanted = Arc::new(AtomicBool::new(false));
+        {
+            let wanted = ground_truth_wanted.clone();
+            ground_truth_pub
+                .matching_listener()
+                .callback(move |status| wanted.store(status.matching(), Ordering::Relaxed))
+                .background()
+                .wait()
+                .map_err(BusError::zenoh)?;
+        }
         let event_pub = publisher(keys::event(s))?;
         let description_pub = publisher(keys::description(s))?;
 
@@ -277,6 +313,7 @@ impl PlantService {
             inbox,
             state_pub,
             ground_truth_pub,
+            ground_truth_wanted,
             event_pub,
             description_pub,
             _command_sub: command_sub,
@@ -311,7 +348,7 @@ impl PlantService {
     pub fn run(
         mut self,
         plant: &mut Plant,
-        mut on_step: impl FnMut(&handsim_plant::StepReport, &Command),
+        mut on_step: impl FnMut(&StepReport, &Command),
     ) -> Result<RunSummary, BusError> {
         let joint_count = plant.model().joint_count();
         if joint_count != self.description.joint_count as usize {
@@ -322,14 +359,20 @@ impl PlantService {
         self.wait_for_first_controller(plant.report().step)?;
         let start = Instant::now();
         let mut torques = vec![0.0; joint_count];
-        let gt = convert::ground_truth(
-            plant.report(),
-            convert::joints_in_world(plant.model(), &plant.report().q_rad),
-            &torques,
-            None,
-        );
-        self.put(&self.ground_truth_pub, &gt)?;
+        if self.ground_truth_wanted.load(Ordering::Relaxed) {
+            self.put(
+                &self.ground_truth_pub,
+                &convert::ground_truth(
+                    plant.report(),
+                    convert::joints_in_world(plant.model(), &plant.report().q_rad),
+                    &torques,
+                    None,
+                ),
+            )?;
+        }
         let mut k = plant.report().step;
+        // Report k-1 and command k-1, handled once State k is out (off the lockstep's path).
+        let mut previous: Option<(StepReport, Command)> = None;
         let reason = loop {
             if k > self.options.steps {
                 break FinishReason::Completed;
@@ -354,6 +397,7 @@ impl PlantService {
                 }
             }
             let outcome = if self.holding.is_some() {
+                self.step_outputs(plant, previous.take(), &mut on_step)?;
                 self.hold_step(k, plant, &torques)?
             } else {
                 let active = self.active.clone().expect("a controller is active in lockstep");
@@ -362,6 +406,7 @@ impl PlantService {
                     &self.state_pub,
                     &convert::state(plant.report(), self.options.sensors, &active),
                 )?;
+                self.step_outputs(plant, previous.take(), &mut on_step)?;
                 self.await_command(k, published, Some(published + self.options.deadline))?
             };
             let command = match outcome {
@@ -374,22 +419,20 @@ impl PlantService {
                     }
                 },
             };
-            on_step(plant.report(), &command);
             if k == self.options.steps {
+                on_step(plant.report(), &command);
                 break FinishReason::Completed;
             }
             torques.copy_from_slice(&command.torques_nm);
-            if let Err(e) = plant.step(self.options.control_period_ns, &torques) {
-                break FinishReason::PlantError { detail: e.to_string() };
+            let report = plant.report().clone();
+            match plant.step(self.options.control_period_ns, &torques) {
+                Ok(next) => k = next.step,
+                Err(e) => {
+                    on_step(&report, &command);
+                    break FinishReason::PlantError { detail: e.to_string() };
+                }
             }
-            let report = plant.report();
-            k = report.step;
-            let joints = convert::joints_in_world(plant.model(), &report.q_rad);
-            let gt = convert::ground_truth(report, joints, &torques, Some(&command));
-            for e in &gt.events {
-                self.publish_event(e.clone())?;
-            }
-            self.put(&self.ground_truth_pub, &gt)?;
+            previous = Some((report, command));
         };
         self.summary.lockstep_wall = start.elapsed();
         self.summary.steps = k;
@@ -397,6 +440,30 @@ impl PlantService {
         self.publish_event(Event::RunFinished { k, reason })?;
         self.linger();
         Ok(self.summary)
+    }
+
+    /// The by-products of the step from `previous` to the plant's current state: its plant
+    /// events, its ground truth (when wanted) and the recording hook of `previous`.
+    fn step_outputs(
+        &mut self,
+        plant: &Plant,
+        previous: Option<(StepReport, Command)>,
+        on_step: &mut impl FnMut(&StepReport, &Command),
+    ) -> Result<(), BusError> {
+        let Some((report, command)) = previous else {
+            return Ok(());
+        };
+        let now = plant.report();
+        for e in &now.events {
+            self.publish_event(convert::event(e))?;
+        }
+        if self.ground_truth_wanted.load(Ordering::Relaxed) {
+            let joints = convert::joints_in_world(plant.model(), &now.q_rad);
+            let gt = convert::ground_truth(now, joints, &command.torques_nm, Some(&command));
+            self.put(&self.ground_truth_pub, &gt)?;
+        }
+        on_step(&report, &command);
+        Ok(())
     }
 
     fn put<T: serde::Serialize>(&self, publisher: &Publisher<'static>, message: &T) -> Result<(), BusError> {
@@ -797,7 +864,10 @@ mod tests {
     use super::FaultPolicy;
 
     #[test]
-    fn fault_policies_parse() {
+    fn fault_policies_parse_and_print_back() {
+        for text in ["pause", "hold", "abort", "fallback:pd2"] {
+            assert_eq!(text.parse::<FaultPolicy>().map(|p| p.to_string()), Ok(text.into()));
+        }
         assert_eq!("pause".parse(), Ok(FaultPolicy::Pause));
         assert_eq!("hold".parse(), Ok(FaultPolicy::Hold));
         assert_eq!("abort".parse(), Ok(FaultPolicy::Abort));
