@@ -21,6 +21,7 @@ pub mod kinematics;
 pub mod model;
 pub mod report;
 pub mod simulation;
+pub mod spatial;
 pub mod spec;
 
 pub use model::{Model, ModelError};
