@@ -317,6 +317,7 @@ impl Plant {
                 finger,
                 normal_force_n,
                 tangential_force_n: [force.x, force.y],
+                contact_frame_x_in_world: kin.tip_frame_in_world.column(0).into(),
                 spin_moment_nm: force[3],
                 friction_cone_ratio,
                 contact_point_in_world_m: kin.contact_point_in_world_m.into(),

@@ -37,6 +37,8 @@ pub struct ContactReport {
     pub normal_force_n: f64,
     /// Tangential force of the tip on the object along `x_f, y_f` of `Σ_CF`.
     pub tangential_force_n: [f64; 2],
+    /// `x_f`, first axis of the tip's contact frame `Σ_CF` (`y_f = n × x_f`).
+    pub contact_frame_x_in_world: [f64; 3],
     /// Moment of the tip on the object about `n`.
     pub spin_moment_nm: f64,
     /// Soft-finger cone ratio `max(|f_t|/(μ·f_N), |m_N|/(γ·f_N))`: above 1 a real contact
