@@ -83,6 +83,12 @@ pub fn object_rotation(model: &Model, position: &[f64]) -> UnitQuaternion<f64> {
     ))
 }
 
+/// A rotation ⇒ stored as the quaternion `[w, x, y, z]` at `position[m + 3..m + 7]`.
+pub fn set_object_rotation(model: &Model, position: &mut [f64], rotation: &UnitQuaternion<f64>) {
+    let o = model.joint_count + 3;
+    position[o..o + 4].copy_from_slice(&[rotation.w, rotation.i, rotation.j, rotation.k]);
+}
+
 /// Positions and velocities ⇒ the object's pose and velocity.
 pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> ObjectState {
     let m = model.joint_count;

@@ -9,11 +9,11 @@
 //!
 //! State vector `y = [θ, p_O, q_O (w, x, y, z), θ̇, v_O, ω_O, input work]`.
 
-use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, DVector, Quaternion, UnitQuaternion, Vector3, Vector4};
 use thiserror::Error;
 
 use super::dynamics::{self, Singular, Workspace};
-use super::model::Model;
+use super::model::{Contact, Model};
 use super::report::{ContactReport, EnergyReport, Event, ObjectReport, ResidualReport, StepReport};
 use super::spec::{InconsistentInitial, InitialSpec, IntegratorSpec};
 use crate::integrate;
@@ -107,9 +107,7 @@ impl Plant {
         };
         plant.make_initial_state_consistent(initial.inconsistent)?;
         let zero = vec![0.0; plant.model.joint_count];
-        plant
-            .update_report(&zero, Vec::new())
-            .map_err(|_| InitError::Singular)?;
+        plant.update_report(&zero).map_err(|_| InitError::Singular)?;
         plant.data.initial_energy_j = plant.data.report.energy.total_j;
         plant.data.report.energy.balance_error_j = 0.0;
         Ok(plant)
@@ -142,7 +140,7 @@ impl Plant {
         self.data.time_ns += dt_ns;
         self.data.step += 1;
         let time_ns = self.data.time_ns;
-        self.update_report(torques_nm, Vec::new())
+        self.update_report(torques_nm)
             .map_err(|_| StepError::SingularConstraints { time_ns })?;
         Ok(&self.data.report)
     }
@@ -258,7 +256,7 @@ impl Plant {
     }
 
     /// Final state and held torques ⇒ the report (forces are those at the end of the period).
-    fn update_report(&mut self, torques_nm: &[f64], mut events: Vec<Event>) -> Result<(), Singular> {
+    fn update_report(&mut self, torques_nm: &[f64]) -> Result<(), Singular> {
         let model = &self.model;
         let (np, nv) = (model.position_len(), model.velocity_dof());
         let m = model.joint_count;
@@ -276,23 +274,16 @@ impl Plant {
             ..ResidualReport::default()
         };
         let mut contacts = Vec::with_capacity(model.contacts.len());
+        let mut events = Vec::new();
         for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
             let finger = model.fingers[contact.finger].name.clone();
             let force = kin.contact_force(&ws.contact_multipliers(c));
             let normal_force_n = force[2];
-            let tangential = force.x.hypot(force.y);
-            let friction_cone_ratio = if tangential == 0.0 && force[3] == 0.0 {
-                0.0
-            } else if normal_force_n > 0.0 {
-                (tangential / (contact.friction_coefficient * normal_force_n))
-                    .max(force[3].abs() / (contact.torsional_friction_m * normal_force_n))
-            } else {
-                f64::INFINITY
-            };
+            let friction_cone_ratio = soft_finger_cone_ratio(contact, &force);
             let pulling = normal_force_n < 0.0;
             if pulling != data.pulling[c] {
                 data.pulling[c] = pulling;
-                let (finger, time_ns) = (finger.clone(), time_ns);
+                let finger = finger.clone();
                 events.push(if pulling {
                     Event::ContactPulling {
                         finger,
@@ -364,6 +355,21 @@ impl Plant {
     }
 }
 
+/// Contact force `[f_x, f_y, f_N, m_N]` ⇒ `max(|f_t|/(μ·f_N), |m_N|/(γ·f_N))`, the soft-finger
+/// cone of Murray, Li & Sastry (1994) §5.2 (0 without force, infinite when `f_N ≤ 0` with force).
+fn soft_finger_cone_ratio(contact: &Contact, force: &Vector4<f64>) -> f64 {
+    let tangential = force.x.hypot(force.y);
+    let normal = force[2];
+    if tangential == 0.0 && force[3] == 0.0 {
+        0.0
+    } else if normal > 0.0 {
+        (tangential / (contact.friction_coefficient * normal))
+            .max(force[3].abs() / (contact.torsional_friction_m * normal))
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// One evaluation: state, torques ⇒ `ẏ = [θ̇, v_O, q̇_O, ν̈, τ·θ̇]`, with `λ` left in `ws`.
 pub fn evaluate(
     model: &Model,
@@ -426,10 +432,8 @@ fn accept(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>, time_ns: u64)
     if y.iter().any(|v| !v.is_finite()) {
         return Err(StepError::Diverged { time_ns });
     }
-    let o = model.joint_count + 3;
     let q = dynamics::object_rotation(model, y.as_slice());
-    y.fixed_rows_mut::<4>(o)
-        .copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
+    dynamics::set_object_rotation(model, y.as_mut_slice(), &q);
     let singular = |_| StepError::SingularConstraints { time_ns };
     project_positions(model, ws, y).map_err(singular)?;
     project_velocities(model, ws, y).map_err(singular)
@@ -459,8 +463,7 @@ fn project_positions(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>) ->
         }
         let turn = UnitQuaternion::from_scaled_axis(-Vector3::from_column_slice(&step.as_slice()[m + 3..m + 6]));
         let q = turn * dynamics::object_rotation(model, y.as_slice());
-        y.fixed_rows_mut::<4>(m + 3)
-            .copy_from(&nalgebra::Vector4::new(q.w, q.i, q.j, q.k));
+        dynamics::set_object_rotation(model, y.as_mut_slice(), &q);
         refresh(model, ws, y)?;
     }
     Ok(ws.contacts.iter().map(|c| c.penetration_m.abs()).fold(0.0, f64::max))
