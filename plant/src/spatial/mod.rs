@@ -26,6 +26,13 @@
 //!   Introduction to Robotic Manipulation* (1994), §5.2: `√(f_x² + f_y²) ≤ μ·f_N`,
 //!   `|m_N| ≤ γ·f_N`; the report gives `max(|f_t|/(μ·f_N), |m_N|/(γ·f_N))` (> 1: would slip).
 //!
+//! ## Not (yet) modelled
+//! Contacts are bilateral: a pulling contact (`f_N < 0`) is reported as an event, it does not
+//! separate, and the friction cone is reported, not enforced (no slip model). No joint
+//! friction. The object's surface is a sphere (other surfaces implement
+//! [`surface::ObjectSurface`]). Specs follow URDF's joint convention but URDF files are not
+//! read. Scenarios and the bus do not know this plant yet.
+//!
 //! ## Modules
 //! * [`spec`] (serde) ⇒ [`model`] (validated, immutable; [`ModelError`] names the key);
 //! * [`chain`], [`surface`], [`contact`], [`dynamics`] — the stages of one evaluation;

@@ -118,6 +118,7 @@ fn joint_from_spec(spec: &JointSpec, key: &str) -> Result<Joint, ModelError> {
 pub struct Object {
     pub mass_kg: f64,
     pub inertia_about_com_in_object_kgm2: Matrix3<f64>,
+    /// The one surface kind so far; another kind implements `ObjectSurface` and joins an enum here.
     pub surface: Sphere,
 }
 
