@@ -25,6 +25,10 @@
 //! counter-clockwise: the paper laws convert (`θ = −object_angle_rad`), and their `theta_d_rad`
 //! gains and `theta_rad` signals are in the paper's clockwise convention. A law that needs a
 //! sensor the scenario does not fit returns [`ControllerError::MissingSensor`] at its first step.
+//!
+//! [`paper002`] is the 3-D controller of paper 002 (Nakashima's decompositions and linearizing
+//! compensator, eqs. 35–53) for [`handsim_plant::spatial`]; it has its own observation and API
+//! and is not a [`Controller`] law (yet).
 
 pub mod baseline;
 mod gains;
@@ -33,6 +37,7 @@ pub mod observation;
 pub mod paper000;
 pub mod paper001_pinch;
 pub mod paper001_pivot;
+pub mod paper002;
 #[cfg(test)]
 mod testkit;
 
