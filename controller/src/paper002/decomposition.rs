@@ -63,7 +63,8 @@ pub struct RankCheck {
     pub assumption: Assumption,
     pub found: usize,
     pub needed: usize,
-    /// Smallest over largest singular value of the matrix whose rank was needed.
+    /// `σ_needed/σ_1` of the matrix checked (its columns mix units, so this is a scale-dependent
+    /// margin, for trends along a run).
     pub relative_margin: f64,
 }
 

@@ -65,7 +65,11 @@
 //!   matching rows of (27), and `u_ω = k_ω·(ω_Cd − ω_C)` — a cascade (`k_ω ≫ k_α`; the
 //!   feed-forward `ω̇_Cd` is left out). The other `η` follow by rolling (η has 10 coordinates
 //!   and `ω_C` 4: regulating all of them needs Nakashima et al. 2002's trajectories, not given).
+//!   At a pole of the chart (`cos u ≈ 0`) the step fails with [`Paper002Error::ChartPole`].
 //! * (C) `u_v = v̇_Nd + k_v·(v_Nd − v_N)` with `v_Nd(t) = a·sin(2π·f·t)` per component.
+//!
+//! The torques are held over a control period (zero-order hold), so (53) holds at the instants
+//! they are computed, not in between.
 //!
 //! The paper's text has no simulation section (it ends with Theorem 3): the closed-loop cases
 //! and their pass criteria in [`setups`] and the tests are ours.
@@ -84,6 +88,9 @@ use thiserror::Error;
 
 use crate::gains::{check, check_all, Rule};
 use crate::ControllerError;
+/// Below this `|cos u|` the chart's longitude is too ill-conditioned to regulate.
+const POLE_COSINE: f64 = 1e-3;
+
 pub use decomposition::{Assumption, Compensation, Decomposition, RankCheck};
 
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -104,6 +111,8 @@ pub enum Paper002Error {
         expected: usize,
         got: usize,
     },
+    #[error("contact {contact}: the regulated coordinates are at a pole of their chart (latitude {latitude_rad} rad)")]
+    ChartPole { contact: usize, latitude_rad: f64 },
     /// The controller's model is not what the paper is written for.
     #[error("law \"paper002\": {problem}")]
     Knowledge { problem: String },
@@ -293,7 +302,7 @@ impl Paper002 {
         let g = &self.gains;
 
         let u_f = DVector::from_column_slice(&[g.f_n1_d_n, g.f_n2_d_nm2]);
-        let (omega_c_d, alpha_error_rad) = self.rolling_target();
+        let (omega_c_d, alpha_error_rad) = self.rolling_target()?;
         let u_omega = (&omega_c_d - &d.omega_c_rad_per_s) * g.k_omega_per_s;
         let t_s = obs.time_ns as f64 * 1e-9;
         let phase = TAU * g.v_n_frequency_hz * t_s;
@@ -347,8 +356,9 @@ impl Paper002 {
         Ok(DVector::from_vec(velocity))
     }
 
-    /// Objective (B): `ω_Cd` driving the regulated coordinates to `α_d`, and their errors.
-    fn rolling_target(&self) -> (DVector<f64>, [f64; 4]) {
+    /// Objective (B): `ω_Cd` driving the regulated coordinates to `α_d`, and their errors, or
+    /// the contact whose coordinates are at a pole of their chart (the longitude undefined).
+    fn rolling_target(&self) -> Result<(DVector<f64>, [f64; 4]), Paper002Error> {
         let g = &self.gains;
         let offset = g.regulated.offset();
         let mut omega = DVector::zeros(4);
@@ -362,15 +372,19 @@ impl Paper002 {
                 wrap_angle(eta.x - g.alpha_d_rad[c][0]),
                 wrap_angle(eta.y - g.alpha_d_rad[c][1]),
             );
-            // B is invertible away from the chart's poles (cos u ≠ 0).
-            let rate = b
-                .try_inverse()
-                .map_or(Vector2::zeros(), |inv| inv * error * -g.k_alpha_per_s);
+            let inverse =
+                b.try_inverse()
+                    .filter(|_| eta.x.cos().abs() > POLE_COSINE)
+                    .ok_or(Paper002Error::ChartPole {
+                        contact: c,
+                        latitude_rad: eta.x,
+                    })?;
+            let rate = inverse * error * -g.k_alpha_per_s;
             omega.fixed_rows_mut::<2>(2 * c).copy_from(&rate);
             errors[2 * c] = error.x;
             errors[2 * c + 1] = error.y;
         }
-        (omega, errors)
+        Ok((omega, errors))
     }
 }
 

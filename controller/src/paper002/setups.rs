@@ -174,13 +174,14 @@ fn targets(eta: &[[f64; 5]], side: RegulatedPoint, offset_rad: [[f64; 2]; 2]) ->
     [0, 1].map(|c| [eta[c][i] + offset_rad[c][0], eta[c][i + 1] + offset_rad[c][1]])
 }
 
-/// Where the contacts move on the tips (rad; ≈ 1 mm on a 12 mm tip).
-const OFFSETS_RAD: [[f64; 2]; 2] = [[0.08, -0.1], [-0.06, 0.1]];
+/// Where the contacts move on the tips (rad; ≈ 1 mm on a 12 mm tip). Moving them as far on the
+/// object (`α_o`, 2.5 times the arc) takes the fingers near the singular grasps of Assumption 6.
+pub const OFFSETS_RAD: [[f64; 2]; 2] = [[0.08, -0.1], [-0.06, 0.1]];
 
 const INTEGRATOR: IntegratorSpec = IntegratorSpec::Rk4 { substeps: 2 };
 
-/// `m = 6`: two 3-DoF fingers roll the sphere so that the contact points move by about 0.1 rad
-/// on the object (α_o), squeezing with `f_N1 = 1.5 N`. The object's weight is 0.49 N.
+/// `m = 6`: two 3-DoF fingers roll the sphere so that the contact points move by 0.06–0.1 rad
+/// on the tips (`α_f`, [`OFFSETS_RAD`]), squeezing with `f_N1 = 1.5 N`; the sphere weighs 0.49 N.
 pub fn two_three_dof_fingers() -> Result<Setup, SetupError> {
     let (q_left, q_right) = ([0.0, 0.5, 0.6], [0.0, 0.52, 0.55]);
     let (model, initial) = grasp(
