@@ -178,3 +178,58 @@ fn rolling_map_of_eq_27_gives_the_plants_contact_coordinate_rates() {
         assert!(rate.amax() > 0.1 && error < 1e-7 * rate.amax(), "{rate} {predicted}");
     }
 }
+
+/// Theorem 3 on the plant's own integration: at every 20th control instant the held torque
+/// is applied over two substeps of `h` before the rest of the period, and `ω̇_C`, `v̇_N` are the
+/// one-sided second-order differences `(−3·x_0 + 4·x_1 − x_2)/(2h)` of eq. (33) and
+/// `T_𝒜ᵀ·ν̇` on the plant's states (error `O(h²)`).
+#[test]
+fn theorem_3_holds_on_finite_differences_of_the_plants_states() {
+    let mut setup = setups::four_and_three_dof_fingers().unwrap();
+    setup.integrator = handsim_plant::spatial::spec::IntegratorSpec::Rk4 { substeps: 1 };
+    let mut lp = Loop::new(&setup);
+    let model = lp.plant.model().clone();
+    let (np, nv) = (model.position_len(), model.velocity_dof());
+    // Halving h divides both errors by 4 (10 → 5 → 2.5 µs): what remains is the truncation.
+    let h_ns = 5_000;
+    let h = h_ns as f64 * 1e-9;
+    let mut worst: [f64; 2] = [0.0; 2];
+    let mut largest_u: f64 = 0.0;
+    for k in 0..400 {
+        let command = lp.command();
+        if k % 20 != 0 {
+            lp.apply(&command);
+            continue;
+        }
+        let t_a = lp.controller.velocity_complement().unwrap().clone();
+        let measure = |plant: &handsim_plant::spatial::Plant| {
+            let y = &plant.data().state;
+            let v_n = t_a.transpose() * y.rows(np, nv);
+            let omega = rolling_velocity(&model, &kinematics(&model, y));
+            DVector::from_iterator(4 + v_n.len(), omega.iter().chain(v_n.iter()).copied())
+        };
+        let x0 = measure(&lp.plant);
+        lp.plant.step(h_ns, &command.torques_nm).unwrap();
+        let x1 = measure(&lp.plant);
+        lp.plant.step(h_ns, &command.torques_nm).unwrap();
+        let x2 = measure(&lp.plant);
+        lp.plant.step(setup.period_ns - 2 * h_ns, &command.torques_nm).unwrap();
+        let rate = (x1 * 4.0 - x0 * 3.0 - x2) / (2.0 * h);
+        let u: Vec<f64> = command
+            .u_omega_rad_per_s2
+            .iter()
+            .chain(command.u_v.iter())
+            .copied()
+            .collect();
+        for (i, (r, u)) in rate.iter().zip(&u).enumerate() {
+            let which = usize::from(i >= 4);
+            worst[which] = worst[which].max(relative(*r, *u, FLOORS[which]));
+            largest_u = largest_u.max(u.abs());
+        }
+    }
+    println!(
+        "finite differences (h = {h_ns} ns): ω̇_C − u_ω {:.1e}, v̇_N − u_v {:.1e} relative; largest |u| {largest_u:.2}",
+        worst[0], worst[1]
+    );
+    assert!(largest_u > 1.0 && worst[0] < 1e-6 && worst[1] < 1e-6, "{worst:?}");
+}
