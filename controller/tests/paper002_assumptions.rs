@@ -20,13 +20,15 @@ fn ranks(setup: &setups::Setup) -> Vec<(Assumption, usize, usize)> {
 }
 
 /// Every condition holds but 5 (ii), which fails at these generic grasps with m < 8 — the
-/// module doc's reading: sufficient, not necessary, for Theorem 3 (whose test passes here).
+/// module doc's reading: sufficient, not necessary, for Theorem 3 (whose test passes there) —
+/// and holds with m = 8.
 #[test]
 fn every_rank_condition_is_reported_and_5_ii_fails_generically_below_m_8() {
     use Assumption::*;
     let m6 = ranks(&setups::two_three_dof_fingers().unwrap());
     let m7 = ranks(&setups::four_and_three_dof_fingers().unwrap());
-    println!("m = 6: {m6:?}\nm = 7: {m7:?}");
+    let m8 = ranks(&setups::two_four_dof_fingers().unwrap());
+    println!("m = 6: {m6:?}\nm = 7: {m7:?}\nm = 8: {m8:?}");
     assert_eq!(
         m6,
         vec![
@@ -47,6 +49,18 @@ fn every_rank_condition_is_reported_and_5_ii_fails_generically_below_m_8() {
             (Theorem3InternalForcesActuated, 2, 2),
             (A6RollingRows, 12, 12),
             (Eq45Complement, 13, 13),
+        ]
+    );
+    // With A_F of full row rank R(A_F) = ℝ⁸ and 5 (ii) holds.
+    assert_eq!(
+        m8,
+        vec![
+            (A4iObjectRows, 6, 6),
+            (A5iFingerRows, 8, 8),
+            (A5iiInternalForcesInFingerRange, 8, 8),
+            (Theorem3InternalForcesActuated, 2, 2),
+            (A6RollingRows, 12, 12),
+            (Eq45Complement, 14, 14),
         ]
     );
 }

@@ -133,3 +133,22 @@ fn a_4_and_a_3_dof_finger_also_track_the_null_motion_v_n() {
     assert_grasp_and_rolling(&r);
     assert!(r.largest_v_n_d > 0.049 && r.v_n_error_after_0_5_s < 2e-3, "{r:?}");
 }
+
+/// The `v_N` error left is the zero-order hold's: within a period the state moves under a
+/// held torque. A period 4 times shorter leaves about a quarter of it.
+#[test]
+fn two_4_dof_fingers_track_a_two_component_null_motion() {
+    let mut setup = setups::two_four_dof_fingers().unwrap();
+    let r = run(&setup);
+    println!("m = 8: {r:#?}");
+    assert_grasp_and_rolling(&r);
+    assert!(r.largest_v_n_d > 0.049 && r.v_n_error_after_0_5_s < 3e-3, "{r:?}");
+    setup.period_ns /= 4;
+    let shorter = run(&setup);
+    let ratio = shorter.v_n_error_after_0_5_s / r.v_n_error_after_0_5_s;
+    println!(
+        "period 0.25 ms: v_N error {:.2e} ({ratio:.3} of 1 ms)",
+        shorter.v_n_error_after_0_5_s
+    );
+    assert!((0.2..0.3).contains(&ratio), "{ratio}");
+}

@@ -99,6 +99,17 @@ fn theorem_3_holds_along_a_run_with_4_and_3_dof_fingers() {
     );
 }
 
+#[test]
+fn theorem_3_holds_along_a_run_with_two_4_dof_fingers() {
+    let worst = theorem_3_along(setups::two_four_dof_fingers().unwrap(), 400);
+    println!("m = 8, 0.4 s: {worst}");
+    assert!(worst.largest_u_omega > 1.0 && worst.largest_u_v > 0.1, "{worst:?}");
+    assert!(
+        worst.omega_dot < 1e-6 && worst.v_n_dot < 1e-6 && worst.f_n < 1e-6,
+        "{worst:?}"
+    );
+}
+
 /// Lemma 1 (40)–(41) with the plant's `A_O`, Lemma 2 (46)–(47), and eq. (42) for the plant's
 /// velocity, at a moving state of the m = 7 run.
 #[test]

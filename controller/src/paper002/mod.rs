@@ -88,10 +88,10 @@ use thiserror::Error;
 
 use crate::gains::{check, check_all, Rule};
 use crate::ControllerError;
+pub use decomposition::{Assumption, Compensation, Decomposition, RankCheck};
+
 /// Below this `|cos u|` the chart's longitude is too ill-conditioned to regulate.
 const POLE_COSINE: f64 = 1e-3;
-
-pub use decomposition::{Assumption, Compensation, Decomposition, RankCheck};
 
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum Paper002Error {

@@ -167,10 +167,7 @@ fn initial_eta(
 
 /// Targets of the `side` coordinates: the initial ones moved by `offset_rad` (per contact).
 fn targets(eta: &[[f64; 5]], side: RegulatedPoint, offset_rad: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
-    let i = match side {
-        RegulatedPoint::Tip => 0,
-        RegulatedPoint::Object => 2,
-    };
+    let i = side.offset();
     [0, 1].map(|c| [eta[c][i] + offset_rad[c][0], eta[c][i + 1] + offset_rad[c][1]])
 }
 
@@ -180,17 +177,26 @@ pub const OFFSETS_RAD: [[f64; 2]; 2] = [[0.08, -0.1], [-0.06, 0.1]];
 
 const INTEGRATOR: IntegratorSpec = IntegratorSpec::Rk4 { substeps: 2 };
 
-/// `m = 6`: two 3-DoF fingers roll the sphere so that the contact points move by 0.06–0.1 rad
-/// on the tips (`α_f`, [`OFFSETS_RAD`]), squeezing with `f_N1 = 1.5 N`; the sphere weighs 0.49 N.
-pub fn two_three_dof_fingers() -> Result<Setup, SetupError> {
-    let (q_left, q_right) = ([0.0, 0.5, 0.6], [0.0, 0.52, 0.55]);
+/// The null motion `v_Nd = a·sin(2π·f·t)` of the cases with `m > 6`: amplitude per component
+/// (units of `ν̇`), frequency, and the gain `k_v`.
+const NULL_MOTION_AMPLITUDE: f64 = 0.05;
+const NULL_MOTION_FREQUENCY_HZ: f64 = 0.5;
+const K_V_PER_S: f64 = 20.0;
+
+/// The sphere between a left and a right finger, each with a distal twist joint or not; the
+/// contacts rolled to [`OFFSETS_RAD`] on the tips with `f_N1 = 1.5 N` (the sphere weighs
+/// 0.49 N) and, when `m > 6`, every component of `v_N` tracking the null motion above.
+fn sphere_grasp(left_twist: bool, right_twist: bool) -> Result<Setup, SetupError> {
+    let (q_left, q_right) = ([0.0, 0.5, 0.6, 0.2], [0.0, 0.52, 0.55, -0.2]);
+    let dof = |twist: bool| if twist { 4 } else { 3 };
     let (model, initial) = grasp(
-        finger("left", [-0.11, 0.0, 0.1], LEFT_BASE_RPY_RAD, false),
-        &q_left,
-        finger("right", [0.11, 0.005, 0.1], RIGHT_BASE_RPY_RAD, false),
-        &q_right,
+        finger("left", [-0.11, 0.0, 0.1], LEFT_BASE_RPY_RAD, left_twist),
+        &q_left[..dof(left_twist)],
+        finger("right", [0.11, 0.005, 0.1], RIGHT_BASE_RPY_RAD, right_twist),
+        &q_right[..dof(right_twist)],
     );
     let eta = initial_eta(&model, &initial, INTEGRATOR)?;
+    let null_dof = dof(left_twist) + dof(right_twist) - 6;
     Ok(Setup {
         gains: Paper002Gains {
             f_n1_d_n: 1.5,
@@ -199,9 +205,9 @@ pub fn two_three_dof_fingers() -> Result<Setup, SetupError> {
             k_alpha_per_s: 4.0,
             regulated: RegulatedPoint::Tip,
             alpha_d_rad: targets(&eta, RegulatedPoint::Tip, OFFSETS_RAD),
-            k_v_per_s: 0.0,
-            v_n_amplitude: Vec::new(),
-            v_n_frequency_hz: 0.0,
+            k_v_per_s: K_V_PER_S,
+            v_n_amplitude: vec![NULL_MOTION_AMPLITUDE; null_dof],
+            v_n_frequency_hz: NULL_MOTION_FREQUENCY_HZ,
         },
         model,
         initial,
@@ -211,33 +217,17 @@ pub fn two_three_dof_fingers() -> Result<Setup, SetupError> {
     })
 }
 
-/// `m = 7`: a 4-DoF finger (with a distal twist) and a 3-DoF one; as [`two_three_dof_fingers`]
-/// plus `v_N` tracking `0.05·sin(2π·0.5·t)` (units of `ν̇`) on its one component.
+/// `m = 6`: two 3-DoF fingers; no null motion.
+pub fn two_three_dof_fingers() -> Result<Setup, SetupError> {
+    sphere_grasp(false, false)
+}
+
+/// `m = 7`: a 4-DoF finger (with a distal twist) and a 3-DoF one; `v_N` has one component.
 pub fn four_and_three_dof_fingers() -> Result<Setup, SetupError> {
-    let (q_left, q_right) = ([0.0, 0.5, 0.6, 0.2], [0.0, 0.52, 0.55]);
-    let (model, initial) = grasp(
-        finger("left", [-0.11, 0.0, 0.1], LEFT_BASE_RPY_RAD, true),
-        &q_left,
-        finger("right", [0.11, 0.005, 0.1], RIGHT_BASE_RPY_RAD, false),
-        &q_right,
-    );
-    let eta = initial_eta(&model, &initial, INTEGRATOR)?;
-    Ok(Setup {
-        gains: Paper002Gains {
-            f_n1_d_n: 1.5,
-            f_n2_d_nm2: 0.0,
-            k_omega_per_s: 40.0,
-            k_alpha_per_s: 4.0,
-            regulated: RegulatedPoint::Tip,
-            alpha_d_rad: targets(&eta, RegulatedPoint::Tip, OFFSETS_RAD),
-            k_v_per_s: 20.0,
-            v_n_amplitude: vec![0.05],
-            v_n_frequency_hz: 0.5,
-        },
-        model,
-        initial,
-        integrator: INTEGRATOR,
-        period_ns: 1_000_000,
-        duration_s: 2.0,
-    })
+    sphere_grasp(true, false)
+}
+
+/// `m = 8`: two 4-DoF fingers; `A_F` has full row rank, so Assumption 5 (ii) holds.
+pub fn two_four_dof_fingers() -> Result<Setup, SetupError> {
+    sphere_grasp(true, true)
 }
