@@ -7,7 +7,7 @@
 //!
 //! with the saddle point eliminated through the Schur complement `G·H⁻¹·Gᵀ`.
 
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+use nalgebra::{DMatrix, DVector};
 
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::kinematics::FingerKinematics;
@@ -37,22 +37,23 @@ pub struct Workspace {
     pub fingers: Vec<FingerKinematics>,
     pub contacts: Vec<ContactKinematics>,
     pub object: ObjectState,
-    /// Each finger's mass matrix `H_i(q_i)` (the plant's `H` is block diagonal).
-    pub finger_mass: Vec<DMatrix<f64>>,
-    /// Cholesky factors of `finger_mass` (storage reused across evaluations).
-    finger_factor: Vec<Option<Cholesky<f64, Dyn>>>,
+    /// `L_i·D_i·L_iᵀ` factors (see [`factor_ldlt`]) of each finger's mass matrix `H_i(q_i)` (the
+    /// plant's `H` is block diagonal).
+    finger_factor: Vec<DMatrix<f64>>,
     /// Diagonal of the object's mass matrix.
     pub object_mass: [f64; 3],
-    /// Generalised forces except constraint forces, minus Coriolis.
+    /// Generalised forces except joint torques and constraint forces, minus Coriolis.
+    pub passive_force: DVector<f64>,
+    /// `passive_force` plus the joint torques.
     pub force: DVector<f64>,
     pub rows: Vec<ActiveRow>,
-    /// `G`, one row per active constraint.
-    pub jacobian: DMatrix<f64>,
+    /// `Gᵀ`: column `i` is active constraint row `i` over `ν`.
+    pub jacobian_transpose: DMatrix<f64>,
     /// `H⁻¹·Gᵀ`.
     minv_gt: DMatrix<f64>,
-    /// Cholesky factor of the Schur complement `G·H⁻¹·Gᵀ`.
-    schur_factor: Option<Cholesky<f64, Dyn>>,
-    /// Scratch of the row count.
+    /// `L·D·Lᵀ` factors of the Schur complement `G·H⁻¹·Gᵀ`.
+    schur_factor: DMatrix<f64>,
+    /// A residual per row, removed by [`subtract_correction`].
     row_scratch: DVector<f64>,
     pub acceleration: DVector<f64>,
     /// Multipliers of `rows`, in order.
@@ -76,14 +77,14 @@ impl Workspace {
                 .map(|c| ContactKinematics::new(model.fingers[c.finger].dof()))
                 .collect(),
             object: ObjectState::default(),
-            finger_mass: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
-            finger_factor: model.fingers.iter().map(|_| None).collect(),
+            finger_factor: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
             object_mass: [0.0; 3],
+            passive_force: DVector::zeros(n),
             force: DVector::zeros(n),
             rows: Vec::new(),
-            jacobian: DMatrix::zeros(0, n),
+            jacobian_transpose: DMatrix::zeros(n, 0),
             minv_gt: DMatrix::zeros(n, 0),
-            schur_factor: None,
+            schur_factor: DMatrix::zeros(0, 0),
             row_scratch: DVector::zeros(0),
             acceleration: DVector::zeros(n),
             multipliers: DVector::zeros(0),
@@ -121,34 +122,42 @@ pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> Object
 
 /// `ν, ν̇` ⇒ finger, object and contact kinematics in `ws`.
 pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    update_position_kinematics(model, position, velocity, ws);
+    update_rate_kinematics(model, position, velocity, ws);
+}
+
+/// `ν` (and `ν̇` for the object state) ⇒ finger positions, object state and contact geometry
+/// in `ws`; finger rates and contact biases are left stale (see [`update_rate_kinematics`]).
+pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
-        let r = finger.dofs();
-        kin.update(finger, &position[r.clone()], &velocity[r]);
+        kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
     for (c, contact) in model.contacts.iter().enumerate() {
-        let finger = &model.fingers[contact.finger];
-        contact::evaluate(
-            contact,
-            finger.tip_radius_m,
-            &ws.fingers[contact.finger],
-            &ws.object,
-            &mut ws.contacts[c],
-        );
+        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+        contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
     }
 }
 
-/// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, their Cholesky
-/// factors, and the object's diagonal.
+/// `ν̇` at the `ν` of the last position update ⇒ finger rates, object state, contact
+/// biases and slip in `ws` (no trigonometry, no geometry: the positions' terms are kept).
+pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
+        kin.update_rates(finger, &velocity[finger.dofs()]);
+    }
+    ws.object = object_state(model, position, velocity);
+    for (c, contact) in model.contacts.iter().enumerate() {
+        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+        contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
+    }
+}
+
+/// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, factored as
+/// `L_i·D_i·L_iᵀ`, and the object's diagonal.
 pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
     for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
-        kin.add_mass_matrix(finger, &mut ws.finger_mass[i], 0);
-        let mut storage = match ws.finger_factor[i].take() {
-            Some(factor) => factor.unpack_dirty(),
-            None => DMatrix::zeros(finger.dof(), finger.dof()),
-        };
-        storage.copy_from(&ws.finger_mass[i]);
-        ws.finger_factor[i] = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
+        kin.add_mass_matrix(finger, &mut ws.finger_factor[i], 0);
+        factor_ldlt(&mut ws.finger_factor[i])?;
     }
     let (mass, inertia) = model.object.mass_and_inertia();
     ws.object_mass = match model.object {
@@ -159,23 +168,71 @@ pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularCons
     Ok(())
 }
 
-/// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
-fn solve_mass<S>(
-    model: &Model,
-    ws_factor: &[Option<Cholesky<f64, Dyn>>],
-    object_mass: &[f64; 3],
-    v: &mut nalgebra::Matrix<f64, Dyn, nalgebra::U1, S>,
-) where
-    S: nalgebra::StorageMut<f64, Dyn, nalgebra::U1>,
-{
-    for (finger, factor) in model.fingers.iter().zip(ws_factor) {
-        let factor = factor.as_ref().expect("mass factored before solving");
-        factor.solve_mut(&mut v.rows_mut(finger.first_dof, finger.dof()));
+/// Symmetric positive definite `a` ⇒ its factors `a = L·D·Lᵀ` in place: `D` on the diagonal,
+/// the unit lower-triangular `L` below it (only the lower triangle is read). No square roots,
+/// one division per column. Error unless positive definite.
+fn factor_ldlt(a: &mut DMatrix<f64>) -> Result<(), SingularConstraints> {
+    let n = a.nrows();
+    let l = a.as_mut_slice(); // column-major: (i, j) at i + j·n
+    for j in 0..n {
+        let mut d = l[j + j * n];
+        for k in 0..j {
+            d -= l[j + k * n] * l[j + k * n] * l[k + k * n];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return Err(SingularConstraints);
+        }
+        l[j + j * n] = d;
+        let inverse_d = 1.0 / d;
+        for i in j + 1..n {
+            let mut v = l[i + j * n];
+            for k in 0..j {
+                v -= l[i + k * n] * l[j + k * n] * l[k + k * n];
+            }
+            l[i + j * n] = v * inverse_d;
+        }
     }
+    Ok(())
+}
+
+/// Factors from [`factor_ldlt`] and `b` ⇒ `(L·D·Lᵀ)⁻¹·b` in place.
+fn solve_ldlt(l: &DMatrix<f64>, b: &mut [f64]) {
+    let n = b.len();
+    let l = &l.as_slice()[..n * n];
+    // L·y = b, column by column.
+    for i in 0..n {
+        let (column, y_i) = (&l[i * n..i * n + n], b[i]);
+        for k in i + 1..n {
+            b[k] -= column[k] * y_i;
+        }
+    }
+    // D·z = y.
+    for (i, b_i) in b.iter_mut().enumerate() {
+        *b_i /= l[i + i * n];
+    }
+    // Lᵀ·x = z, row by row of L.
+    for i in (0..n).rev() {
+        let x_i = b[i];
+        for k in 0..i {
+            b[k] -= l[i + k * n] * x_i;
+        }
+    }
+}
+
+/// `v ⇒` its object part divided by the object's masses, in place.
+fn solve_object_mass(model: &Model, object_mass: &[f64; 3], v: &mut [f64]) {
     let o = model.object_first_dof;
     for j in 0..model.object.dof() {
         v[o + j] /= object_mass[j];
     }
+}
+
+/// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
+fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64; 3], v: &mut [f64]) {
+    for (finger, factor) in model.fingers.iter().zip(finger_factor) {
+        solve_ldlt(factor, &mut v[finger.dofs()]);
+    }
+    solve_object_mass(model, object_mass, v);
 }
 
 /// Active set ⇒ the list of constraint rows (rolling for every active contact, normal for rigid).
@@ -196,10 +253,11 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
         }
     }
     let n = model.dof;
-    if ws.jacobian.nrows() != ws.rows.len() {
-        ws.jacobian = DMatrix::zeros(ws.rows.len(), n);
+    if ws.jacobian_transpose.ncols() != ws.rows.len() {
+        ws.jacobian_transpose = DMatrix::zeros(n, ws.rows.len());
+        ws.row_scratch = DVector::zeros(ws.rows.len());
     }
-    ws.jacobian.fill(0.0);
+    ws.jacobian_transpose.as_mut_slice().fill(0.0);
     for (i, row) in ws.rows.iter().enumerate() {
         let contact = &model.contacts[row.contact];
         let k = &ws.contacts[row.contact];
@@ -207,25 +265,54 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
             RowKind::Rolling => &k.rolling,
             RowKind::Normal => &k.normal,
         };
-        scatter_row(model, contact.finger, r, &mut ws.jacobian, i);
+        scatter_row(model, contact.finger, r, column_mut(&mut ws.jacobian_transpose, i));
     }
 }
 
-/// A contact row over one finger's joints and the object ⇒ row `i` of a matrix over `ν`.
-fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut DMatrix<f64>, i: usize) {
-    let first = model.fingers[finger].first_dof;
-    for (m, &c) in row.joints.iter().enumerate() {
-        out[(i, first + m)] = c;
+/// Column `j` of a (column-major) matrix.
+fn column(a: &DMatrix<f64>, j: usize) -> &[f64] {
+    let n = a.nrows();
+    &a.as_slice()[j * n..(j + 1) * n]
+}
+
+/// Column `j` of a (column-major) matrix, mutable.
+fn column_mut(a: &mut DMatrix<f64>, j: usize) -> &mut [f64] {
+    let n = a.nrows();
+    &mut a.as_mut_slice()[j * n..(j + 1) * n]
+}
+
+/// `x ⇒ x + scale·A·c`, column by column.
+fn add_columns(a: &DMatrix<f64>, scale: f64, c: &[f64], x: &mut [f64]) {
+    for (j, &c_j) in c.iter().enumerate() {
+        let f = scale * c_j;
+        for (x_k, a_kj) in x.iter_mut().zip(column(a, j)) {
+            *x_k += f * a_kj;
+        }
     }
+}
+
+/// `a·b` with four partial sums (short dependency chains, vectorisable).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (a4, b4) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = a4.remainder().iter().zip(b4.remainder()).map(|(x, y)| x * y).sum();
+    let mut partial = [0.0; 4];
+    for (x, y) in a4.zip(b4) {
+        for l in 0..4 {
+            partial[l] += x[l] * y[l];
+        }
+    }
+    (partial[0] + partial[1]) + (partial[2] + partial[3]) + tail
+}
+
+/// A contact row over one finger's joints and the object ⇒ the same row over `ν`.
+fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut [f64]) {
+    let first = model.fingers[finger].first_dof;
+    out[first..first + row.joints.len()].copy_from_slice(&row.joints);
     let o = model.object_first_dof;
     match model.object {
         Object::None => {}
-        Object::Pivoted { .. } => out[(i, o)] = row.object[2],
-        Object::Disc { .. } | Object::Slab { .. } => {
-            for (j, &c) in row.object.iter().enumerate() {
-                out[(i, o + j)] = c;
-            }
-        }
+        Object::Pivoted { .. } => out[o] = row.object[2],
+        Object::Disc { .. } | Object::Slab { .. } => out[o..o + 3].copy_from_slice(&row.object),
     }
 }
 
@@ -239,16 +326,17 @@ pub fn soft_normal_force_n(law: ContactLaw, deformation_m: f64) -> f64 {
     }
 }
 
-/// Kinematics, torques and `q̇` ⇒ `ws.force` (all generalised forces but constraint forces,
-/// minus `C·ν̇`), friction and input power.
-pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
+/// Kinematics and `q̇` ⇒ `ws.passive_force` (all generalised forces but joint torques and
+/// constraint forces, minus `C·ν̇`) and the friction power.
+pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace) {
     let g = model.gravity_m_per_s2;
     for (finger, kin) in model.fingers.iter().zip(&ws.fingers) {
         kin.coriolis(finger, &mut ws.coriolis, finger.first_dof);
         kin.gravity(finger, g, &mut ws.gravity, finger.first_dof);
     }
+    let force = ws.passive_force.as_mut_slice();
+    let (coriolis, gravity) = (ws.coriolis.as_slice(), ws.gravity.as_slice());
     let mut dissipated = 0.0;
-    let mut input = 0.0;
     for finger in &model.fingers {
         for (j, link) in finger.links.iter().enumerate() {
             let i = finger.first_dof + j;
@@ -258,64 +346,76 @@ pub fn update_forces(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
                 friction += link.coulomb_nm * (link.coulomb_gain_s_per_rad * qd).tanh();
             }
             dissipated += friction * qd;
-            input += torques_nm[i] * qd;
-            ws.force[i] = torques_nm[i] - friction - ws.coriolis[i] - ws.gravity[i];
+            force[i] = -friction - coriolis[i] - gravity[i];
         }
     }
     let o = model.object_first_dof;
     match model.object {
         Object::None => {}
-        Object::Pivoted { .. } => ws.force[o] = 0.0,
+        Object::Pivoted { .. } => force[o] = 0.0,
         Object::Disc { mass_kg, .. } | Object::Slab { mass_kg, .. } => {
-            ws.force[o] = 0.0;
-            ws.force[o + 1] = -mass_kg * g;
-            ws.force[o + 2] = 0.0;
+            force[o] = 0.0;
+            force[o + 1] = -mass_kg * g;
+            force[o + 2] = 0.0;
         }
     }
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let k = &ws.contacts[c];
+    for (contact, k) in model.contacts.iter().zip(&ws.contacts) {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
             let first = model.fingers[contact.finger].first_dof;
-            for (m, &gc) in k.normal.joints.iter().enumerate() {
-                ws.force[first + m] += f * gc;
+            for (out, gc) in force[first..].iter_mut().zip(&k.normal.joints) {
+                *out += f * gc;
             }
             match model.object {
                 Object::None => {}
-                Object::Pivoted { .. } => ws.force[o] += f * k.normal.object[2],
+                Object::Pivoted { .. } => force[o] += f * k.normal.object[2],
                 Object::Disc { .. } | Object::Slab { .. } => {
-                    for j in 0..3 {
-                        ws.force[o + j] += f * k.normal.object[j];
+                    for (out, gc) in force[o..o + 3].iter_mut().zip(&k.normal.object) {
+                        *out += f * gc;
                     }
                 }
             }
         }
     }
     ws.dissipated_power_w = dissipated;
+}
+
+/// Passive forces, torques and `q̇` ⇒ `ws.force` (passive forces plus torques) and the input
+/// power.
+pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &mut Workspace) {
+    let joints = model.joint_count();
+    let (joint_force, object_force) = ws.force.as_mut_slice().split_at_mut(joints);
+    let (joint_passive, object_passive) = ws.passive_force.as_slice().split_at(joints);
+    let mut input = 0.0;
+    for (((f, p), u), qd) in joint_force.iter_mut().zip(joint_passive).zip(torques_nm).zip(velocity) {
+        *f = p + u;
+        input += u * qd;
+    }
+    object_force.copy_from_slice(object_passive);
     ws.input_power_w = input;
 }
 
-/// Position-level values of the active holonomic rows (0 for non-holonomic rows).
-pub fn row_positions(model: &Model, ws: &Workspace, references: &[contact::RollingReference]) -> DVector<f64> {
-    DVector::from_iterator(
-        ws.rows.len(),
-        ws.rows.iter().map(|row| {
-            let contact = &model.contacts[row.contact];
-            let k = &ws.contacts[row.contact];
-            match row.kind {
-                RowKind::Normal => -k.deformation_m,
-                RowKind::Rolling if contact.rolling_is_holonomic() => contact::rolling_position(
-                    contact,
-                    model.fingers[contact.finger].tip_radius_m,
-                    &ws.fingers[contact.finger],
-                    &ws.object,
-                    k,
-                    &references[row.contact],
-                ),
-                RowKind::Rolling => 0.0,
-            }
-        }),
-    )
+/// Position-level value of an active holonomic row (0 for a non-holonomic row).
+pub fn row_position(model: &Model, ws: &Workspace, references: &[contact::RollingReference], row: &ActiveRow) -> f64 {
+    let contact = &model.contacts[row.contact];
+    let k = &ws.contacts[row.contact];
+    match row.kind {
+        RowKind::Normal => -k.deformation_m,
+        RowKind::Rolling if contact.rolling_is_holonomic() => contact::rolling_position(
+            contact,
+            model.fingers[contact.finger].tip_radius_m,
+            &ws.fingers[contact.finger],
+            &ws.object,
+            k,
+            &references[row.contact],
+        ),
+        RowKind::Rolling => 0.0,
+    }
+}
+
+/// Rows and `ν̇` ⇒ the rate `G_i·ν̇` of row `i`.
+pub fn row_rate(ws: &Workspace, i: usize, velocity: &[f64]) -> f64 {
+    dot(column(&ws.jacobian_transpose, i), velocity)
 }
 
 /// Whether row `i` is the derivative of a position constraint.
@@ -331,74 +431,95 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
     let (n, m) = (model.dof, ws.rows.len());
     if ws.minv_gt.ncols() != m {
         ws.minv_gt = DMatrix::zeros(n, m);
-        ws.row_scratch = DVector::zeros(m);
         ws.multipliers = DVector::zeros(m);
-        ws.schur_factor = None;
+        ws.schur_factor = DMatrix::zeros(m, m);
     }
-    if m == 0 {
-        return Ok(());
+    ws.minv_gt
+        .as_mut_slice()
+        .copy_from_slice(ws.jacobian_transpose.as_slice());
+    for (j, row) in ws.rows.iter().enumerate() {
+        // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
+        let finger = model.contacts[row.contact].finger;
+        let x = column_mut(&mut ws.minv_gt, j);
+        solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers[finger].dofs()]);
+        solve_object_mass(model, &ws.object_mass, x);
     }
-    ws.jacobian.transpose_to(&mut ws.minv_gt);
+    // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
     for j in 0..m {
-        solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.minv_gt.column_mut(j));
+        for i in j..m {
+            ws.schur_factor[(i, j)] = dot(column(&ws.jacobian_transpose, i), column(&ws.minv_gt, j));
+        }
     }
-    let mut storage = match ws.schur_factor.take() {
-        Some(factor) => factor.unpack_dirty(),
-        None => DMatrix::zeros(m, m),
-    };
-    storage.gemm(1.0, &ws.jacobian, &ws.minv_gt, 0.0);
-    ws.schur_factor = Some(Cholesky::new(storage).ok_or(SingularConstraints)?);
-    Ok(())
+    factor_ldlt(&mut ws.schur_factor)
 }
 
-/// Factors, forces and row biases ⇒ `ws.acceleration` and `ws.multipliers`.
-pub fn solve_accelerations(
+/// Factors, forces and row biases ⇒ `ws.multipliers` from `G·H⁻¹·Gᵀ·λ = rhs − (H⁻¹·Gᵀ)ᵀ·f`
+/// (`G·H⁻¹·f` without solving for `H⁻¹·f`, which only the accelerations need).
+pub fn solve_multipliers(
     model: &Model,
     ws: &mut Workspace,
     velocity: &[f64],
     stabilization: Stabilization,
     references: &[contact::RollingReference],
 ) {
-    ws.acceleration.copy_from(&ws.force);
-    solve_mass(model, &ws.finger_factor, &ws.object_mass, &mut ws.acceleration);
-    if ws.rows.is_empty() {
-        return;
-    }
     for (i, row) in ws.rows.iter().enumerate() {
         let k = &ws.contacts[row.contact];
-        ws.row_scratch[i] = match row.kind {
+        let mut rhs = match row.kind {
             RowKind::Rolling => -k.rolling.bias,
             RowKind::Normal => -k.normal.bias,
         };
+        if let Stabilization::Baumgarte {
+            alpha_per_s,
+            beta_per_s,
+        } = stabilization
+        {
+            rhs -= 2.0 * alpha_per_s * row_rate(ws, i, velocity)
+                + beta_per_s * beta_per_s * row_position(model, ws, references, row);
+        }
+        ws.multipliers[i] = rhs - dot(column(&ws.minv_gt, i), ws.force.as_slice());
     }
-    if let Stabilization::Baumgarte {
-        alpha_per_s,
-        beta_per_s,
-    } = stabilization
-    {
-        let v = nalgebra::DVectorView::from_slice(velocity, velocity.len());
-        let pos = row_positions(model, ws, references);
-        ws.row_scratch.gemv(-2.0 * alpha_per_s, &ws.jacobian, &v, 1.0);
-        ws.row_scratch.axpy(-beta_per_s * beta_per_s, &pos, 1.0);
-    }
-    ws.row_scratch.gemv(-1.0, &ws.jacobian, &ws.acceleration, 1.0);
-    ws.multipliers.copy_from(&ws.row_scratch);
-    ws.schur_factor
-        .as_ref()
-        .expect("constraints factored")
-        .solve_mut(&mut ws.multipliers);
-    ws.acceleration.gemv(1.0, &ws.minv_gt, &ws.multipliers, 1.0);
+    solve_ldlt(&ws.schur_factor, ws.multipliers.as_mut_slice());
 }
 
-/// Factors and a residual `r` of every row ⇒ `H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest
-/// mass-weighted change of `ν` or `ν̇` that removes it.
-pub fn constraint_correction(ws: &Workspace, residual: &DVector<f64>) -> DVector<f64> {
-    let mut mult = residual.clone();
-    ws.schur_factor
-        .as_ref()
-        .expect("constraints factored")
-        .solve_mut(&mut mult);
-    &ws.minv_gt * mult
+/// Factors, forces and multipliers ⇒ `ws.acceleration = H⁻¹·f + H⁻¹·Gᵀ·λ`.
+pub fn solve_accelerations(model: &Model, ws: &mut Workspace) {
+    let acceleration = ws.acceleration.as_mut_slice();
+    acceleration.copy_from_slice(ws.force.as_slice());
+    solve_mass(model, &ws.finger_factor, &ws.object_mass, acceleration);
+    add_columns(&ws.minv_gt, 1.0, ws.multipliers.as_slice(), acceleration);
+}
+
+/// Rows and `ν` ⇒ the position of every row in the residual scratch; returns their largest magnitude.
+pub fn load_row_positions(model: &Model, ws: &mut Workspace, references: &[contact::RollingReference]) -> f64 {
+    let mut largest: f64 = 0.0;
+    for (i, row) in ws.rows.iter().enumerate() {
+        let value = row_position(model, ws, references, row);
+        ws.row_scratch[i] = value;
+        largest = largest.max(value.abs());
+    }
+    largest
+}
+
+/// Rows and `ν̇` ⇒ the rate of every row in the residual scratch; returns their largest magnitude.
+pub fn load_row_rates(ws: &mut Workspace, velocity: &[f64]) -> f64 {
+    let mut largest: f64 = 0.0;
+    for i in 0..ws.rows.len() {
+        let value = row_rate(ws, i, velocity);
+        ws.row_scratch[i] = value;
+        largest = largest.max(value.abs());
+    }
+    largest
+}
+
+/// Factors and the residual `r` loaded by [`load_row_positions`] or [`load_row_rates`] ⇒
+/// `x − H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest mass-weighted change of `x` (`ν` or `ν̇`) that
+/// removes it (the scratch is consumed).
+pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
+    if ws.rows.is_empty() {
+        return;
+    }
+    solve_ldlt(&ws.schur_factor, ws.row_scratch.as_mut_slice());
+    add_columns(&ws.minv_gt, -1.0, ws.row_scratch.as_slice(), x);
 }
 
 /// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).
@@ -406,10 +527,13 @@ pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 
     let fingers: f64 = model
         .fingers
         .iter()
-        .zip(&ws.finger_mass)
-        .map(|(f, h)| {
-            let v = nalgebra::DVectorView::from_slice(&velocity[f.dofs()], f.dof());
-            0.5 * v.dot(&(h * v))
+        .zip(&ws.finger_factor)
+        .map(|(f, factor)| {
+            // ½·q̇ᵀ·L·D·Lᵀ·q̇ = ½·Σ D_i·(Lᵀ·q̇)_i²
+            let (v, n) = (&velocity[f.dofs()], f.dof());
+            let column = |i: usize| &factor.as_slice()[i * n..(i + 1) * n];
+            let lt_v = |i: usize| v[i] + dot(&column(i)[i + 1..], &v[i + 1..]);
+            0.5 * (0..n).map(|i| column(i)[i] * lt_v(i).powi(2)).sum::<f64>()
         })
         .sum();
     let o = model.object_first_dof;

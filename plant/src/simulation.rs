@@ -110,11 +110,22 @@ pub struct Data {
     /// Last accepted step of the adaptive integrator.
     pub adaptive_step_s: f64,
     pub initial_adjustment: InitialAdjustment,
-    /// `ws` holds the mass and constraint factors of the current position.
-    factored: bool,
+    /// What `ws` holds about the current state.
+    held: Held,
     rk4: integrate::Rk4,
+    dopri5: integrate::Dopri5,
     ws: Workspace,
     report: StepReport,
+}
+
+/// What the workspace holds about the current state, from least to most.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Held {
+    Nothing,
+    /// Position kinematics, constraint rows, mass and constraint factors of the current `ν`.
+    Factors,
+    /// Also rate kinematics and passive forces of the current `ν̇`: only torques are missing.
+    Evaluation,
 }
 
 pub struct Plant {
@@ -142,8 +153,9 @@ impl Plant {
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
-                factored: false,
+                held: Held::Nothing,
                 rk4: integrate::Rk4::default(),
+                dopri5: integrate::Dopri5::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -242,10 +254,13 @@ impl Plant {
                 while dt_s - done_s > dt_s * 1e-12 {
                     let h = self.data.adaptive_step_s.min(dt_s - done_s);
                     let y = self.data.state.clone();
-                    let (next, err) = {
+                    let mut dopri5 = std::mem::take(&mut self.data.dopri5);
+                    let attempt = {
                         let mut f = self.derivative_fn(torques_nm);
-                        integrate::dopri5_attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)?
+                        dopri5.attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)
                     };
+                    self.data.dopri5 = dopri5;
+                    let (next, err) = attempt?;
                     let proposal = integrate::next_step_size(h, err);
                     if err <= 1.0 {
                         self.accept(next, events)?;
@@ -278,21 +293,33 @@ impl Plant {
         let stabilization = self.solver.stabilization;
         let data = &mut self.data;
         let time_ns = data.time_ns;
-        // The first evaluation is at the accepted state, whose factors are usually known.
+        // The first evaluation is at the accepted state, of which `ws` usually holds much.
         let mut first = true;
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof;
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
-            let (ws, active, refs) = (&mut data.ws, &data.active, &data.references);
-            if std::mem::replace(&mut first, false) && data.factored {
-                evaluate_factored(model, ws, active, refs, stabilization, torques_nm, pos, vel);
-            } else {
-                data.factored = false;
-                evaluate(model, ws, active, refs, stabilization, torques_nm, pos, vel)
-                    .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            let (active, refs) = (&data.active, &data.references);
+            let at_state = std::mem::replace(&mut first, false);
+            let held = if at_state { data.held } else { Held::Nothing };
+            data.held = Held::Nothing;
+            evaluate(
+                model,
+                &mut data.ws,
+                held,
+                active,
+                refs,
+                stabilization,
+                torques_nm,
+                pos,
+                vel,
+            )
+            .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
+            dynamics::solve_accelerations(model, &mut data.ws);
+            if at_state {
+                data.held = Held::Evaluation;
             }
-            dy.rows_mut(0, n).copy_from_slice(vel);
-            dy.rows_mut(n, n).copy_from(&data.ws.acceleration);
+            dy.as_mut_slice()[..n].copy_from_slice(vel);
+            dy.as_mut_slice()[n..2 * n].copy_from_slice(data.ws.acceleration.as_slice());
             dy[2 * n] = data.ws.dissipated_power_w;
             dy[2 * n + 1] = data.ws.input_power_w;
             Ok(())
@@ -301,7 +328,7 @@ impl Plant {
 
     /// A new substep state ⇒ stored, factored, contact set updated (events), projected.
     fn accept(&mut self, next: DVector<f64>, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
-        if next.iter().any(|v| !v.is_finite()) {
+        if next.as_slice().iter().any(|v| !v.is_finite()) {
             return Err(StepError::Diverged {
                 time_ns: self.data.time_ns,
             });
@@ -381,16 +408,16 @@ impl Plant {
         dynamics::kinetic_energy_j(&self.model, &self.data.ws, &self.data.state.as_slice()[n..2 * n])
     }
 
-    /// Current position ⇒ kinematics, factored mass matrix and constraint rows.
+    /// Current position ⇒ position kinematics, factored mass matrix and constraint rows.
     fn factor_at_state(&mut self) -> Result<(), dynamics::SingularConstraints> {
         let n = self.model.dof;
         let s = self.data.state.as_slice();
         let ws = &mut self.data.ws;
-        dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
+        dynamics::update_position_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
         dynamics::factor_mass(&self.model, ws)?;
         dynamics::update_rows(&self.model, &self.data.active, ws);
         dynamics::factor_constraints(&self.model, ws)?;
-        self.data.factored = true;
+        self.data.held = Held::Factors;
         Ok(())
     }
 
@@ -410,20 +437,17 @@ impl Plant {
         }
         let mut residual = 0.0;
         for _ in 0..PROJECTION_ITERATIONS {
-            if !self.data.factored {
+            if self.data.held == Held::Nothing {
                 self.factor_at_state()?;
             }
-            let values = dynamics::row_positions(&self.model, &self.data.ws, &self.data.references);
-            residual = values.amax();
+            residual = dynamics::load_row_positions(&self.model, &mut self.data.ws, &self.data.references);
             if residual <= PROJECTION_TOLERANCE_M {
                 break;
             }
-            let correction = dynamics::constraint_correction(&self.data.ws, &values);
-            let mut pos = self.data.state.rows_mut(0, n);
-            pos -= correction;
-            self.data.factored = false;
+            dynamics::subtract_correction(&mut self.data.ws, &mut self.data.state.as_mut_slice()[..n]);
+            self.data.held = Held::Nothing;
         }
-        if !self.data.factored {
+        if self.data.held == Held::Nothing {
             self.factor_at_state()?;
         }
         Ok(residual)
@@ -431,18 +455,14 @@ impl Plant {
 
     /// `ν̇` ⇒ `ν̇` satisfying every enforced row (mass-weighted, i.e. the impulsive solution).
     fn project_velocities(&mut self) -> Result<(), dynamics::SingularConstraints> {
-        if !self.data.factored {
+        if self.data.held == Held::Nothing {
             self.factor_at_state()?;
         }
         let n = self.model.dof;
-        let ws = &self.data.ws;
-        if ws.rows.is_empty() {
-            return Ok(());
-        }
-        let rate = &ws.jacobian * self.data.state.rows(n, n);
-        let correction = dynamics::constraint_correction(ws, &rate);
-        let mut vel = self.data.state.rows_mut(n, n);
-        vel -= correction;
+        let velocity = &mut self.data.state.as_mut_slice()[n..2 * n];
+        dynamics::load_row_rates(&mut self.data.ws, velocity);
+        dynamics::subtract_correction(&mut self.data.ws, velocity);
+        self.data.held = Held::Factors;
         Ok(())
     }
 
@@ -484,7 +504,7 @@ impl Plant {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
             dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
-            (&self.data.ws.jacobian * self.data.state.rows(n, n)).amax()
+            dynamics::load_row_rates(&mut self.data.ws, &s[n..2 * n])
         };
         if velocity_violation > INITIAL_VELOCITY_TOLERANCE_M_PER_S && policy == InconsistentInitial::Error {
             return Err(InitError::InconsistentVelocity {
@@ -519,35 +539,21 @@ impl Plant {
         let s = data.state.as_slice();
         let (pos, vel) = (&s[..n], &s[n..2 * n]);
         let singular = |_| StepError::SingularConstraints { time_ns };
-        if data.factored {
-            // The projection left the factors of this position: only velocity terms change.
-            evaluate_factored(
-                model,
-                &mut data.ws,
-                &data.active,
-                &data.references,
-                self.solver.stabilization,
-                torques_nm,
-                pos,
-                vel,
-            );
-        } else {
-            evaluate(
-                model,
-                &mut data.ws,
-                &data.active,
-                &data.references,
-                self.solver.stabilization,
-                torques_nm,
-                pos,
-                vel,
-            )
-            .map_err(singular)?;
-            data.factored = true;
-        }
+        // The projection usually left the factors of this position: only velocity terms change.
+        evaluate(
+            model,
+            &mut data.ws,
+            data.held,
+            &data.active,
+            &data.references,
+            self.solver.stabilization,
+            torques_nm,
+            pos,
+            vel,
+        )
+        .map_err(singular)?;
+        data.held = Held::Evaluation;
         let ws = &data.ws;
-        let row_positions = dynamics::row_positions(model, ws, &data.references);
-        let row_rates = &ws.jacobian * DVector::from_column_slice(vel);
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
@@ -571,9 +577,11 @@ impl Plant {
                     RowKind::Rolling => tangential_force_n = ws.multipliers[i],
                     RowKind::Normal => normal_force_n = ws.multipliers[i],
                 }
-                residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(row_rates[i].abs());
+                let rate = dynamics::row_rate(ws, i, vel);
+                residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(rate.abs());
                 if dynamics::row_is_holonomic(model, row) {
-                    residuals.position_max_m = residuals.position_max_m.max(row_positions[i].abs());
+                    let position = dynamics::row_position(model, ws, &data.references, row);
+                    residuals.position_max_m = residuals.position_max_m.max(position.abs());
                 }
             }
             if data.active[c] {
@@ -611,7 +619,7 @@ impl Plant {
             out.normal_force_n = normal_force_n;
             out.tangential_force_n = tangential_force_n;
             out.deformation_m = k.deformation_m;
-            out.alpha_rad = k.alpha_rad;
+            out.alpha_rad = k.alpha_rad();
             out.distance_m = k.distance_m;
             out.contact_point_in_world = k.contact_point_in_world.into();
             out.normal_in_world = k.normal_in_world.into();
@@ -686,8 +694,8 @@ impl Plant {
 fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     let finite = state
         .iter()
-        .chain(ws.force.iter())
-        .chain(ws.jacobian.iter())
+        .chain(ws.passive_force.iter())
+        .chain(ws.jacobian_transpose.iter())
         .all(|v| v.is_finite());
     if finite {
         StepError::SingularConstraints { time_ns }
@@ -696,30 +704,14 @@ fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     }
 }
 
-/// An evaluation at a position whose mass and constraint factors are already in `ws`:
-/// velocities, torques ⇒ accelerations and multipliers.
-#[allow(clippy::too_many_arguments)]
-fn evaluate_factored(
-    model: &Model,
-    ws: &mut Workspace,
-    active: &[bool],
-    references: &[RollingReference],
-    stabilization: Stabilization,
-    torques_nm: &[f64],
-    position: &[f64],
-    velocity: &[f64],
-) {
-    dynamics::update_kinematics(model, position, velocity, ws);
-    dynamics::update_forces(model, torques_nm, velocity, ws);
-    dynamics::update_rows(model, active, ws);
-    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
-}
-
-/// One full evaluation: state, torques, active set ⇒ accelerations and multipliers in `ws`.
+/// State, torques, active set and what `ws` already `held` of this state ⇒ the multipliers
+/// (constraint forces) in `ws`, which then holds the whole evaluation of this state but the
+/// accelerations ([`dynamics::solve_accelerations`], not needed by the report).
 #[allow(clippy::too_many_arguments)]
 fn evaluate(
     model: &Model,
     ws: &mut Workspace,
+    held: Held,
     active: &[bool],
     references: &[RollingReference],
     stabilization: Stabilization,
@@ -727,12 +719,22 @@ fn evaluate(
     position: &[f64],
     velocity: &[f64],
 ) -> Result<(), dynamics::SingularConstraints> {
-    dynamics::update_kinematics(model, position, velocity, ws);
-    dynamics::factor_mass(model, ws)?;
-    dynamics::update_forces(model, torques_nm, velocity, ws);
-    dynamics::update_rows(model, active, ws);
-    dynamics::factor_constraints(model, ws)?;
-    dynamics::solve_accelerations(model, ws, velocity, stabilization, references);
+    match held {
+        Held::Nothing => {
+            dynamics::update_kinematics(model, position, velocity, ws);
+            dynamics::factor_mass(model, ws)?;
+            dynamics::update_passive_forces(model, velocity, ws);
+            dynamics::update_rows(model, active, ws);
+            dynamics::factor_constraints(model, ws)?;
+        }
+        Held::Factors => {
+            dynamics::update_rate_kinematics(model, position, velocity, ws);
+            dynamics::update_passive_forces(model, velocity, ws);
+        }
+        Held::Evaluation => {}
+    }
+    dynamics::apply_torques(model, torques_nm, velocity, ws);
+    dynamics::solve_multipliers(model, ws, velocity, stabilization, references);
     Ok(())
 }
 
