@@ -75,6 +75,7 @@ pub struct Data {
     pub adaptive_step_s: f64,
     pub initial_adjustment: InitialAdjustment,
     rk4: integrate::Rk4,
+    dopri5: integrate::Dopri5,
     ws: Workspace,
     report: StepReport,
 }
@@ -99,6 +100,7 @@ impl Plant {
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
                 rk4: integrate::Rk4::default(),
+                dopri5: integrate::Dopri5::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -192,13 +194,11 @@ impl Plant {
                 while dt_s - done_s > dt_s * 1e-12 {
                     let h = data.adaptive_step_s.min(dt_s - done_s);
                     let ws = &mut data.ws;
-                    let (mut next, err) = integrate::dopri5_attempt(
-                        &data.state,
-                        h,
-                        relative_tolerance,
-                        absolute_tolerance,
-                        &mut |y, dy| derivative(model, ws, torques_nm, y, dy, time_ns),
-                    )?;
+                    let (mut next, err) =
+                        data.dopri5
+                            .attempt(&data.state, h, relative_tolerance, absolute_tolerance, &mut |y, dy| {
+                                derivative(model, ws, torques_nm, y, dy, time_ns)
+                            })?;
                     let proposal = integrate::next_step_size(h, err);
                     if err <= 1.0 {
                         accept(model, ws, &mut next, time_ns)?;
