@@ -414,3 +414,77 @@ fn plot_writes_the_papers_figures_from_a_log() {
         assert!(size > 10_000, "{figure}: {size} bytes");
     }
 }
+
+#[test]
+fn handsim_view_attaches_to_a_running_plant_and_records_what_it_saw() {
+    let dir = temp_dir("view");
+    let text_in = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml"))).unwrap();
+    let scenario = dir.join("view.toml");
+    std::fs::write(&scenario, text_in.replace("duration_s = 1.0", "duration_s = 4.0")).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+        .to_string();
+    // A live viewer URL where nothing listens: the view must still finish and write its .rrd.
+    let nobody = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("rerun+http://127.0.0.1:{nobody}/proxy");
+    let common = ["--session", "viewed", "--port", &port];
+    let mut plant = Guard(
+        Process::new(HANDSIM)
+            .arg("plant")
+            .arg(&scenario)
+            .args(common)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .args(["--quiet", "--no-record"])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let _controller = Guard(
+        Process::new(HANDSIM)
+            .arg("controller")
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(common)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let rrd = dir.join("view.rrd");
+    let view = tool(
+        HANDSIM,
+        &[
+            "view",
+            "--session",
+            "viewed",
+            "--port",
+            &port,
+            "--connect",
+            &url,
+            "--rrd",
+            rrd.to_str().unwrap(),
+            "--idle-timeout-s",
+            "10",
+        ],
+    );
+    assert!(view.status.success(), "handsim view: {}", text(&view));
+    let plant_status = plant.0.wait().unwrap();
+    assert!(
+        plant_status.code().is_some_and(|c| c == 0 || c == 2),
+        "plant: {plant_status}"
+    );
+    assert_rrd_verified(&rrd);
+    let entities = rrd_entities(&rrd);
+    // It saw the run from when it attached until the end: some of the 8000 steps' frames.
+    let rows = entities["series/energy/total"]["rows"].as_u64().unwrap_or(0);
+    assert!(rows > 10 && rows <= 8000 / 34 + 1, "{rows} rows");
+    assert!(entities["scene/object"]["rows"].as_u64() > Some(10));
+}

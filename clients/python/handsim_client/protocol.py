@@ -107,7 +107,8 @@ def _floats(m, name, what, length=None, nullable=False):
 
 def decode_description(payload):
     """``Description`` payload ⇒ dict (fields of ``schemas``: schema_version, session, scenario,
-    control_period_ns, fingers [{name, joints, dof}], joint_count, object, sensors)."""
+    control_period_ns, fingers [{name, joints, dof, tip_radius_m}], joint_count, object,
+    object_geometry, sensors). Checks what a controller needs; the geometry is for viewers."""
     what = "description"
     d = _unpack(payload, what)
     _field(d, "schema_version", int, what)

@@ -157,8 +157,9 @@ class Decoding(unittest.TestCase):
         fields = rust_struct_fields("Description")
         d = {
             "schema_version": 1, "session": "default", "scenario": "x", "control_period_ns": 250000,
-            "fingers": [{"name": "left", "joints": ["left.q1"], "dof": 1}], "joint_count": 1,
-            "object": "disc", "sensors": {"object_position": True, "object_angle": False},
+            "fingers": [{"name": "left", "joints": ["left.q1"], "dof": 1, "tip_radius_m": 0.02}], "joint_count": 1,
+            "object": "disc", "object_geometry": {"radius_m": 0.05, "faces": []},
+            "sensors": {"object_position": True, "object_angle": False},
         }
         self.assertEqual(sorted(d), sorted(fields))
         self.assertEqual(sorted(d["fingers"][0]), sorted(rust_struct_fields("FingerDescription")))
