@@ -137,8 +137,50 @@ fn offset_state(out: &mut DVector<f64>, y: &DVector<f64>, h: f64, increment: imp
     }
 }
 
+/// A system that [`adaptive_period`] integrates over one control period.
+pub trait AdaptiveSystem {
+    type Error;
+    /// One Dormand–Prince attempt of size `h` from the current state ⇒ candidate, error norm.
+    fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), Self::Error>;
+    /// An accepted candidate ⇒ the current state (projection, contact set, …).
+    fn accept(&mut self, next: DVector<f64>) -> Result<(), Self::Error>;
+    /// The last accepted step size, kept across periods (≤ 0: none yet).
+    fn step_s(&mut self) -> &mut f64;
+    /// The error of a step size that fell below `dt_s · 1e-12`.
+    fn underflow(&self, step_s: f64) -> Self::Error;
+}
+
+/// Current state, `dt_s` ⇒ the state `dt_s` later, in adaptive steps (the first one a tenth of
+/// the period when there is no previous step size).
+pub fn adaptive_period<S: AdaptiveSystem>(system: &mut S, dt_s: f64) -> Result<(), S::Error> {
+    let mut done_s = 0.0;
+    if *system.step_s() <= 0.0 {
+        *system.step_s() = dt_s * 0.1;
+    }
+    while dt_s - done_s > dt_s * 1e-12 {
+        let step_s = *system.step_s();
+        let h = step_s.min(dt_s - done_s);
+        let (next, err) = system.attempt(h)?;
+        let proposal = next_step_size(h, err);
+        if err <= 1.0 {
+            system.accept(next)?;
+            done_s += h;
+            // Clipping to the period end must not shrink the step for the next period.
+            if h == step_s || proposal > step_s {
+                *system.step_s() = proposal;
+            }
+        } else {
+            *system.step_s() = proposal;
+            if proposal < dt_s * 1e-12 {
+                return Err(system.underflow(proposal));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Step-size update for a 5(4) pair after an attempt with error norm `err`.
-pub fn next_step_size(h: f64, err: f64) -> f64 {
+fn next_step_size(h: f64, err: f64) -> f64 {
     let factor = if err == 0.0 {
         5.0
     } else {

@@ -246,40 +246,16 @@ impl Plant {
             IntegratorSpec::Adaptive {
                 relative_tolerance,
                 absolute_tolerance,
-            } => {
-                let mut done_s = 0.0;
-                if self.data.adaptive_step_s <= 0.0 {
-                    self.data.adaptive_step_s = dt_s * 0.1;
-                }
-                while dt_s - done_s > dt_s * 1e-12 {
-                    let h = self.data.adaptive_step_s.min(dt_s - done_s);
-                    let y = self.data.state.clone();
-                    let mut dopri5 = std::mem::take(&mut self.data.dopri5);
-                    let attempt = {
-                        let mut f = self.derivative_fn(torques_nm);
-                        dopri5.attempt(&y, h, relative_tolerance, absolute_tolerance, &mut f)
-                    };
-                    self.data.dopri5 = dopri5;
-                    let (next, err) = attempt?;
-                    let proposal = integrate::next_step_size(h, err);
-                    if err <= 1.0 {
-                        self.accept(next, events)?;
-                        done_s += h;
-                        // Clipping to the period end must not shrink the step for the next period.
-                        if h == self.data.adaptive_step_s || proposal > self.data.adaptive_step_s {
-                            self.data.adaptive_step_s = proposal;
-                        }
-                    } else {
-                        self.data.adaptive_step_s = proposal;
-                        if proposal < dt_s * 1e-12 {
-                            return Err(StepError::StepSizeUnderflow {
-                                time_ns: self.data.time_ns,
-                                step_s: proposal,
-                            });
-                        }
-                    }
-                }
-            }
+            } => integrate::adaptive_period(
+                &mut AdaptivePeriod {
+                    plant: self,
+                    torques_nm,
+                    events,
+                    relative_tolerance,
+                    absolute_tolerance,
+                },
+                dt_s,
+            )?,
         }
         Ok(())
     }
@@ -805,6 +781,45 @@ fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<
         }
     }
     Ok(())
+}
+
+/// One control period of the planar plant under the adaptive pair.
+struct AdaptivePeriod<'a> {
+    plant: &'a mut Plant,
+    torques_nm: &'a [f64],
+    events: &'a mut Vec<PlantEvent>,
+    relative_tolerance: f64,
+    absolute_tolerance: f64,
+}
+
+impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
+    type Error = StepError;
+
+    fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
+        let y = self.plant.data.state.clone();
+        let mut dopri5 = std::mem::take(&mut self.plant.data.dopri5);
+        let attempt = {
+            let mut f = self.plant.derivative_fn(self.torques_nm);
+            dopri5.attempt(&y, h, self.relative_tolerance, self.absolute_tolerance, &mut f)
+        };
+        self.plant.data.dopri5 = dopri5;
+        attempt
+    }
+
+    fn accept(&mut self, next: DVector<f64>) -> Result<(), StepError> {
+        self.plant.accept(next, self.events)
+    }
+
+    fn step_s(&mut self) -> &mut f64 {
+        &mut self.plant.data.adaptive_step_s
+    }
+
+    fn underflow(&self, step_s: f64) -> StepError {
+        StepError::StepSizeUnderflow {
+            time_ns: self.plant.data.time_ns,
+            step_s,
+        }
+    }
 }
 
 fn write_joint_lists(

@@ -186,39 +186,17 @@ impl Plant {
             IntegratorSpec::Adaptive {
                 relative_tolerance,
                 absolute_tolerance,
-            } => {
-                let mut done_s = 0.0;
-                if data.adaptive_step_s <= 0.0 {
-                    data.adaptive_step_s = dt_s * 0.1;
-                }
-                while dt_s - done_s > dt_s * 1e-12 {
-                    let h = data.adaptive_step_s.min(dt_s - done_s);
-                    let ws = &mut data.ws;
-                    let (mut next, err) =
-                        data.dopri5
-                            .attempt(&data.state, h, relative_tolerance, absolute_tolerance, &mut |y, dy| {
-                                derivative(model, ws, torques_nm, y, dy, time_ns)
-                            })?;
-                    let proposal = integrate::next_step_size(h, err);
-                    if err <= 1.0 {
-                        accept(model, ws, &mut next, time_ns)?;
-                        data.state = next;
-                        done_s += h;
-                        // Clipping to the period end must not shrink the step for the next period.
-                        if h == data.adaptive_step_s || proposal > data.adaptive_step_s {
-                            data.adaptive_step_s = proposal;
-                        }
-                    } else {
-                        data.adaptive_step_s = proposal;
-                        if proposal < dt_s * 1e-12 {
-                            return Err(StepError::StepSizeUnderflow {
-                                time_ns,
-                                step_s: proposal,
-                            });
-                        }
-                    }
-                }
-            }
+            } => integrate::adaptive_period(
+                &mut AdaptivePeriod {
+                    model,
+                    data,
+                    torques_nm,
+                    time_ns,
+                    relative_tolerance,
+                    absolute_tolerance,
+                },
+                dt_s,
+            )?,
         }
         Ok(())
     }
@@ -524,6 +502,49 @@ fn initial_state(model: &Model, initial: &InitialSpec) -> Result<DVector<f64>, I
     }
     y.fixed_rows_mut::<4>(m + 3).unscale_mut(norm);
     Ok(y)
+}
+
+/// One control period of the spatial plant under the adaptive pair.
+struct AdaptivePeriod<'a> {
+    model: &'a Model,
+    data: &'a mut Data,
+    torques_nm: &'a [f64],
+    time_ns: u64,
+    relative_tolerance: f64,
+    absolute_tolerance: f64,
+}
+
+impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
+    type Error = StepError;
+
+    fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
+        let (model, torques_nm, time_ns) = (self.model, self.torques_nm, self.time_ns);
+        let ws = &mut self.data.ws;
+        self.data.dopri5.attempt(
+            &self.data.state,
+            h,
+            self.relative_tolerance,
+            self.absolute_tolerance,
+            &mut |y, dy| derivative(model, ws, torques_nm, y, dy, time_ns),
+        )
+    }
+
+    fn accept(&mut self, mut next: DVector<f64>) -> Result<(), StepError> {
+        accept(self.model, &mut self.data.ws, &mut next, self.time_ns)?;
+        self.data.state = next;
+        Ok(())
+    }
+
+    fn step_s(&mut self) -> &mut f64 {
+        &mut self.data.adaptive_step_s
+    }
+
+    fn underflow(&self, step_s: f64) -> StepError {
+        StepError::StepSizeUnderflow {
+            time_ns: self.time_ns,
+            step_s,
+        }
+    }
 }
 
 fn write_joint_lists(
