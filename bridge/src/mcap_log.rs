@@ -90,11 +90,12 @@ struct Channel {
     next_sequence: u32,
 }
 
-/// The simulation time fields every handsim message may carry.
+/// The step and time fields every handsim message may carry (decoding only these skips the
+/// rest of the message without building it).
 #[derive(Deserialize)]
-struct Stamp {
-    k: Option<u64>,
-    time_ns: Option<u64>,
+pub struct Stamp {
+    pub k: Option<u64>,
+    pub time_ns: Option<u64>,
 }
 
 impl LogWriter {
@@ -106,8 +107,10 @@ impl LogWriter {
         };
         let mcap_err = mcap_error(path);
         let file = File::create(path).map_err(io)?;
+        // zstd's fastest level: the recorder shares two cores with the lockstep.
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
             .profile("handsim")
             .library(format!("handsim {HANDSIM_VERSION}"));
         let mut writer = options.create(BufWriter::new(file)).map_err(&mcap_err)?;

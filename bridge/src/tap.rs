@@ -19,20 +19,22 @@
 
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use handsim_schemas::{keys, Command, Description, Event, GroundTruth, State};
+use handsim_schemas::{keys, Description, Event, GroundTruth};
 use thiserror::Error;
 use zenoh::Wait;
 
 use crate::bus::codec::decode;
-use crate::mcap_log::{self, LogError, LogHeader, LogWriter};
+use crate::mcap_log::{self, LogError, LogHeader, LogWriter, Stamp};
 use crate::viewer::{FinishReport, RunViewer, ViewerError, ViewerOptions, ViewerSinks};
 
 /// Samples waiting for the recorder thread (≈ a few seconds of lockstep at full rate).
 const TAP_QUEUE: usize = 16 * 1024;
+/// How often the recorder thread looks at its queue when it is empty.
+const POLL_PERIOD: Duration = Duration::from_millis(1);
 /// Decimated steps waiting for the viewer thread.
 const VIEWER_QUEUE: usize = 256;
 /// How long the viewer may take to flush at the end.
@@ -153,17 +155,20 @@ fn record(
     let mut summary = TapSummary::default();
     let mut first_error = None;
     loop {
-        let tapped = match rx.recv_timeout(mcap_log::FLUSH_PERIOD) {
+        // Polled, not woken per message: a wake-up per sample would cost the lockstep's own
+        // thread wake-ups on two cores (the queue holds seconds of samples).
+        let tapped = match rx.try_recv() {
             Ok(t) => t,
-            Err(RecvTimeoutError::Timeout) => {
-                // A paused run sends nothing: still close the chunk once a second.
+            Err(TryRecvError::Empty) => {
+                // Also while a paused run sends nothing: close the chunk once a second.
                 if let Some(Err(e)) = log.as_mut().map(LogWriter::flush_if_due) {
                     first_error.get_or_insert(TapError::Log(e));
                     log = None;
                 }
+                std::thread::sleep(POLL_PERIOD);
                 continue;
             }
-            Err(RecvTimeoutError::Disconnected) => break,
+            Err(TryRecvError::Disconnected) => break,
         };
         if let Some(writer) = log.as_mut() {
             match writer.write(&tapped.key, &tapped.encoding, &tapped.payload, tapped.publish_time_ns) {
@@ -232,38 +237,45 @@ impl ViewerFeed {
         k.is_multiple_of(self.every_n_steps)
     }
 
-    /// A tapped message ⇒ the viewer's queue, if the view wants it and has room.
+    /// A tapped message ⇒ the viewer's queue, if the view wants it and has room. Only the
+    /// step is decoded of the steps the view skips (most of them).
     fn offer(&mut self, key_suffix: &str, tapped: &Tapped) {
+        let Ok(Stamp { k: Some(k), time_ns }) = decode::<Stamp>(&tapped.payload) else {
+            if key_suffix == keys::EVENT {
+                if let Ok(event) = decode::<Event>(&tapped.payload) {
+                    self.send(ViewerInput::Event(event));
+                }
+            }
+            return;
+        };
         let input = match key_suffix {
-            keys::GROUND_TRUTH => match decode::<GroundTruth>(&tapped.payload) {
-                Ok(gt) if self.wants(gt.k) => ViewerInput::GroundTruth(Box::new(gt)),
-                _ => return,
+            keys::GROUND_TRUTH if self.wants(k) => match decode::<GroundTruth>(&tapped.payload) {
+                Ok(gt) => ViewerInput::GroundTruth(Box::new(gt)),
+                Err(_) => return,
             },
             keys::EVENT => match decode::<Event>(&tapped.payload) {
                 Ok(event) => ViewerInput::Event(event),
                 Err(_) => return,
             },
-            keys::STATE => {
-                if let Ok(state) = decode::<State>(&tapped.payload) {
-                    if self.wants(state.k) {
-                        self.state_sent.insert(state.k, (tapped.received, state.time_ns));
-                    }
-                }
+            keys::STATE if self.wants(k) => {
+                self.state_sent
+                    .insert(k, (tapped.received, time_ns.unwrap_or_default()));
                 return;
             }
-            keys::COMMAND => match decode::<Command>(&tapped.payload) {
-                Ok(command) => match self.state_sent.remove(&command.k) {
-                    Some((sent, time_ns)) => ViewerInput::RoundTrip {
-                        k: command.k,
-                        time_ns,
-                        round_trip_ns: tapped.received.saturating_duration_since(sent).as_nanos() as u64,
-                    },
-                    None => return,
+            keys::COMMAND => match self.state_sent.remove(&k) {
+                Some((sent, time_ns)) => ViewerInput::RoundTrip {
+                    k,
+                    time_ns,
+                    round_trip_ns: tapped.received.saturating_duration_since(sent).as_nanos() as u64,
                 },
-                Err(_) => return,
+                None => return,
             },
             _ => return,
         };
+        self.send(input);
+    }
+
+    fn send(&mut self, input: ViewerInput) {
         match self.tx.try_send(input) {
             Ok(()) => {}
             Err(TrySendError::Full(_)) => self.dropped += 1,
