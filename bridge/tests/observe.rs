@@ -256,35 +256,39 @@ impl Drop for Guard {
     }
 }
 
-#[test]
-fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
-    let dir = temp_dir("killed");
-    // The demo grasp, lengthened so that it runs for many seconds.
+/// The demo grasp lengthened to `duration_s` in `dir`, run as `handsim plant` (outputs in
+/// `dir/out`, with `plant_args`) and `handsim controller` processes on a free port of
+/// session `session`; returns both and the port.
+fn plant_and_controller(dir: &Path, duration_s: f64, session: &str, plant_args: &[&str]) -> (Guard, Guard, String) {
     let text_in = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml"))).unwrap();
     assert!(text_in.contains("duration_s = 1.0"));
-    let scenario = dir.join("long.toml");
-    std::fs::write(&scenario, text_in.replace("duration_s = 1.0", "duration_s = 600.0")).unwrap();
+    let scenario = dir.join("lengthened.toml");
+    std::fs::write(
+        &scenario,
+        text_in.replace("duration_s = 1.0", &format!("duration_s = {duration_s:?}")),
+    )
+    .unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port()
         .to_string();
-    let out = dir.join("out");
-    let common = ["--session", "killed", "--port", &port];
+    let common = ["--session", session, "--port", &port];
     let plant = Guard(
         Process::new(HANDSIM)
             .arg("plant")
             .arg(&scenario)
             .args(common)
             .arg("--out")
-            .arg(&out)
+            .arg(dir.join("out"))
             .arg("--quiet")
+            .args(plant_args)
             .stdout(Stdio::null())
             .spawn()
             .unwrap(),
     );
-    let _controller = Guard(
+    let controller = Guard(
         Process::new(HANDSIM)
             .arg("controller")
             .arg("--scenario")
@@ -295,6 +299,14 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
             .spawn()
             .unwrap(),
     );
+    (plant, controller, port)
+}
+
+#[test]
+fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
+    let dir = temp_dir("killed");
+    let out = dir.join("out");
+    let (plant, _controller, _port) = plant_and_controller(&dir, 600.0, "killed", &[]);
     // Let it run past a few chunk flushes (at least one per second).
     let log = out.join("run.mcap");
     let started = Instant::now();
@@ -418,46 +430,14 @@ fn plot_writes_the_papers_figures_from_a_log() {
 #[test]
 fn handsim_view_attaches_to_a_running_plant_and_records_what_it_saw() {
     let dir = temp_dir("view");
-    let text_in = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml"))).unwrap();
-    let scenario = dir.join("view.toml");
-    std::fs::write(&scenario, text_in.replace("duration_s = 1.0", "duration_s = 4.0")).unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-        .to_string();
-    // A live viewer URL where nothing listens: the view must still finish and write its .rrd.
+    // A live viewer URL where nobody listens: the view must still finish and write its .rrd.
     let nobody = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
     let url = format!("rerun+http://127.0.0.1:{nobody}/proxy");
-    let common = ["--session", "viewed", "--port", &port];
-    let mut plant = Guard(
-        Process::new(HANDSIM)
-            .arg("plant")
-            .arg(&scenario)
-            .args(common)
-            .arg("--out")
-            .arg(dir.join("out"))
-            .args(["--quiet", "--no-record"])
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    let _controller = Guard(
-        Process::new(HANDSIM)
-            .arg("controller")
-            .arg("--scenario")
-            .arg(&scenario)
-            .args(common)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
+    let (mut plant, _controller, port) = plant_and_controller(&dir, 4.0, "viewed", &["--no-record"]);
     let rrd = dir.join("view.rrd");
     let view = tool(
         HANDSIM,
