@@ -107,10 +107,12 @@ impl LogWriter {
         };
         let mcap_err = mcap_error(path);
         let file = File::create(path).map_err(io)?;
-        // zstd's fastest level: the recorder shares two cores with the lockstep.
+        // zstd's fastest level, in the writer's own thread (mcap's default starts a worker per
+        // CPU): the recorder shares two cores with the lockstep and must stay in the idle class.
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
+            .compression_threads(0)
             .profile("handsim")
             .library(format!("handsim {HANDSIM_VERSION}"));
         let mut writer = options.create(BufWriter::new(file)).map_err(&mcap_err)?;

@@ -14,6 +14,11 @@
 //! * The view is best effort: the recorder hands it the decimated steps through a small queue
 //!   and drops (and counts) what a slow or absent viewer cannot take, so a viewer never slows
 //!   or stalls a run.
+//! * Both threads (and the threads Rerun starts from the viewer thread, which inherit it) run
+//!   in Linux's idle scheduling class: they take only the CPU time the lockstep leaves, so on
+//!   two cores they never preempt the plant, the controller or Zenoh's threads. They keep up
+//!   because a blocking lockstep leaves a core mostly idle; when they cannot, the bounded
+//!   queue makes the publisher wait, which frees a core for them.
 //! * In the plant process (as `handsim plant` and `handsim run` use it) the subscriber sees the
 //!   plant's own publications and every controller's commands, external ones included.
 
@@ -114,7 +119,10 @@ impl BusTap {
         let session_prefix = format!("{}/{session_name}/", keys::ROOT);
         let thread = std::thread::Builder::new()
             .name("handsim-recorder".into())
-            .spawn(move || record(rx, log, viewer, &session_prefix))
+            .spawn(move || {
+                lower_this_thread_priority();
+                record(rx, log, viewer, &session_prefix)
+            })
             .map_err(|e| TapError::Zenoh(format!("cannot start the recorder thread: {e}")))?;
         let subscriber = session
             .declare_subscriber(keys::everything(session_name))
@@ -216,14 +224,31 @@ struct ViewerFeed {
 }
 
 impl ViewerFeed {
+    /// Starts the viewer thread, which opens the view itself so that Rerun's own threads
+    /// inherit its idle scheduling class.
     fn start(description: &Description, sinks: &ViewerSinks, options: &ViewerOptions) -> Result<Self, TapError> {
-        let viewer = RunViewer::new(description, sinks, options)?;
-        let every_n_steps = viewer.stride_steps();
+        let (description, sinks, options) = (description.clone(), sinks.clone(), options.clone());
+        let (opened_tx, opened_rx) = mpsc::sync_channel::<Result<u64, ViewerError>>(1);
         let (tx, rx) = mpsc::sync_channel::<ViewerInput>(VIEWER_QUEUE);
         let thread = std::thread::Builder::new()
             .name("handsim-viewer".into())
-            .spawn(move || show(rx, viewer))
+            .spawn(move || {
+                lower_this_thread_priority();
+                let viewer = RunViewer::new(&description, &sinks, &options);
+                let viewer = match viewer {
+                    Ok(viewer) => {
+                        let _ = opened_tx.send(Ok(viewer.stride_steps()));
+                        viewer
+                    }
+                    Err(e) => {
+                        let _ = opened_tx.send(Err(e));
+                        return Ok(FinishReport::default());
+                    }
+                };
+                show(rx, viewer)
+            })
             .map_err(|e| TapError::Zenoh(format!("cannot start the viewer thread: {e}")))?;
+        let every_n_steps = opened_rx.recv().map_err(|_| TapError::Panicked)??;
         Ok(Self {
             tx,
             thread,
@@ -289,6 +314,18 @@ impl ViewerFeed {
         drop(self.tx);
         let report = self.thread.join().map_err(|_| TapError::Panicked)??;
         Ok(self.dropped + report.live_messages_dropped)
+    }
+}
+
+/// Moves the calling thread to the idle scheduling class (Linux; elsewhere a no-op). Best
+/// effort: if the kernel refuses, the thread keeps its normal priority and the run goes on.
+fn lower_this_thread_priority() {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: pid 0 names the calling thread; `param` is a valid, initialised struct that
+        // outlives the call. Lowering one's own class needs no privilege.
+        let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) };
     }
 }
 

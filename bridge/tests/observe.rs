@@ -314,6 +314,22 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
         assert!(started.elapsed() < Duration::from_secs(60), "the plant wrote no log");
         std::thread::sleep(Duration::from_millis(50));
     }
+    // Meanwhile: the recorder and viewer threads, and the threads Rerun started from the
+    // viewer's, are in the idle scheduling class; the lockstep thread is not.
+    let threads = thread_policies(plant.0.id());
+    let policy = |name: &str| {
+        threads
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no thread {name} in {threads:?}"))
+            .1
+    };
+    const SCHED_OTHER: u32 = 0;
+    const SCHED_IDLE: u32 = 5;
+    assert_eq!(policy("handsim-recorde"), SCHED_IDLE, "{threads:?}");
+    assert_eq!(policy("handsim-viewer"), SCHED_IDLE, "{threads:?}");
+    assert_eq!(policy("file_writer"), SCHED_IDLE, "Rerun's file sink: {threads:?}");
+    assert_eq!(policy("handsim"), SCHED_OTHER, "the lockstep thread: {threads:?}");
     drop(plant); // SIGKILL
     let stream = python_mcap("stream", &log);
     let messages = stream["messages"].as_u64().unwrap();
@@ -329,6 +345,21 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
     // And what it holds re-simulates bit for bit.
     let out = tool(HANDSIM, &["replay", "--verify", log.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out));
+}
+
+/// `(name, scheduling policy)` of every thread of process `pid` (Linux `/proc`, `stat` field 41).
+fn thread_policies(pid: u32) -> Vec<(String, u32)> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
+    tasks
+        .filter_map(|task| {
+            let stat = std::fs::read_to_string(task.ok()?.path().join("stat")).ok()?;
+            let (head, tail) = stat.rsplit_once(')')?;
+            let name = head.split_once('(')?.1.to_string();
+            // `tail` starts at field 3 (state).
+            let policy = tail.split_whitespace().nth(41 - 3)?.parse().ok()?;
+            Some((name, policy))
+        })
+        .collect()
 }
 
 /// `rerun rrd verify` output must say the file verified (it exits 0 even on garbage).
