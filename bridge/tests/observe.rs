@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use handsim_bridge::bus::codec::{decode, encode};
 use handsim_bridge::mcap_log::{self, LogWriter};
+use handsim_bridge::viewer;
 use handsim_schemas::{keys, Command, State};
 use serde_json::Value;
 
@@ -498,4 +499,58 @@ fn handsim_view_attaches_to_a_running_plant_and_records_what_it_saw() {
     let rows = entities["series/energy/total"]["rows"].as_u64().unwrap_or(0);
     assert!(rows > 10 && rows <= 8000 / 34 + 1, "{rows} rows");
     assert!(entities["scene/object"]["rows"].as_u64() > Some(10));
+}
+
+/// `--viewer` spawns the `rerun` found on `PATH` for the default viewer port, and a viewer
+/// that never listens neither stalls nor fails the run. (A stand-in `rerun` that logs its
+/// arguments: a real viewer needs a display.)
+#[test]
+fn run_with_viewer_spawns_rerun_and_completes_when_the_viewer_never_listens() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = temp_dir("spawn");
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let calls = dir.join("calls.txt");
+    let fake = bin.join("rerun");
+    std::fs::write(
+        &fake,
+        format!(
+            "#!/bin/sh\necho \"$@\" >> '{}'\n[ \"$1\" = --version ] && echo 'rerun-cli 0.36.3'\nexit 0\n",
+            calls.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let text_in = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml"))).unwrap();
+    let scenario = dir.join("short.toml");
+    std::fs::write(&scenario, text_in.replace("duration_s = 1.0", "duration_s = 0.2")).unwrap();
+    let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+    let out_dir = dir.join("out");
+    let out = Process::new(HANDSIM)
+        .arg("run")
+        .arg(&scenario)
+        .arg("--viewer")
+        .arg("--out")
+        .arg(&out_dir)
+        .arg("--quiet")
+        .env("PATH", path)
+        .output()
+        .unwrap();
+    assert!(out.status.code().is_some_and(|c| c == 0 || c == 2), "{}", text(&out));
+    let calls = std::fs::read_to_string(&calls).unwrap_or_default();
+    let port = viewer::DEFAULT_VIEWER_URL
+        .rsplit(':')
+        .next()
+        .and_then(|p| p.split('/').next())
+        .unwrap()
+        .to_string();
+    assert!(
+        calls
+            .lines()
+            .any(|l| l.split_whitespace().any(|a| a == format!("--port={port}"))),
+        "rerun was not spawned for port {port}: {calls:?}"
+    );
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["steps"].as_u64(), Some(400), "{summary}");
+    assert_rrd_verified(&out_dir.join("run.rrd"));
 }
