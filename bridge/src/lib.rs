@@ -33,6 +33,7 @@ pub mod record;
 pub mod replay;
 pub mod run;
 pub mod scenario;
+pub mod spatial;
 pub mod tap;
 pub mod viewer;
 
@@ -40,4 +41,4 @@ pub use expect::ExpectationResult;
 pub use output::Summary;
 pub use record::{Layout, Recorder, Recording};
 pub use run::{run_in_process, Progress, RunError, RunOptions, RunResult, StepFailure};
-pub use scenario::{Criterion, Expectation, Scenario, ScenarioError, Sensors, Timing};
+pub use scenario::{AnyScenario, Criterion, Expectation, Scenario, ScenarioError, Sensors, Timing};

@@ -12,7 +12,7 @@ use handsim_bridge::bus::plant_service::FaultPolicy;
 use handsim_bridge::bus::{BusConfig, WaitStrategy};
 use handsim_bridge::cosim::{self, request_swap, LawChoice, PlantRunOptions};
 use handsim_bridge::viewer::{ViewerOptions, ViewerSinks};
-use handsim_bridge::{mcap_log, replay, run_in_process, RunError, RunOptions, RunResult, Scenario};
+use handsim_bridge::{mcap_log, replay, AnyScenario, RunError, RunOptions, RunResult, Scenario};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Co-simulation server for dexterous robot hands: runs scenario files (TOML) of planar
@@ -590,9 +590,14 @@ fn main() -> ExitCode {
     }
 }
 
-/// Loads a scenario, printing its error (with the offending line) on failure.
+/// Loads a planar scenario, printing its error (with the offending line) on failure.
 fn load(path: &Path) -> Option<Scenario> {
-    match Scenario::load(path) {
+    report_load_error(Scenario::load(path))
+}
+
+/// The scenario, or `None` with its error (and the offending line) printed.
+fn report_load_error<S>(loaded: Result<S, handsim_bridge::ScenarioError>) -> Option<S> {
+    match loaded {
         Ok(s) => Some(s),
         Err(e) => {
             eprintln!("error: {e}");
@@ -914,17 +919,17 @@ fn schema() -> anyhow::Result<ExitCode> {
 }
 
 fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> anyhow::Result<ExitCode> {
-    let Some(scenario) = load(path) else {
+    let Some(scenario) = report_load_error(AnyScenario::load(path)) else {
         return Ok(ExitCode::from(1));
     };
-    let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
+    let out_dir = out.unwrap_or_else(|| Path::new("out").join(scenario.name()));
     let options = RunOptions {
         out_dir: Some(out_dir.clone()),
         record_every,
     };
 
     // A progress bar only for runs that last more than about a second, on a terminal.
-    let bar = ProgressBar::with_draw_target(Some(scenario.timing.steps), ProgressDrawTarget::hidden());
+    let bar = ProgressBar::with_draw_target(Some(scenario.timing().steps), ProgressDrawTarget::hidden());
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} steps, t = {msg} s, eta {eta}")
             .context("progress bar template")?,
@@ -933,7 +938,7 @@ fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> any
     let started = Instant::now();
     let mut shown = false;
     // Updated every 64 steps while hidden too (cheap), so the bar is current when it appears.
-    let period_s = scenario.timing.control_period_s();
+    let period_s = scenario.timing().control_period_s();
     let progress = |p: &handsim_bridge::Progress| {
         if !show_bar || (!p.step.is_multiple_of(64) && p.step != p.steps) {
             return;
@@ -945,13 +950,13 @@ fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> any
             shown = true;
         }
     };
-    let outcome = run_in_process(&scenario, &options, progress);
+    let outcome = scenario.run_in_process(&options, progress);
     bar.finish_and_clear();
 
     let print = |result: &RunResult| {
         if quiet {
             let verdict = if result.passed() { "PASSED" } else { "FAILED" };
-            println!("{}: {verdict}", scenario.name);
+            println!("{}: {verdict}", scenario.name());
         } else {
             print!("{}", result.summary.table());
             println!("outputs: {}", out_dir.display());
@@ -986,25 +991,25 @@ fn list(dir: &Path) -> anyhow::Result<ExitCode> {
         .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())
         .collect();
     files.sort();
-    let loaded: Vec<(String, Result<Scenario, String>)> = files
+    let loaded: Vec<(String, Result<AnyScenario, String>)> = files
         .iter()
         .map(|p| {
             let stem = p
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default();
-            (stem, Scenario::load(p).map_err(|e| e.to_string()))
+            (stem, AnyScenario::load(p).map_err(|e| e.to_string()))
         })
         .collect();
     let width = loaded
         .iter()
-        .map(|(stem, r)| r.as_ref().map_or(stem.len(), |s| s.name.len()))
+        .map(|(stem, r)| r.as_ref().map_or(stem.len(), |s| s.name().len()))
         .max()
         .unwrap_or(0);
     let mut invalid = 0;
     for (stem, r) in &loaded {
         match r {
-            Ok(s) => println!("{:<width$}  {}", s.name, s.description),
+            Ok(s) => println!("{:<width$}  {}", s.name(), s.description()),
             Err(e) => {
                 invalid += 1;
                 println!("{stem:<width$}  INVALID: {e}");

@@ -12,7 +12,7 @@ use serde::{Serialize, Serializer};
 
 use crate::expect::ExpectationResult;
 use crate::record::{EnergySummary, EventRecord, Recording, ResidualMax, RowSink};
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, Timing};
 
 pub const TRAJECTORY_FILE: &str = "trajectory.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
@@ -150,15 +150,41 @@ pub struct InitialProjection {
     pub velocity_change: f64,
 }
 
+/// What a summary names of the scenario it ran (planar or 3-D).
+#[derive(Debug, Clone, Copy)]
+pub struct RunHeader<'a> {
+    pub name: &'a str,
+    pub path: &'a Path,
+    pub description: &'a str,
+    pub timing: &'a Timing,
+}
+
+impl<'a> From<&'a Scenario> for RunHeader<'a> {
+    fn from(s: &'a Scenario) -> Self {
+        Self {
+            name: &s.name,
+            path: &s.path,
+            description: &s.description,
+            timing: &s.timing,
+        }
+    }
+}
+
 impl Summary {
-    pub fn new(scenario: &Scenario, recording: &Recording, wall: Duration, error: Option<String>) -> Self {
+    pub fn new<'a>(
+        scenario: impl Into<RunHeader<'a>>,
+        recording: &Recording,
+        wall: Duration,
+        error: Option<String>,
+    ) -> Self {
+        let scenario = scenario.into();
         let simulated_time_s = recording.last_time_ns as f64 / 1e9;
         let wall_time_s = wall.as_secs_f64();
         let passed = error.is_none() && recording.expectations.iter().all(|e| e.passed);
         Self {
-            scenario: scenario.name.clone(),
+            scenario: scenario.name.to_string(),
             path: scenario.path.display().to_string(),
-            description: scenario.description.clone(),
+            description: scenario.description.to_string(),
             steps: recording.samples.saturating_sub(1),
             planned_steps: scenario.timing.steps,
             control_period_s: scenario.timing.control_period_s(),

@@ -10,7 +10,7 @@
 
 use std::io;
 
-use handsim_plant::{Model, PlantEvent, StepReport};
+use handsim_plant::{Model, StepReport};
 use serde::Serialize;
 
 use crate::expect::{self, ExpectationResult, Tracker, UnknownSignal};
@@ -45,7 +45,74 @@ impl RowSink for MemorySink {
     }
 }
 
-/// The column layout of a model + controller: the signal namespace of expectations.
+/// What the recorder keeps of a plant report besides its row (planar and 3-D reports).
+pub trait RecordedReport {
+    fn step(&self) -> u64;
+    fn time_ns(&self) -> u64;
+    fn residuals(&self) -> ResidualMax;
+    fn total_energy_j(&self) -> f64;
+    fn energy_balance_error_j(&self) -> f64;
+    /// The step's plant events, as summary.json lists them.
+    fn events_json(&self) -> Vec<serde_json::Value>;
+}
+
+/// Reports ⇒ rows of named columns: the signal namespace of expectations.
+pub trait RowLayout: Send {
+    type Report: RecordedReport;
+    fn columns(&self) -> &[String];
+    /// A report, the torques that answered it and the controller's signals ⇒ `row`
+    /// (`row.len() == columns().len()`); missing values are NaN.
+    fn fill_row<S: AsRef<str>>(&self, report: &Self::Report, torques: &[f64], signals: &[(S, f64)], row: &mut [f64]);
+}
+
+impl RecordedReport for StepReport {
+    fn step(&self) -> u64 {
+        self.step
+    }
+    fn time_ns(&self) -> u64 {
+        self.time_ns
+    }
+    fn residuals(&self) -> ResidualMax {
+        let r = &self.residuals;
+        ResidualMax {
+            position_max_m: r.position_max_m,
+            velocity_max_m_per_s: r.velocity_max_m_per_s,
+            no_slip_max_m_per_s: r.no_slip_max_m_per_s,
+            no_spin_max_rad_per_s: None,
+        }
+    }
+    fn total_energy_j(&self) -> f64 {
+        self.energy.total_j
+    }
+    fn energy_balance_error_j(&self) -> f64 {
+        self.energy.balance_error_j
+    }
+    fn events_json(&self) -> Vec<serde_json::Value> {
+        self.events.iter().map(event_json).collect()
+    }
+}
+
+/// A plant event ⇒ its JSON object (events are plain serde enums: this cannot fail).
+pub fn event_json(event: &impl Serialize) -> serde_json::Value {
+    serde_json::to_value(event).unwrap_or(serde_json::Value::Null)
+}
+
+/// The values of `names` among `signals` (NaN when absent), in `names`' order, to `put`.
+pub fn put_signals<S: AsRef<str>>(names: &[String], signals: &[(S, f64)], mut put: impl FnMut(f64)) {
+    // Signals usually come in the same order every step: try the same position first.
+    for (n, name) in names.iter().enumerate() {
+        let value = match signals.get(n) {
+            Some((s, v)) if s.as_ref() == name => *v,
+            _ => signals
+                .iter()
+                .find(|(s, _)| s.as_ref() == name)
+                .map_or(f64::NAN, |(_, v)| *v),
+        };
+        put(value);
+    }
+}
+
+/// The column layout of a planar model + controller.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Layout {
     columns: Vec<String>,
@@ -142,18 +209,21 @@ impl Layout {
         }
     }
 
-    pub fn columns(&self) -> &[String] {
-        &self.columns
-    }
-
     pub fn index(&self, name: &str) -> Option<usize> {
         self.columns.iter().position(|c| c == name)
     }
+}
 
-    /// A report, the torques that answered it and the controller's signals ⇒ `row`
-    /// (`row.len() == columns().len()`). Missing values (a controller signal that is absent,
-    /// torques of the wrong length, a missing contact) are NaN.
-    pub fn fill_row<S: AsRef<str>>(&self, report: &StepReport, torques: &[f64], signals: &[(S, f64)], row: &mut [f64]) {
+impl RowLayout for Layout {
+    type Report = StepReport;
+
+    fn columns(&self) -> &[String] {
+        &self.columns
+    }
+
+    /// Missing values (a controller signal that is absent, torques of the wrong length, a
+    /// missing contact) are NaN.
+    fn fill_row<S: AsRef<str>>(&self, report: &StepReport, torques: &[f64], signals: &[(S, f64)], row: &mut [f64]) {
         let mut i = 0;
         let mut put = |v: f64| {
             row[i] = v;
@@ -236,17 +306,7 @@ impl Layout {
         for v in [r.position_max_m, r.velocity_max_m_per_s, r.no_slip_max_m_per_s] {
             put(v);
         }
-        // Signals usually come in the same order every step: try the same position first.
-        for (n, name) in self.controller_signals.iter().enumerate() {
-            let value = match signals.get(n) {
-                Some((s, v)) if s.as_ref() == name => *v,
-                _ => signals
-                    .iter()
-                    .find(|(s, _)| s.as_ref() == name)
-                    .map_or(f64::NAN, |(_, v)| *v),
-            };
-            put(value);
-        }
+        put_signals(&self.controller_signals, signals, put);
     }
 }
 
@@ -255,8 +315,9 @@ impl Layout {
 pub struct EventRecord {
     pub step: u64,
     pub t_s: f64,
+    /// The plant event's JSON object (its `event` tag and fields).
     #[serde(flatten)]
-    pub event: PlantEvent,
+    pub event: serde_json::Value,
 }
 
 /// Largest values over a run (every recorded step, including step 0).
@@ -265,6 +326,9 @@ pub struct ResidualMax {
     pub position_max_m: f64,
     pub velocity_max_m_per_s: f64,
     pub no_slip_max_m_per_s: f64,
+    /// 3-D soft-finger contacts only: largest spin about the normals.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub no_spin_max_rad_per_s: Option<f64>,
 }
 
 /// Energy bookkeeping over a run.
@@ -313,8 +377,8 @@ impl Default for RecordOptions {
 }
 
 /// Turns reports into rows and keeps what the expectations and the summary need.
-pub struct Recorder {
-    layout: Layout,
+pub struct Recorder<L: RowLayout = Layout> {
+    layout: L,
     row: Vec<f64>,
     sink: Option<Box<dyn RowSink>>,
     record_every: u64,
@@ -338,10 +402,10 @@ pub enum RecorderError {
     Io(#[from] io::Error),
 }
 
-impl Recorder {
+impl<L: RowLayout> Recorder<L> {
     /// A recorder for `layout` checking `expectations`, writing its header to `sink`.
     pub fn new(
-        layout: Layout,
+        layout: L,
         expectations: &[Expectation],
         options: RecordOptions,
         mut sink: Option<Box<dyn RowSink>>,
@@ -367,7 +431,7 @@ impl Recorder {
         })
     }
 
-    pub fn layout(&self) -> &Layout {
+    pub fn layout(&self) -> &L {
         &self.layout
     }
 
@@ -379,39 +443,44 @@ impl Recorder {
     /// One report, the torques computed from it and the controller's signals.
     pub fn record<S: AsRef<str>>(
         &mut self,
-        report: &StepReport,
+        report: &L::Report,
         torques: &[f64],
         signals: &[(S, f64)],
     ) -> io::Result<()> {
+        let (step, time_ns) = (report.step(), report.time_ns());
         self.layout.fill_row(report, torques, signals, &mut self.row);
         for t in &mut self.trackers {
-            t.observe(report.time_ns, t.value(&self.row));
+            t.observe(time_ns, t.value(&self.row));
         }
-        let t_s = report.time_ns as f64 / 1e9;
-        let r = &report.residuals;
+        let t_s = time_ns as f64 / 1e9;
+        let r = report.residuals();
         let m = &mut self.residuals;
         m.position_max_m = nan_max(m.position_max_m, r.position_max_m);
         m.velocity_max_m_per_s = nan_max(m.velocity_max_m_per_s, r.velocity_max_m_per_s);
         m.no_slip_max_m_per_s = nan_max(m.no_slip_max_m_per_s, r.no_slip_max_m_per_s);
+        m.no_spin_max_rad_per_s = r
+            .no_spin_max_rad_per_s
+            .map(|v| m.no_spin_max_rad_per_s.map_or(v, |max| nan_max(max, v)));
         if self.samples == 0 {
-            self.energy.initial_total_j = report.energy.total_j;
+            self.energy.initial_total_j = report.total_energy_j();
         }
-        let balance = report.energy.balance_error_j.abs();
+        let balance = report.energy_balance_error_j().abs();
         let max = self.energy.max_abs_balance_error_j;
         if balance > max || (balance.is_nan() && !max.is_nan()) {
             self.energy.max_abs_balance_error_j = balance;
             self.energy.max_abs_balance_error_at_s = t_s;
         }
-        self.events.extend(report.events.iter().map(|e| EventRecord {
-            step: report.step,
-            t_s,
-            event: e.clone(),
-        }));
+        self.events.extend(
+            report
+                .events_json()
+                .into_iter()
+                .map(|event| EventRecord { step, t_s, event }),
+        );
         self.samples += 1;
-        self.last_step = report.step;
-        self.last_time_ns = report.time_ns;
+        self.last_step = step;
+        self.last_time_ns = time_ns;
         self.last_row_written = false;
-        if report.step.is_multiple_of(self.record_every) {
+        if step.is_multiple_of(self.record_every) {
             self.write_current()?;
         }
         Ok(())

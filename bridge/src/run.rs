@@ -9,15 +9,16 @@
 //! and the error ([`RunError::Stopped`]) carries the partial result.
 
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
+use handsim_controller::paper002::Paper002Error;
 use handsim_controller::ControllerError;
 use handsim_plant::StepError;
 use thiserror::Error;
 
-use crate::output::{self, CsvSink, Summary};
-use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowSink};
+use crate::output::{self, CsvSink, InitialProjection, RunHeader, Summary};
+use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowLayout, RowSink};
 use crate::scenario::{Scenario, ScenarioError};
 
 /// How to run.
@@ -76,6 +77,8 @@ pub enum StepFailure {
     Plant(StepError),
     #[error("controller: {0}")]
     Controller(ControllerError),
+    #[error("controller (paper 002): {0}")]
+    Paper002(Paper002Error),
 }
 
 #[derive(Debug, Error)]
@@ -126,23 +129,12 @@ pub fn run_in_process<F: FnMut(&Progress)>(
     let mut schedule = scenario.schedule.clone();
     let mut active = 0;
     controllers[active].reset();
-    let out_dir = options.out_dir.clone();
-    let out_err = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| RunError::Output { path, source }
-    };
-    if let Some(dir) = &out_dir {
-        output::create_out_dir(dir).map_err(out_err(dir))?;
-    }
-    let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
-    let record_options = RecordOptions {
-        record_every: options.record_every.max(1),
-    };
-
+    let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
+    let layout = Layout::new(plant.model(), &names);
+    let mut recorder = start_recorder(layout, &scenario.expectations, options)?;
     let steps = scenario.timing.steps;
     let period_ns = scenario.timing.control_period_ns;
     let mut torques = vec![0.0; plant.model().joint_count()];
-    let mut recorder: Option<Recorder> = None;
     let mut failure: Option<(u64, u64, StepFailure)> = None;
     let start = Instant::now();
     let mut k = 0;
@@ -166,28 +158,10 @@ pub fn run_in_process<F: FnMut(&Progress)>(
                 Vec::new()
             }
         };
-        let rec = match recorder.as_mut() {
-            Some(r) => r,
-            None => {
-                let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
-                let sink: Option<Box<dyn RowSink>> = match &trajectory {
-                    Some(path) => Some(Box::new(CsvSink::create(path).map_err(out_err(path))?)),
-                    None => None,
-                };
-                let layout = Layout::new(plant.model(), &names);
-                let r = Recorder::new(layout, &scenario.expectations, record_options, sink).map_err(|e| match e {
-                    RecorderError::Io(source) => RunError::Output {
-                        path: trajectory.clone().unwrap_or_default(),
-                        source,
-                    },
-                    e => RunError::Recorder(e),
-                })?;
-                recorder.insert(r)
-            }
-        };
         let time_ns = report.time_ns;
-        rec.record(report, &torques, &signals)
-            .map_err(out_err(trajectory.as_deref().unwrap_or(Path::new(""))))?;
+        recorder
+            .record(report, &torques, &signals)
+            .map_err(output_error(options))?;
         progress(&Progress {
             step: k,
             steps,
@@ -206,23 +180,73 @@ pub fn run_in_process<F: FnMut(&Progress)>(
         }
         k += 1;
     }
-    let wall = start.elapsed();
-
-    let recorder = recorder.expect("step 0 is always recorded");
-    let recording = recorder
-        .finish()
-        .map_err(out_err(trajectory.as_deref().unwrap_or(Path::new(""))))?;
-    let error = failure
-        .as_ref()
-        .map(|(step, time_ns, f)| format!("step {step} (t = {} s): {f}", *time_ns as f64 / 1e9));
-    let mut summary = Summary::new(scenario, &recording, wall, error);
     let adjustment = plant.data().initial_adjustment;
-    summary.initial_projection = output::InitialProjection {
+    let projection = InitialProjection {
         position_change: adjustment.position_change,
         velocity_change: adjustment.velocity_change,
     };
+    finish(scenario, recorder, start.elapsed(), failure, projection, options)
+}
+
+/// `options.out_dir` created, and a recorder for `layout` writing `trajectory.csv` there.
+pub(crate) fn start_recorder<L: RowLayout>(
+    layout: L,
+    expectations: &[crate::scenario::Expectation],
+    options: &RunOptions,
+) -> Result<Recorder<L>, RunError> {
+    if let Some(dir) = &options.out_dir {
+        output::create_out_dir(dir).map_err(|source| RunError::Output {
+            path: dir.clone(),
+            source,
+        })?;
+    }
+    let sink: Option<Box<dyn RowSink>> = match trajectory_path(options) {
+        Some(path) => Some(Box::new(CsvSink::create(&path).map_err(output_error(options))?)),
+        None => None,
+    };
+    let record_options = RecordOptions {
+        record_every: options.record_every.max(1),
+    };
+    Recorder::new(layout, expectations, record_options, sink).map_err(|e| match e {
+        RecorderError::Io(source) => output_error(options)(source),
+        e => RunError::Recorder(e),
+    })
+}
+
+fn trajectory_path(options: &RunOptions) -> Option<PathBuf> {
+    options.out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE))
+}
+
+/// An I/O error on the trajectory file ⇒ the run error naming it.
+pub(crate) fn output_error(options: &RunOptions) -> impl Fn(io::Error) -> RunError + '_ {
+    move |source| RunError::Output {
+        path: trajectory_path(options).unwrap_or_default(),
+        source,
+    }
+}
+
+/// The recording closed, summary.json written, and the result (or the failure that stopped
+/// the run, carrying it).
+pub(crate) fn finish<'a, L: RowLayout>(
+    header: impl Into<RunHeader<'a>>,
+    recorder: Recorder<L>,
+    wall: std::time::Duration,
+    failure: Option<(u64, u64, StepFailure)>,
+    initial_projection: InitialProjection,
+    options: &RunOptions,
+) -> Result<RunResult, RunError> {
+    let recording = recorder.finish().map_err(output_error(options))?;
+    let error = failure
+        .as_ref()
+        .map(|(step, time_ns, f)| format!("step {step} (t = {} s): {f}", *time_ns as f64 / 1e9));
+    let mut summary = Summary::new(header, &recording, wall, error);
+    summary.initial_projection = initial_projection;
+    let out_dir = options.out_dir.clone();
     if let Some(dir) = &out_dir {
-        output::write_summary(dir, &summary).map_err(out_err(&dir.join(output::SUMMARY_FILE)))?;
+        output::write_summary(dir, &summary).map_err(|source| RunError::Output {
+            path: dir.join(output::SUMMARY_FILE),
+            source,
+        })?;
     }
     let result = RunResult { summary, out_dir };
     match failure {

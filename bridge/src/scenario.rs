@@ -75,7 +75,8 @@ use thiserror::Error;
 
 use crate::expect;
 use crate::locate::SourceMap;
-use crate::record;
+use crate::record::{self, RowLayout};
+use crate::spatial::SpatialScenario;
 
 // ---------------------------------------------------------------------------------------------
 // The file as written.
@@ -83,6 +84,10 @@ use crate::record;
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
+    /// `"planar"` (the default); `"spatial"` files are read by [`crate::spatial`].
+    #[serde(default)]
+    #[allow(dead_code)] // read by `PlantKind::of`
+    plant: Option<String>,
     description: String,
     #[serde(default)]
     name: Option<String>,
@@ -141,7 +146,7 @@ enum StabilizationKind {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct TimingFile {
+pub(crate) struct TimingFile {
     control_period_s: f64,
     duration_s: f64,
     #[serde(default)]
@@ -162,7 +167,7 @@ struct TimingFile {
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ExpectFile {
+pub(crate) struct ExpectFile {
     signal: String,
     #[serde(default)]
     minus: Option<String>,
@@ -326,6 +331,8 @@ pub struct Scenario {
 pub enum SpecError {
     #[error("description: must be one non-empty line")]
     Description,
+    #[error("plant: this command needs a planar scenario (3-D scenarios, plant = \"spatial\", run with `handsim sim` only: the bus does not carry them yet)")]
+    NotPlanar,
     #[error("name = {name:?}: must be non-empty and made of letters, digits, '-', '_' and '.' (it names the output directory)")]
     Name { name: String },
     #[error("schedule[{index}].{detail}")]
@@ -380,6 +387,7 @@ impl SpecError {
     pub fn key(&self) -> String {
         match self {
             SpecError::Description => "description".into(),
+            SpecError::NotPlanar => "plant".into(),
             SpecError::Name { .. } => "name".into(),
             SpecError::Schedule { index, .. } => format!("schedule[{index}]"),
             SpecError::ControllerId { id } => format!("controllers.{id}"),
@@ -418,6 +426,12 @@ pub enum Problem {
     Controller(ControllerError),
     #[error(transparent)]
     Spec(SpecError),
+    #[error(transparent)]
+    SpatialModel(handsim_plant::spatial::ModelError),
+    #[error(transparent)]
+    SpatialInitial(handsim_plant::spatial::InitError),
+    #[error(transparent)]
+    Paper002(handsim_controller::paper002::Paper002Error),
 }
 
 /// A scenario error located in its file: `FILE:LINE: KEY: problem`.
@@ -456,7 +470,7 @@ impl ScenarioError {
         Some(format!("{line:>5} | {text}"))
     }
 
-    fn at(file: &Path, map: &SourceMap<'_>, key: impl Into<String>, problem: Problem) -> Self {
+    pub(crate) fn at(file: &Path, map: &SourceMap<'_>, key: impl Into<String>, problem: Problem) -> Self {
         let key = key.into();
         let line = map.line_of_path(&key);
         Self {
@@ -468,7 +482,7 @@ impl ScenarioError {
         }
     }
 
-    fn from_toml(file: &Path, map: &SourceMap<'_>, error: toml::de::Error) -> Self {
+    pub(crate) fn from_toml(file: &Path, map: &SourceMap<'_>, error: toml::de::Error) -> Self {
         let message = error.message().trim().to_string();
         let mut key = None;
         let mut offset = error.span().map(|s| s.start);
@@ -508,18 +522,98 @@ fn backticked_after<'m>(message: &'m str, prefix: &str) -> Option<&'m str> {
 // ---------------------------------------------------------------------------------------------
 // Loading.
 
-impl Scenario {
-    /// Reads and validates a scenario file.
+/// A scenario of either plant: the top-level key `plant` chooses (`"planar"`, the default,
+/// or `"spatial"`).
+#[derive(Debug, Clone)]
+pub enum AnyScenario {
+    Planar(Scenario),
+    Spatial(SpatialScenario),
+}
+
+impl AnyScenario {
+    /// Reads and validates a scenario file of either plant.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref();
-        let source = std::fs::read_to_string(path).map_err(|e| ScenarioError {
-            file: path.to_path_buf(),
-            line: None,
-            key: None,
-            line_text: None,
-            problem: Box::new(Problem::Read(e)),
-        })?;
-        Self::from_source(source, path)
+        Self::from_source(read_source(path)?, path)
+    }
+
+    pub fn from_source(source: String, path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        let map = SourceMap::new(&source);
+        let plant = plant_key(&source);
+        match plant.as_ref().map(|v| v.as_str()) {
+            None | Some(Some("planar")) => Scenario::from_source(source, path).map(Self::Planar),
+            Some(Some("spatial")) => SpatialScenario::from_source(source, path).map(Self::Spatial),
+            _ => Err(ScenarioError::at(
+                path,
+                &map,
+                "plant",
+                Problem::Toml(format!(
+                    "plant = {}: must be \"planar\" or \"spatial\"",
+                    plant.unwrap_or(toml::Value::from(""))
+                )),
+            )),
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        match self {
+            Self::Planar(s) => &s.name,
+            Self::Spatial(s) => &s.name,
+        }
+    }
+
+    pub fn description(&self) -> &str {
+        match self {
+            Self::Planar(s) => &s.description,
+            Self::Spatial(s) => &s.description,
+        }
+    }
+
+    pub fn timing(&self) -> &Timing {
+        match self {
+            Self::Planar(s) => &s.timing,
+            Self::Spatial(s) => &s.timing,
+        }
+    }
+
+    /// Plant and controller in this process ([`crate::run_in_process`] or
+    /// [`crate::spatial::run_spatial_in_process`]).
+    pub fn run_in_process<F: FnMut(&crate::Progress)>(
+        &self,
+        options: &crate::RunOptions,
+        progress: F,
+    ) -> Result<crate::RunResult, crate::RunError> {
+        match self {
+            Self::Planar(s) => crate::run_in_process(s, options, progress),
+            Self::Spatial(s) => crate::spatial::run_spatial_in_process(s, options, progress),
+        }
+    }
+}
+
+/// The top-level `plant` value, if the text parses (a syntax error is the planar loader's to
+/// report, with its line).
+fn plant_key(source: &str) -> Option<toml::Value> {
+    toml::from_str::<toml::Table>(source)
+        .ok()
+        .and_then(|t| t.get("plant").cloned())
+}
+
+fn read_source(path: &Path) -> Result<String, ScenarioError> {
+    std::fs::read_to_string(path).map_err(|e| ScenarioError {
+        file: path.to_path_buf(),
+        line: None,
+        key: None,
+        line_text: None,
+        problem: Box::new(Problem::Read(e)),
+    })
+}
+
+impl Scenario {
+    /// Reads and validates a planar scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref();
+        Self::from_source(read_source(path)?, path)
     }
 
     /// Validates scenario text; `path` names it in errors and gives the default name.
@@ -532,22 +626,12 @@ impl Scenario {
         let path = path.as_ref();
         let map = SourceMap::new(&source);
         let spec_err = |e: SpecError| ScenarioError::at(path, &map, e.key(), Problem::Spec(e));
+        if plant_key(&source).is_some_and(|p| p.as_str() != Some("planar")) {
+            return Err(spec_err(SpecError::NotPlanar));
+        }
         let file: ScenarioFile = toml::from_str(&source).map_err(|e| ScenarioError::from_toml(path, &map, e))?;
 
-        let description = file.description.trim().to_string();
-        if description.is_empty() || description.contains('\n') {
-            return Err(spec_err(SpecError::Description));
-        }
-        let name = match &file.name {
-            Some(n) => n.clone(),
-            None => path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-        };
-        if !valid_name(&name) {
-            return Err(spec_err(SpecError::Name { name }));
-        }
+        let (name, description) = name_and_description(path, file.name, &file.description).map_err(spec_err)?;
         let timing = validate_timing(&file.timing).map_err(spec_err)?;
         for id in file.controllers.keys() {
             if !handsim_schemas::keys::is_valid_name(id) || id == PRIMARY_CONTROLLER {
@@ -701,6 +785,27 @@ impl Scenario {
     }
 }
 
+/// `description` (one non-empty line) and `name` (default: the file stem), validated.
+pub(crate) fn name_and_description(
+    path: &Path,
+    name: Option<String>,
+    description: &str,
+) -> Result<(String, String), SpecError> {
+    let description = description.trim().to_string();
+    if description.is_empty() || description.contains('\n') {
+        return Err(SpecError::Description);
+    }
+    let name = name.unwrap_or_else(|| {
+        path.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    });
+    if !valid_name(&name) {
+        return Err(SpecError::Name { name });
+    }
+    Ok((name, description))
+}
+
 fn valid_name(name: &str) -> bool {
     !name.is_empty()
         && name != "."
@@ -711,7 +816,7 @@ fn valid_name(name: &str) -> bool {
 }
 
 /// `"model.fingers[1].links[0].mass_kg = -1: …"` ⇒ `"model.fingers[1].links[0].mass_kg"`.
-fn leading_key(message: &str) -> Option<String> {
+pub(crate) fn leading_key(message: &str) -> Option<String> {
     let end = message
         .find(|c: char| c.is_whitespace() || c == ':')
         .unwrap_or(message.len());
@@ -798,7 +903,7 @@ fn finite(key: &str, value: f64) -> Result<f64, SpecError> {
     }
 }
 
-fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
+pub(crate) fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
     let period_s = positive("timing.control_period_s", t.control_period_s)?;
     let ns = period_s * 1e9;
     if ns.round() < 1.0 {
@@ -901,7 +1006,7 @@ fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
     })
 }
 
-fn validate_expectation(
+pub(crate) fn validate_expectation(
     index: usize,
     e: &ExpectFile,
     timing: &Timing,

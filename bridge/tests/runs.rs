@@ -317,6 +317,59 @@ fn cli_sim_passes_with_default_outputs() {
     assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
+/// A 3-D scenario through `handsim sim`: the trajectory read back by the csv crate, the
+/// summary by serde_json; and `handsim run` refuses it with the reason (the bus does not
+/// carry 3-D plants yet).
+#[test]
+fn cli_sim_runs_a_3d_scenario_and_run_refuses_it_clearly() {
+    let dir = temp_dir("cli-spatial");
+    let scenario = scenarios_dir().join("paper002-two-3dof-fingers-rolling.toml");
+    let out = handsim()
+        .args(["sim", scenario.to_str().unwrap(), "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stdout));
+    let mut csv = csv::Reader::from_path(dir.join("out/trajectory.csv")).unwrap();
+    let header: Vec<String> = csv.headers().unwrap().iter().map(str::to_string).collect();
+    for column in [
+        "left.q3_rad",
+        "object.qw",
+        "right.psi_rad",
+        "residual.no_spin_max_rad_per_s",
+        "controller.alpha_error_2v_rad",
+    ] {
+        assert!(header.iter().any(|h| h == column), "{column} missing from {header:?}");
+    }
+    let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 2001);
+    let qw = header.iter().position(|h| h == "object.qw").unwrap();
+    let (qx, qy, qz) = (qw + 1, qw + 2, qw + 3);
+    let last = rows.last().unwrap();
+    let norm: f64 = [qw, qx, qy, qz]
+        .iter()
+        .map(|&i| last[i].parse::<f64>().unwrap().powi(2))
+        .sum();
+    assert!(
+        (norm - 1.0).abs() < 1e-12,
+        "the orientation stays a unit quaternion: {norm}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["passed"], true);
+    assert_eq!(summary["steps"], 2000);
+    let no_spin = summary["max_residuals"]["no_spin_max_rad_per_s"].as_f64().unwrap();
+    assert!(no_spin < 1e-12, "{no_spin}");
+
+    let out = handsim().args(["run", scenario.to_str().unwrap()]).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("plant: this command needs a planar scenario"),
+        "{stderr}"
+    );
+}
+
 #[test]
 fn cli_reports_an_invalid_scenario_with_its_line() {
     let dir = temp_dir("cli-invalid");

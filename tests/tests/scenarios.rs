@@ -1,12 +1,12 @@
-//! Every scenario in `scenarios/` runs in-process and meets its expectations — the papers'
-//! reported behaviour (and the demos' checks) as a test. The scenarios run on two threads
+//! Every scenario in `scenarios/` (planar and 3-D) runs in-process and meets its expectations —
+//! the papers' reported behaviour (and the demos' checks) as a test. The scenarios run on two threads
 //! (this machine has two cores) and every failure is reported, not just the first.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use handsim_bridge::run::{run_in_process, RunOptions};
-use handsim_bridge::scenario::Scenario;
+use handsim_bridge::run::RunOptions;
+use handsim_bridge::scenario::AnyScenario;
 
 fn scenario_files() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -22,12 +22,11 @@ fn scenario_files() -> Vec<PathBuf> {
 /// Runs one scenario ⇒ a line for the report and whether it passed.
 fn check(path: &Path) -> (String, bool) {
     let name = path.file_stem().unwrap().to_string_lossy().to_string();
-    let scenario = match Scenario::load(path) {
+    let scenario = match AnyScenario::load(path) {
         Ok(s) => s,
         Err(e) => return (format!("{name}: INVALID {e}"), false),
     };
-    match run_in_process(
-        &scenario,
+    match scenario.run_in_process(
         &RunOptions {
             out_dir: None,
             record_every: 1,
