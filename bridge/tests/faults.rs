@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use handsim_bridge::bus::codec::decode;
+use handsim_bridge::bus::codec::{decode, encode};
 use handsim_bridge::bus::{BusConfig, Role};
 use handsim_schemas::{keys, Event, RejectReason, State};
 use zenoh::Wait;
@@ -108,14 +108,25 @@ struct Run {
     joined: Arc<Mutex<Vec<String>>>,
     /// `command_rejected` events with reason `duplicate_id` seen.
     duplicates: Arc<AtomicU64>,
+    /// `controller_activated` events seen: (id, k).
+    activated: Arc<Mutex<Vec<(String, u64)>>>,
     _observer: zenoh::Session,
     _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
 }
 
 impl Run {
     fn start(name: &str, duration_s: f64, plant_args: &[&str]) -> Run {
+        Self::start_with(name, duration_s, plant_args, "")
+    }
+
+    /// [`Run::start`] with `extra` TOML appended to the scenario.
+    fn start_with(name: &str, duration_s: f64, plant_args: &[&str], extra: &str) -> Run {
         let dir = temp_dir(name);
         let scenario = scenario(&dir, duration_s);
+        if !extra.is_empty() {
+            let text = std::fs::read_to_string(&scenario).unwrap();
+            std::fs::write(&scenario, format!("{text}\n{extra}")).unwrap();
+        }
         let out = dir.join("out");
         let port = free_port();
         let session = format!("faults{name}");
@@ -157,13 +168,18 @@ impl Run {
         };
         let joined = Arc::new(Mutex::new(Vec::new()));
         let duplicates = Arc::new(AtomicU64::new(0));
+        let activated = Arc::new(Mutex::new(Vec::new()));
         let events = {
             let joined = joined.clone();
             let duplicates = duplicates.clone();
+            let activated = activated.clone();
             observer
                 .declare_subscriber(keys::event(&session))
                 .callback(move |sample| match decode::<Event>(&sample.payload().to_bytes()) {
                     Ok(Event::ControllerJoined { controller_id, .. }) => joined.lock().unwrap().push(controller_id),
+                    Ok(Event::ControllerActivated { controller_id, k }) => {
+                        activated.lock().unwrap().push((controller_id, k))
+                    }
                     Ok(Event::CommandRejected {
                         reason: RejectReason::DuplicateId,
                         ..
@@ -185,6 +201,7 @@ impl Run {
             seen,
             joined,
             duplicates,
+            activated,
             _observer: observer,
             _subscribers: [subscriber, events],
         }
@@ -727,4 +744,180 @@ fn run_passes_on_fault_and_deadline_to_its_plant_process() {
     assert!((300_000_000..1_000_000_000).contains(&waited), "{missed}");
     drop(controller);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The joint PD of the test scenario again, as a second controller id.
+const SECOND_CONTROLLER: &str =
+    "[controllers.second]\nlaw = \"joint_pd\"\nkp_nm_per_rad = 5.0\nkd_nms_per_rad = 0.02\n";
+
+/// 100 swaps scheduled in the scenario: `handsim plant` with two controller processes makes
+/// them at the same step boundaries as `handsim sim`, so the trajectory is the same, byte for
+/// byte (no step lost, doubled or answered by the wrong controller).
+#[test]
+fn a_storm_of_100_scheduled_swaps_gives_the_trajectory_of_sim() {
+    let mut extra = SECOND_CONTROLLER.to_string();
+    for i in 0..100 {
+        let to = if i % 2 == 0 { "second" } else { "controller" };
+        // Every 0.035 s (70 steps) from 0.02 s on.
+        extra.push_str(&format!(
+            "\n[[schedule]]\nat_s = {:?}\ncontroller = \"{to}\"\n",
+            0.02 + 0.035 * i as f64
+        ));
+    }
+    let mut run = Run::start_with("storm", DURATION_S, &[], &extra);
+    let _first = run.controller("controller");
+    let _second = run.controller("second");
+    let status = run.plant.wait(Duration::from_secs(60));
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    let activations: Vec<(String, String, u64)> = events(&summary)
+        .into_iter()
+        .filter(|e| e.0 == "controller_activated")
+        .collect();
+    assert_eq!(
+        activations.len(),
+        101,
+        "the first activation and 100 swaps: {activations:?}"
+    );
+    assert!(
+        activations.windows(2).all(|w| w[0].1 != w[1].1 && w[0].2 < w[1].2),
+        "{activations:?}"
+    );
+    run.assert_contiguous(STEPS);
+    run.assert_same_as_sim();
+}
+
+/// 100 swap requests sent at run time (each once the previous one took effect): every one is
+/// carried out at a step boundary, and the trajectory has every step once.
+#[test]
+fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
+    let mut run = Run::start_with("runtime-storm", LONG_DURATION_S, &[], SECOND_CONTROLLER);
+    let _first = run.controller("controller");
+    let _second = run.controller("second");
+    run.wait_for_join("second");
+    run.wait_for_step(100);
+    let publisher = run
+        ._observer
+        .declare_publisher(keys::control_active(&run.session))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .unwrap();
+    for i in 0..100 {
+        let to = if i % 2 == 0 { "second" } else { "controller" };
+        let request = handsim_schemas::ActivateRequest {
+            controller_id: to.into(),
+        };
+        publisher.put(encode(&request).unwrap()).wait().unwrap();
+        let give_up = Instant::now() + Duration::from_secs(10);
+        while run.activated.lock().unwrap().len() < i + 2 {
+            assert!(Instant::now() < give_up, "swap {i} to {to} was not carried out");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    assert!(
+        run.seen.load(Ordering::SeqCst) < LONG_STEPS,
+        "the run ended before the storm did: lengthen it"
+    );
+    let status = run.plant.wait(Duration::from_secs(60));
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let activated = run.activated.lock().unwrap().clone();
+    assert_eq!(activated.len(), 101, "{activated:?}");
+    assert!(
+        activated.windows(2).all(|w| w[0].0 != w[1].0 && w[0].1 < w[1].1),
+        "{activated:?}"
+    );
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    assert_eq!(summary["lockstep"]["deadline_misses"], 0, "{summary}");
+    run.assert_contiguous(LONG_STEPS);
+}
+
+/// A deterministic byte stream (xorshift) for the flood.
+struct Noise(u64);
+
+impl Noise {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+
+    fn bytes(&mut self, n: usize) -> Vec<u8> {
+        (0..n).map(|_| self.next() as u8).collect()
+    }
+}
+
+/// Garbage on the command key while a run proceeds — random bytes, truncated commands, wrong
+/// `k`, wrong lengths, NaN and infinite torques, under another id and under the active one (a
+/// process that is not the bound instance): the run completes with the trajectory of `handsim
+/// sim`, and every flooded message is rejected and counted under the reason the plant's first
+/// failing check gives (undecodable; not_active; duplicate_id before k, length and finiteness).
+#[test]
+fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_counted() {
+    let mut run = Run::start("flood", LONG_DURATION_S, &[]);
+    let _controller = run.controller("controller");
+    run.wait_for_step(500);
+    let publisher = run
+        ._observer
+        .declare_publisher(keys::command(&run.session))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .unwrap();
+    let mut noise = Noise(0x9e37_79b9_7f4a_7c15);
+    let mut sent: std::collections::BTreeMap<&str, u64> = Default::default();
+    for i in 0..3000u64 {
+        let k = run.seen.load(Ordering::SeqCst);
+        let command = |id: &str, torques: Vec<f64>, k: u64| handsim_schemas::Command {
+            k,
+            controller_id: id.into(),
+            torques_nm: torques,
+            instance: None,
+            signals: Vec::new(),
+        };
+        let payload = match i % 8 {
+            0 => {
+                let n = 1 + (noise.next() % 300) as usize;
+                noise.bytes(n)
+            }
+            1 => {
+                let mut bytes = encode(&command("controller", vec![0.0; 8], k)).unwrap();
+                bytes.truncate(bytes.len() / 2);
+                bytes
+            }
+            2 => encode(&command("controller", vec![0.0; 8], k + 7)).unwrap(),
+            3 => encode(&command("controller", vec![0.0; 3], k)).unwrap(),
+            4 => encode(&command("controller", vec![f64::NAN; 8], k)).unwrap(),
+            5 => encode(&command("controller", vec![f64::INFINITY; 8], k)).unwrap(),
+            6 => encode(&command("intruder", vec![0.0; 8], k)).unwrap(),
+            _ => encode(&command("", noise.bytes(8).iter().map(|&b| f64::from(b)).collect(), k)).unwrap(),
+        };
+        // What the plant must answer, by the same decoder and the order of its checks.
+        let reason = match decode::<handsim_schemas::Command>(&payload) {
+            Err(_) => "undecodable",
+            Ok(c) if c.controller_id != "controller" => "not_active",
+            Ok(_) => "duplicate_id",
+        };
+        *sent.entry(reason).or_default() += 1;
+        publisher.put(payload).wait().unwrap();
+    }
+    assert!(
+        run.seen.load(Ordering::SeqCst) < LONG_STEPS,
+        "the run ended before the flood did: lengthen it"
+    );
+    let status = run.plant.wait(Duration::from_secs(60));
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    let rejected: std::collections::BTreeMap<&str, u64> = summary["lockstep"]["rejected"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_u64().unwrap()))
+        .collect();
+    assert_eq!(rejected, sent, "rejected by the plant vs sent");
+    assert_eq!(sent.values().sum::<u64>(), 3000);
+    assert!(sent.len() == 3, "all three reasons exercised: {sent:?}");
+    run.assert_same_as_sim();
 }
