@@ -242,6 +242,18 @@ fn free_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
+/// The built-in demo grasp lengthened to `steps`, written into `work` ⇒ its path.
+pub fn lengthened_scenario(work: &Path, steps: u64) -> anyhow::Result<std::path::PathBuf> {
+    anyhow::ensure!(SCENARIO.contains(SCENARIO_DURATION), "the built-in scenario changed");
+    let path = work.join("bench-lockstep.toml");
+    let duration = steps as f64 * SCENARIO_PERIOD_S;
+    std::fs::write(
+        &path,
+        SCENARIO.replace(SCENARIO_DURATION, &format!("duration_s = {duration:?}")),
+    )?;
+    Ok(path)
+}
+
 /// Runs the benchmark with the `handsim` executable `exe`, temporary files under `work`.
 pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<BenchReport> {
     use anyhow::Context;
@@ -249,14 +261,8 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
         options.steps >= 1 && options.pings >= 1,
         "--steps and --pings must be ≥ 1"
     );
-    anyhow::ensure!(SCENARIO.contains(SCENARIO_DURATION), "the built-in scenario changed");
     std::fs::create_dir_all(work).with_context(|| format!("creating {}", work.display()))?;
-    let scenario_path = work.join("bench-lockstep.toml");
-    let duration = options.steps as f64 * SCENARIO_PERIOD_S;
-    std::fs::write(
-        &scenario_path,
-        SCENARIO.replace(SCENARIO_DURATION, &format!("duration_s = {duration:?}")),
-    )?;
+    let scenario_path = lengthened_scenario(work, options.steps)?;
     let scenario = Scenario::load(&scenario_path).map_err(|e| anyhow::anyhow!("{e}"))?;
     let plant = scenario.build_plant().map_err(|e| anyhow::anyhow!("{e}"))?;
     let sensors = handsim_schemas::Sensors {

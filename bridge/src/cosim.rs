@@ -25,9 +25,9 @@ use crate::bus::controller_service::{self, ControllerOptions, ControllerSummary}
 use crate::bus::plant_service::{FaultPolicy, PlantOptions, PlantService};
 use crate::bus::{convert, stats, BusConfig, BusError, Role, WaitStrategy};
 use crate::mcap_log::LogHeader;
-use crate::output::{self, CsvSink, Lockstep, Summary};
-use crate::record::{Layout, RecordOptions, Recorder, RecorderError, RowSink};
-use crate::run::RunResult;
+use crate::output::{self, Lockstep, Summary};
+use crate::record::{Layout, RecorderError};
+use crate::run::{RecorderStartError, RunResult};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::tap::{BusTap, TapError, TapOptions};
 use crate::viewer::{ViewerOptions, ViewerSinks};
@@ -78,6 +78,8 @@ pub struct Observe {
     /// Stream to the Rerun viewer at this URL (e.g. `rerun+http://127.0.0.1:9876/proxy`).
     pub connect_url: Option<String>,
     pub viewer: ViewerOptions,
+    /// Write every N-th step to trajectory.csv (and always the last); ≥ 1.
+    pub record_every: u64,
 }
 
 impl Default for Observe {
@@ -87,6 +89,7 @@ impl Default for Observe {
             spawn_viewer: false,
             connect_url: None,
             viewer: ViewerOptions::default(),
+            record_every: 1,
         }
     }
 }
@@ -156,25 +159,18 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
         move |source| CosimError::Output { path, source }
     };
     let out_dir = options.out_dir.clone();
-    if let Some(dir) = &out_dir {
-        output::create_out_dir(dir).map_err(out_err(dir))?;
-    }
     let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
-    let sink: Option<Box<dyn RowSink>> = match &trajectory {
-        Some(path) => Some(Box::new(CsvSink::create(path).map_err(out_err(path))?)),
-        None => None,
-    };
     let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
     let layout = Layout::new(plant.model(), &names);
-    let mut recorder = Recorder::new(layout, &scenario.expectations, RecordOptions { record_every: 1 }, sink).map_err(
-        |e| match e {
-            RecorderError::Io(source) => CosimError::Output {
-                path: trajectory.clone().unwrap_or_default(),
-                source,
-            },
-            e => CosimError::Recorder(e),
-        },
-    )?;
+    let run_options = crate::RunOptions {
+        out_dir: out_dir.clone(),
+        record_every: options.observe.record_every,
+    };
+    let mut recorder =
+        crate::run::start_recorder(layout, &scenario.expectations, &run_options).map_err(|e| match e {
+            RecorderStartError::Output { path, source } => CosimError::Output { path, source },
+            RecorderStartError::Recorder(e) => CosimError::Recorder(e),
+        })?;
 
     let scheduled: Vec<String> = scenario.schedule.iter().map(|e| e.controller.clone()).collect();
     let plant_options = PlantOptions {

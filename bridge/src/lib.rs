@@ -33,6 +33,7 @@ pub mod record;
 pub mod replay;
 pub mod run;
 pub mod scenario;
+pub mod soak;
 pub mod spatial;
 pub mod tap;
 pub mod viewer;

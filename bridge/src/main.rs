@@ -249,6 +249,10 @@ struct ObserveArgs {
     /// every message).
     #[arg(long, value_name = "HZ", default_value_t = handsim_bridge::viewer::DEFAULT_SCENE_RATE_HZ)]
     view_rate_hz: f64,
+    /// Write every N-th step to trajectory.csv (and always the last); expectations, the
+    /// summary and run.mcap still see every step.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    record_every: u64,
 }
 
 impl ObserveArgs {
@@ -258,12 +262,18 @@ impl ObserveArgs {
             spawn_viewer: self.viewer,
             connect_url: self.connect.clone(),
             viewer: view_options(self.view_rate_hz),
+            record_every: self.record_every,
         }
     }
 
     /// The same options as arguments of a child `handsim plant`.
     fn to_args(&self) -> Vec<String> {
-        let mut args = vec!["--view-rate-hz".to_string(), self.view_rate_hz.to_string()];
+        let mut args = vec![
+            "--view-rate-hz".to_string(),
+            self.view_rate_hz.to_string(),
+            "--record-every".to_string(),
+            self.record_every.to_string(),
+        ];
         if self.no_record {
             args.push("--no-record".into());
         }
@@ -403,6 +413,23 @@ enum BenchCommand {
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]
         recording: RecordingArg,
+    },
+    /// A long co-simulated run (the demo grasp as `handsim plant`, recording, + `handsim
+    /// controller`) that samples both processes' resident memory and checks the MCAP log:
+    /// missed steps, memory growth after warm-up, messages per topic. Use a release build.
+    Soak {
+        /// Lockstep steps.
+        #[arg(long, value_name = "N", default_value_t = 1_000_000)]
+        steps: u64,
+        /// Seconds between memory samples.
+        #[arg(long, value_name = "S", default_value_t = 1.0)]
+        sample_s: f64,
+        /// The plant's --record-every (trajectory.csv rows; the log keeps every message).
+        #[arg(long, value_name = "N", default_value_t = 100)]
+        record_every: u64,
+        /// Keep the run's files in DIR (default: a temporary directory, removed).
+        #[arg(long, value_name = "DIR")]
+        keep: Option<PathBuf>,
     },
     /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
     #[command(hide = true)]
@@ -878,6 +905,35 @@ fn bench(what: BenchCommand) -> anyhow::Result<ExitCode> {
             let _ = std::fs::remove_dir_all(&work);
             print!("{}", report?.table());
             Ok(ExitCode::from(0))
+        }
+        BenchCommand::Soak {
+            steps,
+            sample_s,
+            record_every,
+            keep,
+        } => {
+            anyhow::ensure!(sample_s > 0.0 && sample_s.is_finite(), "--sample-s must be > 0");
+            let exe = std::env::current_exe().context("locating the handsim executable")?;
+            let work = keep
+                .clone()
+                .unwrap_or_else(|| std::env::temp_dir().join(format!("handsim-soak-{}", std::process::id())));
+            let options = handsim_bridge::soak::SoakOptions {
+                steps,
+                sample_period: Duration::from_secs_f64(sample_s),
+                record_every,
+            };
+            let report = handsim_bridge::soak::soak(&exe, &work, &options);
+            if keep.is_none() {
+                let _ = std::fs::remove_dir_all(&work);
+            }
+            let report = report?;
+            print!("{}", report.text());
+            let complete = report.incomplete_topics().is_empty() && report.steps == steps;
+            Ok(ExitCode::from(if complete && report.deadline_misses == 0 {
+                0
+            } else {
+                2
+            }))
         }
         BenchCommand::Ping {
             port,

@@ -188,28 +188,46 @@ pub fn run_in_process<F: FnMut(&Progress)>(
     finish(scenario, recorder, start.elapsed(), failure, projection, options)
 }
 
+/// Why a recorder could not start.
+#[derive(Debug, Error)]
+pub enum RecorderStartError {
+    #[error("{}: {source}", path.display())]
+    Output { path: PathBuf, source: io::Error },
+    /// An expectation names a signal that is not recorded.
+    #[error("{0}")]
+    Recorder(RecorderError),
+}
+
+impl From<RecorderStartError> for RunError {
+    fn from(e: RecorderStartError) -> Self {
+        match e {
+            RecorderStartError::Output { path, source } => RunError::Output { path, source },
+            RecorderStartError::Recorder(e) => RunError::Recorder(e),
+        }
+    }
+}
+
 /// `options.out_dir` created, and a recorder for `layout` writing `trajectory.csv` there.
-pub(crate) fn start_recorder<L: RowLayout>(
+pub fn start_recorder<L: RowLayout>(
     layout: L,
     expectations: &[crate::scenario::Expectation],
     options: &RunOptions,
-) -> Result<Recorder<L>, RunError> {
+) -> Result<Recorder<L>, RecorderStartError> {
+    let output = |path: PathBuf| move |source| RecorderStartError::Output { path, source };
     if let Some(dir) = &options.out_dir {
-        output::create_out_dir(dir).map_err(|source| RunError::Output {
-            path: dir.clone(),
-            source,
-        })?;
+        output::create_out_dir(dir).map_err(output(dir.clone()))?;
     }
-    let sink: Option<Box<dyn RowSink>> = match trajectory_path(options) {
-        Some(path) => Some(Box::new(CsvSink::create(&path).map_err(output_error(options))?)),
+    let trajectory = trajectory_path(options);
+    let sink: Option<Box<dyn RowSink>> = match &trajectory {
+        Some(path) => Some(Box::new(CsvSink::create(path).map_err(output(path.clone()))?)),
         None => None,
     };
     let record_options = RecordOptions {
         record_every: options.record_every.max(1),
     };
     Recorder::new(layout, expectations, record_options, sink).map_err(|e| match e {
-        RecorderError::Io(source) => output_error(options)(source),
-        e => RunError::Recorder(e),
+        RecorderError::Io(source) => output(trajectory.unwrap_or_default())(source),
+        e => RecorderStartError::Recorder(e),
     })
 }
 

@@ -72,3 +72,51 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
         assert!(line.starts_with(&format!("recording cost ({wait}): ")), "{text}");
     }
 }
+
+/// Smoke test of `handsim bench soak` on a short run: memory is sampled, and the log's
+/// statistics count one state, command and ground truth per step.
+#[test]
+fn bench_soak_samples_memory_and_checks_the_log() {
+    let dir = std::env::temp_dir().join(format!("handsim-soak-test-{}", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args([
+            "bench",
+            "soak",
+            "--steps",
+            "3000",
+            "--sample-s",
+            "0.05",
+            "--record-every",
+            "10",
+            "--keep",
+        ])
+        .arg(&dir)
+        .output()
+        .expect("run handsim bench soak");
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "{:?}: {text}{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.starts_with("steps 3000 of 3000"), "{text}");
+    assert!(text.contains("deadline misses 0"), "{text}");
+    assert!(text.contains("resident memory (KiB): plant "), "{text}");
+    assert!(
+        text.contains("log complete: one state, command and ground truth per step 0 … 3000"),
+        "{text}"
+    );
+    let state_line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("handsim/") && l.contains("/state:"))
+        .unwrap();
+    assert!(state_line.ends_with(": 3001"), "{state_line}");
+    // --record-every 10: rows 0, 10, …, 3000 and the header.
+    let rows = std::fs::read_to_string(dir.join("out/trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 302);
+    let _ = std::fs::remove_dir_all(&dir);
+}
