@@ -23,7 +23,7 @@ use zenoh::Wait;
 
 use crate::bus::controller_service::{self, ControllerOptions, ControllerSummary};
 use crate::bus::plant_service::{FaultPolicy, PlantOptions, PlantService};
-use crate::bus::{convert, stats, BusConfig, BusError, Role, WaitStrategy};
+use crate::bus::{convert, BusConfig, BusError, Role, WaitStrategy};
 use crate::mcap_log::LogHeader;
 use crate::output::{self, Lockstep, Summary};
 use crate::record::{Layout, RecorderError};
@@ -68,6 +68,10 @@ pub struct PlantRunOptions {
     pub observe: Observe,
 }
 
+/// Runs longer than this write their .rrd without the footer manifest, which Rerun keeps in
+/// memory until the end (≈ 14 MB at this length, 70 MB per million steps).
+pub const RRD_FOOTER_MAX_STEPS: u64 = 200_000;
+
 /// What the plant service records and shows besides trajectory.csv and summary.json.
 #[derive(Debug, Clone)]
 pub struct Observe {
@@ -106,6 +110,7 @@ impl Observe {
         let viewer = (sinks.rrd.is_some() || sinks.connect_url.is_some() || sinks.spawn_viewer).then(|| {
             let mut options = self.viewer.clone();
             options.recording_name = scenario.name.clone();
+            options.rrd_footer = scenario.timing.steps <= RRD_FOOTER_MAX_STEPS;
             (sinks, options)
         });
         let mcap = in_out(output::MCAP_FILE);
@@ -269,7 +274,7 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
     };
     summary.lockstep = Some(Lockstep {
         steps_per_s: bus_summary.steps_per_s(),
-        round_trip_us: stats::percentiles(&bus_summary.round_trips_ns),
+        round_trip_us: bus_summary.round_trips.percentiles(),
         rejected: bus_summary.rejected.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         deadline_misses: bus_summary.deadline_misses,
         bus_events: bus_summary

@@ -89,7 +89,7 @@ use rerun::blueprint::{
 };
 use rerun::external::re_uri;
 use rerun::log::{ChunkBatcherConfig, LogMsg};
-use rerun::sink::{FileSink, GrpcSink, GrpcSinkConnectionState, LogSink, SinkFlushError};
+use rerun::sink::{FileSink, FileSinkOptions, GrpcSink, GrpcSinkConnectionState, LogSink, SinkFlushError};
 use rerun::{
     Arrows2D, AsComponents, Color, EntityPath, LineStrips2D, Points2D, Radius, RecordingStream, RecordingStreamBuilder,
     RecordingStreamError, Scalars, SeriesLines, TextLog, TextLogLevel,
@@ -161,6 +161,10 @@ pub struct ViewerOptions {
     pub force_arrow_m_per_n: f64,
     pub application_id: String,
     pub recording_name: String,
+    /// End the .rrd with its footer manifest (fast random access). Rerun keeps a manifest
+    /// entry per chunk in memory until the end (≈ 70 bytes per step at 60 Hz), so very long
+    /// runs go without; `rerun rrd optimize` adds it afterwards.
+    pub rrd_footer: bool,
 }
 
 impl Default for ViewerOptions {
@@ -170,6 +174,7 @@ impl Default for ViewerOptions {
             force_arrow_m_per_n: DEFAULT_FORCE_ARROW_M_PER_N,
             application_id: "handsim".into(),
             recording_name: "run".into(),
+            rrd_footer: true,
         }
     }
 }
@@ -275,7 +280,10 @@ impl RunViewer {
         let mut sink_list: Vec<Box<dyn LogSink>> = Vec::new();
         // The file first: MultiSink flushes its sinks in order.
         if let Some(path) = &sinks.rrd {
-            let file = FileSink::new(path).map_err(|source| ViewerError::CreateRrd {
+            let file_options = FileSinkOptions {
+                write_footer: options.rrd_footer,
+            };
+            let file = FileSink::with_options(path, file_options).map_err(|source| ViewerError::CreateRrd {
                 path: path.clone(),
                 source,
             })?;

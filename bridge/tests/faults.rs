@@ -921,3 +921,50 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
     assert!(sent.len() == 3, "all three reasons exercised: {sent:?}");
     run.assert_same_as_sim();
 }
+
+/// The plant killed (SIGKILL) mid-run: its controller notices within 0.5 s (the plant's
+/// liveliness token disappears) and exits non-zero saying why; the plant's MCAP log reads up
+/// to its last flushed chunk, which holds every state published more than a second before
+/// the kill.
+#[test]
+fn a_killed_plant_is_noticed_by_its_controller_and_its_log_loses_at_most_the_last_second() {
+    let run = Run::start("plant-killed", LONG_DURATION_S, &[]);
+    let mut controller = Guard(
+        Process::new(HANDSIM)
+            .arg("controller")
+            .arg("--scenario")
+            .arg(&run.scenario)
+            .args(["--port", &run.port.to_string(), "--session", &run.session])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn handsim controller"),
+    );
+    run.wait_for_step(2000);
+    let published_a_second_before = run.seen.load(Ordering::SeqCst);
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(
+        run.seen.load(Ordering::SeqCst) < LONG_STEPS,
+        "the run ended too early: lengthen it"
+    );
+    run.plant.signal("KILL");
+    let killed = Instant::now();
+    let status = controller.wait(Duration::from_secs(5));
+    let noticed = killed.elapsed();
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(controller.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(!status.success(), "the controller must fail: {status:?} {stderr}");
+    assert!(stderr.contains("the plant is gone"), "{stderr}");
+    assert!(noticed < Duration::from_millis(500), "noticed after {noticed:?}");
+    println!("controller noticed the killed plant after {noticed:?}");
+
+    let log = handsim_bridge::mcap_log::read(&run.out.join("run.mcap")).unwrap();
+    assert!(log.truncated.is_some(), "a killed writer leaves no footer");
+    let state_topic = log.topic(keys::STATE);
+    let states = log.messages.iter().filter(|m| m.topic == state_topic).count() as u64;
+    assert!(
+        states >= published_a_second_before,
+        "{states} states readable, {published_a_second_before} were published more than 1 s before the kill"
+    );
+    println!("states readable: {states} (≥ {published_a_second_before} published ≥ 1 s before the kill)");
+}

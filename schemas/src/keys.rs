@@ -9,6 +9,7 @@
 //! | `handsim/<s>/ground_truth` | plant | [`GroundTruth`](crate::GroundTruth) |
 //! | `handsim/<s>/control/active` | anyone (swap requests) | [`ActivateRequest`](crate::ActivateRequest) |
 //! | `handsim/<s>/controllers/<id>` | controllers (liveliness tokens) | none |
+//! | `handsim/<s>/plant` | the plant (liveliness token: its disappearance tells controllers and recorders the plant is gone) | none |
 //!
 //! Session names and controller ids are single key chunks: see [`is_valid_name`].
 
@@ -24,6 +25,7 @@ pub const EVENT: &str = "event";
 pub const GROUND_TRUTH: &str = "ground_truth";
 pub const CONTROL_ACTIVE: &str = "control/active";
 pub const CONTROLLERS: &str = "controllers";
+pub const PLANT: &str = "plant";
 
 fn key(session: &str, suffix: &str) -> String {
     format!("{ROOT}/{session}/{suffix}")
@@ -60,6 +62,10 @@ pub fn controller_token(session: &str, controller_id: &str) -> String {
 /// `handsim/<s>/controllers/*`: every controller's liveliness token.
 pub fn controller_tokens(session: &str) -> String {
     key(session, &format!("{CONTROLLERS}/*"))
+}
+/// `handsim/<s>/plant`: the plant's liveliness token.
+pub fn plant_token(session: &str) -> String {
+    key(session, PLANT)
 }
 /// `handsim/<s>/**`: everything of a session (recorders).
 pub fn everything(session: &str) -> String {

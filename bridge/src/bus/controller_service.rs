@@ -7,6 +7,7 @@
 //!   that the plant, which waits for the token, never publishes a state nobody receives)
 //! for each State: if state.active_controller == id → (reset on takeover) → step → Command k
 //! on Event::RunFinished: undeclare the token and return
+//! on the plant's liveliness token disappearing (handsim/<s>/plant): BusError::PlantGone
 //! ```
 //! States addressed to another controller are only counted (standby): this controller is
 //! ready to take over at a step boundary (swap, or a pause resumed by a swap request).
@@ -74,6 +75,8 @@ pub struct ControllerSummary {
 enum Input {
     State(Result<State, String>),
     Finished(FinishReason),
+    /// The plant's liveliness token disappeared.
+    PlantGone,
 }
 
 /// Queries the plant's description, retrying until `timeout`.
@@ -157,6 +160,20 @@ pub fn run(
             .wait()
             .map_err(BusError::zenoh)?
     };
+    let _plant_sub = {
+        let inbox = inbox.clone();
+        session
+            .liveliness()
+            .declare_subscriber(keys::plant_token(s))
+            .history(true)
+            .callback(move |sample| {
+                if sample.kind() == zenoh::sample::SampleKind::Delete {
+                    inbox.push(Input::PlantGone);
+                }
+            })
+            .wait()
+            .map_err(BusError::zenoh)?
+    };
     let command_pub = session
         .declare_publisher(keys::command(s))
         .encoding(ENCODING)
@@ -188,6 +205,14 @@ pub fn run(
             Input::Finished(reason) => {
                 summary.finished = Some(reason);
                 break Ok(());
+            }
+            Input::PlantGone => {
+                let last = summary
+                    .last_k
+                    .map_or_else(|| "before any state".into(), |k| format!("after state {k}"));
+                break Err(BusError::PlantGone(format!(
+                    "the plant of session {s:?} left without finishing the run ({last}): its process exited or was killed"
+                )));
             }
             Input::State(Err(_)) => {
                 summary.undecodable_states += 1;

@@ -34,6 +34,9 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Controller(#[from] handsim_controller::ControllerError),
+    /// The plant's liveliness token disappeared (its process exited or was killed).
+    #[error("the plant is gone: {0}")]
+    PlantGone(String),
 }
 
 impl BusError {

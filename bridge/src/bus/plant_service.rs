@@ -2,7 +2,8 @@
 //!
 //! ```text
 //! declare: command subscriber, liveliness subscriber (history on), swap-request subscriber,
-//!          description queryable, publishers (CongestionControl::Block, reliable)
+//!          description queryable, publishers (CongestionControl::Block, reliable), and the
+//!          plant's own liveliness token (handsim/<s>/plant)
 //! publish Description every `description_period` until a controller's token appears
 //!   (the one named in `controller`, else the first), and the state publisher matches it
 //!   (and, first, until every controller of `wait_for` is live)
@@ -59,6 +60,7 @@ use zenoh::{Session, Wait};
 use super::codec::{decode, encode, ENCODING};
 use super::convert;
 use super::inbox::{Inbox, WaitStrategy};
+use super::stats::LatencyRecord;
 use super::BusError;
 
 /// What to do when the active controller disappears or misses the deadline.
@@ -172,7 +174,7 @@ pub struct RunSummary {
     pub rejected: BTreeMap<&'static str, u64>,
     pub deadline_misses: u64,
     /// Per accepted command: wall time from publishing State k to dequeuing Command k.
-    pub round_trips_ns: Vec<u64>,
+    pub round_trips: LatencyRecord,
     /// Wall time of the lockstep loop (first State to last GroundTruth).
     pub lockstep_wall: Duration,
     /// Every event published (plant and bus), in order.
@@ -215,6 +217,7 @@ pub struct PlantService {
     description_pub: Publisher<'static>,
     _command_sub: zenoh::pubsub::Subscriber<()>,
     _liveliness_sub: zenoh::pubsub::Subscriber<()>,
+    _plant_token: zenoh::liveliness::LivelinessToken,
     _activate_sub: zenoh::pubsub::Subscriber<()>,
     _queryable: zenoh::query::Queryable<()>,
     /// Live controllers, in order of appearance.
@@ -307,10 +310,17 @@ impl PlantService {
                 .wait()
                 .map_err(BusError::zenoh)?
         };
+        // Controllers and recorders watch it to notice a plant that died.
+        let plant_token = session
+            .liveliness()
+            .declare_token(keys::plant_token(s))
+            .wait()
+            .map_err(BusError::zenoh)?;
         Ok(Self {
             options,
             description,
             inbox,
+            _plant_token: plant_token,
             state_pub,
             ground_truth_pub,
             ground_truth_wanted,
@@ -331,7 +341,7 @@ impl PlantService {
                 reason: FinishReason::Completed,
                 rejected: BTreeMap::new(),
                 deadline_misses: 0,
-                round_trips_ns: Vec::new(),
+                round_trips: LatencyRecord::default(),
                 lockstep_wall: Duration::ZERO,
                 events: Vec::new(),
             },
@@ -580,7 +590,7 @@ impl PlantService {
             match input {
                 Input::Command(Ok(command)) => match self.check(&command, k) {
                     None => {
-                        self.summary.round_trips_ns.push(published.elapsed().as_nanos() as u64);
+                        self.summary.round_trips.record(published.elapsed().as_nanos() as u64);
                         self.active_instance.get_or_insert_with(|| command.instance.clone());
                         return Ok(Ok(command));
                     }

@@ -37,8 +37,75 @@ pub fn percentiles(samples_ns: &[u64]) -> Percentiles {
     }
 }
 
+/// Latencies recorded in constant memory however long the run (an HDR histogram: values to
+/// 3 significant digits, i.e. percentiles within 0.1 %).
+#[derive(Debug, Clone)]
+pub struct LatencyRecord {
+    histogram: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for LatencyRecord {
+    fn default() -> Self {
+        Self {
+            histogram: hdrhistogram::Histogram::new(3).expect("3 significant digits are supported"),
+        }
+    }
+}
+
+impl LatencyRecord {
+    pub fn record(&mut self, ns: u64) {
+        // `record` grows the (auto-resizing) histogram; `saturating_record` would clamp to its
+        // current range instead. It fails only beyond the largest trackable value.
+        if self.histogram.record(ns).is_err() {
+            self.histogram.saturating_record(ns);
+        }
+    }
+
+    pub fn len(&self) -> u64 {
+        self.histogram.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.histogram.is_empty()
+    }
+
+    /// The same figures as [`percentiles`] (NaN when empty).
+    pub fn percentiles(&self) -> Percentiles {
+        let h = &self.histogram;
+        let us = |ns: u64| if h.is_empty() { f64::NAN } else { ns as f64 / 1e3 };
+        Percentiles {
+            count: h.len() as usize,
+            mean_us: if h.is_empty() { f64::NAN } else { h.mean() / 1e3 },
+            p50_us: us(h.value_at_quantile(0.5)),
+            p90_us: us(h.value_at_quantile(0.9)),
+            p99_us: us(h.value_at_quantile(0.99)),
+            max_us: us(h.max()),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_latency_record_agrees_with_nearest_rank_to_its_resolution() {
+        let samples: Vec<u64> = (1..=10_000u64).map(|x| x * 1_337 % 1_000_003 + 20_000).collect();
+        let exact = super::percentiles(&samples);
+        let mut record = super::LatencyRecord::default();
+        samples.iter().for_each(|&s| record.record(s));
+        let approx = record.percentiles();
+        assert_eq!(approx.count, exact.count);
+        for (a, e) in [
+            (approx.p50_us, exact.p50_us),
+            (approx.p90_us, exact.p90_us),
+            (approx.p99_us, exact.p99_us),
+            (approx.max_us, exact.max_us),
+            (approx.mean_us, exact.mean_us),
+        ] {
+            assert!((a - e).abs() <= 1e-3 * e, "{a} vs {e}");
+        }
+        assert!(super::LatencyRecord::default().percentiles().p50_us.is_nan());
+    }
+
     #[test]
     fn nearest_rank() {
         let p = super::percentiles(&(1..=100).map(|x| x * 1000).collect::<Vec<_>>());

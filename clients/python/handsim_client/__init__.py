@@ -32,7 +32,7 @@ from .protocol import (
     validate_signals,
     validate_torques,
 )
-from .client import DEFAULT_ENDPOINT, HandsimError, RunTimeout, Summary, run, zenoh_config
+from .client import DEFAULT_ENDPOINT, HandsimError, PlantGone, RunTimeout, Summary, run, zenoh_config
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -43,6 +43,7 @@ __all__ = [
     "ProtocolError",
     "Summary",
     "RunTimeout",
+    "PlantGone",
     "DEFAULT_ENDPOINT",
     "decode_description",
     "decode_event",

@@ -47,6 +47,11 @@ class RunTimeout(HandsimError):
     """No plant answered, or no state arrived, within the given time."""
 
 
+class PlantGone(HandsimError):
+    """The plant's liveliness token disappeared before the run finished (its process exited
+    or was killed)."""
+
+
 @dataclass
 class Summary:
     """What :func:`run` did."""
@@ -232,8 +237,13 @@ def run(
         def on_event(sample):
             put((1, sample.payload.to_bytes()))
 
+        def on_plant_token(sample):
+            if sample.kind == zenoh.SampleKind.DELETE:
+                put((2, None))
+
         declared.append(z.declare_subscriber(keys.state(session), on_state))
         declared.append(z.declare_subscriber(keys.event(session), on_event))
+        declared.append(z.liveliness().declare_subscriber(keys.plant_token(session), on_plant_token, history=True))
         pub = z.declare_publisher(
             keys.command(session),
             encoding=zenoh.Encoding(ENCODING),
@@ -268,6 +278,9 @@ def run(
                     kind, payload = get(timeout=idle_timeout_s)
             except Empty:
                 raise RunTimeout(f"no state for {idle_timeout_s} s") from None
+            if kind == 2:
+                raise PlantGone(f"the plant of session {session!r} left without finishing the run "
+                                f"(last state answered: {summary.last_k}): its process exited or was killed")
             if kind == 1:
                 try:
                     ev = decode_event(payload)

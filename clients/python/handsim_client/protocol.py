@@ -59,6 +59,10 @@ class keys:
     def controller_token(session, controller_id):
         return f"handsim/{session}/controllers/{controller_id}"
 
+    @staticmethod
+    def plant_token(session):
+        return f"handsim/{session}/plant"
+
 
 _NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789-_.")
 

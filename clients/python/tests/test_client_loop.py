@@ -162,6 +162,20 @@ class LockstepLoop(unittest.TestCase):
         self.assertEqual((t.summary.takeovers, t.summary.standby_states, t.summary.answered), (2, 5, 5))
         self.assertTrue(self.plant.commands.empty())
 
+    def test_a_plant_that_leaves_without_finishing_ends_the_run_with_plant_gone(self):
+        token = self.plant.z.liveliness().declare_token(keys.plant_token(S))
+        t = self.start(lambda obs: [0.0, 0.0])
+        for k in range(3):
+            self.plant.state(k, "py")
+            self.plant.command()
+        token.undeclare()  # as when the plant process dies: its token disappears
+        t.join(TIMEOUT)
+        self.assertFalse(t.is_alive())
+        self.assertIsInstance(t.error, handsim_client.PlantGone)
+        self.assertIn("left without finishing the run (last state answered: 2)", str(t.error))
+        key, kind = self.plant.tokens.get(timeout=TIMEOUT)
+        self.assertEqual(kind, zenoh.SampleKind.DELETE)
+
     def test_undecodable_states_are_counted(self):
         t = self.start(lambda obs: [0.0, 0.0])
         self.plant.state_pub.put(b"\xc1not msgpack")
