@@ -803,8 +803,16 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
         .unwrap();
+    wait_for_match(&publisher);
+    let give_up = Instant::now() + Duration::from_secs(10);
+    while run.activated.lock().unwrap().is_empty() {
+        assert!(Instant::now() < give_up, "the first activation was not seen");
+        std::thread::sleep(Duration::from_millis(1));
+    }
     for i in 0..100 {
-        let to = if i % 2 == 0 { "second" } else { "controller" };
+        // Whichever controller joined first was activated first: always ask for the other one.
+        let active = run.activated.lock().unwrap().last().unwrap().0.clone();
+        let to = if active == "controller" { "second" } else { "controller" };
         let request = handsim_schemas::ActivateRequest {
             controller_id: to.into(),
         };
@@ -831,6 +839,19 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
     assert!(summary["error"].is_null(), "{summary}");
     assert_eq!(summary["lockstep"]["deadline_misses"], 0, "{summary}");
     run.assert_contiguous(LONG_STEPS);
+}
+
+/// Waits until the plant's subscriber matches `publisher` (a put before that may go nowhere).
+fn wait_for_match(publisher: &zenoh::pubsub::Publisher<'_>) {
+    let give_up = Instant::now() + Duration::from_secs(10);
+    while !publisher.matching_status().wait().unwrap().matching() {
+        assert!(
+            Instant::now() < give_up,
+            "no plant subscriber matched {}",
+            publisher.key_expr()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
 }
 
 /// A deterministic byte stream (xorshift) for the flood.
@@ -865,6 +886,7 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
         .unwrap();
+    wait_for_match(&publisher);
     let mut noise = Noise(0x9e37_79b9_7f4a_7c15);
     let mut sent: std::collections::BTreeMap<&str, u64> = Default::default();
     for i in 0..3000u64 {
