@@ -3,7 +3,7 @@
 //!
 //! Case counts are bounded per CI run: `HANDSIM_FUZZ_CASES` payloads per property (default
 //! 20 000) and a twentieth as many scenario texts. The long run (10⁶ payloads per property):
-//! `HANDSIM_FUZZ_CASES=1000000 cargo test --release -p handsim-tests --test fuzz`.
+//! `HANDSIM_FUZZ_CASES=1000000 cargo test -p handsim-tests --test fuzz` (≈ 20 s).
 
 use std::path::Path;
 use std::sync::OnceLock;
