@@ -110,6 +110,8 @@ struct Run {
     duplicates: Arc<AtomicU64>,
     /// `controller_activated` events seen: (id, k).
     activated: Arc<Mutex<Vec<(String, u64)>>>,
+    /// `controller_left` events seen: (id, when the observer received it).
+    left: Arc<Mutex<Vec<(String, Instant)>>>,
     _observer: zenoh::Session,
     _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
 }
@@ -169,16 +171,21 @@ impl Run {
         let joined = Arc::new(Mutex::new(Vec::new()));
         let duplicates = Arc::new(AtomicU64::new(0));
         let activated = Arc::new(Mutex::new(Vec::new()));
+        let left = Arc::new(Mutex::new(Vec::new()));
         let events = {
             let joined = joined.clone();
             let duplicates = duplicates.clone();
             let activated = activated.clone();
+            let left = left.clone();
             observer
                 .declare_subscriber(keys::event(&session))
                 .callback(move |sample| match decode::<Event>(&sample.payload().to_bytes()) {
                     Ok(Event::ControllerJoined { controller_id, .. }) => joined.lock().unwrap().push(controller_id),
                     Ok(Event::ControllerActivated { controller_id, k }) => {
                         activated.lock().unwrap().push((controller_id, k))
+                    }
+                    Ok(Event::ControllerLeft { controller_id, .. }) => {
+                        left.lock().unwrap().push((controller_id, Instant::now()))
                     }
                     Ok(Event::CommandRejected {
                         reason: RejectReason::DuplicateId,
@@ -202,6 +209,7 @@ impl Run {
             joined,
             duplicates,
             activated,
+            left,
             _observer: observer,
             _subscribers: [subscriber, events],
         }
@@ -360,7 +368,19 @@ fn killed_controller_with_policy_pause_is_taken_over_by_a_new_one_no_step_lost_o
     let mut first = run.controller("controller");
     run.wait_for_step(STRIKE_AT);
     first.signal("KILL");
+    let killed = Instant::now();
     first.wait(Duration::from_secs(5));
+    // Detected (the plant publishes controller_left) within 0.5 s.
+    let give_up = Instant::now() + Duration::from_secs(5);
+    let detected = loop {
+        if let Some((_, at)) = run.left.lock().unwrap().iter().find(|(id, _)| id == "controller") {
+            break at.duration_since(killed);
+        }
+        assert!(Instant::now() < give_up, "the kill was not detected");
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert!(detected < Duration::from_millis(500), "detected after {detected:?}");
+    println!("killed controller detected after {detected:?}");
     std::thread::sleep(Duration::from_millis(200));
     let paused_at = run.seen.load(Ordering::SeqCst);
     let mut second = run.controller("second");
@@ -394,6 +414,29 @@ fn killed_controller_with_policy_pause_is_taken_over_by_a_new_one_no_step_lost_o
     );
     assert_eq!(events[7].2, STEPS);
     run.assert_contiguous(STEPS);
+    // The MCAP log is complete across the fault and the takeover, and re-simulates bit for bit.
+    let log_path = run.out.join("run.mcap");
+    let log = handsim_bridge::mcap_log::read(&log_path).unwrap();
+    assert!(log.truncated.is_none(), "{:?}", log.truncated);
+    let (state_topic, gt_topic) = (log.topic(keys::STATE), log.topic(keys::GROUND_TRUTH));
+    let mut ks: Vec<u64> = log
+        .messages
+        .iter()
+        .filter(|m| m.topic == state_topic)
+        .map(|m| decode::<State>(&m.data).unwrap().k)
+        .collect();
+    ks.dedup(); // the paused state is published again for the new controller
+    assert_eq!(ks, (0..=STEPS).collect::<Vec<_>>());
+    assert_eq!(
+        log.messages.iter().filter(|m| m.topic == gt_topic).count() as u64,
+        STEPS + 1
+    );
+    let verify = Process::new(HANDSIM)
+        .args(["replay", "--verify"])
+        .arg(&log_path)
+        .output()
+        .unwrap();
+    assert!(verify.status.success(), "{}", String::from_utf8_lossy(&verify.stdout));
 }
 
 #[test]
@@ -488,7 +531,8 @@ fn hung_controller_is_detected_by_the_deadline_and_abort_stops_the_run() {
         .clone();
     assert_eq!(summary["lockstep"]["deadline_misses"], 1);
     let waited = missed["waited_ns"].as_u64().unwrap();
-    assert!((300_000_000..1_000_000_000).contains(&waited), "{missed}");
+    // Within the configured deadline + 0.1 s.
+    assert!((300_000_000..400_000_000).contains(&waited), "{missed}");
     let k = missed["k"].as_u64().unwrap();
     assert!((STRIKE_AT..STEPS).contains(&k));
     run.assert_contiguous(k - 1);
@@ -741,7 +785,8 @@ fn run_passes_on_fault_and_deadline_to_its_plant_process() {
         .expect("deadline_missed published")
         .clone();
     let waited = missed["waited_ns"].as_u64().unwrap();
-    assert!((300_000_000..1_000_000_000).contains(&waited), "{missed}");
+    // Within the configured deadline + 0.1 s.
+    assert!((300_000_000..400_000_000).contains(&waited), "{missed}");
     drop(controller);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -989,4 +1034,53 @@ fn a_killed_plant_is_noticed_by_its_controller_and_its_log_loses_at_most_the_las
         "{states} states readable, {published_a_second_before} were published more than 1 s before the kill"
     );
     println!("states readable: {states} (≥ {published_a_second_before} published ≥ 1 s before the kill)");
+}
+
+/// SIGSTOP the active controller under `--on-fault hold`: the deadline fires within its time
+/// plus 0.1 s and the plant steps on with the last torque. SIGCONT: the controller's late
+/// answer, for a step long gone, is rejected (counted) and never applied; the run completes
+/// with every step, the held torque to the end.
+#[test]
+fn a_controller_resumed_by_sigcont_after_a_missed_deadline_injects_no_stale_command() {
+    let mut run = Run::start(
+        "sigcont",
+        LONG_DURATION_S,
+        &["--on-fault", "hold", "--deadline-ms", "200"],
+    );
+    let controller = run.controller("controller");
+    run.wait_for_step(STRIKE_AT);
+    controller.signal("STOP");
+    // Past the deadline, into the held steps, but well before the end of the run.
+    std::thread::sleep(Duration::from_millis(400));
+    controller.signal("CONT");
+    assert!(
+        run.seen.load(Ordering::SeqCst) < LONG_STEPS / 2,
+        "the run went too far: lengthen it"
+    );
+    let status = run.plant.wait(Duration::from_secs(30));
+    assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
+    let summary = run.summary();
+    assert!(summary["error"].is_null(), "{summary}");
+    let lockstep = &summary["lockstep"];
+    assert_eq!(lockstep["deadline_misses"], 1, "{lockstep}");
+    let missed = lockstep["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["event"] == "deadline_missed")
+        .expect("deadline_missed published")
+        .clone();
+    let waited = missed["waited_ns"].as_u64().unwrap();
+    assert!((200_000_000..300_000_000).contains(&waited), "{missed}");
+    let k = missed["k"].as_u64().unwrap();
+    // The late answer to state k arrives after SIGCONT, when nobody is active any more.
+    assert_eq!(lockstep["rejected"], serde_json::json!({"not_active": 1}), "{lockstep}");
+    run.assert_contiguous(LONG_STEPS);
+    let (header, rows) = run.trajectory();
+    let tau: Vec<usize> = (0..header.len()).filter(|&i| header[i].contains(".tau")).collect();
+    let held: Vec<u64> = tau.iter().map(|&i| rows[k as usize - 1][i].to_bits()).collect();
+    for row in &rows[k as usize..] {
+        let torques: Vec<u64> = tau.iter().map(|&i| row[i].to_bits()).collect();
+        assert_eq!(torques, held, "step {}: a stale command was applied", row[0]);
+    }
 }
