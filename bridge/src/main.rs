@@ -135,12 +135,8 @@ enum Command {
     /// nothing arrives for --idle-timeout-s. Without --connect, spawns a viewer (the `rerun`
     /// binary of `pip install rerun-sdk==0.36.3`).
     View {
-        /// The plant's session.
-        #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
-        session: String,
-        /// The plant's loopback port.
-        #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT)]
-        port: u16,
+        #[command(flatten)]
+        bus: BusArgs,
         /// Stream to the viewer at URL instead of spawning one.
         #[arg(long, value_name = "URL")]
         connect: Option<String>,
@@ -208,15 +204,19 @@ enum Command {
     },
     /// Ask a running plant to make another live controller active at the next step boundary.
     Swap {
-        /// The plant's session.
-        #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
-        session: String,
         /// The controller id to activate.
         #[arg(long, value_name = "ID")]
         to: String,
-        /// The plant's loopback port.
-        #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT)]
-        port: u16,
+        #[command(flatten)]
+        bus: BusArgs,
+    },
+    /// Run a Zenoh router for multi-host deployments: plant, controllers and recorders on
+    /// other hosts connect to it (client mode, `--zenoh-config` files with `connect/endpoints`).
+    /// Runs until killed.
+    Router {
+        /// Endpoint to listen on (e.g. tcp/0.0.0.0:7447).
+        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
+        listen: String,
     },
     /// List the scenarios in a directory with their one-line descriptions.
     ///
@@ -556,8 +556,7 @@ fn main() -> ExitCode {
             quiet,
         } => cosim_run(&scenario, out, &lockstep, low_latency, &observe, quiet),
         Command::View {
-            session,
-            port,
+            bus,
             connect,
             rrd,
             view_rate_hz,
@@ -569,8 +568,8 @@ fn main() -> ExitCode {
                 connect_url: connect,
             };
             cosim::attach_viewer(
-                &BusConfig::loopback(port),
-                &session,
+                &bus.config(),
+                &bus.session,
                 sinks,
                 view_options(view_rate_hz),
                 Duration::from_secs_f64(idle_timeout_s),
@@ -602,11 +601,10 @@ fn main() -> ExitCode {
         Command::Plot { log, out } => plot(&log, &out),
         Command::Schema => schema(),
         Command::Bench { what } => bench(what),
-        Command::Swap { session, to, port } => {
-            request_swap(&BusConfig::loopback(port), &session, &to, Duration::from_secs(10))
-                .map(|()| ExitCode::from(0))
-                .map_err(anyhow::Error::new)
-        }
+        Command::Router { listen } => router(&listen),
+        Command::Swap { to, bus } => request_swap(&bus.config(), &bus.session, &to, Duration::from_secs(10))
+            .map(|()| ExitCode::from(0))
+            .map_err(anyhow::Error::new),
     };
     match outcome {
         Ok(code) => code,
@@ -1037,6 +1035,14 @@ fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> any
             Ok(ExitCode::from(1))
         }
         Err(e) => Err(anyhow::Error::new(e).context(format!("running {}", path.display()))),
+    }
+}
+
+fn router(listen: &str) -> anyhow::Result<ExitCode> {
+    let session = handsim_bridge::bus::open_router(listen).context("starting the Zenoh router")?;
+    eprintln!("handsim router: listening on {listen} (Zenoh id {})", session.zid());
+    loop {
+        std::thread::park();
     }
 }
 

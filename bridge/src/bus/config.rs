@@ -109,6 +109,23 @@ impl BusConfig {
     }
 }
 
+/// A Zenoh router listening on `endpoint` (multicast scouting off): the hub of a multi-host
+/// deployment, whose plant and controllers connect to it in client mode.
+pub fn open_router(endpoint: &str) -> Result<zenoh::Session, BusError> {
+    use zenoh::Wait;
+    let mut c = zenoh::Config::default();
+    let endpoint_json = serde_json::to_string(endpoint).expect("a string serialises");
+    for (key, value) in [
+        ("mode", "\"router\"".to_string()),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("listen/endpoints", format!("[{endpoint_json}]")),
+    ] {
+        c.insert_json5(key, &value)
+            .map_err(|e| BusError::Config(format!("{key} = {value}: {e}")))?;
+    }
+    zenoh::open(c).wait().map_err(BusError::zenoh)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

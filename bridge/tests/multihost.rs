@@ -1,0 +1,212 @@
+//! Multi-host: plant, controller and router on three "hosts" — Linux network namespaces joined
+//! by veth pairs — with the plant and the controller in Zenoh client mode connected to a
+//! `handsim router` (the recorder runs in the plant's process). The run gives the trajectory
+//! of `handsim sim`, bit for bit.
+//!
+//! ```text
+//!  ns P (plant)  10.<n>.1.2 ──veth── 10.<n>.1.1  ns R (handsim router, tcp/0.0.0.0:7447)
+//!  ns C (ctrl)   10.<n>.2.2 ──veth── 10.<n>.2.1  ns R
+//! ```
+//!
+//! Needs `ip` (iproute2) and the right to create namespaces (root); where either is missing the
+//! test says so and passes without running (a machine that cannot have namespaces cannot run
+//! this deployment either).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let out = Command::new("ip").args(args).output().map_err(|e| format!("ip: {e}"))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr)
+        ))
+    }
+}
+
+/// Three namespaces, deleted (with their veth pairs) when dropped.
+struct Hosts {
+    router: String,
+    plant: String,
+    controller: String,
+}
+
+impl Hosts {
+    fn create(tag: &str, net: u8) -> Result<Hosts, String> {
+        let hosts = Hosts {
+            router: format!("{tag}r"),
+            plant: format!("{tag}p"),
+            controller: format!("{tag}c"),
+        };
+        for ns in [&hosts.router, &hosts.plant, &hosts.controller] {
+            ip(&["netns", "add", ns])?;
+            ip(&["-n", ns, "link", "set", "lo", "up"])?;
+        }
+        for (i, ns) in [(1, &hosts.plant), (2, &hosts.controller)] {
+            let (a, b) = (format!("{tag}a{i}"), format!("{tag}b{i}"));
+            ip(&[
+                "link",
+                "add",
+                &a,
+                "netns",
+                &hosts.router,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &b,
+                "netns",
+                ns,
+            ])?;
+            ip(&[
+                "-n",
+                &hosts.router,
+                "addr",
+                "add",
+                &format!("10.{net}.{i}.1/24"),
+                "dev",
+                &a,
+            ])?;
+            ip(&["-n", ns, "addr", "add", &format!("10.{net}.{i}.2/24"), "dev", &b])?;
+            ip(&["-n", &hosts.router, "link", "set", &a, "up"])?;
+            ip(&["-n", ns, "link", "set", &b, "up"])?;
+        }
+        Ok(hosts)
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for ns in [&self.router, &self.plant, &self.controller] {
+            let _ = ip(&["netns", "del", ns]);
+        }
+    }
+}
+
+/// A child killed and reaped when dropped.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn in_ns(ns: &str) -> Command {
+    let mut c = Command::new("ip");
+    c.args(["netns", "exec", ns, HANDSIM]);
+    c
+}
+
+/// A client-mode Zenoh config connecting to the router at `router_ip`.
+fn client_config(dir: &Path, name: &str, router_ip: &str) -> PathBuf {
+    let path = dir.join(format!("{name}.json5"));
+    std::fs::write(
+        &path,
+        format!(
+            r#"{{
+  mode: "client",
+  connect: {{ endpoints: ["tcp/{router_ip}:7447"], timeout_ms: 10000, exit_on_failure: true,
+             retry: {{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }} }},
+  scouting: {{ multicast: {{ enabled: false }} }},
+}}"#
+        ),
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn plant_controller_and_router_on_three_hosts_give_the_trajectory_of_sim() {
+    let tag = format!("hs{}", std::process::id() % 100_000);
+    let net = 200 + (std::process::id() % 50) as u8;
+    let hosts = match Hosts::create(&tag, net) {
+        Ok(h) => h,
+        Err(e) => {
+            eprintln!("SKIPPED: cannot create network namespaces here ({e})");
+            return;
+        }
+    };
+    let dir = std::env::temp_dir().join(format!("handsim-multihost-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/demo-disc-grasp-hold.toml");
+    let scenario = dir.join("multihost.toml");
+    std::fs::copy(&source, &scenario).unwrap();
+
+    let _router = Guard(
+        in_ns(&hosts.router)
+            .args(["router", "--listen", "tcp/0.0.0.0:7447"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let plant_config = client_config(&dir, "plant", &format!("10.{net}.1.1"));
+    let controller_config = client_config(&dir, "controller", &format!("10.{net}.2.1"));
+    let out = dir.join("out");
+    let mut plant = Guard(
+        in_ns(&hosts.plant)
+            .arg("plant")
+            .arg(&scenario)
+            .args(["--session", "multihost", "--quiet", "--zenoh-config"])
+            .arg(&plant_config)
+            .arg("--out")
+            .arg(&out)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let _controller = Guard(
+        in_ns(&hosts.controller)
+            .args(["controller", "--scenario"])
+            .arg(&scenario)
+            .args(["--session", "multihost", "--zenoh-config"])
+            .arg(&controller_config)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let give_up = Instant::now() + Duration::from_secs(120);
+    let status = loop {
+        if let Some(status) = plant.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < give_up, "the multi-host run took more than 120 s");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(matches!(status.code(), Some(0 | 2)), "plant: {status:?}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["error"].is_null(), "{summary}");
+    assert_eq!(summary["lockstep"]["deadline_misses"], 0, "{summary}");
+
+    let sim = dir.join("sim");
+    let status = Command::new(HANDSIM)
+        .arg("sim")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&sim)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(matches!(status.code(), Some(0 | 2)), "sim: {status:?}");
+    let (a, b) = (
+        std::fs::read(out.join("trajectory.csv")).unwrap(),
+        std::fs::read(sim.join("trajectory.csv")).unwrap(),
+    );
+    assert!(!a.is_empty() && a == b, "the multi-host trajectory differs from sim's");
+    println!(
+        "multi-host run: {} steps at {} steps/s",
+        summary["steps"], summary["lockstep"]["steps_per_s"]
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
