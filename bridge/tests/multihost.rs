@@ -1,11 +1,13 @@
-//! Multi-host: plant, controller and router on three "hosts" — Linux network namespaces joined
-//! by veth pairs — with the plant and the controller in Zenoh client mode connected to a
-//! `handsim router` (the recorder runs in the plant's process). The run gives the trajectory
-//! of `handsim sim`, bit for bit.
+//! Multi-host: plant, controller, a recorder (`handsim view --rrd`) and the router on four
+//! "hosts" — Linux network namespaces joined by veth pairs — with plant, controller and
+//! recorder in Zenoh client mode connected to a `handsim router` (the plant also records
+//! run.mcap in its own process). The run gives the trajectory of `handsim sim`, bit for bit,
+//! and the remote recorder's .rrd verifies.
 //!
 //! ```text
-//!  ns P (plant)  10.<n>.1.2 ──veth── 10.<n>.1.1  ns R (handsim router, tcp/0.0.0.0:7447)
-//!  ns C (ctrl)   10.<n>.2.2 ──veth── 10.<n>.2.1  ns R
+//!  ns P (plant)     10.<n>.1.2 ──veth── 10.<n>.1.1  ns R (handsim router, tcp/0.0.0.0:7447)
+//!  ns C (ctrl)      10.<n>.2.2 ──veth── 10.<n>.2.1  ns R
+//!  ns V (recorder)  10.<n>.3.2 ──veth── 10.<n>.3.1  ns R
 //! ```
 //!
 //! Needs `ip` (iproute2) and the right to create namespaces (root); where either is missing the
@@ -31,11 +33,12 @@ fn ip(args: &[&str]) -> Result<(), String> {
     }
 }
 
-/// Three namespaces, deleted (with their veth pairs) when dropped.
+/// Four namespaces, deleted (with their veth pairs) when dropped.
 struct Hosts {
     router: String,
     plant: String,
     controller: String,
+    recorder: String,
 }
 
 impl Hosts {
@@ -44,12 +47,13 @@ impl Hosts {
             router: format!("{tag}r"),
             plant: format!("{tag}p"),
             controller: format!("{tag}c"),
+            recorder: format!("{tag}v"),
         };
-        for ns in [&hosts.router, &hosts.plant, &hosts.controller] {
+        for ns in [&hosts.router, &hosts.plant, &hosts.controller, &hosts.recorder] {
             ip(&["netns", "add", ns])?;
             ip(&["-n", ns, "link", "set", "lo", "up"])?;
         }
-        for (i, ns) in [(1, &hosts.plant), (2, &hosts.controller)] {
+        for (i, ns) in [(1, &hosts.plant), (2, &hosts.controller), (3, &hosts.recorder)] {
             let (a, b) = (format!("{tag}a{i}"), format!("{tag}b{i}"));
             ip(&[
                 "link",
@@ -84,7 +88,7 @@ impl Hosts {
 
 impl Drop for Hosts {
     fn drop(&mut self) {
-        for ns in [&self.router, &self.plant, &self.controller] {
+        for ns in [&self.router, &self.plant, &self.controller, &self.recorder] {
             let _ = ip(&["netns", "del", ns]);
         }
     }
@@ -125,7 +129,7 @@ fn client_config(dir: &Path, name: &str, router_ip: &str) -> PathBuf {
 }
 
 #[test]
-fn plant_controller_and_router_on_three_hosts_give_the_trajectory_of_sim() {
+fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim() {
     let tag = format!("hs{}", std::process::id() % 100_000);
     let net = 200 + (std::process::id() % 50) as u8;
     let hosts = match Hosts::create(&tag, net) {
@@ -140,7 +144,10 @@ fn plant_controller_and_router_on_three_hosts_give_the_trajectory_of_sim() {
     std::fs::create_dir_all(&dir).unwrap();
     let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/demo-disc-grasp-hold.toml");
     let scenario = dir.join("multihost.toml");
-    std::fs::copy(&source, &scenario).unwrap();
+    // 4 s (8 000 steps): long enough for the recorder to attach mid-run.
+    let text = std::fs::read_to_string(&source).unwrap();
+    assert!(text.contains("duration_s = 1.0"));
+    std::fs::write(&scenario, text.replace("duration_s = 1.0", "duration_s = 4.0")).unwrap();
 
     let _router = Guard(
         in_ns(&hosts.router)
@@ -170,6 +177,27 @@ fn plant_controller_and_router_on_three_hosts_give_the_trajectory_of_sim() {
             .arg(&scenario)
             .args(["--session", "multihost", "--zenoh-config"])
             .arg(&controller_config)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // The recorder attaches to the running plant from its own host (a live viewer URL where
+    // nobody listens, and an .rrd file).
+    let recorder_config = client_config(&dir, "recorder", &format!("10.{net}.3.1"));
+    let rrd = dir.join("remote.rrd");
+    let mut recorder = Guard(
+        in_ns(&hosts.recorder)
+            .args([
+                "view",
+                "--session",
+                "multihost",
+                "--connect",
+                "rerun+http://127.0.0.1:1/proxy",
+            ])
+            .args(["--idle-timeout-s", "20", "--zenoh-config"])
+            .arg(&recorder_config)
+            .arg("--rrd")
+            .arg(&rrd)
             .stdout(Stdio::null())
             .spawn()
             .unwrap(),
@@ -208,5 +236,27 @@ fn plant_controller_and_router_on_three_hosts_give_the_trajectory_of_sim() {
         "multi-host run: {} steps at {} steps/s",
         summary["steps"], summary["lockstep"]["steps_per_s"]
     );
+    let give_up = Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = recorder.0.try_wait().unwrap() {
+            break status;
+        }
+        assert!(Instant::now() < give_up, "the remote recorder did not finish");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "handsim view: {status:?}");
+    let verify = Command::new("rerun").args(["rrd", "verify"]).arg(&rrd).output();
+    match verify {
+        Ok(out) => {
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            assert!(text.contains("1 file verified"), "{text}");
+        }
+        // Without the rerun CLI (`.ci/run` installs it), at least the file must be there.
+        Err(_) => assert!(std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0) > 1000),
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
