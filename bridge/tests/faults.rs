@@ -366,7 +366,14 @@ fn killed_controller_with_policy_abort_stops_cleanly_with_every_output_written()
 fn killed_controller_with_policy_pause_is_taken_over_by_a_new_one_no_step_lost_or_doubled() {
     let mut run = Run::start("pause", DURATION_S, &["--on-fault", "pause"]);
     let mut first = run.controller("controller");
-    run.wait_for_step(STRIKE_AT);
+    // At a random step (printed, to reproduce a failure).
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64;
+    let strike_at = 200 + nanos % (STEPS / 2);
+    println!("killing the controller at step {strike_at} or just after");
+    run.wait_for_step(strike_at);
     first.signal("KILL");
     let killed = Instant::now();
     first.wait(Duration::from_secs(5));
