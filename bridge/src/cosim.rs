@@ -388,7 +388,9 @@ pub fn request_swap(
 
 /// Attaches a Rerun view to the running plant of `session_name` (`handsim view`): fetches its
 /// description, then shows its ground truths and events until the run finishes or nothing has
-/// arrived for `idle_timeout`. Returns the recorder's summary (steps the view dropped).
+/// arrived for `idle_timeout`. Returns the recorder's summary (steps the view dropped). If the
+/// plant's liveliness token disappears first, the view is closed (nothing seen is lost) and
+/// the error is [`BusError::PlantGone`].
 ///
 /// A tool connected to the plant sees the plant's publications, not the controllers' (see
 /// [`handsim_schemas`]' topology note), so the view has no lockstep round-trip series.
@@ -402,13 +404,26 @@ pub fn attach_viewer(
     let session = bus.open(Role::Controller)?;
     let result = (|| {
         let description = controller_service::fetch_description(&session, session_name, Duration::from_secs(10))?;
-        let (finished_tx, finished_rx) = std::sync::mpsc::channel::<()>();
+        // `true`: the run finished; `false`: the plant's liveliness token disappeared.
+        let (finished_tx, finished_rx) = std::sync::mpsc::channel::<bool>();
+        let plant_gone_tx = finished_tx.clone();
         let finished_sub = session
             .declare_subscriber(keys::event(session_name))
             .callback(move |sample| {
                 let event = crate::bus::codec::decode::<handsim_schemas::Event>(&sample.payload().to_bytes());
                 if matches!(event, Ok(handsim_schemas::Event::RunFinished { .. })) {
-                    let _ = finished_tx.send(());
+                    let _ = finished_tx.send(true);
+                }
+            })
+            .wait()
+            .map_err(BusError::zenoh)?;
+        let plant_sub = session
+            .liveliness()
+            .declare_subscriber(keys::plant_token(session_name))
+            .history(true)
+            .callback(move |sample| {
+                if sample.kind() == zenoh::sample::SampleKind::Delete {
+                    let _ = plant_gone_tx.send(false);
                 }
             })
             .wait()
@@ -429,20 +444,28 @@ pub fn attach_viewer(
         };
         let tap = BusTap::start(&session, session_name, &description, &tap_options)?;
         let mut seen = 0;
-        loop {
+        let plant_gone = loop {
             match finished_rx.recv_timeout(idle_timeout) {
-                Ok(()) | Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+                Ok(finished) => break !finished,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break false,
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                     let now = alive.load(std::sync::atomic::Ordering::Relaxed);
                     if now == seen {
-                        break;
+                        break false;
                     }
                     seen = now;
                 }
             }
+        };
+        drop((finished_sub, heartbeat_sub, plant_sub));
+        // What was seen is written in any case.
+        let summary = tap.finish()?;
+        if plant_gone {
+            return Err(CosimError::Bus(BusError::PlantGone(format!(
+                "the plant of session {session_name:?} left without finishing the run; the view up to then is kept"
+            ))));
         }
-        drop((finished_sub, heartbeat_sub));
-        Ok::<_, CosimError>(tap.finish()?)
+        Ok::<_, CosimError>(summary)
     })();
     let _ = session.close().wait();
     result

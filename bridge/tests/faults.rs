@@ -997,11 +997,11 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
 }
 
 /// The plant killed (SIGKILL) mid-run: its controller notices within 0.5 s (the plant's
-/// liveliness token disappears) and exits non-zero saying why; the plant's MCAP log reads up
-/// to its last flushed chunk, which holds every state published more than a second before
-/// the kill.
+/// liveliness token disappears) and exits non-zero saying why, and so does a remote recorder
+/// (`handsim view`), keeping the .rrd of what it saw; the plant's MCAP log reads up to its last
+/// flushed chunk, which holds every state published more than a second before the kill.
 #[test]
-fn a_killed_plant_is_noticed_by_its_controller_and_its_log_loses_at_most_the_last_second() {
+fn a_killed_plant_is_noticed_by_its_controller_and_recorder_and_its_log_loses_at_most_the_last_second() {
     let run = Run::start("plant-killed", LONG_DURATION_S, &[]);
     let mut controller = Guard(
         Process::new(HANDSIM)
@@ -1013,6 +1013,19 @@ fn a_killed_plant_is_noticed_by_its_controller_and_its_log_loses_at_most_the_las
             .stderr(Stdio::piped())
             .spawn()
             .expect("spawn handsim controller"),
+    );
+    // A remote recorder attached to the plant (`handsim view`, an .rrd and a live URL where
+    // nobody listens).
+    let rrd = run.dir.join("view.rrd");
+    let mut view = Guard(
+        Process::new(HANDSIM)
+            .args(["view", "--session", &run.session, "--port", &run.port.to_string()])
+            .args(["--connect", "rerun+http://127.0.0.1:1/proxy", "--rrd"])
+            .arg(&rrd)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn handsim view"),
     );
     run.wait_for_step(2000);
     let published_a_second_before = run.seen.load(Ordering::SeqCst);
@@ -1031,6 +1044,19 @@ fn a_killed_plant_is_noticed_by_its_controller_and_its_log_loses_at_most_the_las
     assert!(stderr.contains("the plant is gone"), "{stderr}");
     assert!(noticed < Duration::from_millis(500), "noticed after {noticed:?}");
     println!("controller noticed the killed plant after {noticed:?}");
+    // The recorder notices too, says so, and keeps what it saw.
+    let status = view.wait(Duration::from_secs(10));
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(view.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    assert!(
+        !status.success() && stderr.contains("the plant is gone"),
+        "{status:?} {stderr}"
+    );
+    let rrd_bytes = std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0);
+    assert!(
+        rrd_bytes > 10_000,
+        "the view's .rrd holds what it saw: {rrd_bytes} bytes"
+    );
 
     let log = handsim_bridge::mcap_log::read(&run.out.join("run.mcap")).unwrap();
     assert!(log.truncated.is_some(), "a killed writer leaves no footer");
