@@ -267,11 +267,7 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
             viewer_dropped: tap_summary.viewer_dropped,
         });
     }
-    let adjustment = plant.data().initial_adjustment;
-    summary.initial_projection = output::InitialProjection {
-        position_change: adjustment.position_change,
-        velocity_change: adjustment.velocity_change,
-    };
+    summary.initial_projection = plant.data().initial_adjustment.into();
     summary.lockstep = Some(Lockstep {
         steps_per_s: bus_summary.steps_per_s(),
         round_trip_us: bus_summary.round_trips.percentiles(),

@@ -150,6 +150,15 @@ pub struct InitialProjection {
     pub velocity_change: f64,
 }
 
+impl From<handsim_plant::simulation::InitialAdjustment> for InitialProjection {
+    fn from(a: handsim_plant::simulation::InitialAdjustment) -> Self {
+        Self {
+            position_change: a.position_change,
+            velocity_change: a.velocity_change,
+        }
+    }
+}
+
 /// What a summary names of the scenario it ran (planar or 3-D).
 #[derive(Debug, Clone, Copy)]
 pub struct RunHeader<'a> {

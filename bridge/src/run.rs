@@ -180,11 +180,7 @@ pub fn run_in_process<F: FnMut(&Progress)>(
         }
         k += 1;
     }
-    let adjustment = plant.data().initial_adjustment;
-    let projection = InitialProjection {
-        position_change: adjustment.position_change,
-        velocity_change: adjustment.velocity_change,
-    };
+    let projection = plant.data().initial_adjustment.into();
     finish(scenario, recorder, start.elapsed(), failure, projection, options)
 }
 

@@ -475,11 +475,7 @@ pub fn run_spatial_in_process<F: FnMut(&Progress)>(
             break;
         }
     }
-    let adjustment = plant.data().initial_adjustment;
-    let projection = crate::output::InitialProjection {
-        position_change: adjustment.position_change,
-        velocity_change: adjustment.velocity_change,
-    };
+    let projection = plant.data().initial_adjustment.into();
     run::finish(scenario, recorder, start.elapsed(), failure, projection, options)
 }
 

@@ -243,6 +243,27 @@ impl Run {
         }
     }
 
+    /// A blocking publisher of the observer on `key`, once the plant's subscriber matches it
+    /// (a put before that may go nowhere).
+    fn publisher(&self, key: String) -> zenoh::pubsub::Publisher<'static> {
+        let publisher = self
+            ._observer
+            .declare_publisher(key)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .wait()
+            .unwrap();
+        let give_up = Instant::now() + Duration::from_secs(10);
+        while !publisher.matching_status().wait().unwrap().matching() {
+            assert!(
+                Instant::now() < give_up,
+                "no plant subscriber matched {}",
+                publisher.key_expr()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        publisher
+    }
+
     /// Waits until the plant announced that `id` joined.
     fn wait_for_join(&self, id: &str) {
         let give_up = Instant::now() + Duration::from_secs(20);
@@ -849,13 +870,7 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
     let _second = run.controller("second");
     run.wait_for_join("second");
     run.wait_for_step(100);
-    let publisher = run
-        ._observer
-        .declare_publisher(keys::control_active(&run.session))
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .wait()
-        .unwrap();
-    wait_for_match(&publisher);
+    let publisher = run.publisher(keys::control_active(&run.session));
     let give_up = Instant::now() + Duration::from_secs(10);
     while run.activated.lock().unwrap().is_empty() {
         assert!(Instant::now() < give_up, "the first activation was not seen");
@@ -893,19 +908,6 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
     run.assert_contiguous(LONG_STEPS);
 }
 
-/// Waits until the plant's subscriber matches `publisher` (a put before that may go nowhere).
-fn wait_for_match(publisher: &zenoh::pubsub::Publisher<'_>) {
-    let give_up = Instant::now() + Duration::from_secs(10);
-    while !publisher.matching_status().wait().unwrap().matching() {
-        assert!(
-            Instant::now() < give_up,
-            "no plant subscriber matched {}",
-            publisher.key_expr()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 /// A deterministic byte stream (xorshift) for the flood.
 struct Noise(u64);
 
@@ -932,13 +934,7 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
     let mut run = Run::start("flood", LONG_DURATION_S, &[]);
     let _controller = run.controller("controller");
     run.wait_for_step(500);
-    let publisher = run
-        ._observer
-        .declare_publisher(keys::command(&run.session))
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .wait()
-        .unwrap();
-    wait_for_match(&publisher);
+    let publisher = run.publisher(keys::command(&run.session));
     let mut noise = Noise(0x9e37_79b9_7f4a_7c15);
     let mut sent: std::collections::BTreeMap<&str, u64> = Default::default();
     for i in 0..3000u64 {
