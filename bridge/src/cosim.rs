@@ -17,18 +17,19 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use handsim_controller::ControllerSpec;
-use handsim_schemas::{keys, ActivateRequest};
+use handsim_schemas::{keys, ActivateRequest, Description};
 use thiserror::Error;
 use zenoh::Wait;
 
-use crate::bus::controller_service::{self, ControllerOptions, ControllerSummary};
-use crate::bus::plant_service::{FaultPolicy, PlantOptions, PlantService};
+use crate::bus::controller_service::{self, BusLaw, ControllerOptions, ControllerSummary, Planar};
+use crate::bus::plant_service::{BusPlant, FaultPolicy, PlantOptions, PlantService};
 use crate::bus::{convert, BusConfig, BusError, Role, WaitStrategy};
 use crate::mcap_log::LogHeader;
-use crate::output::{self, Lockstep, Summary};
-use crate::record::{Layout, RecorderError};
+use crate::output::{self, InitialProjection, Lockstep, RunHeader, Summary};
+use crate::record::{Layout, RecorderError, RowLayout};
 use crate::run::{RecorderStartError, RunResult};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Expectation, Scenario, ScenarioError};
+use crate::spatial::{SpatialLayout, SpatialScenario};
 use crate::tap::{BusTap, TapError, TapOptions};
 use crate::viewer::{ViewerOptions, ViewerSinks};
 
@@ -99,7 +100,13 @@ impl Default for Observe {
 }
 
 impl Observe {
-    fn tap_options(&self, scenario: &Scenario, session: &str, out_dir: Option<&Path>) -> Option<TapOptions> {
+    fn tap_options(
+        &self,
+        scenario: &RunHeader<'_>,
+        source: &str,
+        session: &str,
+        out_dir: Option<&Path>,
+    ) -> Option<TapOptions> {
         let in_out = |file: &str| out_dir.filter(|_| self.record).map(|d| d.join(file));
         let rrd = in_out(output::RRD_FILE);
         let sinks = ViewerSinks {
@@ -109,7 +116,7 @@ impl Observe {
         };
         let viewer = (sinks.rrd.is_some() || sinks.connect_url.is_some() || sinks.spawn_viewer).then(|| {
             let mut options = self.viewer.clone();
-            options.recording_name = scenario.name.clone();
+            options.recording_name = scenario.name.to_string();
             options.rrd_footer = scenario.timing.steps <= RRD_FOOTER_MAX_STEPS;
             (sinks, options)
         });
@@ -119,12 +126,12 @@ impl Observe {
         }
         let header = LogHeader {
             session: session.into(),
-            scenario_name: scenario.name.clone(),
+            scenario_name: scenario.name.to_string(),
             scenario_file: scenario.path.file_name().map_or_else(
                 || format!("{}.toml", scenario.name),
                 |n| n.to_string_lossy().into_owned(),
             ),
-            scenario_source: scenario.source.clone(),
+            scenario_source: source.to_string(),
             control_period_ns: scenario.timing.control_period_ns,
         };
         Some(TapOptions {
@@ -158,61 +165,142 @@ impl Default for PlantRunOptions {
 /// at start until every scheduled controller is live; without one, the first controller to
 /// appear is activated.
 pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunResult, CosimError> {
-    let mut plant = scenario.build_plant()?;
-    let out_err = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| CosimError::Output { path, source }
-    };
-    let out_dir = options.out_dir.clone();
-    let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
+    let plant = scenario.build_plant()?;
     let names: Vec<&str> = scenario.controller_signals.iter().map(String::as_str).collect();
     let layout = Layout::new(plant.model(), &names);
-    let run_options = crate::RunOptions {
-        out_dir: out_dir.clone(),
-        record_every: options.observe.record_every,
+    let header = RunHeader::from(scenario);
+    let sensors = handsim_schemas::Sensors {
+        object_position: scenario.sensors.object_position,
+        object_angle: scenario.sensors.object_angle,
     };
-    let mut recorder =
-        crate::run::start_recorder(layout, &scenario.expectations, &run_options).map_err(|e| match e {
-            RecorderStartError::Output { path, source } => CosimError::Output { path, source },
-            RecorderStartError::Recorder(e) => CosimError::Recorder(e),
-        })?;
-
     let scheduled: Vec<String> = scenario.schedule.iter().map(|e| e.controller.clone()).collect();
     let plant_options = PlantOptions {
-        session: options.session.clone(),
-        scenario: scenario.name.clone(),
-        control_period_ns: scenario.timing.control_period_ns,
-        steps: scenario.timing.steps,
-        sensors: handsim_schemas::Sensors {
-            object_position: scenario.sensors.object_position,
-            object_angle: scenario.sensors.object_angle,
-        },
-        wait: options.wait,
-        deadline: options.deadline,
-        on_fault: options.on_fault.clone(),
         controller: (!scheduled.is_empty()).then(|| crate::scenario::PRIMARY_CONTROLLER.to_string()),
-        start_timeout: options.start_timeout,
-        pause_timeout: options.pause_timeout,
         schedule: scenario
             .schedule
             .iter()
             .map(|e| (e.at_ns, e.controller.clone()))
             .collect(),
         wait_for: scheduled,
-        ..PlantOptions::default()
+        ..plant_options(&header, sensors, options)
     };
     let description = convert::description(
         plant.model(),
         &options.session,
         &scenario.name,
         scenario.timing.control_period_ns,
-        plant_options.sensors,
+        sensors,
     );
+    let initial_projection = plant.data().initial_adjustment.into();
+    let job = PlantJob {
+        header,
+        source: &scenario.source,
+        expectations: &scenario.expectations,
+        plant,
+        layout,
+        plant_options,
+        description,
+        initial_projection,
+    };
+    run_plant_job(job, options)
+}
+
+/// [`run_plant`] for a 3-D scenario: one controller ("controller"), which sees the object's
+/// full motion (paper 002's law needs it).
+pub fn run_spatial_plant(scenario: &SpatialScenario, options: &PlantRunOptions) -> Result<RunResult, CosimError> {
+    let plant = scenario.build_plant()?;
+    let layout = SpatialLayout::new(plant.model(), &scenario.controller_signals);
+    let header = RunHeader::from(scenario);
+    let sensors = SpatialScenario::SENSORS;
+    let description = convert::spatial::description(
+        plant.model(),
+        &options.session,
+        &scenario.name,
+        scenario.timing.control_period_ns,
+        sensors,
+    );
+    let initial_projection = plant.data().initial_adjustment.into();
+    let job = PlantJob {
+        plant_options: plant_options(&header, sensors, options),
+        header,
+        source: &scenario.source,
+        expectations: &scenario.expectations,
+        plant,
+        layout,
+        description,
+        initial_projection,
+    };
+    run_plant_job(job, options)
+}
+
+/// The plant service's options common to both plants.
+fn plant_options(
+    scenario: &RunHeader<'_>,
+    sensors: handsim_schemas::Sensors,
+    options: &PlantRunOptions,
+) -> PlantOptions {
+    PlantOptions {
+        session: options.session.clone(),
+        scenario: scenario.name.to_string(),
+        control_period_ns: scenario.timing.control_period_ns,
+        steps: scenario.timing.steps,
+        sensors,
+        wait: options.wait,
+        deadline: options.deadline,
+        on_fault: options.on_fault.clone(),
+        start_timeout: options.start_timeout,
+        pause_timeout: options.pause_timeout,
+        ..PlantOptions::default()
+    }
+}
+
+/// What the plant service takes from a scenario of either plant.
+struct PlantJob<'a, P, L> {
+    header: RunHeader<'a>,
+    source: &'a str,
+    expectations: &'a [Expectation],
+    plant: P,
+    layout: L,
+    plant_options: PlantOptions,
+    description: Description,
+    initial_projection: InitialProjection,
+}
+
+/// Opens the session, starts the recorders, runs the lockstep and writes the outputs.
+fn run_plant_job<P, L>(job: PlantJob<'_, P, L>, options: &PlantRunOptions) -> Result<RunResult, CosimError>
+where
+    P: BusPlant,
+    L: RowLayout<Report = P::Report>,
+{
+    let PlantJob {
+        header,
+        source,
+        expectations,
+        mut plant,
+        layout,
+        plant_options,
+        description,
+        initial_projection,
+    } = job;
+    let out_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| CosimError::Output { path, source }
+    };
+    let out_dir = options.out_dir.clone();
+    let trajectory = out_dir.as_ref().map(|d| d.join(output::TRAJECTORY_FILE));
+    let run_options = crate::RunOptions {
+        out_dir: out_dir.clone(),
+        record_every: options.observe.record_every,
+    };
+    let mut recorder = crate::run::start_recorder(layout, expectations, &run_options).map_err(|e| match e {
+        RecorderStartError::Output { path, source } => CosimError::Output { path, source },
+        RecorderStartError::Recorder(e) => CosimError::Recorder(e),
+    })?;
     let session = options.bus.open(Role::Plant)?;
     // The recorder subscribes before the service declares anything, so it sees every message.
     let tap = match options
         .observe
-        .tap_options(scenario, &options.session, out_dir.as_deref())
+        .tap_options(&header, source, &options.session, out_dir.as_deref())
     {
         Some(tap_options) => Some(BusTap::start(&session, &options.session, &description, &tap_options)?),
         None => None,
@@ -257,7 +345,7 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
         Some(Err(e)) => (None, Some(format!("recording: {e}"))),
         None => (None, None),
     };
-    let mut summary = Summary::new(scenario, &recording, wall, error.or(tap_error));
+    let mut summary = Summary::new(header, &recording, wall, error.or(tap_error));
     if let Some((mcap, rrd)) = recorded_files {
         let tap_summary = tap_summary.unwrap_or_default();
         summary.recording = Some(output::BusRecording {
@@ -267,7 +355,7 @@ pub fn run_plant(scenario: &Scenario, options: &PlantRunOptions) -> Result<RunRe
             viewer_dropped: tap_summary.viewer_dropped,
         });
     }
-    summary.initial_projection = plant.data().initial_adjustment.into();
+    summary.initial_projection = initial_projection;
     summary.lockstep = Some(Lockstep {
         steps_per_s: bus_summary.steps_per_s(),
         round_trip_us: bus_summary.round_trips.percentiles(),
@@ -337,8 +425,28 @@ pub fn run_controller(
     let joint_count = handsim_plant::Model::new(scenario.controller_knowledge())
         .map_err(|e| CosimError::Spec(e.to_string()))?
         .joint_count();
+    serve_law(&mut Planar(controller.as_mut()), joint_count, bus, options)
+}
+
+/// Runs the 3-D scenario's controller as a bus service until the plant finishes.
+pub fn run_spatial_controller(
+    scenario: &SpatialScenario,
+    bus: &BusConfig,
+    options: &ControllerOptions,
+) -> Result<ControllerSummary, CosimError> {
+    let mut law = scenario.build_controller()?;
+    let joint_count = scenario.build_plant()?.model().joint_count;
+    serve_law(&mut law, joint_count, bus, options)
+}
+
+fn serve_law(
+    law: &mut dyn BusLaw,
+    joint_count: usize,
+    bus: &BusConfig,
+    options: &ControllerOptions,
+) -> Result<ControllerSummary, CosimError> {
     let session = bus.open(Role::Controller)?;
-    let result = controller_service::run(&session, controller.as_mut(), joint_count, options);
+    let result = controller_service::run(&session, law, joint_count, options);
     let _ = session.close().wait();
     Ok(result?)
 }
@@ -427,7 +535,7 @@ pub fn attach_viewer(
         let alive = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
         let counter = alive.clone();
         let heartbeat_sub = session
-            .declare_subscriber(keys::ground_truth(session_name))
+            .declare_subscriber(keys::ground_truth_of(description.space, session_name))
             .callback(move |_| {
                 counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             })

@@ -7,12 +7,12 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use handsim_bridge::bus::controller_service::ControllerOptions;
+use handsim_bridge::bus::controller_service::{ControllerOptions, ControllerSummary};
 use handsim_bridge::bus::plant_service::FaultPolicy;
 use handsim_bridge::bus::{BusConfig, WaitStrategy};
 use handsim_bridge::cosim::{self, request_swap, LawChoice, PlantRunOptions};
 use handsim_bridge::viewer::{ViewerOptions, ViewerSinks};
-use handsim_bridge::{mcap_log, replay, AnyScenario, RunError, RunOptions, RunResult, Scenario};
+use handsim_bridge::{mcap_log, replay, AnyScenario, RunError, RunOptions, RunResult};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// Co-simulation server for dexterous robot hands: runs scenario files (TOML) of planar
@@ -615,11 +615,6 @@ fn main() -> ExitCode {
     }
 }
 
-/// Loads a planar scenario, printing its error (with the offending line) on failure.
-fn load(path: &Path) -> Option<Scenario> {
-    report_load_error(Scenario::load(path))
-}
-
 /// The scenario, or `None` with its error (and the offending line) printed.
 fn report_load_error<S>(loaded: Result<S, handsim_bridge::ScenarioError>) -> Option<S> {
     match loaded {
@@ -645,14 +640,17 @@ fn print_result(name: &str, result: &RunResult, out_dir: &Path, quiet: bool) {
 }
 
 fn plant(path: &Path, out: Option<PathBuf>, mut options: PlantRunOptions, quiet: bool) -> anyhow::Result<ExitCode> {
-    let Some(scenario) = load(path) else {
+    let Some(scenario) = report_load_error(AnyScenario::load(path)) else {
         return Ok(ExitCode::from(1));
     };
-    let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
+    let out_dir = out.unwrap_or_else(|| Path::new("out").join(scenario.name()));
     options.out_dir = Some(out_dir.clone());
-    let result =
-        cosim::run_plant(&scenario, &options).with_context(|| format!("plant service for {}", path.display()))?;
-    print_result(&scenario.name, &result, &out_dir, quiet);
+    let result = match &scenario {
+        AnyScenario::Planar(s) => cosim::run_plant(s, &options),
+        AnyScenario::Spatial(s) => cosim::run_spatial_plant(s, &options),
+    }
+    .with_context(|| format!("plant service for {}", path.display()))?;
+    print_result(scenario.name(), &result, &out_dir, quiet);
     if let Some(err) = &result.summary.error {
         eprintln!("error: {}: {err}", path.display());
         return Ok(ExitCode::from(1));
@@ -667,8 +665,20 @@ fn controller(
     bus: &BusArgs,
     options: &ControllerOptions,
 ) -> anyhow::Result<ExitCode> {
-    let Some(scenario) = load(path) else {
-        return Ok(ExitCode::from(1));
+    let scenario = match report_load_error(AnyScenario::load(path)) {
+        None => return Ok(ExitCode::from(1)),
+        Some(AnyScenario::Planar(s)) => s,
+        Some(AnyScenario::Spatial(s)) => {
+            if law.is_some() || gains.is_some() {
+                anyhow::bail!(
+                    "{}: --law and --gains choose planar laws; a 3-D scenario runs its own [controller]",
+                    path.display()
+                );
+            }
+            let summary = cosim::run_spatial_controller(&s, &bus.config(), options)?;
+            report_controller(options, &summary);
+            return Ok(ExitCode::from(0));
+        }
     };
     let choice = match &law {
         // The scenario's [controllers.<ID>] if it has one, else its [controller].
@@ -685,11 +695,15 @@ fn controller(
         }
     };
     let summary = cosim::run_controller(&scenario, &choice, &bus.config(), options)?;
+    report_controller(options, &summary);
+    Ok(ExitCode::from(0))
+}
+
+fn report_controller(options: &ControllerOptions, summary: &ControllerSummary) {
     eprintln!(
         "controller {}: answered {} states ({} takeovers), finished: {:?}",
         options.id, summary.answered, summary.takeovers, summary.finished
     );
-    Ok(ExitCode::from(0))
 }
 
 /// Children killed (and reaped) when dropped, so that nothing is left running on an error.
@@ -726,10 +740,10 @@ fn cosim_run(
     use std::process::{Command as Process, Stdio};
     // Before anything starts: exits on a bad --on-fault / --fallback pair.
     let lockstep_args = lockstep.plant_args(RUN_PAUSE_TIMEOUT_S);
-    let Some(scenario) = load(path) else {
+    let Some(scenario) = report_load_error(AnyScenario::load(path)) else {
         return Ok(ExitCode::from(1));
     };
-    let out_dir = out.unwrap_or_else(|| Path::new("out").join(&scenario.name));
+    let out_dir = out.unwrap_or_else(|| Path::new("out").join(scenario.name()));
     let exe = std::env::current_exe().context("locating the handsim executable")?;
     let port = free_port().context("choosing a free loopback port")?.to_string();
     let session = format!("run{}", std::process::id());

@@ -41,12 +41,13 @@ pub const HANDSIM_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub const GIT_COMMIT: &str = env!("HANDSIM_GIT_COMMIT");
 
 /// Key suffix (after `handsim/<s>/`) ⇒ name of its message in [`handsim_schemas::all_schemas`].
-const MESSAGE_OF_KEY: [(&str, &str); 6] = [
+const MESSAGE_OF_KEY: [(&str, &str); 7] = [
     (keys::DESCRIPTION, "description"),
     (keys::STATE, "state"),
     (keys::COMMAND, "command"),
     (keys::EVENT, "event"),
     (keys::GROUND_TRUTH, "ground_truth"),
+    (keys::GROUND_TRUTH_SPATIAL, "ground_truth_spatial"),
     (keys::CONTROL_ACTIVE, "activate_request"),
 ];
 

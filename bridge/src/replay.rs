@@ -20,13 +20,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use handsim_schemas::{keys, Command, Description, Event, GroundTruth, State};
+use handsim_schemas::{keys, Command, Description, Event, GroundTruth, Space, SpatialGroundTruth, State};
 use thiserror::Error;
 
 use crate::bus::codec::{decode, encode};
-use crate::bus::convert;
+use crate::bus::plant_service::BusPlant;
 use crate::mcap_log::{Log, LogError, LoggedMessage};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{AnyScenario, ScenarioError};
+use crate::spatial::SpatialScenario;
 use crate::viewer::{RunViewer, ViewerError, ViewerOptions, ViewerSinks};
 
 #[derive(Debug, Error)]
@@ -76,16 +77,68 @@ pub struct Verification {
 
 /// Re-simulates `log` from its scenario and commands and compares every state and ground truth.
 pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
-    let scenario = recorded_scenario(log)?;
-    let mut plant = scenario.build_plant().map_err(|e| ReplayError::Scenario {
+    let scenario_error = |e| ReplayError::Scenario {
         file: log.header.scenario_file.clone(),
         source: Box::new(e),
-    })?;
-    let sensors = handsim_schemas::Sensors {
-        object_position: scenario.sensors.object_position,
-        object_angle: scenario.sensors.object_angle,
     };
-    let steps = StepMessages::of(log)?;
+    match recorded_scenario(log)? {
+        AnyScenario::Planar(scenario) => {
+            let sensors = handsim_schemas::Sensors {
+                object_position: scenario.sensors.object_position,
+                object_angle: scenario.sensors.object_angle,
+            };
+            let plant = scenario.build_plant().map_err(scenario_error)?;
+            verify_with(log, plant, sensors, scenario.timing.control_period_ns)
+        }
+        AnyScenario::Spatial(scenario) => {
+            let plant = scenario.build_plant().map_err(scenario_error)?;
+            verify_with(log, plant, SpatialScenario::SENSORS, scenario.timing.control_period_ns)
+        }
+    }
+}
+
+/// What verification reads of a recorded ground truth, planar or 3-D.
+trait RecordedTruth: serde::de::DeserializeOwned {
+    fn k(&self) -> u64;
+    fn controller_id(&self) -> Option<&str>;
+    fn torques_nm(&self) -> &[f64];
+}
+
+impl RecordedTruth for GroundTruth {
+    fn k(&self) -> u64 {
+        self.k
+    }
+    fn controller_id(&self) -> Option<&str> {
+        self.controller_id.as_deref()
+    }
+    fn torques_nm(&self) -> &[f64] {
+        &self.torques_nm
+    }
+}
+
+impl RecordedTruth for SpatialGroundTruth {
+    fn k(&self) -> u64 {
+        self.k
+    }
+    fn controller_id(&self) -> Option<&str> {
+        self.controller_id.as_deref()
+    }
+    fn torques_nm(&self) -> &[f64] {
+        &self.torques_nm
+    }
+}
+
+fn verify_with<P>(
+    log: &Log,
+    mut plant: P,
+    sensors: handsim_schemas::Sensors,
+    control_period_ns: u64,
+) -> Result<Verification, ReplayError>
+where
+    P: BusPlant,
+    P::Truth: RecordedTruth,
+{
+    let steps = StepMessages::of::<P::Truth>(log, keys::ground_truth_suffix(P::SPACE))?;
     let mut result = Verification {
         states_checked: 0,
         ground_truths_checked: 0,
@@ -93,14 +146,13 @@ pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
         divergence: None,
         truncated: log.truncated.clone(),
     };
-    let mut torques = vec![0.0; plant.model().joint_count()];
+    let mut torques = vec![0.0; plant.joint_count()];
     let mut applied: Option<Command> = None;
-    let mut k = plant.report().step;
+    let (mut k, _) = plant.step_and_time_ns();
     loop {
         // Ground truth k (the initial one, or the outcome of step k−1), then every state k.
         if let Some((index, recorded)) = steps.ground_truths.get(&k) {
-            let joints = convert::joints_in_world(plant.model(), &plant.report().q_rad);
-            let expected = convert::ground_truth(plant.report(), joints, &torques, applied.as_ref());
+            let expected = plant.ground_truth(&torques, applied.as_ref());
             if let Some(detail) = compare(&expected, &recorded.data)? {
                 result.divergence = Some(divergence(*index, recorded, k, detail));
                 break;
@@ -109,7 +161,7 @@ pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
         }
         for (index, recorded) in steps.states.get(&k).into_iter().flatten() {
             let state: State = decode_at(recorded, *index)?;
-            let expected = convert::state(plant.report(), sensors, &state.active_controller);
+            let expected = plant.state(sensors, &state.active_controller);
             if let Some(detail) = compare(&expected, &recorded.data)? {
                 result.divergence = Some(divergence(*index, recorded, k, detail));
                 break;
@@ -123,7 +175,7 @@ pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
         let Some((index, next)) = steps.ground_truths.get(&(k + 1)) else {
             break;
         };
-        let next_truth: GroundTruth = decode_at(next, *index)?;
+        let next_truth: P::Truth = decode_at(next, *index)?;
         let commands = steps.commands.get(&k).map_or(&[][..], Vec::as_slice);
         let command = match applied_command(&next_truth, commands, k, &torques) {
             Ok(command) => command,
@@ -133,7 +185,7 @@ pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
             }
         };
         torques.copy_from_slice(&command.torques_nm);
-        if let Err(e) = plant.step(scenario.timing.control_period_ns, &torques) {
+        if let Err(e) = plant.advance(control_period_ns, &torques) {
             let detail = format!("the re-simulated plant failed: {e}");
             result.divergence = Some(divergence(*index, next, k + 1, detail));
             break;
@@ -167,11 +219,12 @@ struct StepMessages<'a> {
 }
 
 impl<'a> StepMessages<'a> {
-    fn of(log: &'a Log) -> Result<Self, ReplayError> {
+    /// Ground truths of type `T` on the topic of `ground_truth_suffix`.
+    fn of<T: RecordedTruth>(log: &'a Log, ground_truth_suffix: &str) -> Result<Self, ReplayError> {
         let (state_topic, command_topic, gt_topic) = (
             log.topic(keys::STATE),
             log.topic(keys::COMMAND),
-            log.topic(keys::GROUND_TRUTH),
+            log.topic(ground_truth_suffix),
         );
         let mut steps = Self {
             states: BTreeMap::new(),
@@ -187,8 +240,8 @@ impl<'a> StepMessages<'a> {
                     steps.commands.entry(command.k).or_default().push(command);
                 }
             } else if message.topic == gt_topic {
-                let truth: GroundTruth = decode_at(message, index)?;
-                steps.ground_truths.entry(truth.k).or_insert((index, message));
+                let truth: T = decode_at(message, index)?;
+                steps.ground_truths.entry(truth.k()).or_insert((index, message));
             }
         }
         Ok(steps)
@@ -197,13 +250,18 @@ impl<'a> StepMessages<'a> {
 
 /// The command applied over step `k`, as the plant's ground truth `k+1` names it: a recorded
 /// command of that controller with exactly the applied torques, or a hold of `previous`.
-fn applied_command(recorded: &GroundTruth, commands: &[Command], k: u64, previous: &[f64]) -> Result<Command, String> {
-    let controller = recorded.controller_id.as_deref().unwrap_or("");
+fn applied_command(
+    recorded: &impl RecordedTruth,
+    commands: &[Command],
+    k: u64,
+    previous: &[f64],
+) -> Result<Command, String> {
+    let controller = recorded.controller_id().unwrap_or("");
     if controller.is_empty() {
-        if !bitwise_eq(&recorded.torques_nm, previous) {
+        if !bitwise_eq(recorded.torques_nm(), previous) {
             return Err(format!(
                 "held step: applied torques {:?} differ from the previous ones {previous:?}",
-                recorded.torques_nm
+                recorded.torques_nm()
             ));
         }
         return Ok(Command {
@@ -216,14 +274,14 @@ fn applied_command(recorded: &GroundTruth, commands: &[Command], k: u64, previou
     }
     commands
         .iter()
-        .find(|c| c.controller_id == controller && bitwise_eq(&c.torques_nm, &recorded.torques_nm))
+        .find(|c| c.controller_id == controller && bitwise_eq(&c.torques_nm, recorded.torques_nm()))
         .cloned()
         .ok_or_else(|| {
             let of_controller = commands.iter().filter(|c| c.controller_id == controller).count();
             format!(
                 "no recorded command for step {k} from {controller:?} has the applied torques {:?} \
                  ({of_controller} recorded command(s) from it for this step)",
-                recorded.torques_nm
+                recorded.torques_nm()
             )
         })
 }
@@ -286,9 +344,9 @@ fn first_difference(path: &str, expected: &serde_json::Value, got: &serde_json::
     }
 }
 
-/// The scenario attached to the log.
-pub fn recorded_scenario(log: &Log) -> Result<Scenario, ReplayError> {
-    Scenario::from_source(log.header.scenario_source.clone(), Path::new(&log.header.scenario_file)).map_err(|e| {
+/// The scenario attached to the log (planar or 3-D).
+pub fn recorded_scenario(log: &Log) -> Result<AnyScenario, ReplayError> {
+    AnyScenario::from_source(log.header.scenario_source.clone(), Path::new(&log.header.scenario_file)).map_err(|e| {
         ReplayError::Scenario {
             file: log.header.scenario_file.clone(),
             source: Box::new(e),
@@ -301,14 +359,26 @@ pub fn recorded_scenario(log: &Log) -> Result<Scenario, ReplayError> {
 pub fn view(log: &Log, sinks: &ViewerSinks, options: &ViewerOptions) -> Result<u64, ReplayError> {
     let description = description(log)?;
     let mut viewer = RunViewer::new(&description, sinks, options)?;
-    let (gt_topic, event_topic) = (log.topic(keys::GROUND_TRUTH), log.topic(keys::EVENT));
+    let gt_topic = log.topic(keys::ground_truth_suffix(description.space));
+    let event_topic = log.topic(keys::EVENT);
     let mut logged = 0;
     for (index, message) in log.messages.iter().enumerate() {
         if message.topic == gt_topic {
-            let gt: GroundTruth = decode_at(message, index)?;
-            if viewer.wants(gt.k) {
-                viewer.log_ground_truth(&gt)?;
-                logged += 1;
+            match description.space {
+                Space::Planar => {
+                    let gt: GroundTruth = decode_at(message, index)?;
+                    if viewer.wants(gt.k) {
+                        viewer.log_ground_truth(&gt)?;
+                        logged += 1;
+                    }
+                }
+                Space::Spatial => {
+                    let gt: SpatialGroundTruth = decode_at(message, index)?;
+                    if viewer.wants(gt.k) {
+                        viewer.log_spatial_ground_truth(&gt)?;
+                        logged += 1;
+                    }
+                }
             }
         } else if message.topic == event_topic {
             let event: Event = decode_at(message, index)?;

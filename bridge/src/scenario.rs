@@ -331,7 +331,7 @@ pub struct Scenario {
 pub enum SpecError {
     #[error("description: must be one non-empty line")]
     Description,
-    #[error("plant: this command needs a planar scenario (3-D scenarios, plant = \"spatial\", run with `handsim sim` only: the bus does not carry them yet)")]
+    #[error("plant = \"spatial\": a planar scenario is needed here (`AnyScenario` loads both kinds)")]
     NotPlanar,
     #[error("name = {name:?}: must be non-empty and made of letters, digits, '-', '_' and '.' (it names the output directory)")]
     Name { name: String },
@@ -574,6 +574,14 @@ impl AnyScenario {
         match self {
             Self::Planar(s) => &s.timing,
             Self::Spatial(s) => &s.timing,
+        }
+    }
+
+    /// The ids of the controllers the scenario names (a 3-D scenario has one).
+    pub fn controller_ids(&self) -> Vec<String> {
+        match self {
+            Self::Planar(s) => s.controller_ids(),
+            Self::Spatial(_) => vec![PRIMARY_CONTROLLER.to_string()],
         }
     }
 

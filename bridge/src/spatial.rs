@@ -24,8 +24,11 @@ use std::time::Instant;
 use handsim_controller::paper002::{self, Paper002, Paper002Error, Paper002Gains, SpatialObservation};
 use handsim_plant::spatial::{InitialSpec, Model, ModelSpec, Plant, StepReport};
 use handsim_plant::Stabilization;
+use handsim_schemas::{Sensors, Space, State};
 use serde::Deserialize;
 
+use crate::bus::controller_service::BusLaw;
+use crate::bus::{convert, BusError};
 use crate::locate::SourceMap;
 use crate::record::{self, RecordedReport, ResidualMax, RowLayout};
 use crate::run::{self, Progress, RunError, RunOptions, RunResult, StepFailure};
@@ -91,6 +94,13 @@ impl<'a> From<&'a SpatialScenario> for crate::output::RunHeader<'a> {
 }
 
 impl SpatialScenario {
+    /// What a 3-D plant shows its controller on the bus: the object's full motion (paper 002's
+    /// law needs it).
+    pub const SENSORS: Sensors = Sensors {
+        object_position: true,
+        object_angle: true,
+    };
+
     /// Validates 3-D scenario text (`plant = "spatial"`); `path` names it in errors.
     ///
     /// Validation builds the model, the plant at its initial state and the controller, and
@@ -239,6 +249,28 @@ fn paper002_signals(c: &paper002::Command) -> Vec<(String, f64)> {
     let failing = c.checks.iter().filter(|r| !r.holds()).count();
     out.push(("rank_conditions_failing".into(), failing as f64));
     out
+}
+
+impl BusLaw for SpatialController {
+    fn space(&self) -> Space {
+        Space::Spatial
+    }
+    fn reset(&mut self) {
+        match self {
+            SpatialController::Zero => {}
+            SpatialController::Paper002(law) => law.reset(),
+        }
+    }
+    fn answer(
+        &mut self,
+        state: &State,
+        torques_nm: &mut [f64],
+        signals: &mut Vec<(String, f64)>,
+    ) -> Result<(), BusError> {
+        let observation = convert::spatial::observation(state)?;
+        *signals = self.step(&observation, torques_nm)?;
+        Ok(())
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

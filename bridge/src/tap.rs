@@ -28,7 +28,7 @@ use std::sync::mpsc::{self, Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use handsim_schemas::{keys, Description, Event, GroundTruth};
+use handsim_schemas::{keys, Description, Event, GroundTruth, SpatialGroundTruth};
 use thiserror::Error;
 use zenoh::Wait;
 
@@ -88,6 +88,7 @@ struct Tapped {
 
 enum ViewerInput {
     GroundTruth(Box<GroundTruth>),
+    SpatialGroundTruth(Box<SpatialGroundTruth>),
     Event(Event),
     RoundTrip { k: u64, time_ns: u64, round_trip_ns: u64 },
 }
@@ -278,6 +279,10 @@ impl ViewerFeed {
                 Ok(gt) => ViewerInput::GroundTruth(Box::new(gt)),
                 Err(_) => return,
             },
+            keys::GROUND_TRUTH_SPATIAL if self.wants(k) => match decode::<SpatialGroundTruth>(&tapped.payload) {
+                Ok(gt) => ViewerInput::SpatialGroundTruth(Box::new(gt)),
+                Err(_) => return,
+            },
             keys::EVENT => match decode::<Event>(&tapped.payload) {
                 Ok(event) => ViewerInput::Event(event),
                 Err(_) => return,
@@ -334,6 +339,7 @@ fn lower_this_thread_priority() {
 fn show(rx: Receiver<ViewerInput>, mut viewer: RunViewer) -> Result<FinishReport, ViewerError> {
     let logged = rx.iter().try_for_each(|input| match input {
         ViewerInput::GroundTruth(gt) => viewer.log_ground_truth(&gt),
+        ViewerInput::SpatialGroundTruth(gt) => viewer.log_spatial_ground_truth(&gt),
         ViewerInput::Event(event) => viewer.log_event(&event),
         ViewerInput::RoundTrip {
             k,

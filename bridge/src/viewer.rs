@@ -76,6 +76,12 @@
 //!
 //! The blueprint (sent with the recording) shows the scene and the events beside a grid of
 //! time-series views, one per `series/<group>`, on the `sim_time` timeline.
+//!
+//! A 3-D plant's run ([`Space::Spatial`]) has a 3-D scene and series of its own, logged from
+//! [`SpatialGroundTruth`] by [`RunViewer::log_spatial_ground_truth`]: see [`spatial`]; events
+//! and round trips are as above.
+
+mod spatial;
 
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::PathBuf;
@@ -83,7 +89,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use handsim_schemas::{ContactTruth, Description, Event, FinishReason, GroundTruth, ObjectGeometry};
+use handsim_schemas::{
+    ContactTruth, Description, Event, FinishReason, GroundTruth, ObjectGeometry, Space, SpatialGroundTruth,
+};
 use rerun::blueprint::{
     Blueprint, ContainerLike, Grid, Horizontal, Spatial2DView, TextLogView, TimePanel, TimeSeriesView, Vertical,
 };
@@ -219,6 +227,8 @@ pub enum ViewerError {
         #[source]
         source: RecordingStreamError,
     },
+    #[error("a {got:?} ground truth given to the view of a {space:?} plant")]
+    WrongSpace { space: Space, got: Space },
     #[error("{path} not closed within {timeout:?}: it may lack its footer")]
     RrdTimeout { path: PathBuf, timeout: Duration },
 }
@@ -253,6 +263,8 @@ pub struct RunViewer {
     round_trip: Series,
     /// Largest round trip since the last logged one.
     round_trip_window_ns: Option<u64>,
+    /// The scene of a 3-D plant (`None`: planar, the fields above draw it).
+    spatial: Option<spatial::SpatialScene>,
 }
 
 impl RunViewer {
@@ -299,7 +311,10 @@ impl RunViewer {
             .recording_name(options.recording_name.as_str())
             // The .rrd is a run output: the `RERUN=off` environment switch must not drop it.
             .enabled(true)
-            .with_blueprint(blueprint());
+            .with_blueprint(match description.space {
+                Space::Planar => blueprint(),
+                Space::Spatial => spatial::blueprint(),
+            });
         let live = match live_uri {
             Some(uri) => {
                 let (sink, link) = LiveSink::start(uri)?;
@@ -357,6 +372,7 @@ impl RunViewer {
             ],
             round_trip: Series::new("series/lockstep/round_trip_us", "round trip (window max) [µs]", c0, 1.5),
             round_trip_window_ns: None,
+            spatial: (description.space == Space::Spatial).then(|| spatial::SpatialScene::new(description)),
         })
     }
 
@@ -376,6 +392,12 @@ impl RunViewer {
     pub fn log_ground_truth(&mut self, gt: &GroundTruth) -> Result<(), ViewerError> {
         if !self.wants(gt.k) {
             return Ok(());
+        }
+        if self.spatial.is_some() {
+            return Err(ViewerError::WrongSpace {
+                space: Space::Spatial,
+                got: Space::Planar,
+            });
         }
         self.set_time(gt.k, gt.time_ns);
         self.log_fingers(gt)?;
@@ -411,6 +433,22 @@ impl RunViewer {
             series.log(rec, value)?;
         }
         Ok(())
+    }
+
+    /// A 3-D plant's ground truth of step `k` ⇒ its scene and series (see [`spatial`]), like
+    /// [`Self::log_ground_truth`] for planar plants.
+    pub fn log_spatial_ground_truth(&mut self, gt: &SpatialGroundTruth) -> Result<(), ViewerError> {
+        if !self.wants(gt.k) {
+            return Ok(());
+        }
+        self.set_time(gt.k, gt.time_ns);
+        let Some(scene) = self.spatial.as_mut() else {
+            return Err(ViewerError::WrongSpace {
+                space: Space::Planar,
+                got: Space::Spatial,
+            });
+        };
+        scene.log(&self.rec, gt, self.force_arrow_m_per_n)
     }
 
     /// One event as a `TextLog` row at its own step/time.

@@ -11,7 +11,7 @@ use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use handsim_bridge::bus::codec::encode;
-use handsim_bridge::bus::controller_service::{self, ControllerOptions};
+use handsim_bridge::bus::controller_service::{self, ControllerOptions, Planar};
 use handsim_bridge::bus::{BusConfig, Role};
 use handsim_bridge::cosim::{self, PlantRunOptions};
 use handsim_bridge::Scenario;
@@ -234,7 +234,7 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
         idle_timeout: Some(Duration::from_secs(20)),
         ..ControllerOptions::default()
     };
-    let answered = controller_service::run(&session, &mut law, joints, &options).map(|c| c.answered);
+    let answered = controller_service::run(&session, &mut Planar(&mut law), joints, &options).map(|c| c.answered);
     session.close().wait().unwrap();
     let result = plant.join().unwrap().unwrap();
     let steps = scenario.timing.steps;

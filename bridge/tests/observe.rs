@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 use handsim_bridge::bus::codec::{decode, encode};
 use handsim_bridge::mcap_log::{self, LogWriter};
 use handsim_bridge::viewer;
-use handsim_schemas::{keys, Command, State};
+use handsim_schemas::{keys, Command, SpatialGroundTruth, State};
 use serde_json::Value;
 
 const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
@@ -153,9 +153,9 @@ fn replay_verify_passes_on_the_recorded_run() {
     );
 }
 
-/// A copy of the recorded log with `edit` applied to every payload of `suffix`.
-fn tampered(name: &str, suffix: &str, edit: impl Fn(&[u8]) -> Option<Vec<u8>>) -> PathBuf {
-    let log = mcap_log::read(&recorded_run().join("run.mcap")).unwrap();
+/// A copy of the log `source` with `edit` applied to every payload of `suffix`.
+fn tampered(source: &Path, name: &str, suffix: &str, edit: impl Fn(&[u8]) -> Option<Vec<u8>>) -> PathBuf {
+    let log = mcap_log::read(source).unwrap();
     let path = temp_dir(name).join("run.mcap");
     let mut w = LogWriter::create(&path, &log.header).unwrap();
     let target = log.topic(suffix);
@@ -188,25 +188,35 @@ fn verify_fails(path: &Path, expected: &[&str]) {
 #[test]
 fn replay_verify_finds_a_tampered_command() {
     // One torque of command 1000, one ulp off.
-    let path = tampered("tampered-command", keys::COMMAND, |data| {
-        let mut c: Command = decode(data).unwrap();
-        (c.k == 1000).then(|| {
-            c.torques_nm[0] = f64::from_bits(c.torques_nm[0].to_bits() + 1);
-            encode(&c).unwrap()
-        })
-    });
+    let path = tampered(
+        &recorded_run().join("run.mcap"),
+        "tampered-command",
+        keys::COMMAND,
+        |data| {
+            let mut c: Command = decode(data).unwrap();
+            (c.k == 1000).then(|| {
+                c.torques_nm[0] = f64::from_bits(c.torques_nm[0].to_bits() + 1);
+                encode(&c).unwrap()
+            })
+        },
+    );
     verify_fails(&path, &["DIVERGES", "(step 1001)", "no recorded command for step 1000"]);
 }
 
 #[test]
 fn replay_verify_finds_a_tampered_state() {
-    let path = tampered("tampered-state", keys::STATE, |data| {
-        let mut s: State = decode(data).unwrap();
-        (s.k == 500).then(|| {
-            s.qdot_rad_per_s[3] += 1e-12;
-            encode(&s).unwrap()
-        })
-    });
+    let path = tampered(
+        &recorded_run().join("run.mcap"),
+        "tampered-state",
+        keys::STATE,
+        |data| {
+            let mut s: State = decode(data).unwrap();
+            (s.k == 500).then(|| {
+                s.qdot_rad_per_s[3] += 1e-12;
+                encode(&s).unwrap()
+            })
+        },
+    );
     verify_fails(&path, &["DIVERGES", "(step 500)", "qdot_rad_per_s[3]"]);
 }
 
@@ -553,4 +563,100 @@ fn run_with_viewer_spawns_rerun_and_completes_when_the_viewer_never_listens() {
     let summary: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"].as_u64(), Some(400), "{summary}");
     assert_rrd_verified(&out_dir.join("run.rrd"));
+}
+
+/// Paper 002's m = 7 case through the bus: `handsim run` (plant and controller processes) gives
+/// `handsim sim`'s trajectory bit for bit; its MCAP log (read by the Python reader) holds the
+/// 3-D ground truth with its schema, `replay --verify` re-simulates it and finds a tampered
+/// ground truth; its .rrd has the 3-D scene and series.
+#[test]
+fn a_3d_run_over_the_bus_is_the_sim_run_and_its_log_and_rrd_read_back() {
+    let scenario = repo("scenarios/paper002-4-and-3-dof-fingers-null-motion.toml");
+    let dir = temp_dir("spatial");
+    for command in ["run", "sim"] {
+        let out = tool(
+            HANDSIM,
+            &[
+                command,
+                scenario.to_str().unwrap(),
+                "--out",
+                dir.join(command).to_str().unwrap(),
+                "--quiet",
+            ],
+        );
+        assert!(out.status.success(), "handsim {command}: {}", text(&out));
+    }
+    let trajectory = |run: &str| std::fs::read(dir.join(run).join("trajectory.csv")).unwrap();
+    assert!(
+        trajectory("run") == trajectory("sim"),
+        "the bus run's trajectory differs from sim's"
+    );
+
+    let path = dir.join("run/run.mcap");
+    let got = python_mcap("full", &path);
+    let log = mcap_log::read(&path).unwrap();
+    let steps = 2000;
+    for suffix in [keys::STATE, keys::COMMAND, keys::GROUND_TRUTH_SPATIAL] {
+        assert_eq!(
+            got["counts"][log.topic(suffix)].as_u64(),
+            Some(steps + 1),
+            "{suffix}: {}",
+            got["counts"]
+        );
+    }
+    assert_eq!(
+        got["counts"].get(log.topic(keys::GROUND_TRUTH)),
+        None,
+        "no planar ground truth"
+    );
+    assert_eq!(got["schemas"]["handsim.ground_truth_spatial"], "jsonschema");
+    assert_eq!(got["encodings"][log.topic(keys::GROUND_TRUTH_SPATIAL)], "msgpack");
+
+    let out = tool(HANDSIM, &["replay", "--verify", path.to_str().unwrap()]);
+    let t = text(&out);
+    assert!(out.status.success(), "{t}");
+    assert!(
+        t.contains(&format!(
+            "verified bit for bit: {} states, {} ground truths, {steps} steps",
+            steps + 1,
+            steps + 1
+        )),
+        "{t}"
+    );
+    // The object's orientation at step 700, one ulp off: the re-simulation sees it.
+    let tampered = tampered(&path, "spatial-tampered", keys::GROUND_TRUTH_SPATIAL, |data| {
+        let mut gt: SpatialGroundTruth = decode(data).unwrap();
+        (gt.k == 700).then(|| {
+            gt.object.orientation_wxyz[2] = f64::from_bits(gt.object.orientation_wxyz[2].to_bits() + 1);
+            encode(&gt).unwrap()
+        })
+    });
+    verify_fails(&tampered, &["DIVERGES", "(step 700)", "object.orientation_wxyz[2]"]);
+
+    let rrd = dir.join("run/run.rrd");
+    assert_rrd_verified(&rrd);
+    let entities = rrd_entities(&rrd);
+    // 1 ms period at 60 Hz: every 17th step, k = 0, 17, …, 1989.
+    let logged = steps / 17 + 1;
+    for entity in [
+        "scene/object",
+        "scene/fingers/left/links",
+        "scene/fingers/right/tip",
+        "scene/contacts/left/frame",
+        "scene/contacts/right/normal_force",
+        "scene/contacts/right/tangential_force",
+        "series/force/left/f_n",
+        "series/eta/right/psi",
+        "series/residuals/no_spin",
+    ] {
+        assert_eq!(
+            entities[entity]["rows"].as_u64(),
+            Some(logged),
+            "{entity}: {}",
+            entities[entity]
+        );
+    }
+    // The law's signals come with the commands: none at k = 0.
+    assert_eq!(entities["series/v_n/1/v_n_d"]["rows"].as_u64(), Some(logged - 1));
+    assert!(entities["events"]["rows"].as_u64() >= Some(2), "{}", entities["events"]);
 }

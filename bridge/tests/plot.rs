@@ -35,6 +35,7 @@ fn description(object: ObjectKind) -> Description {
             faces: vec![],
         },
         sensors: Sensors::default(),
+        space: handsim_schemas::Space::Planar,
     }
 }
 

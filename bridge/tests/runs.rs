@@ -321,7 +321,7 @@ fn cli_sim_passes_with_default_outputs() {
 /// summary by serde_json; and `handsim run` refuses it with the reason (the bus does not
 /// carry 3-D plants yet).
 #[test]
-fn cli_sim_runs_a_3d_scenario_and_run_refuses_it_clearly() {
+fn cli_sim_runs_a_3d_scenario_and_planar_laws_are_refused_for_it() {
     let dir = temp_dir("cli-spatial");
     let scenario = scenarios_dir().join("paper002-two-3dof-fingers-rolling.toml");
     let out = handsim()
@@ -361,13 +361,14 @@ fn cli_sim_runs_a_3d_scenario_and_run_refuses_it_clearly() {
     let no_spin = summary["max_residuals"]["no_spin_max_rad_per_s"].as_f64().unwrap();
     assert!(no_spin < 1e-12, "{no_spin}");
 
-    let out = handsim().args(["run", scenario.to_str().unwrap()]).output().unwrap();
+    // Planar laws do not drive a 3-D plant: said before anything starts.
+    let out = handsim()
+        .args(["controller", "--scenario", scenario.to_str().unwrap(), "--law", "zero"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        stderr.contains("plant: this command needs a planar scenario"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("a 3-D scenario runs its own [controller]"), "{stderr}");
 }
 
 #[test]

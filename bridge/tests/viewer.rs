@@ -78,6 +78,7 @@ fn description() -> Description {
             object_position: true,
             object_angle: false,
         },
+        space: handsim_schemas::Space::Planar,
     }
 }
 

@@ -23,6 +23,7 @@ pub const STATE: &str = "state";
 pub const COMMAND: &str = "command";
 pub const EVENT: &str = "event";
 pub const GROUND_TRUTH: &str = "ground_truth";
+pub const GROUND_TRUTH_SPATIAL: &str = "ground_truth_spatial";
 pub const CONTROL_ACTIVE: &str = "control/active";
 pub const CONTROLLERS: &str = "controllers";
 pub const PLANT: &str = "plant";
@@ -50,6 +51,21 @@ pub fn event(session: &str) -> String {
 /// `handsim/<s>/ground_truth`.
 pub fn ground_truth(session: &str) -> String {
     key(session, GROUND_TRUTH)
+}
+/// `handsim/<s>/ground_truth_spatial` (3-D plants).
+pub fn ground_truth_spatial(session: &str) -> String {
+    key(session, GROUND_TRUTH_SPATIAL)
+}
+/// The ground-truth key suffix of a plant of `space`.
+pub fn ground_truth_suffix(space: crate::Space) -> &'static str {
+    match space {
+        crate::Space::Planar => GROUND_TRUTH,
+        crate::Space::Spatial => GROUND_TRUTH_SPATIAL,
+    }
+}
+/// The ground-truth key of a plant of `space`.
+pub fn ground_truth_of(space: crate::Space, session: &str) -> String {
+    key(session, ground_truth_suffix(space))
 }
 /// `handsim/<s>/control/active`: swap requests ([`ActivateRequest`](crate::ActivateRequest)).
 pub fn control_active(session: &str) -> String {

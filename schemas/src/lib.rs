@@ -21,7 +21,8 @@
 //! waits for a controller's liveliness token on [`keys::controller_token`], then per step:
 //! [`State`] `k` on [`keys::state`] → the active controller answers one [`Command`] for `k` on
 //! [`keys::command`] → the plant integrates one control period with those torques held and
-//! publishes [`GroundTruth`] `k+1` on [`keys::ground_truth`] and [`State`] `k+1`. Everything
+//! publishes [`GroundTruth`] `k+1` on [`keys::ground_truth`] (a 3-D plant:
+//! [`SpatialGroundTruth`] on [`keys::ground_truth_spatial`]) and [`State`] `k+1`. Everything
 //! noteworthy (rejected commands, controller changes, contact changes, the end) is an
 //! [`Event`] on [`keys::event`]. A controller answers a state only when `State::active_controller`
 //! is its own id; a change of that id at step `k` tells the new controller it takes over at `k`.
@@ -53,6 +54,7 @@ pub fn all_schemas() -> Vec<(&'static str, schemars::Schema)> {
         ("command", schemars::schema_for!(Command)),
         ("event", schemars::schema_for!(Event)),
         ("ground_truth", schemars::schema_for!(GroundTruth)),
+        ("ground_truth_spatial", schemars::schema_for!(SpatialGroundTruth)),
         ("activate_request", schemars::schema_for!(ActivateRequest)),
     ]
 }

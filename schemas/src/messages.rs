@@ -26,6 +26,22 @@ pub struct Description {
     pub object_geometry: ObjectGeometry,
     /// Which object measurements [`State`] carries.
     pub sensors: Sensors,
+    /// Planar (paper 000/001: x–y plane, angles about z) or 3-D (paper 002). Decoders of
+    /// planar-only plants without this field read `planar`.
+    #[serde(default)]
+    pub space: Space,
+}
+
+/// The space a plant lives in: it says which object fields [`State`] fills and which
+/// ground-truth message the plant publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Space {
+    /// `State::object_position_m` / `object_angle_rad`; [`GroundTruth`] on `ground_truth`.
+    #[default]
+    Planar,
+    /// `State::object_3d`; [`SpatialGroundTruth`] on `ground_truth_spatial`.
+    Spatial,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -69,6 +85,8 @@ pub enum ObjectKind {
     Pivoted,
     /// Free body with two parallel faces (paper 001 §5).
     Slab,
+    /// Free sphere in 3-D (paper 002); `ObjectGeometry::radius_m` is its radius.
+    Sphere,
 }
 
 /// The object sensors of the scenario.
@@ -76,7 +94,8 @@ pub enum ObjectKind {
 pub struct Sensors {
     /// `State::object_position_m` is given (object centre, or the pivot).
     pub object_position: bool,
-    /// `State::object_angle_rad` and `object_angular_velocity_rad_per_s` are given.
+    /// `State::object_angle_rad` and `object_angular_velocity_rad_per_s` are given
+    /// (3-D: the orientation and angular velocity of `State::object_3d`).
     pub object_angle: bool,
 }
 
@@ -102,6 +121,22 @@ pub struct State {
     pub object_angle_rad: Option<f64>,
     /// Object angular velocity; `nil` without an angle sensor.
     pub object_angular_velocity_rad_per_s: Option<f64>,
+    /// 3-D plants ([`Space::Spatial`]): the object's measured motion; `nil` for planar plants
+    /// (and missing in what older planar plants publish).
+    #[serde(default)]
+    pub object_3d: Option<ObjectState3d>,
+}
+
+/// The motion of a 3-D object in the world frame; a part is `nil` without its sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
+pub struct ObjectState3d {
+    /// Centre of the object (position sensor).
+    pub position_in_world_m: Option<[f64; 3]>,
+    pub velocity_in_world_m_per_s: Option<[f64; 3]>,
+    /// Unit quaternion `[w, x, y, z]`, object frame to world (angle sensor).
+    pub orientation_wxyz: Option<[f64; 4]>,
+    pub angular_velocity_in_world_rad_per_s: Option<[f64; 3]>,
 }
 
 /// Torques answering [`State`] `k`, published by a controller on `handsim/<s>/command`.
@@ -330,6 +365,85 @@ pub struct ResidualTruth {
     pub velocity_max_m_per_s: f64,
     /// Largest |slip velocity| over contacts in contact.
     pub no_slip_max_m_per_s: f64,
+}
+
+/// The full state of a 3-D plant after step `k`, for recording: published on
+/// `handsim/<s>/ground_truth_spatial` just before [`State`] `k`. Never shown to controllers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
+pub struct SpatialGroundTruth {
+    pub k: u64,
+    pub time_ns: u64,
+    pub q_rad: Vec<f64>,
+    pub qdot_rad_per_s: Vec<f64>,
+    /// Torques held over the period that ended at this state (zeros at `k = 0`).
+    pub torques_nm: Vec<f64>,
+    /// Who commanded `torques_nm` (`nil` at `k = 0`).
+    pub controller_id: Option<String>,
+    pub object: ObjectTruth3d,
+    /// One per finger.
+    pub tips: Vec<SpatialTipTruth>,
+    /// One per contact, in model order.
+    pub contacts: Vec<SpatialContactTruth>,
+    /// Elastic energy, dissipation and impact losses are zero (rigid, lossless contacts).
+    pub energy: EnergyTruth,
+    pub residuals: SpatialResidualTruth,
+    /// Plant events (`contact_pulling`, `contact_pushing`) of the step that led to this state.
+    pub events: Vec<Event>,
+    /// The law's signals sent with the command applied over that step (empty for step 0).
+    pub signals: Vec<(String, f64)>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct ObjectTruth3d {
+    pub position_in_world_m: [f64; 3],
+    /// Unit quaternion `[w, x, y, z]`, object frame to world.
+    pub orientation_wxyz: [f64; 4],
+    pub velocity_in_world_m_per_s: [f64; 3],
+    pub angular_velocity_in_world_rad_per_s: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct SpatialTipTruth {
+    /// `p_j`: the finger's joint origins, base first (the links run from each to the next,
+    /// the last one to the tip centre).
+    pub joints_in_world_m: Vec<[f64; 3]>,
+    pub tip_center_in_world_m: [f64; 3],
+}
+
+/// A soft-finger contact: forces of the tip on the object in the tip's contact frame `Σ_CF`
+/// (`x_f`, `y_f = n × x_f` tangent, `n` the normal).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct SpatialContactTruth {
+    pub finger: String,
+    /// Positive = pushing.
+    pub normal_force_n: f64,
+    /// Along the contact frame's `x` and `y`.
+    pub tangential_force_n: [f64; 2],
+    pub contact_frame_x_in_world: [f64; 3],
+    /// Moment about the normal (the no-spin constraint's multiplier).
+    pub spin_moment_nm: f64,
+    /// Soft-finger cone ratio `max(|f_t|/(μ·f_N), |m_N|/(γ·f_N))`: above 1 a real contact
+    /// would slip or twist; infinite when `f_N ≤ 0` with a non-zero force.
+    pub friction_cone_ratio: f64,
+    pub contact_point_in_world_m: [f64; 3],
+    /// `n`, from the tip into the object.
+    pub normal_in_world: [f64; 3],
+    /// Montana's contact coordinates `(u_f, v_f, u_o, v_o, ψ)`.
+    pub eta: [f64; 5],
+    /// The normal constraint's value (≈ 0: the contact is holonomic).
+    pub penetration_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+pub struct SpatialResidualTruth {
+    /// Largest |holonomic constraint value|.
+    pub position_max_m: f64,
+    /// Largest |row of the constraint velocity| (m/s and rad/s rows).
+    pub velocity_max: f64,
+    pub no_slip_max_m_per_s: f64,
+    /// Largest |relative angular velocity about a contact normal|.
+    pub no_spin_max_rad_per_s: f64,
 }
 
 /// Marks every property required, `Option`s included (they stay nullable): what the plant

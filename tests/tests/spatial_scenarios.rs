@@ -141,15 +141,15 @@ fn an_unknown_signal_and_a_planar_only_key_are_refused() {
 }
 
 #[test]
-fn an_unknown_plant_kind_is_refused_and_bus_commands_refuse_3d_scenarios() {
+fn an_unknown_plant_kind_is_refused_and_the_planar_loader_refuses_3d_scenarios() {
     let src = base().replacen("plant = \"spatial\"", "plant = \"cubic\"", 1);
     let e = load_err(&src);
     assert_eq!(e.key.as_deref(), Some("plant"), "{e}");
     assert!(e.to_string().contains("\"planar\" or \"spatial\""), "{e}");
-    // The planar loader (used by `handsim run`, `plant`, `controller`) says why, not a model error.
+    // The planar loader says why, not a model error.
     let e = Scenario::from_source(base(), "scenario.toml").unwrap_err();
     assert!(matches!(&*e.problem, Problem::Spec(SpecError::NotPlanar)), "{e}");
-    assert!(e.to_string().contains("handsim sim"), "{e}");
+    assert!(e.to_string().contains("AnyScenario"), "{e}");
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! The controller service: answers the plant's states with a [`Controller`].
+//! The controller service: answers the plant's states with a [`BusLaw`] (a planar
+//! [`Controller`] or a 3-D law).
 //!
 //! ```text
 //! fetch the Description (query on handsim/<s>/description, retried) and check it
@@ -16,7 +17,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use handsim_controller::Controller;
-use handsim_schemas::{keys, Command, Description, Event, FinishReason, State, SCHEMA_VERSION};
+use handsim_schemas::{keys, Command, Description, Event, FinishReason, Space, State, SCHEMA_VERSION};
 use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
@@ -24,6 +25,44 @@ use super::codec::{decode, encode, ENCODING};
 use super::convert;
 use super::inbox::{Inbox, WaitStrategy};
 use super::BusError;
+
+/// A law the service can run: what it needs is a reset on takeover and an answer per state.
+pub trait BusLaw {
+    /// The space of the plants it is built for (checked against the description).
+    fn space(&self) -> Space;
+    /// Called when this controller (re)becomes the active one.
+    fn reset(&mut self);
+    /// State `k` ⇒ one torque per joint in `torques_nm`, and the law's named signals.
+    fn answer(
+        &mut self,
+        state: &State,
+        torques_nm: &mut [f64],
+        signals: &mut Vec<(String, f64)>,
+    ) -> Result<(), BusError>;
+}
+
+/// A planar [`Controller`] as a [`BusLaw`].
+pub struct Planar<'a>(pub &'a mut dyn Controller);
+
+impl BusLaw for Planar<'_> {
+    fn space(&self) -> Space {
+        Space::Planar
+    }
+    fn reset(&mut self) {
+        self.0.reset();
+    }
+    fn answer(
+        &mut self,
+        state: &State,
+        torques_nm: &mut [f64],
+        signals: &mut Vec<(String, f64)>,
+    ) -> Result<(), BusError> {
+        self.0.step(&convert::observation(state), torques_nm)?;
+        signals.clear();
+        signals.extend(self.0.signals().iter().map(|(n, v)| (n.to_string(), *v)));
+        Ok(())
+    }
+}
 
 #[derive(Debug, Clone)]
 pub struct ControllerOptions {
@@ -106,11 +145,17 @@ pub fn fetch_description(session: &Session, session_name: &str, timeout: Duratio
 }
 
 /// Checks a description against what this controller was built for.
-pub fn check_description(description: &Description, joint_count: usize) -> Result<(), BusError> {
+pub fn check_description(description: &Description, space: Space, joint_count: usize) -> Result<(), BusError> {
     if description.schema_version != SCHEMA_VERSION {
         return Err(BusError::Protocol(format!(
             "plant speaks schema version {}, this controller {}",
             description.schema_version, SCHEMA_VERSION
+        )));
+    }
+    if description.space != space {
+        return Err(BusError::Protocol(format!(
+            "the plant is {:?}, this controller is built for a {space:?} plant",
+            description.space
         )));
     }
     if description.joint_count as usize != joint_count {
@@ -122,10 +167,10 @@ pub fn check_description(description: &Description, joint_count: usize) -> Resul
     Ok(())
 }
 
-/// Runs `controller` against the plant of `options.session` until the run finishes.
+/// Runs `law` against the plant of `options.session` until the run finishes.
 pub fn run(
     session: &Session,
-    controller: &mut dyn Controller,
+    law: &mut dyn BusLaw,
     joint_count: usize,
     options: &ControllerOptions,
 ) -> Result<ControllerSummary, BusError> {
@@ -137,7 +182,7 @@ pub fn run(
     }
     let s = &options.session;
     let description = fetch_description(session, s, options.start_timeout)?;
-    check_description(&description, joint_count)?;
+    check_description(&description, law.space(), joint_count)?;
 
     let inbox = Arc::new(Inbox::new(options.wait));
     let _state_sub = {
@@ -226,20 +271,15 @@ pub fn run(
             continue;
         }
         if !was_active {
-            controller.reset();
+            law.reset();
             summary.takeovers += 1;
             was_active = true;
         }
         std::thread::sleep(options.answer_delay);
-        let observation = convert::observation(&state);
-        if let Err(e) = controller.step(&observation, &mut command.torques_nm) {
-            break Err(e.into());
+        if let Err(e) = law.answer(&state, &mut command.torques_nm, &mut command.signals) {
+            break Err(e);
         }
         command.k = state.k;
-        command.signals.clear();
-        command
-            .signals
-            .extend(controller.signals().iter().map(|(n, v)| (n.to_string(), *v)));
         command_pub.put(encode(&command)?).wait().map_err(BusError::zenoh)?;
         summary.answered += 1;
         summary.first_k.get_or_insert(state.k);

@@ -5,11 +5,51 @@ use handsim_controller::Observation;
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::model::{Face, Object};
 use handsim_plant::report::{ContactReport, EnergyReport, ObjectReport, ResidualReport, TipReport};
-use handsim_plant::{Model, PlantEvent, StepReport};
+use handsim_plant::{Model, Plant, PlantEvent, StepReport};
 use handsim_schemas::{
     Command, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, FingerDescription, GroundTruth,
-    ObjectGeometry, ObjectKind, ObjectTruth, ResidualTruth, Sensors, State, TipTruth, SCHEMA_VERSION,
+    ObjectGeometry, ObjectKind, ObjectTruth, ResidualTruth, Sensors, Space, State, TipTruth, SCHEMA_VERSION,
 };
+
+use super::plant_service::BusPlant;
+
+pub mod spatial;
+
+impl BusPlant for Plant {
+    type Report = StepReport;
+    type Truth = GroundTruth;
+    const SPACE: Space = Space::Planar;
+
+    fn joint_count(&self) -> usize {
+        self.model().joint_count()
+    }
+    fn report(&self) -> &StepReport {
+        Plant::report(self)
+    }
+    fn step_and_time_ns(&self) -> (u64, u64) {
+        (Plant::report(self).step, Plant::report(self).time_ns)
+    }
+    fn advance(&mut self, period_ns: u64, torques_nm: &[f64]) -> Result<u64, String> {
+        self.step(period_ns, torques_nm)
+            .map(|r| r.step)
+            .map_err(|e| e.to_string())
+    }
+    fn state(&self, sensors: Sensors, active_controller: &str) -> State {
+        state(Plant::report(self), sensors, active_controller)
+    }
+    fn events(&self) -> Vec<Event> {
+        Plant::report(self).events.iter().map(event).collect()
+    }
+    fn ground_truth(&self, torques_nm: &[f64], command: Option<&Command>) -> GroundTruth {
+        let report = Plant::report(self);
+        ground_truth(
+            report,
+            joints_in_world(self.model(), &report.q_rad),
+            torques_nm,
+            command,
+        )
+    }
+}
 
 /// Joint `j` (0-based) of finger `finger` ⇒ its name on the bus, `"<finger>.q<j+1>"`.
 pub fn joint_name(finger: &str, j: usize) -> String {
@@ -52,6 +92,7 @@ pub fn description(
         object: object_kind(&model.object),
         object_geometry: object_geometry(&model.object),
         sensors,
+        space: Space::Planar,
     }
 }
 
@@ -106,6 +147,7 @@ pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> 
         object_position_m: object.filter(|_| sensors.object_position).map(|o| o.position_m),
         object_angle_rad: angle(|o| o.angle_rad),
         object_angular_velocity_rad_per_s: angle(|o| o.angular_velocity_rad_per_s),
+        object_3d: None,
     }
 }
 
@@ -165,7 +207,6 @@ pub fn event(e: &PlantEvent) -> Event {
     }
 }
 
-/// A report, the torques held over the step that led to it and who sent them ⇒ ground truth.
 /// What the plant applied and reached over one step ⇒ its ground truth. `joints_in_world_m` is
 /// [`joints_in_world`] of the report's `q`; `command` is the one whose signals are recorded (the
 /// torques may be held ones).

@@ -5,7 +5,8 @@
 //! * [`convert`] — plant/controller types ⇄ schema messages;
 //! * [`inbox`] — what Zenoh callbacks deliver, and the blocking / busy-polling wait on it;
 //! * [`plant_service`] — publishes description and states, runs the lockstep loop;
-//! * [`controller_service`] — answers states with a [`handsim_controller::Controller`];
+//! * [`controller_service`] — answers states with a law (a planar
+//!   [`handsim_controller::Controller`] or paper 002's 3-D one);
 //! * [`stats`] — round-trip percentiles.
 
 pub mod codec;
@@ -34,6 +35,8 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Controller(#[from] handsim_controller::ControllerError),
+    #[error("controller: {0}")]
+    Paper002(#[from] handsim_controller::paper002::Paper002Error),
     /// The plant's liveliness token disappeared (its process exited or was killed).
     #[error("the plant is gone: {0}")]
     PlantGone(String),

@@ -50,15 +50,15 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use handsim_plant::{Plant, StepReport};
-use handsim_schemas::{keys, ActivateRequest, Command, Description, Event, FinishReason, RejectReason, Sensors};
+use handsim_schemas::{
+    keys, ActivateRequest, Command, Description, Event, FinishReason, RejectReason, Sensors, Space, State,
+};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
 use super::codec::{decode, encode, ENCODING};
-use super::convert;
 use super::inbox::{Inbox, WaitStrategy};
 use super::stats::LatencyRecord;
 use super::BusError;
@@ -204,6 +204,29 @@ enum Fault {
     Deadline(String),
 }
 
+/// What the lockstep needs of a plant: the planar and the 3-D one implement it (in
+/// [`convert`]), the bus messages being the only thing that differs.
+pub trait BusPlant {
+    /// What the plant reports after each step (the recording hook's input).
+    type Report: Clone;
+    /// Its ground-truth message ([`keys::ground_truth`] or [`keys::ground_truth_spatial`]).
+    type Truth: serde::Serialize;
+    const SPACE: Space;
+    fn joint_count(&self) -> usize;
+    fn report(&self) -> &Self::Report;
+    /// Steps taken and the simulation time of the current report.
+    fn step_and_time_ns(&self) -> (u64, u64);
+    /// Torques held over `period_ns` ⇒ the new step index, or why the plant cannot go on.
+    fn advance(&mut self, period_ns: u64, torques_nm: &[f64]) -> Result<u64, String>;
+    /// Current report ⇒ what the controller may see of it, through `sensors`.
+    fn state(&self, sensors: Sensors, active_controller: &str) -> State;
+    /// The plant events of the step that led to the current report.
+    fn events(&self) -> Vec<Event>;
+    /// Current report, the torques held over the step that led to it and the command that
+    /// sent them (whose signals are recorded) ⇒ the ground truth.
+    fn ground_truth(&self, torques_nm: &[f64], command: Option<&Command>) -> Self::Truth;
+}
+
 pub struct PlantService {
     options: PlantOptions,
     description: Description,
@@ -256,7 +279,7 @@ impl PlantService {
                 .map_err(BusError::zenoh)
         };
         let state_pub = publisher(keys::state(s))?;
-        let ground_truth_pub = publisher(keys::ground_truth(s))?;
+        let ground_truth_pub = publisher(keys::ground_truth_of(description.space, s))?;
         let ground_truth_wanted = Arc::new(AtomicBool::new(false));
         {
             let wanted = ground_truth_wanted.clone();
@@ -355,39 +378,34 @@ impl PlantService {
     /// Runs the lockstep to the end (or to a fault policy's stop). `on_step` sees every
     /// report with the accepted command answering it, k = 0 … steps (recording hook, called
     /// on the lockstep thread: keep it cheap).
-    pub fn run(
+    pub fn run<P: BusPlant>(
         mut self,
-        plant: &mut Plant,
-        mut on_step: impl FnMut(&StepReport, &Command),
+        plant: &mut P,
+        mut on_step: impl FnMut(&P::Report, &Command),
     ) -> Result<RunSummary, BusError> {
-        let joint_count = plant.model().joint_count();
-        if joint_count != self.description.joint_count as usize {
-            return Err(BusError::Protocol(
-                "description and plant disagree on the joint count".into(),
-            ));
+        let joint_count = plant.joint_count();
+        if joint_count != self.description.joint_count as usize || P::SPACE != self.description.space {
+            return Err(BusError::Protocol(format!(
+                "description ({} joints, {:?}) and plant ({joint_count} joints, {:?}) disagree",
+                self.description.joint_count,
+                self.description.space,
+                P::SPACE
+            )));
         }
-        self.wait_for_first_controller(plant.report().step)?;
+        let (mut k, _) = plant.step_and_time_ns();
+        self.wait_for_first_controller(k)?;
         let start = Instant::now();
         let mut torques = vec![0.0; joint_count];
         if self.ground_truth_wanted.load(Ordering::Relaxed) {
-            self.put(
-                &self.ground_truth_pub,
-                &convert::ground_truth(
-                    plant.report(),
-                    convert::joints_in_world(plant.model(), &plant.report().q_rad),
-                    &torques,
-                    None,
-                ),
-            )?;
+            self.put(&self.ground_truth_pub, &plant.ground_truth(&torques, None))?;
         }
-        let mut k = plant.report().step;
         // Report k-1 and command k-1, handled once State k is out (off the lockstep's path).
-        let mut previous: Option<(StepReport, Command)> = None;
+        let mut previous: Option<(P::Report, Command)> = None;
         let reason = loop {
             if k > self.options.steps {
                 break FinishReason::Completed;
             }
-            let now_ns = plant.report().time_ns;
+            let (_, now_ns) = plant.step_and_time_ns();
             if let Some(i) = self.options.schedule.iter().position(|(t, _)| *t <= now_ns) {
                 let (_, id) = self.options.schedule.remove(i);
                 self.pending_swap = Some(id);
@@ -412,10 +430,7 @@ impl PlantService {
             } else {
                 let active = self.active.clone().expect("a controller is active in lockstep");
                 let published = Instant::now();
-                self.put(
-                    &self.state_pub,
-                    &convert::state(plant.report(), self.options.sensors, &active),
-                )?;
+                self.put_state(plant, &active)?;
                 self.step_outputs(plant, previous.take(), &mut on_step)?;
                 self.await_command(k, published, Some(published + self.options.deadline))?
             };
@@ -435,11 +450,11 @@ impl PlantService {
             }
             torques.copy_from_slice(&command.torques_nm);
             let report = plant.report().clone();
-            match plant.step(self.options.control_period_ns, &torques) {
-                Ok(next) => k = next.step,
-                Err(e) => {
+            match plant.advance(self.options.control_period_ns, &torques) {
+                Ok(next) => k = next,
+                Err(detail) => {
                     on_step(&report, &command);
-                    break FinishReason::PlantError { detail: e.to_string() };
+                    break FinishReason::PlantError { detail };
                 }
             }
             previous = Some((report, command));
@@ -454,26 +469,29 @@ impl PlantService {
 
     /// The by-products of the step from `previous` to the plant's current state: its plant
     /// events, its ground truth (when wanted) and the recording hook of `previous`.
-    fn step_outputs(
+    fn step_outputs<P: BusPlant>(
         &mut self,
-        plant: &Plant,
-        previous: Option<(StepReport, Command)>,
-        on_step: &mut impl FnMut(&StepReport, &Command),
+        plant: &P,
+        previous: Option<(P::Report, Command)>,
+        on_step: &mut impl FnMut(&P::Report, &Command),
     ) -> Result<(), BusError> {
         let Some((report, command)) = previous else {
             return Ok(());
         };
-        let now = plant.report();
-        for e in &now.events {
-            self.publish_event(convert::event(e))?;
+        for e in plant.events() {
+            self.publish_event(e)?;
         }
         if self.ground_truth_wanted.load(Ordering::Relaxed) {
-            let joints = convert::joints_in_world(plant.model(), &now.q_rad);
-            let gt = convert::ground_truth(now, joints, &command.torques_nm, Some(&command));
+            let gt = plant.ground_truth(&command.torques_nm, Some(&command));
             self.put(&self.ground_truth_pub, &gt)?;
         }
         on_step(&report, &command);
         Ok(())
+    }
+
+    /// Publishes State k of `plant`, addressed to `active_controller`.
+    fn put_state(&self, plant: &impl BusPlant, active_controller: &str) -> Result<(), BusError> {
+        self.put(&self.state_pub, &plant.state(self.options.sensors, active_controller))
     }
 
     fn put<T: serde::Serialize>(&self, publisher: &Publisher<'static>, message: &T) -> Result<(), BusError> {
@@ -620,11 +638,13 @@ impl PlantService {
     /// One step under policy `hold`: publishes state `k` with no active controller, handles
     /// what arrived meanwhile (without waiting), and either activates a new controller (a new
     /// token or a swap request for a live one) and waits for its command, or holds `torques`.
-    fn hold_step(&mut self, k: u64, plant: &Plant, torques: &[f64]) -> Result<Result<Command, Fault>, BusError> {
-        self.put(
-            &self.state_pub,
-            &convert::state(plant.report(), self.options.sensors, ""),
-        )?;
+    fn hold_step(
+        &mut self,
+        k: u64,
+        plant: &impl BusPlant,
+        torques: &[f64],
+    ) -> Result<Result<Command, Fault>, BusError> {
+        self.put_state(plant, "")?;
         let mut candidate = self.pending_swap.take().filter(|id| self.live.contains(id));
         while candidate.is_none() {
             let Some(input) = self.inbox.pop(Some(Instant::now())) else {
@@ -666,10 +686,7 @@ impl PlantService {
             controller_id: id.clone(),
         })?;
         let published = Instant::now();
-        self.put(
-            &self.state_pub,
-            &convert::state(plant.report(), self.options.sensors, &id),
-        )?;
+        self.put_state(plant, &id)?;
         self.await_command(k, published, Some(published + self.options.deadline))
     }
 
@@ -678,7 +695,7 @@ impl PlantService {
         &mut self,
         fault: Fault,
         k: u64,
-        plant: &Plant,
+        plant: &impl BusPlant,
         torques: &[f64],
     ) -> Result<Option<Command>, BusError> {
         let (failed, detail) = match &fault {
@@ -708,10 +725,7 @@ impl PlantService {
                     controller_id: id.clone(),
                 })?;
                 let published = Instant::now();
-                self.put(
-                    &self.state_pub,
-                    &convert::state(plant.report(), self.options.sensors, &id),
-                )?;
+                self.put_state(plant, &id)?;
                 return match self.await_command(k, published, Some(published + self.options.deadline))? {
                     Ok(command) => Ok(Some(command)),
                     Err(fault) => self.handle_fault(fault, k, plant, torques),
@@ -782,10 +796,7 @@ impl PlantService {
                     controller_id: id.clone(),
                 })?;
                 let published = Instant::now();
-                self.put(
-                    &self.state_pub,
-                    &convert::state(plant.report(), self.options.sensors, &id),
-                )?;
+                self.put_state(plant, &id)?;
                 match self.await_command(k, published, Some(published + self.options.deadline))? {
                     Ok(command) => return Ok(Some(command)),
                     Err(fault) => return self.handle_fault(fault, k, plant, torques),

@@ -46,6 +46,7 @@ fn description() -> Description {
             object_position: true,
             object_angle: false,
         },
+        space: Space::Planar,
     }
 }
 
@@ -59,6 +60,62 @@ fn state() -> State {
         object_position_m: Some([0.075, 0.21]),
         object_angle_rad: None,
         object_angular_velocity_rad_per_s: None,
+        object_3d: None,
+    }
+}
+
+fn spatial_state() -> State {
+    State {
+        object_position_m: None,
+        object_3d: Some(ObjectState3d {
+            position_in_world_m: Some([0.0, 0.1, 0.2]),
+            velocity_in_world_m_per_s: Some([1e-3, 0.0, -2e-3]),
+            orientation_wxyz: None,
+            angular_velocity_in_world_rad_per_s: None,
+        }),
+        ..state()
+    }
+}
+
+fn spatial_ground_truth() -> SpatialGroundTruth {
+    SpatialGroundTruth {
+        k: 3,
+        time_ns: 3_000_000,
+        q_rad: vec![0.1, 0.2, 0.3],
+        qdot_rad_per_s: vec![0.0, -0.1, 0.2],
+        torques_nm: vec![0.01, 0.02, 0.03],
+        controller_id: Some("paper002".into()),
+        object: ObjectTruth3d {
+            position_in_world_m: [0.0, 0.1, 0.2],
+            orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
+            velocity_in_world_m_per_s: [0.0; 3],
+            angular_velocity_in_world_rad_per_s: [0.0, 0.0, 0.5],
+        },
+        tips: vec![SpatialTipTruth {
+            joints_in_world_m: vec![[0.0; 3], [0.0, 0.0, 0.05]],
+            tip_center_in_world_m: [0.0, 0.03, 0.08],
+        }],
+        contacts: vec![SpatialContactTruth {
+            finger: "left".into(),
+            normal_force_n: 1.5,
+            tangential_force_n: [0.1, -0.2],
+            contact_frame_x_in_world: [1.0, 0.0, 0.0],
+            spin_moment_nm: 1e-4,
+            friction_cone_ratio: f64::INFINITY,
+            contact_point_in_world_m: [0.0, 0.04, 0.08],
+            normal_in_world: [0.0, 1.0, 0.0],
+            eta: [0.1, 0.2, 0.3, 0.4, 0.5],
+            penetration_m: 1e-16,
+        }],
+        energy: EnergyTruth::default(),
+        residuals: SpatialResidualTruth {
+            position_max_m: 1e-16,
+            velocity_max: 1e-15,
+            no_slip_max_m_per_s: 1e-17,
+            no_spin_max_rad_per_s: 1e-16,
+        },
+        events: Vec::new(),
+        signals: vec![("u_f_1_n".into(), 1.0)],
     }
 }
 
@@ -212,7 +269,14 @@ fn ground_truth() -> GroundTruth {
 fn every_message_round_trips_through_named_msgpack() {
     round_trip(&description());
     round_trip(&state());
+    round_trip(&spatial_state());
     round_trip(&State::default());
+    round_trip(&Description {
+        space: Space::Spatial,
+        object: ObjectKind::Sphere,
+        ..description()
+    });
+    round_trip(&spatial_ground_truth());
     round_trip(&Command {
         k: 3,
         controller_id: "pd".into(),
@@ -333,6 +397,17 @@ fn unknown_fields_are_ignored_for_forward_compatibility() {
     assert_eq!(command.k, 5);
     assert_eq!(command.torques_nm, vec![1.0]);
     assert_eq!(command.instance, None, "instance is optional");
+
+    // What planar plants published before the 3-D fields existed still decodes.
+    let mut old_state = wire(&encode(&state()));
+    old_state.as_object_mut().unwrap().remove("object_3d");
+    let state_back: State = rmp_serde::from_slice(&rmp_serde::to_vec_named(&old_state).unwrap()).unwrap();
+    assert_eq!(state_back, state());
+    let mut old_description = wire(&encode(&description()));
+    old_description.as_object_mut().unwrap().remove("space");
+    let description_back: Description =
+        rmp_serde::from_slice(&rmp_serde::to_vec_named(&old_description).unwrap()).unwrap();
+    assert_eq!(description_back.space, Space::Planar);
 }
 
 fn required(schema: &serde_json::Value) -> Vec<String> {
@@ -366,6 +441,7 @@ fn json_schemas_list_the_required_fields() {
             "description",
             "event",
             "ground_truth",
+            "ground_truth_spatial",
             "state"
         ]
     );
@@ -393,9 +469,34 @@ fn json_schemas_list_the_required_fields() {
             "qdot_rad_per_s",
             "object_position_m",
             "object_angle_rad",
-            "object_angular_velocity_rad_per_s"
+            "object_angular_velocity_rad_per_s",
+            "object_3d"
         ])
     );
+    // Decoders of older (planar) plants' descriptions read `space = planar`.
+    assert!(schemas["description"]["properties"]["space"].is_object());
+    assert_eq!(
+        required(&schemas["ground_truth_spatial"]),
+        sorted(&[
+            "k",
+            "time_ns",
+            "q_rad",
+            "qdot_rad_per_s",
+            "torques_nm",
+            "controller_id",
+            "object",
+            "tips",
+            "contacts",
+            "energy",
+            "residuals",
+            "events",
+            "signals"
+        ])
+    );
+    let defs = &schemas["ground_truth_spatial"]["$defs"];
+    assert_eq!(required(&defs["SpatialContactTruth"]).len(), 10);
+    assert_eq!(required(&defs["ObjectTruth3d"]).len(), 4);
+    assert_eq!(required(&schemas["state"]["$defs"]["ObjectState3d"]).len(), 4);
     assert_eq!(
         required(&schemas["command"]),
         sorted(&["k", "controller_id", "torques_nm"])
@@ -433,6 +534,13 @@ fn json_schemas_list_the_required_fields() {
             "{field}: {types}"
         );
     }
+    let object_3d = &schemas["state"]["properties"]["object_3d"]["anyOf"];
+    assert!(
+        object_3d
+            .as_array()
+            .is_some_and(|a| a.contains(&serde_json::json!({"type": "null"}))),
+        "object_3d must be nullable: {object_3d}"
+    );
     let object = serde_json::to_string(&schemas["ground_truth"]["properties"]["object"]).unwrap();
     assert!(
         object.contains("null"),
