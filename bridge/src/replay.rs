@@ -97,35 +97,13 @@ pub fn verify(log: &Log) -> Result<Verification, ReplayError> {
     }
 }
 
-/// What verification reads of a recorded ground truth, planar or 3-D.
-trait RecordedTruth: serde::de::DeserializeOwned {
-    fn k(&self) -> u64;
-    fn controller_id(&self) -> Option<&str>;
-    fn torques_nm(&self) -> &[f64];
-}
-
-impl RecordedTruth for GroundTruth {
-    fn k(&self) -> u64 {
-        self.k
-    }
-    fn controller_id(&self) -> Option<&str> {
-        self.controller_id.as_deref()
-    }
-    fn torques_nm(&self) -> &[f64] {
-        &self.torques_nm
-    }
-}
-
-impl RecordedTruth for SpatialGroundTruth {
-    fn k(&self) -> u64 {
-        self.k
-    }
-    fn controller_id(&self) -> Option<&str> {
-        self.controller_id.as_deref()
-    }
-    fn torques_nm(&self) -> &[f64] {
-        &self.torques_nm
-    }
+/// What verification reads of a recorded ground truth, planar or 3-D (both messages carry
+/// these fields; the decoder ignores the others).
+#[derive(serde::Deserialize)]
+struct AppliedTruth {
+    k: u64,
+    controller_id: Option<String>,
+    torques_nm: Vec<f64>,
 }
 
 fn verify_with<P>(
@@ -136,9 +114,8 @@ fn verify_with<P>(
 ) -> Result<Verification, ReplayError>
 where
     P: BusPlant,
-    P::Truth: RecordedTruth,
 {
-    let steps = StepMessages::of::<P::Truth>(log, keys::ground_truth_suffix(P::SPACE))?;
+    let steps = StepMessages::of(log, keys::ground_truth_suffix(P::SPACE))?;
     let mut result = Verification {
         states_checked: 0,
         ground_truths_checked: 0,
@@ -175,7 +152,7 @@ where
         let Some((index, next)) = steps.ground_truths.get(&(k + 1)) else {
             break;
         };
-        let next_truth: P::Truth = decode_at(next, *index)?;
+        let next_truth: AppliedTruth = decode_at(next, *index)?;
         let commands = steps.commands.get(&k).map_or(&[][..], Vec::as_slice);
         let command = match applied_command(&next_truth, commands, k, &torques) {
             Ok(command) => command,
@@ -219,8 +196,8 @@ struct StepMessages<'a> {
 }
 
 impl<'a> StepMessages<'a> {
-    /// Ground truths of type `T` on the topic of `ground_truth_suffix`.
-    fn of<T: RecordedTruth>(log: &'a Log, ground_truth_suffix: &str) -> Result<Self, ReplayError> {
+    /// Ground truths on the topic of `ground_truth_suffix`.
+    fn of(log: &'a Log, ground_truth_suffix: &str) -> Result<Self, ReplayError> {
         let (state_topic, command_topic, gt_topic) = (
             log.topic(keys::STATE),
             log.topic(keys::COMMAND),
@@ -240,8 +217,8 @@ impl<'a> StepMessages<'a> {
                     steps.commands.entry(command.k).or_default().push(command);
                 }
             } else if message.topic == gt_topic {
-                let truth: T = decode_at(message, index)?;
-                steps.ground_truths.entry(truth.k()).or_insert((index, message));
+                let truth: AppliedTruth = decode_at(message, index)?;
+                steps.ground_truths.entry(truth.k).or_insert((index, message));
             }
         }
         Ok(steps)
@@ -250,18 +227,13 @@ impl<'a> StepMessages<'a> {
 
 /// The command applied over step `k`, as the plant's ground truth `k+1` names it: a recorded
 /// command of that controller with exactly the applied torques, or a hold of `previous`.
-fn applied_command(
-    recorded: &impl RecordedTruth,
-    commands: &[Command],
-    k: u64,
-    previous: &[f64],
-) -> Result<Command, String> {
-    let controller = recorded.controller_id().unwrap_or("");
+fn applied_command(recorded: &AppliedTruth, commands: &[Command], k: u64, previous: &[f64]) -> Result<Command, String> {
+    let controller = recorded.controller_id.as_deref().unwrap_or("");
     if controller.is_empty() {
-        if !bitwise_eq(recorded.torques_nm(), previous) {
+        if !bitwise_eq(&recorded.torques_nm, previous) {
             return Err(format!(
                 "held step: applied torques {:?} differ from the previous ones {previous:?}",
-                recorded.torques_nm()
+                recorded.torques_nm
             ));
         }
         return Ok(Command {
@@ -274,14 +246,14 @@ fn applied_command(
     }
     commands
         .iter()
-        .find(|c| c.controller_id == controller && bitwise_eq(&c.torques_nm, recorded.torques_nm()))
+        .find(|c| c.controller_id == controller && bitwise_eq(&c.torques_nm, &recorded.torques_nm))
         .cloned()
         .ok_or_else(|| {
             let of_controller = commands.iter().filter(|c| c.controller_id == controller).count();
             format!(
                 "no recorded command for step {k} from {controller:?} has the applied torques {:?} \
                  ({of_controller} recorded command(s) from it for this step)",
-                recorded.torques_nm()
+                recorded.torques_nm
             )
         })
 }
@@ -446,18 +418,23 @@ mod tests {
             torques_nm: t,
             ..Command::default()
         };
+        // What verification reads of the recorded message.
+        let read = |gt: &GroundTruth| -> AppliedTruth { decode(&encode(gt).unwrap()).unwrap() };
         let recorded = [command("other", vec![0.5, -0.25]), command("pd", vec![0.5, -0.25])];
-        assert_eq!(applied_command(&gt, &recorded, 5, &[0.0, 0.0]).unwrap(), recorded[1]);
+        assert_eq!(
+            applied_command(&read(&gt), &recorded, 5, &[0.0, 0.0]).unwrap(),
+            recorded[1]
+        );
         // One ulp off: not the applied command.
         let tampered = [command("pd", vec![0.5, f64::from_bits((-0.25f64).to_bits() + 1)])];
-        let err = applied_command(&gt, &tampered, 5, &[0.0, 0.0]).unwrap_err();
+        let err = applied_command(&read(&gt), &tampered, 5, &[0.0, 0.0]).unwrap_err();
         assert!(err.contains("1 recorded command(s)"), "{err}");
         // A held step keeps the previous torques.
         let held = GroundTruth {
             controller_id: Some(String::new()),
             ..gt.clone()
         };
-        assert!(applied_command(&held, &[], 5, &[0.5, -0.25]).is_ok());
-        assert!(applied_command(&held, &[], 5, &[0.5, 0.0]).is_err());
+        assert!(applied_command(&read(&held), &[], 5, &[0.5, -0.25]).is_ok());
+        assert!(applied_command(&read(&held), &[], 5, &[0.5, 0.0]).is_err());
     }
 }

@@ -112,7 +112,8 @@ pub struct ControllerSummary {
 }
 
 enum Input {
-    State(Result<State, String>),
+    /// Boxed: a state is large beside the other inputs.
+    State(Result<Box<State>, String>),
     Finished(FinishReason),
     /// The plant's liveliness token disappeared.
     PlantGone,
@@ -189,7 +190,7 @@ pub fn run(
         let inbox = inbox.clone();
         session
             .declare_subscriber(keys::state(s))
-            .callback(move |sample| inbox.push(Input::State(decode(&sample.payload().to_bytes()))))
+            .callback(move |sample| inbox.push(Input::State(decode(&sample.payload().to_bytes()).map(Box::new))))
             .wait()
             .map_err(BusError::zenoh)?
     };

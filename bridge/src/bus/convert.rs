@@ -73,24 +73,40 @@ pub fn description(
     control_period_ns: u64,
     sensors: Sensors,
 ) -> Description {
+    let fingers = model.fingers.iter().map(|f| (f.name.as_str(), f.dof(), f.tip_radius_m));
+    Description {
+        object: object_kind(&model.object),
+        object_geometry: object_geometry(&model.object),
+        ..describe_fingers(fingers, session, scenario, control_period_ns, sensors)
+    }
+}
+
+/// The description of a plant with these fingers `(name, dof, tip radius)`, in model order,
+/// joints named `<finger>.q<j>`; planar, without object (the caller sets what differs).
+pub(super) fn describe_fingers<'a>(
+    fingers: impl Iterator<Item = (&'a str, usize, f64)>,
+    session: &str,
+    scenario: &str,
+    control_period_ns: u64,
+    sensors: Sensors,
+) -> Description {
+    let fingers: Vec<FingerDescription> = fingers
+        .map(|(name, dof, tip_radius_m)| FingerDescription {
+            name: name.into(),
+            joints: (0..dof).map(|j| joint_name(name, j)).collect(),
+            dof: dof as u32,
+            tip_radius_m,
+        })
+        .collect();
     Description {
         schema_version: SCHEMA_VERSION,
         session: session.into(),
         scenario: scenario.into(),
         control_period_ns,
-        fingers: model
-            .fingers
-            .iter()
-            .map(|f| FingerDescription {
-                name: f.name.clone(),
-                joints: (0..f.dof()).map(|j| joint_name(&f.name, j)).collect(),
-                dof: f.dof() as u32,
-                tip_radius_m: f.tip_radius_m,
-            })
-            .collect(),
-        joint_count: model.joint_count() as u32,
-        object: object_kind(&model.object),
-        object_geometry: object_geometry(&model.object),
+        joint_count: fingers.iter().map(|f| f.dof).sum(),
+        fingers,
+        object: ObjectKind::None,
+        object_geometry: ObjectGeometry::default(),
         sensors,
         space: Space::Planar,
     }

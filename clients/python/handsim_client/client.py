@@ -143,10 +143,12 @@ def fetch_description(session, session_name, timeout_s):
         time.sleep(0.02)
 
 
-def check_description(description, joint_count=None):
+def check_description(description, joint_count=None, space=None):
     if description["schema_version"] != SCHEMA_VERSION:
         raise ProtocolError(
             f"plant speaks schema version {description['schema_version']}, this client {SCHEMA_VERSION}")
+    if space is not None and description["space"] != space:
+        raise ProtocolError(f"the plant is {description['space']}, the controller is for a {space} plant")
     if joint_count is not None and description["joint_count"] != joint_count:
         raise ProtocolError(
             f"plant has {description['joint_count']} joints, the controller expects {joint_count}")
@@ -174,6 +176,7 @@ def run(
     session="default",
     reset=None,
     joint_count=None,
+    space=None,
     fetch_description_first=True,
     start_timeout_s=30.0,
     idle_timeout_s=None,
@@ -197,6 +200,9 @@ def run(
     scenario's expectations on them can be checked): return ``(torques, {name: value})`` from
     ``step``, or pass ``signals`` (a function of no argument returning such a mapping, called
     after each ``step``), or give the controller object a ``signals()`` method.
+
+    ``joint_count`` and ``space`` (``"planar"`` or ``"spatial"``), when given, are checked
+    against the plant's description before anything starts.
 
     An exception from ``step`` (or Ctrl-C) ends the run: the liveliness token is withdrawn,
     the session closed (the plant sees ``controller_left``) and the exception propagates.
@@ -223,7 +229,7 @@ def run(
         description = None
         if fetch_description_first:
             description = fetch_description(z, session, start_timeout_s)
-            check_description(description, joint_count)
+            check_description(description, joint_count, space)
             n = description["joint_count"]
         else:
             n = joint_count

@@ -52,6 +52,10 @@ class keys:
         return f"handsim/{session}/ground_truth"
 
     @staticmethod
+    def ground_truth_spatial(session):
+        return f"handsim/{session}/ground_truth_spatial"
+
+    @staticmethod
     def control_active(session):
         return f"handsim/{session}/control/active"
 
@@ -109,12 +113,28 @@ def _floats(m, name, what, length=None, nullable=False):
     return [float(x) for x in v]
 
 
+SPACES = ("planar", "spatial")
+
+# ``State.object_3d``'s fields and their lengths (world frame; quaternion [w, x, y, z]).
+OBJECT_3D_FIELDS = (
+    ("position_in_world_m", 3),
+    ("velocity_in_world_m_per_s", 3),
+    ("orientation_wxyz", 4),
+    ("angular_velocity_in_world_rad_per_s", 3),
+)
+
+
 def decode_description(payload):
     """``Description`` payload ⇒ dict (fields of ``schemas``: schema_version, session, scenario,
     control_period_ns, fingers [{name, joints, dof, tip_radius_m}], joint_count, object,
-    object_geometry, sensors). Checks what a controller needs; the geometry is for viewers."""
+    object_geometry, sensors, space). Checks what a controller needs; the geometry is for
+    viewers. ``space`` is ``"planar"`` or ``"spatial"`` (a 3-D plant, whose states carry
+    ``object_3d``); a plant that predates it is planar."""
     what = "description"
     d = _unpack(payload, what)
+    d.setdefault("space", "planar")
+    if d["space"] not in SPACES:
+        raise ProtocolError(f"{what}: space {d['space']!r} is not one of {SPACES}")
     _field(d, "schema_version", int, what)
     _field(d, "session", str, what)
     _field(d, "scenario", str, what)
@@ -141,8 +161,11 @@ class Observation:
     Attributes: ``k``, ``time_ns``, ``time_s``, ``active_controller``, ``q_rad``,
     ``qdot_rad_per_s`` (lists of floats, all joints, finger after finger in model order),
     ``object_position_m`` (``[x, y]`` or ``None``), ``object_angle_rad`` and
-    ``object_angular_velocity_rad_per_s`` (counter-clockwise, or ``None``), ``description``
-    (dict, or ``None`` when not fetched), ``joint_count``.
+    ``object_angular_velocity_rad_per_s`` (counter-clockwise, or ``None``), ``object_3d`` (a 3-D
+    plant's object: a dict of ``position_in_world_m``, ``velocity_in_world_m_per_s``,
+    ``orientation_wxyz``, ``angular_velocity_in_world_rad_per_s``, each a list or ``None``
+    without its sensor; ``None`` for planar plants), ``description`` (dict, or ``None`` when not
+    fetched), ``joint_count``.
     """
 
     __slots__ = (
@@ -154,12 +177,13 @@ class Observation:
         "object_position_m",
         "object_angle_rad",
         "object_angular_velocity_rad_per_s",
+        "object_3d",
         "description",
     )
 
     def __init__(self, k, time_ns, active_controller, q_rad, qdot_rad_per_s,
                  object_position_m=None, object_angle_rad=None,
-                 object_angular_velocity_rad_per_s=None, description=None):
+                 object_angular_velocity_rad_per_s=None, description=None, object_3d=None):
         self.k = k
         self.time_ns = time_ns
         self.active_controller = active_controller
@@ -168,6 +192,7 @@ class Observation:
         self.object_position_m = object_position_m
         self.object_angle_rad = object_angle_rad
         self.object_angular_velocity_rad_per_s = object_angular_velocity_rad_per_s
+        self.object_3d = object_3d
         self.description = description
 
     @property
@@ -182,7 +207,8 @@ class Observation:
         return (f"Observation(k={self.k}, time_ns={self.time_ns}, active_controller={self.active_controller!r}, "
                 f"q_rad={self.q_rad}, qdot_rad_per_s={self.qdot_rad_per_s}, "
                 f"object_position_m={self.object_position_m}, object_angle_rad={self.object_angle_rad}, "
-                f"object_angular_velocity_rad_per_s={self.object_angular_velocity_rad_per_s})")
+                f"object_angular_velocity_rad_per_s={self.object_angular_velocity_rad_per_s}, "
+                f"object_3d={self.object_3d})")
 
 
 def _opt_float(m, name, what):
@@ -203,9 +229,15 @@ def decode_state(payload, description=None):
     p = _floats(m, "object_position_m", what, length=2, nullable=True)
     angle = _opt_float(m, "object_angle_rad", what)
     rate = _opt_float(m, "object_angular_velocity_rad_per_s", what)
+    # Optional on the wire: planar plants that predate it do not send it.
+    o = m.get("object_3d")
+    if o is not None:
+        if not isinstance(o, dict):
+            raise ProtocolError(f"{what}: field 'object_3d' has type {type(o).__name__}")
+        o = {name: _floats(o, name, what + ".object_3d", length=n, nullable=True) for name, n in OBJECT_3D_FIELDS}
     if k < 0 or time_ns < 0:
         raise ProtocolError(f"{what}: negative k or time_ns")
-    return Observation(k, time_ns, active, q, qd, p, angle, rate, description)
+    return Observation(k, time_ns, active, q, qd, p, angle, rate, description, o)
 
 
 def decode_event(payload):

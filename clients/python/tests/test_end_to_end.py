@@ -166,6 +166,48 @@ class RustPlantPythonController(unittest.TestCase):
         with open(os.path.join(out, "trajectory.csv"), "rb") as a, open(os.path.join(ref, "trajectory.csv"), "rb") as b:
             self.assertTrue(a.read() == b.read(), "co-simulated trajectory differs from handsim sim")
 
+    def spatial_python(self, port, damping):
+        example = os.path.join(CLIENT, "examples", "spatial_joint_damping.py")
+        return self.procs.start([sys.executable, example, "--port", str(port), "--damping", str(damping),
+                                 "--start-timeout-s", "60", "--idle-timeout-s", "60"], env=python_env())
+
+    def test_a_python_controller_drives_the_3d_plant(self):
+        scenario = "scenarios/demo-spatial-free-fall-lossless.toml"
+        # Undamped: zero torques, the scenario's own (Rust) zero law, bit for bit.
+        port = free_port()
+        out = os.path.join(self.tmp.name, "spatial-zero")
+        plant = self.plant(scenario, port, out)
+        s = self.check_python(self.spatial_python(port, 0.0))
+        summary = self.check_plant(plant, out)
+        self.assertTrue(summary["passed"])
+        self.assertEqual(s["answered"], summary["steps"] + 1)
+        # The sphere's quaternion reached Python as a unit quaternion.
+        self.assertLess(s["largest_quaternion_norm_error"], 1e-12)
+        ref = os.path.join(self.tmp.name, "spatial-sim")
+        self.sim(scenario, ref)
+        with open(os.path.join(out, "trajectory.csv"), "rb") as a, open(os.path.join(ref, "trajectory.csv"), "rb") as b:
+            self.assertTrue(a.read() == b.read(), "co-simulated trajectory differs from handsim sim")
+
+        # Damped: the torques do negative work and the energy balance still closes. The
+        # scenario's "no work" expectation does not hold here, so it is left out.
+        with open(os.path.join(REPO, scenario), encoding="utf-8") as f:
+            text = f.read()
+        no_work = '[[expect]]\nsignal = "energy.input_work_j"\nmax_abs = 0.0\nnote = "Zero torques do no work."\n'
+        self.assertIn(no_work, text)
+        damped = os.path.join(self.tmp.name, "damped.toml")
+        with open(damped, "w", encoding="utf-8") as f:
+            f.write(text.replace(no_work, ""))
+        port = free_port()
+        out = os.path.join(self.tmp.name, "spatial-damped")
+        plant = self.plant(damped, port, out)
+        s = self.check_python(self.spatial_python(port, 0.02))
+        summary = self.check_plant(plant, out)
+        self.assertTrue(summary["passed"], summary)
+        final = summary["final_values"]
+        self.assertLess(final["energy.input_work_j"], -1e-4, final)
+        self.assertLessEqual(abs(final["energy.balance_error_j"]), 2.5e-10, final)
+        self.assertEqual(summary["lockstep"]["rejected"], {})
+
 
 if __name__ == "__main__":
     unittest.main()

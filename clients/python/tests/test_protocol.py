@@ -55,6 +55,7 @@ def state_map(**over):
         "object_position_m": [0.075, 0.21],
         "object_angle_rad": None,
         "object_angular_velocity_rad_per_s": None,
+        "object_3d": None,
     }
     m.update(over)
     return m
@@ -98,13 +99,15 @@ class SchemaAgreement(unittest.TestCase):
     def test_key_expressions(self):
         with open(os.path.join(SCHEMAS, "keys.rs"), encoding="utf-8") as f:
             src = f.read()
-        for suffix in ("description", "state", "command", "event", "ground_truth", "control/active", "controllers"):
+        for suffix in ("description", "state", "command", "event", "ground_truth", "ground_truth_spatial",
+                       "control/active", "controllers"):
             self.assertIn(f'"{suffix}"', src)
         self.assertEqual(keys.description("s1"), "handsim/s1/description")
         self.assertEqual(keys.state("s1"), "handsim/s1/state")
         self.assertEqual(keys.command("s1"), "handsim/s1/command")
         self.assertEqual(keys.event("s1"), "handsim/s1/event")
         self.assertEqual(keys.ground_truth("s1"), "handsim/s1/ground_truth")
+        self.assertEqual(keys.ground_truth_spatial("s1"), "handsim/s1/ground_truth_spatial")
         self.assertEqual(keys.control_active("s1"), "handsim/s1/control/active")
         self.assertEqual(keys.controller_token("s1", "pd"), "handsim/s1/controllers/pd")
 
@@ -134,12 +137,32 @@ class Decoding(unittest.TestCase):
         self.assertEqual(obs.object_angular_velocity_rad_per_s, 1.0)
         self.assertIsInstance(obs.q_rad[0], float)
 
+    def test_state_of_a_3d_plant(self):
+        o = {"position_in_world_m": [0.0, 0.1, 0.2], "velocity_in_world_m_per_s": [0, 0, -1.5],
+             "orientation_wxyz": [1.0, 0.0, 0.0, 0.0], "angular_velocity_in_world_rad_per_s": None}
+        self.assertEqual(sorted(o), sorted(rust_struct_fields("ObjectState3d")))
+        obs = decode_state(msgpack.packb(state_map(object_position_m=None, object_3d=o)))
+        self.assertEqual(obs.object_3d["velocity_in_world_m_per_s"], [0.0, 0.0, -1.5])
+        self.assertIsInstance(obs.object_3d["velocity_in_world_m_per_s"][0], float)
+        self.assertEqual(obs.object_3d["orientation_wxyz"], [1.0, 0.0, 0.0, 0.0])
+        self.assertIsNone(obs.object_3d["angular_velocity_in_world_rad_per_s"])
+        # A planar plant that predates the field.
+        m = state_map()
+        del m["object_3d"]
+        self.assertIsNone(decode_state(msgpack.packb(m)).object_3d)
+        for bad in [dict(o, orientation_wxyz=[1.0, 0.0, 0.0]), dict(o, position_in_world_m=["x", 0, 0]), [1, 2]]:
+            with self.assertRaises(ProtocolError, msg=bad):
+                decode_state(msgpack.packb(state_map(object_3d=bad)))
+        del o["orientation_wxyz"]
+        with self.assertRaisesRegex(ProtocolError, "state.object_3d: missing field 'orientation_wxyz'"):
+            decode_state(msgpack.packb(state_map(object_3d=o)))
+
     def test_unknown_fields_are_ignored(self):
         obs = decode_state(msgpack.packb(state_map(future_field={"x": 1})))
         self.assertEqual(obs.k, 3)
 
     def test_missing_or_mistyped_fields_are_errors(self):
-        for field in state_map():
+        for field in set(state_map()) - set(rust_defaulted_fields("State")):
             m = state_map()
             del m[field]
             with self.assertRaisesRegex(ProtocolError, f"missing field '{field}'"):
@@ -159,9 +182,16 @@ class Decoding(unittest.TestCase):
             "schema_version": 1, "session": "default", "scenario": "x", "control_period_ns": 250000,
             "fingers": [{"name": "left", "joints": ["left.q1"], "dof": 1, "tip_radius_m": 0.02}], "joint_count": 1,
             "object": "disc", "object_geometry": {"radius_m": 0.05, "faces": []},
-            "sensors": {"object_position": True, "object_angle": False},
+            "sensors": {"object_position": True, "object_angle": False}, "space": "planar",
         }
         self.assertEqual(sorted(d), sorted(fields))
+        self.assertEqual(rust_defaulted_fields("Description"), ["space"])
+        self.assertEqual(decode_description(msgpack.packb(dict(d, space="spatial")))["space"], "spatial")
+        with self.assertRaisesRegex(ProtocolError, "space 'cubic'"):
+            decode_description(msgpack.packb(dict(d, space="cubic")))
+        older = dict(d)
+        del older["space"]
+        self.assertEqual(decode_description(msgpack.packb(older))["space"], "planar")
         self.assertEqual(sorted(d["fingers"][0]), sorted(rust_struct_fields("FingerDescription")))
         self.assertEqual(sorted(d["sensors"]), sorted(rust_struct_fields("Sensors")))
         self.assertEqual(decode_description(msgpack.packb(d))["joint_count"], 1)

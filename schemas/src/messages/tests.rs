@@ -477,21 +477,7 @@ fn json_schemas_list_the_required_fields() {
     assert!(schemas["description"]["properties"]["space"].is_object());
     assert_eq!(
         required(&schemas["ground_truth_spatial"]),
-        sorted(&[
-            "k",
-            "time_ns",
-            "q_rad",
-            "qdot_rad_per_s",
-            "torques_nm",
-            "controller_id",
-            "object",
-            "tips",
-            "contacts",
-            "energy",
-            "residuals",
-            "events",
-            "signals"
-        ])
+        required(&schemas["ground_truth"])
     );
     let defs = &schemas["ground_truth_spatial"]["$defs"];
     assert_eq!(required(&defs["SpatialContactTruth"]).len(), 10);

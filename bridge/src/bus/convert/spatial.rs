@@ -6,12 +6,11 @@ use handsim_plant::spatial::chain::ChainKinematics;
 use handsim_plant::spatial::report::{ContactReport, ObjectReport};
 use handsim_plant::spatial::{Event as PlantEvent, Model, Plant, StepReport};
 use handsim_schemas::{
-    Command, Description, EnergyTruth, Event, FingerDescription, ObjectGeometry, ObjectKind, ObjectState3d,
-    ObjectTruth3d, Sensors, Space, SpatialContactTruth, SpatialGroundTruth, SpatialResidualTruth, SpatialTipTruth,
-    State, SCHEMA_VERSION,
+    Command, Description, EnergyTruth, Event, ObjectGeometry, ObjectKind, ObjectState3d, ObjectTruth3d, Sensors, Space,
+    SpatialContactTruth, SpatialGroundTruth, SpatialResidualTruth, SpatialTipTruth, State,
 };
 
-use super::joint_name;
+use super::describe_fingers;
 use crate::bus::plant_service::BusPlant;
 use crate::bus::BusError;
 
@@ -54,29 +53,15 @@ pub fn description(
     control_period_ns: u64,
     sensors: Sensors,
 ) -> Description {
+    let fingers = model.fingers.iter().map(|f| (f.name.as_str(), f.dof(), f.tip_radius_m));
     Description {
-        schema_version: SCHEMA_VERSION,
-        session: session.into(),
-        scenario: scenario.into(),
-        control_period_ns,
-        fingers: model
-            .fingers
-            .iter()
-            .map(|f| FingerDescription {
-                name: f.name.clone(),
-                joints: (0..f.dof()).map(|j| joint_name(&f.name, j)).collect(),
-                dof: f.dof() as u32,
-                tip_radius_m: f.tip_radius_m,
-            })
-            .collect(),
-        joint_count: model.joint_count as u32,
         object: ObjectKind::Sphere,
         object_geometry: ObjectGeometry {
             radius_m: Some(model.object.surface.radius_m),
             faces: Vec::new(),
         },
-        sensors,
         space: Space::Spatial,
+        ..describe_fingers(fingers, session, scenario, control_period_ns, sensors)
     }
 }
 
