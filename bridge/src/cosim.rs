@@ -490,26 +490,84 @@ pub fn request_swap(
     Ok(result?)
 }
 
-/// Attaches a Rerun view to the running plant of `session_name` (`handsim view`): fetches its
-/// description, then shows its ground truths and events until the run finishes or nothing has
-/// arrived for `idle_timeout`. Returns the recorder's summary (steps the view dropped). If the
-/// plant's liveliness token disappears first, the view is closed (nothing seen is lost) and
-/// the error is [`BusError::PlantGone`].
-///
-/// A tool connected to the plant sees the plant's publications, not the controllers' (see
-/// [`handsim_schemas`]' topology note), so the view has no lockstep round-trip series.
-pub fn attach_viewer(
-    bus: &BusConfig,
-    session_name: &str,
-    sinks: ViewerSinks,
-    options: ViewerOptions,
-    idle_timeout: Duration,
-) -> Result<crate::tap::TapSummary, CosimError> {
-    let session = bus.open(Role::Controller)?;
-    let result = (|| {
+/// What a recorder attached to a running plant writes (`handsim view`, `handsim record`).
+#[derive(Debug, Clone, Default)]
+pub struct AttachOptions {
+    /// Write the MCAP log here, with this scenario attached (it must be the one the plant runs).
+    pub mcap: Option<(PathBuf, ScenarioAttachment)>,
+    /// The Rerun view: an .rrd and/or a live viewer.
+    pub viewer: Option<(ViewerSinks, ViewerOptions)>,
+}
+
+/// The scenario file a log carries (for `replay --verify`).
+#[derive(Debug, Clone)]
+pub struct ScenarioAttachment {
+    /// The scenario's name (checked against the plant's description).
+    pub name: String,
+    pub file_name: String,
+    pub source: String,
+}
+
+impl ScenarioAttachment {
+    /// The attachment of the scenario loaded from `path`.
+    pub fn of(scenario: &crate::AnyScenario, path: &Path) -> Self {
+        Self {
+            name: scenario.name().to_string(),
+            file_name: path.file_name().map_or_else(
+                || format!("{}.toml", scenario.name()),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            source: scenario.source().to_string(),
+        }
+    }
+}
+
+/// A recorder attached to the running plant of a session, from another process or host: it
+/// fetched the plant's description and subscribes to everything of the session. Through a
+/// Zenoh router it sees every message, the controllers' commands included; connected to the
+/// plant as a peer it sees only the plant's publications (see [`handsim_schemas`]' topology
+/// note): enough for a view, not for a log that `replay --verify` can check.
+pub struct Attachment {
+    session: zenoh::Session,
+    session_name: String,
+    tap: BusTap,
+    /// `true`: the run finished; `false`: the plant's liveliness token disappeared.
+    finished: std::sync::mpsc::Receiver<bool>,
+    /// Ground truths seen: the heartbeat of the idle timeout.
+    alive: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+impl Attachment {
+    /// Opens a session, fetches the plant's description and starts recording. Messages
+    /// published from the moment this returns are recorded.
+    pub fn start(bus: &BusConfig, session_name: &str, options: &AttachOptions) -> Result<Self, CosimError> {
+        let session = bus.open(Role::Controller)?;
+        Self::start_on(session.clone(), session_name, options).inspect_err(|_| {
+            let _ = session.close().wait();
+        })
+    }
+
+    fn start_on(session: zenoh::Session, session_name: &str, options: &AttachOptions) -> Result<Self, CosimError> {
+        use std::sync::atomic::{AtomicU64, Ordering};
         let description = controller_service::fetch_description(&session, session_name, Duration::from_secs(10))?;
-        // `true`: the run finished; `false`: the plant's liveliness token disappeared.
-        let (finished_tx, finished_rx) = std::sync::mpsc::channel::<bool>();
+        let header = match &options.mcap {
+            Some((_, attachment)) if attachment.name != description.scenario => {
+                return Err(CosimError::Spec(format!(
+                    "the plant of session {session_name:?} runs scenario {:?}, not {:?}",
+                    description.scenario, attachment.name
+                )));
+            }
+            Some((_, attachment)) => Some(LogHeader {
+                session: session_name.into(),
+                scenario_name: attachment.name.clone(),
+                scenario_file: attachment.file_name.clone(),
+                scenario_source: attachment.source.clone(),
+                control_period_ns: description.control_period_ns,
+            }),
+            None => None,
+        };
+        let (finished_tx, finished) = std::sync::mpsc::channel::<bool>();
         let plant_gone_tx = finished_tx.clone();
         let finished_sub = session
             .declare_subscriber(keys::event(session_name))
@@ -532,28 +590,44 @@ pub fn attach_viewer(
             })
             .wait()
             .map_err(BusError::zenoh)?;
-        let alive = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let alive = std::sync::Arc::new(AtomicU64::new(0));
         let counter = alive.clone();
         let heartbeat_sub = session
             .declare_subscriber(keys::ground_truth_of(description.space, session_name))
             .callback(move |_| {
-                counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                counter.fetch_add(1, Ordering::Relaxed);
             })
             .wait()
             .map_err(BusError::zenoh)?;
         let tap_options = TapOptions {
-            mcap: None,
-            header: None,
-            viewer: Some((sinks, options)),
+            mcap: options.mcap.as_ref().map(|(path, _)| path.clone()),
+            header,
+            viewer: options.viewer.clone(),
         };
         let tap = BusTap::start(&session, session_name, &description, &tap_options)?;
+        Ok(Self {
+            session,
+            session_name: session_name.into(),
+            tap,
+            finished,
+            alive,
+            subscribers: vec![finished_sub, heartbeat_sub, plant_sub],
+        })
+    }
+
+    /// Records until the run finishes, the plant disappears or no ground truth has arrived
+    /// for `idle_timeout`; then closes the log and the view (nothing seen is lost) and returns
+    /// the recorder's summary. A plant that disappeared is [`BusError::PlantGone`].
+    pub fn record_to_end(self, idle_timeout: Duration) -> Result<crate::tap::TapSummary, CosimError> {
+        use std::sync::atomic::Ordering;
+        use std::sync::mpsc::RecvTimeoutError;
         let mut seen = 0;
         let plant_gone = loop {
-            match finished_rx.recv_timeout(idle_timeout) {
+            match self.finished.recv_timeout(idle_timeout) {
                 Ok(finished) => break !finished,
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break false,
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                    let now = alive.load(std::sync::atomic::Ordering::Relaxed);
+                Err(RecvTimeoutError::Disconnected) => break false,
+                Err(RecvTimeoutError::Timeout) => {
+                    let now = self.alive.load(Ordering::Relaxed);
                     if now == seen {
                         break false;
                     }
@@ -561,16 +635,17 @@ pub fn attach_viewer(
                 }
             }
         };
-        drop((finished_sub, heartbeat_sub, plant_sub));
+        drop(self.subscribers);
         // What was seen is written in any case.
-        let summary = tap.finish()?;
+        let summary = self.tap.finish();
+        let _ = self.session.close().wait();
+        let summary = summary?;
         if plant_gone {
             return Err(CosimError::Bus(BusError::PlantGone(format!(
-                "the plant of session {session_name:?} left without finishing the run; the view up to then is kept"
+                "the plant of session {:?} left without finishing the run; what was recorded up to then is kept",
+                self.session_name
             ))));
         }
-        Ok::<_, CosimError>(summary)
-    })();
-    let _ = session.close().wait();
-    result
+        Ok(summary)
+    }
 }

@@ -150,6 +150,32 @@ enum Command {
         #[arg(long, value_name = "S", default_value_t = 30.0)]
         idle_timeout_s: f64,
     },
+    /// Record a plant that runs elsewhere (another process or host): run.mcap (every bus
+    /// message, the scenario attached) and run.rrd, until the run finishes.
+    ///
+    /// Start it before the controllers to record the run from its first step. The log is
+    /// complete (commands included, so that `replay --verify` can check it) when the
+    /// recorder reaches the bus through a Zenoh router (`--zenoh-config` in client mode); a
+    /// recorder connected to the plant as a peer sees only the plant's own messages.
+    Record {
+        #[command(flatten)]
+        bus: BusArgs,
+        /// The scenario the plant runs (attached to the log; its name must match the plant's).
+        #[arg(long, value_name = "FILE")]
+        scenario: PathBuf,
+        /// Output directory (created): run.mcap and run.rrd.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Don't write run.rrd.
+        #[arg(long)]
+        no_rrd: bool,
+        /// Scene and time-series rate of the .rrd, in simulated-time Hz.
+        #[arg(long, value_name = "HZ", default_value_t = handsim_bridge::viewer::DEFAULT_SCENE_RATE_HZ)]
+        view_rate_hz: f64,
+        /// Stop after this long without a message from the plant (seconds).
+        #[arg(long, value_name = "S", default_value_t = 30.0)]
+        idle_timeout_s: f64,
+    },
     /// Stream a recorded run (run.mcap) into Rerun, or re-simulate it and check it bit for bit.
     ///
     /// --verify rebuilds the plant from the scenario attached to the log, applies the
@@ -567,19 +593,26 @@ fn main() -> ExitCode {
                 spawn_viewer: connect.is_none(),
                 connect_url: connect,
             };
-            cosim::attach_viewer(
-                &bus.config(),
-                &bus.session,
-                sinks,
-                view_options(view_rate_hz),
-                Duration::from_secs_f64(idle_timeout_s),
-            )
-            .map(|summary| {
-                eprintln!("view finished ({} steps dropped by the viewer)", summary.viewer_dropped);
-                ExitCode::from(0)
-            })
-            .map_err(anyhow::Error::new)
+            let options = cosim::AttachOptions {
+                mcap: None,
+                viewer: Some((sinks, view_options(view_rate_hz))),
+            };
+            cosim::Attachment::start(&bus.config(), &bus.session, &options)
+                .and_then(|a| a.record_to_end(Duration::from_secs_f64(idle_timeout_s)))
+                .map(|summary| {
+                    eprintln!("view finished ({} steps dropped by the viewer)", summary.viewer_dropped);
+                    ExitCode::from(0)
+                })
+                .map_err(anyhow::Error::new)
         }
+        Command::Record {
+            bus,
+            scenario,
+            out,
+            no_rrd,
+            view_rate_hz,
+            idle_timeout_s,
+        } => record(&bus, &scenario, &out, no_rrd, view_rate_hz, idle_timeout_s),
         Command::Replay {
             log,
             verify,
@@ -822,6 +855,49 @@ fn cosim_run(
             ExitCode::from(1)
         }
     })
+}
+
+fn record(
+    bus: &BusArgs,
+    scenario_path: &Path,
+    out: &Path,
+    no_rrd: bool,
+    view_rate_hz: f64,
+    idle_timeout_s: f64,
+) -> anyhow::Result<ExitCode> {
+    let Some(scenario) = report_load_error(AnyScenario::load(scenario_path)) else {
+        return Ok(ExitCode::from(1));
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mcap = out.join(handsim_bridge::output::MCAP_FILE);
+    let rrd = out.join(handsim_bridge::output::RRD_FILE);
+    let mut view = view_options(view_rate_hz);
+    view.recording_name = scenario.name().to_string();
+    let options = cosim::AttachOptions {
+        mcap: Some((mcap.clone(), cosim::ScenarioAttachment::of(&scenario, scenario_path))),
+        viewer: (!no_rrd).then(|| {
+            let sinks = ViewerSinks {
+                rrd: Some(rrd.clone()),
+                ..ViewerSinks::default()
+            };
+            (sinks, view)
+        }),
+    };
+    let attachment = cosim::Attachment::start(&bus.config(), &bus.session, &options)?;
+    eprintln!(
+        "handsim record: recording session {} of scenario {} into {}",
+        bus.session,
+        scenario.name(),
+        out.display()
+    );
+    let summary = attachment.record_to_end(Duration::from_secs_f64(idle_timeout_s))?;
+    let rrd_note = if no_rrd {
+        String::new()
+    } else {
+        format!(" and {}", rrd.display())
+    };
+    println!("{} messages recorded in {}{rrd_note}", summary.logged, mcap.display());
+    Ok(ExitCode::from(0))
 }
 
 fn replay(log_path: &Path, verify: bool, sinks: ViewerSinks, view_rate_hz: f64) -> anyhow::Result<ExitCode> {

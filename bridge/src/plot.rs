@@ -20,7 +20,7 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use handsim_schemas::{ContactTruth, Description, GroundTruth, ObjectTruth};
+use handsim_schemas::{ContactTruth, Description, GroundTruth, ObjectTruth, Space};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
@@ -57,6 +57,8 @@ pub struct Figure {
 pub enum PlotError {
     #[error("the run recorded no ground truth: nothing to plot")]
     EmptyRun,
+    #[error("the log is of a 3-D plant: `handsim plot` draws the planar papers' figures (view its .rrd, or `handsim export` it)")]
+    Spatial,
     #[error("{figure}.png, panel `{panel}`: series `{series}` has no finite sample")]
     NoFiniteSample {
         figure: &'static str,
@@ -85,6 +87,9 @@ pub fn write_figures(
     truths: &[GroundTruth],
     out_dir: &Path,
 ) -> Result<Vec<Figure>, PlotError> {
+    if description.space == Space::Spatial {
+        return Err(PlotError::Spatial);
+    }
     if truths.is_empty() {
         return Err(PlotError::EmptyRun);
     }

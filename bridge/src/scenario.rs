@@ -577,6 +577,14 @@ impl AnyScenario {
         }
     }
 
+    /// The scenario file's text, verbatim.
+    pub fn source(&self) -> &str {
+        match self {
+            Self::Planar(s) => &s.source,
+            Self::Spatial(s) => &s.source,
+        }
+    }
+
     /// The ids of the controllers the scenario names (a 3-D scenario has one).
     pub fn controller_ids(&self) -> Vec<String> {
         match self {

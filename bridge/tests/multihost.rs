@@ -1,8 +1,9 @@
-//! Multi-host: plant, controller, a recorder (`handsim view --rrd`) and the router on four
+//! Multi-host: plant, controller, a recorder (`handsim record`) and the router on four
 //! "hosts" — Linux network namespaces joined by veth pairs — with plant, controller and
 //! recorder in Zenoh client mode connected to a `handsim router` (the plant also records
-//! run.mcap in its own process). The run gives the trajectory of `handsim sim`, bit for bit,
-//! and the remote recorder's .rrd verifies.
+//! run.mcap in its own process). The run gives the trajectory of `handsim sim`, bit for bit;
+//! the remote recorder's run.mcap holds every message the plant's own log holds and passes
+//! `replay --verify`, and its .rrd verifies.
 //!
 //! ```text
 //!  ns P (plant)     10.<n>.1.2 ──veth── 10.<n>.1.1  ns R (handsim router, tcp/0.0.0.0:7447)
@@ -14,8 +15,12 @@
 //! test says so and passes without running (a machine that cannot have namespaces cannot run
 //! this deployment either).
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+
+use handsim_bridge::mcap_log;
+use handsim_schemas::keys;
 use std::time::{Duration, Instant};
 
 const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
@@ -144,7 +149,7 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
     std::fs::create_dir_all(&dir).unwrap();
     let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/demo-disc-grasp-hold.toml");
     let scenario = dir.join("multihost.toml");
-    // 4 s (8 000 steps): long enough for the recorder to attach mid-run.
+    // 4 s (8 000 steps).
     let text = std::fs::read_to_string(&source).unwrap();
     assert!(text.contains("duration_s = 1.0"));
     std::fs::write(&scenario, text.replace("duration_s = 1.0", "duration_s = 4.0")).unwrap();
@@ -171,33 +176,33 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
             .spawn()
             .unwrap(),
     );
+    // The recorder attaches to the plant from its own host before the controller starts, so
+    // that its log holds the whole run.
+    let recorder_config = client_config(&dir, "recorder", &format!("10.{net}.3.1"));
+    let remote = dir.join("remote");
+    let mut recorder = Guard(
+        in_ns(&hosts.recorder)
+            .args(["record", "--session", "multihost", "--scenario"])
+            .arg(&scenario)
+            .arg("--out")
+            .arg(&remote)
+            .args(["--idle-timeout-s", "20", "--zenoh-config"])
+            .arg(&recorder_config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let recorder_stderr = BufReader::new(recorder.0.stderr.take().unwrap());
+    let mut lines = recorder_stderr.lines();
+    let started = lines.next().and_then(Result::ok).unwrap_or_default();
+    assert!(started.starts_with("handsim record: recording session multihost"), "{started}");
     let _controller = Guard(
         in_ns(&hosts.controller)
             .args(["controller", "--scenario"])
             .arg(&scenario)
             .args(["--session", "multihost", "--zenoh-config"])
             .arg(&controller_config)
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
-    );
-    // The recorder attaches to the running plant from its own host (a live viewer URL where
-    // nobody listens, and an .rrd file).
-    let recorder_config = client_config(&dir, "recorder", &format!("10.{net}.3.1"));
-    let rrd = dir.join("remote.rrd");
-    let mut recorder = Guard(
-        in_ns(&hosts.recorder)
-            .args([
-                "view",
-                "--session",
-                "multihost",
-                "--connect",
-                "rerun+http://127.0.0.1:1/proxy",
-            ])
-            .args(["--idle-timeout-s", "20", "--zenoh-config"])
-            .arg(&recorder_config)
-            .arg("--rrd")
-            .arg(&rrd)
             .stdout(Stdio::null())
             .spawn()
             .unwrap(),
@@ -244,7 +249,30 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
         assert!(Instant::now() < give_up, "the remote recorder did not finish");
         std::thread::sleep(Duration::from_millis(20));
     };
-    assert!(status.success(), "handsim view: {status:?}");
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    assert!(status.success(), "handsim record: {status:?} {rest:?}");
+    // Through the router the remote recorder saw every message of the lockstep, the
+    // controller's commands included: as many as the plant's own log, and a log that
+    // `replay --verify` re-simulates.
+    let count = |path: &Path| {
+        let log = mcap_log::read(path).unwrap();
+        assert!(log.truncated.is_none(), "{}: {:?}", path.display(), log.truncated);
+        [keys::STATE, keys::COMMAND, keys::GROUND_TRUTH].map(|suffix| {
+            let topic = log.topic(suffix);
+            log.messages.iter().filter(|m| m.topic == topic).count()
+        })
+    };
+    let steps = summary["steps"].as_u64().unwrap() as usize;
+    assert_eq!(count(&remote.join("run.mcap")), [steps + 1; 3]);
+    assert_eq!(count(&remote.join("run.mcap")), count(&out.join("run.mcap")));
+    let verify = Command::new(HANDSIM)
+        .args(["replay", "--verify"])
+        .arg(remote.join("run.mcap"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&verify.stdout);
+    assert!(verify.status.success() && text.contains("verified bit for bit"), "{text}");
+    let rrd = remote.join("run.rrd");
     let verify = Command::new("rerun").args(["rrd", "verify"]).arg(&rrd).output();
     match verify {
         Ok(out) => {

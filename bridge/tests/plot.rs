@@ -212,6 +212,13 @@ fn an_empty_run_is_a_typed_error_and_writes_nothing() {
     let err = write_figures(&description(ObjectKind::Disc), &[], &dir).unwrap_err();
     assert!(matches!(err, PlotError::EmptyRun), "{err}");
     assert!(!dir.exists());
+    let spatial = Description {
+        space: handsim_schemas::Space::Spatial,
+        ..description(ObjectKind::Sphere)
+    };
+    let err = write_figures(&spatial, &[], &dir).unwrap_err();
+    assert!(matches!(err, PlotError::Spatial), "{err}");
+    assert!(!dir.exists());
 }
 
 #[test]
