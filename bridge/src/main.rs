@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use handsim_bridge::bus::controller_service::ControllerOptions;
 use handsim_bridge::bus::plant_service::FaultPolicy;
-use handsim_bridge::bus::{BusConfig, WaitStrategy};
+use handsim_bridge::bus::{BusConfig, RouterConfig, WaitStrategy};
 use handsim_bridge::cosim::{self, request_swap, LawChoice, PlantRunOptions};
 use handsim_bridge::viewer::{ViewerOptions, ViewerSinks};
 use handsim_bridge::{mcap_log, replay, AnyScenario, RunError, RunOptions, RunResult, Scenario};
@@ -215,8 +215,17 @@ enum Command {
     /// Runs until killed.
     Router {
         /// Endpoint to listen on (e.g. tcp/0.0.0.0:7447).
-        #[arg(long, value_name = "ENDPOINT", default_value = "tcp/0.0.0.0:7447")]
+        #[arg(
+            long,
+            value_name = "ENDPOINT",
+            default_value = "tcp/0.0.0.0:7447",
+            conflicts_with = "zenoh_config"
+        )]
         listen: String,
+        /// A Zenoh router config file (JSON5, `mode: "router"`) used verbatim instead of
+        /// `--listen`: TLS, access control (bridge/zenoh/router.json5)…
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
     },
     /// List the scenarios in a directory with their one-line descriptions.
     ///
@@ -601,7 +610,10 @@ fn main() -> ExitCode {
         Command::Plot { log, out } => plot(&log, &out),
         Command::Schema => schema(),
         Command::Bench { what } => bench(what),
-        Command::Router { listen } => router(&listen),
+        Command::Router { listen, zenoh_config } => router(match &zenoh_config {
+            Some(path) => RouterConfig::File(path),
+            None => RouterConfig::Listen(&listen),
+        }),
         Command::Swap { to, bus } => request_swap(&bus.config(), &bus.session, &to, Duration::from_secs(10))
             .map(|()| ExitCode::from(0))
             .map_err(anyhow::Error::new),
@@ -1038,9 +1050,13 @@ fn sim(path: &Path, out: Option<PathBuf>, record_every: u64, quiet: bool) -> any
     }
 }
 
-fn router(listen: &str) -> anyhow::Result<ExitCode> {
-    let session = handsim_bridge::bus::open_router(listen).context("starting the Zenoh router")?;
-    eprintln!("handsim router: listening on {listen} (Zenoh id {})", session.zid());
+fn router(config: RouterConfig) -> anyhow::Result<ExitCode> {
+    let session = handsim_bridge::bus::open_router(config).context("starting the Zenoh router")?;
+    let from = match config {
+        RouterConfig::Listen(endpoint) => format!("listening on {endpoint}"),
+        RouterConfig::File(path) => format!("configured by {}", path.display()),
+    };
+    eprintln!("handsim router: {from} (Zenoh id {})", session.zid());
     loop {
         std::thread::park();
     }

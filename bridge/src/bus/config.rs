@@ -10,7 +10,7 @@
 //! `transport/unicast/qos/enabled = false` (the session fails to open otherwise), and both
 //! peers must agree on them. [`BusConfig::low_latency`] sets both.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use super::BusError;
 
@@ -109,21 +109,62 @@ impl BusConfig {
     }
 }
 
-/// A Zenoh router listening on `endpoint` (multicast scouting off): the hub of a multi-host
-/// deployment, whose plant and controllers connect to it in client mode.
-pub fn open_router(endpoint: &str) -> Result<zenoh::Session, BusError> {
-    use zenoh::Wait;
-    let mut c = zenoh::Config::default();
-    let endpoint_json = serde_json::to_string(endpoint).expect("a string serialises");
-    for (key, value) in [
-        ("mode", "\"router\"".to_string()),
-        ("scouting/multicast/enabled", "false".to_string()),
-        ("listen/endpoints", format!("[{endpoint_json}]")),
-    ] {
-        c.insert_json5(key, &value)
-            .map_err(|e| BusError::Config(format!("{key} = {value}: {e}")))?;
+/// Where the Zenoh config of a router (`handsim router`) comes from.
+#[derive(Debug, Clone, Copy)]
+pub enum RouterConfig<'a> {
+    /// Listen on this endpoint, multicast scouting off.
+    Listen(&'a str),
+    /// A Zenoh JSON5 file used verbatim (TLS, access control…); its `mode` must be `router`.
+    File(&'a Path),
+}
+
+impl RouterConfig<'_> {
+    /// The Zenoh config of the router.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
+        match *self {
+            RouterConfig::Listen(endpoint) => {
+                let mut c = zenoh::Config::default();
+                let endpoint_json = serde_json::to_string(endpoint).expect("a string serialises");
+                for (key, value) in [
+                    ("mode", "\"router\"".to_string()),
+                    ("scouting/multicast/enabled", "false".to_string()),
+                    ("listen/endpoints", format!("[{endpoint_json}]")),
+                ] {
+                    c.insert_json5(key, &value)
+                        .map_err(|e| BusError::Config(format!("{key} = {value}: {e}")))?;
+                }
+                Ok(c)
+            }
+            RouterConfig::File(path) => {
+                let c =
+                    zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+                // A client or peer file would open a session that routes nothing for others:
+                // the deployment would fail later, far from its cause.
+                let mode = c
+                    .get_json("mode")
+                    .map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+                if mode != "\"router\"" {
+                    let mode = if mode == "null" {
+                        "not set (Zenoh's default: peer)".to_string()
+                    } else {
+                        mode
+                    };
+                    return Err(BusError::Config(format!(
+                        "{}: mode is {mode}; handsim router needs mode: \"router\"",
+                        path.display()
+                    )));
+                }
+                Ok(c)
+            }
+        }
     }
-    zenoh::open(c).wait().map_err(BusError::zenoh)
+}
+
+/// Opens a Zenoh router (blocking): the hub of a multi-host deployment, whose plant and
+/// controllers connect to it in client mode.
+pub fn open_router(config: RouterConfig) -> Result<zenoh::Session, BusError> {
+    use zenoh::Wait;
+    zenoh::open(config.zenoh_config()?).wait().map_err(BusError::zenoh)
 }
 
 #[cfg(test)]
@@ -167,5 +208,30 @@ mod tests {
             .contains(r#""multicast":{"address":null,"autoconnect":null,"autoconnect_strategy":null,"enabled":false"#));
         std::fs::write(&path, "{ not json5").unwrap();
         assert!(matches!(cfg.zenoh_config(Role::Plant), Err(BusError::Config(_))));
+    }
+
+    #[test]
+    fn a_router_file_must_say_mode_router() {
+        let dir = std::env::temp_dir().join(format!("bus-router-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.json5");
+        let config = RouterConfig::File(&path);
+        std::fs::write(
+            &path,
+            r#"{ mode: "router", listen: { endpoints: ["tcp/127.0.0.1:9998"] } }"#,
+        )
+        .unwrap();
+        assert!(format!("{}", config.zenoh_config().unwrap()).contains("9998"));
+        for (text, said) in [
+            (r#"{ mode: "client" }"#, r#"mode is "client""#),
+            ("{}", "mode is not set (Zenoh's default: peer)"),
+        ] {
+            std::fs::write(&path, text).unwrap();
+            let error = config.zenoh_config().unwrap_err().to_string();
+            assert!(
+                error.contains(&path.display().to_string()) && error.contains(said),
+                "{error}"
+            );
+        }
     }
 }

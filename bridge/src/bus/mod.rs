@@ -16,7 +16,7 @@ pub mod inbox;
 pub mod plant_service;
 pub mod stats;
 
-pub use config::{open_router, BusConfig, Role};
+pub use config::{open_router, BusConfig, Role, RouterConfig};
 pub use inbox::WaitStrategy;
 
 /// Anything that can go wrong on the bus.
