@@ -145,3 +145,72 @@ pub fn temp_dir(name: &str) -> PathBuf {
 pub fn scenarios_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
 }
+
+/// A free loopback TCP port (bound then released: nothing else on this machine takes it
+/// before the test's server does, in practice).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A child process killed (SIGKILL) and reaped when dropped, also when a test fails.
+pub struct Guard(pub std::process::Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+impl Guard {
+    /// Waits for the child to exit; panics after `timeout`.
+    pub fn wait(&mut self, timeout: std::time::Duration) -> std::process::ExitStatus {
+        let give_up = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(status) = self.0.try_wait().expect("wait for a child") {
+                return status;
+            }
+            assert!(
+                std::time::Instant::now() < give_up,
+                "a child took more than {timeout:?}"
+            );
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+    }
+}
+
+/// `trajectory.csv` of `handsim sim SCENARIO` (written under `out`).
+pub fn sim_trajectory(scenario: &std::path::Path, out: &std::path::Path) -> Vec<u8> {
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .arg("sim")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("run handsim sim");
+    // 2: an expectation failed, which changes nothing to the trajectory.
+    assert!(matches!(status.code(), Some(0 | 2)), "handsim sim: {status:?}");
+    std::fs::read(out.join("trajectory.csv")).unwrap()
+}
+
+/// `scenarios/demo-disc-grasp-hold.toml` lengthened to `duration_s` (0.5 ms a step), written
+/// into `dir`.
+pub fn demo_grasp(dir: &std::path::Path, duration_s: f64) -> PathBuf {
+    let text = std::fs::read_to_string(scenarios_dir().join("demo-disc-grasp-hold.toml")).unwrap();
+    assert!(text.contains("duration_s = 1.0"));
+    let path = dir.join("demo-grasp.toml");
+    std::fs::write(
+        &path,
+        text.replace("duration_s = 1.0", &format!("duration_s = {duration_s:?}")),
+    )
+    .unwrap();
+    path
+}
