@@ -9,12 +9,15 @@
 //! free loopback port and its own session; every child has a bounded wait and is killed (and
 //! reaped) when its guard drops, also on failure.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, ExitStatus, Stdio};
+use std::process::{Command as Process, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use common::Guard;
 use handsim_bridge::bus::codec::{decode, encode};
 use handsim_bridge::bus::{BusConfig, Role};
 use handsim_schemas::{keys, Event, RejectReason, State};
@@ -58,40 +61,6 @@ fn scenario(dir: &Path, duration_s: f64) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-/// A child killed (SIGKILL also ends a stopped process) and reaped when dropped.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-        }
-        let _ = self.0.wait();
-    }
-}
-
-impl Guard {
-    fn wait(&mut self, timeout: Duration) -> ExitStatus {
-        let give_up = Instant::now() + timeout;
-        loop {
-            if let Some(status) = self.0.try_wait().expect("wait for a child") {
-                return status;
-            }
-            assert!(Instant::now() < give_up, "a child took more than {timeout:?}");
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-
-    fn signal(&self, name: &str) {
-        let status = Process::new("kill")
-            .arg(format!("-{name}"))
-            .arg(self.0.id().to_string())
-            .status()
-            .expect("run kill");
-        assert!(status.success(), "kill -{name}");
-    }
 }
 
 /// One faulty run: the plant, its controllers and an observer of the states.
@@ -246,22 +215,7 @@ impl Run {
     /// A blocking publisher of the observer on `key`, once the plant's subscriber matches it
     /// (a put before that may go nowhere).
     fn publisher(&self, key: String) -> zenoh::pubsub::Publisher<'static> {
-        let publisher = self
-            ._observer
-            .declare_publisher(key)
-            .congestion_control(zenoh::qos::CongestionControl::Block)
-            .wait()
-            .unwrap();
-        let give_up = Instant::now() + Duration::from_secs(10);
-        while !publisher.matching_status().wait().unwrap().matching() {
-            assert!(
-                Instant::now() < give_up,
-                "no plant subscriber matched {}",
-                publisher.key_expr()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        publisher
+        common::matched_publisher(&self._observer, key)
     }
 
     /// Waits until the plant announced that `id` joined.

@@ -15,13 +15,16 @@
 //! test says so and passes without running (a machine that cannot have namespaces cannot run
 //! this deployment either).
 
+mod common;
+
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
+use common::Guard;
 use handsim_bridge::mcap_log;
 use handsim_schemas::keys;
-use std::time::{Duration, Instant};
 
 const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
 
@@ -96,16 +99,6 @@ impl Drop for Hosts {
         for ns in [&self.router, &self.plant, &self.controller, &self.recorder] {
             let _ = ip(&["netns", "del", ns]);
         }
-    }
-}
-
-/// A child killed and reaped when dropped.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
     }
 }
 
@@ -196,7 +189,10 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
     let recorder_stderr = BufReader::new(recorder.0.stderr.take().unwrap());
     let mut lines = recorder_stderr.lines();
     let started = lines.next().and_then(Result::ok).unwrap_or_default();
-    assert!(started.starts_with("handsim record: recording session multihost"), "{started}");
+    assert!(
+        started.starts_with("handsim record: recording session multihost"),
+        "{started}"
+    );
     let _controller = Guard(
         in_ns(&hosts.controller)
             .args(["controller", "--scenario"])
@@ -271,7 +267,10 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&verify.stdout);
-    assert!(verify.status.success() && text.contains("verified bit for bit"), "{text}");
+    assert!(
+        verify.status.success() && text.contains("verified bit for bit"),
+        "{text}"
+    );
     let rrd = remote.join("run.rrd");
     let verify = Command::new("rerun").args(["rrd", "verify"]).arg(&rrd).output();
     match verify {

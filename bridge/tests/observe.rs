@@ -6,11 +6,14 @@
 //! Needs `python3` with `mcap` and `rerun-sdk==0.36.3` (and so the `rerun` CLI) installed:
 //! `.ci/run` installs them. A missing tool fails the test with the install command.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, Output, Stdio};
+use std::process::{Command as Process, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
+use common::Guard;
 use handsim_bridge::bus::codec::{decode, encode};
 use handsim_bridge::mcap_log::{self, LogWriter};
 use handsim_bridge::viewer;
@@ -255,16 +258,6 @@ fn export_writes_one_csv_per_topic_and_a_foxglove_copy() {
     assert_eq!(got["counts"][topic(keys::GROUND_TRUTH)].as_u64(), Some(STEPS + 1));
     assert_eq!(got["first_json"][topic(keys::STATE)]["k"], 0);
     assert_eq!(got["schemas"]["handsim.ground_truth"], "jsonschema");
-}
-
-/// A child killed (and reaped) when dropped.
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
 }
 
 /// The demo grasp lengthened to `duration_s` in `dir`, run as `handsim plant` (outputs in

@@ -27,7 +27,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::Guard;
+use common::{matched_publisher, Guard};
 use handsim_bridge::bus::codec::{decode, encode};
 use handsim_schemas::{keys, Command, Event, State};
 use rcgen::{
@@ -151,25 +151,6 @@ fn open(config: String) -> Result<zenoh::Session, String> {
     });
     rx.recv_timeout(Duration::from_secs(40))
         .expect("opening a session took more than 40 s")
-}
-
-/// A blocking publisher of `session` on `key`, once a subscriber (the plant's) matches it.
-fn matched_publisher(session: &zenoh::Session, key: String) -> zenoh::pubsub::Publisher<'static> {
-    let publisher = session
-        .declare_publisher(key)
-        .congestion_control(CongestionControl::Block)
-        .wait()
-        .unwrap();
-    let give_up = Instant::now() + Duration::from_secs(20);
-    while !publisher.matching_status().wait().unwrap().matching() {
-        assert!(
-            Instant::now() < give_up,
-            "no subscriber matched {}",
-            publisher.key_expr()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    publisher
 }
 
 /// A put that waits rather than drops under congestion: a forgery is really sent.

@@ -183,6 +183,37 @@ impl Guard {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
     }
+
+    /// Sends signal `name` (e.g. `STOP`, `CONT`) to the child.
+    pub fn signal(&self, name: &str) {
+        let status = std::process::Command::new("kill")
+            .arg(format!("-{name}"))
+            .arg(self.0.id().to_string())
+            .status()
+            .expect("run kill");
+        assert!(status.success(), "kill -{name}");
+    }
+}
+
+/// A publisher on `key` that blocks rather than drops under congestion, returned once a
+/// subscriber matches it (so that what the test sends is received; panics after 20 s).
+pub fn matched_publisher(session: &zenoh::Session, key: String) -> zenoh::pubsub::Publisher<'static> {
+    use zenoh::Wait;
+    let publisher = session
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .unwrap();
+    let give_up = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while !publisher.matching_status().wait().unwrap().matching() {
+        assert!(
+            std::time::Instant::now() < give_up,
+            "no subscriber matched {}",
+            publisher.key_expr()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    publisher
 }
 
 /// `trajectory.csv` of `handsim sim SCENARIO` (written under `out`).
