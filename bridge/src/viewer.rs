@@ -888,23 +888,32 @@ fn spawn_named(name: &'static str, f: impl FnOnce() + Send + 'static) -> Result<
 }
 
 fn blueprint() -> Blueprint {
-    let series = |name: &str, origin: &str| ContainerLike::from(TimeSeriesView::new(name).with_origin(origin));
-    let plots = Grid::new([
-        series("Normal force f vs f_d [N]", "series/force"),
-        series("Tangential force λ vs λ_d [N]", "series/tangential"),
-        series("α [rad]", "series/alpha"),
-        series("Object angle θ, θ̂, Δθ̄ (clockwise) [rad]", "series/object"),
-        series("Energy [J]", "series/energy"),
-        series("Constraint residuals", "series/residuals"),
-        series("Friction-cone ratio |λ|/(μf)", "series/friction_cone"),
-        series("Lockstep round trip [µs]", "series/lockstep"),
-    ])
-    .with_grid_columns(2);
-    let left = Vertical::new([
+    layout(
         Spatial2DView::new("Scene (y up)").with_origin("scene").into(),
-        TextLogView::new("Events").with_origin("events").into(),
-    ])
-    .with_row_shares([3.0, 1.0]);
+        &[
+            ("Normal force f vs f_d [N]", "series/force"),
+            ("Tangential force λ vs λ_d [N]", "series/tangential"),
+            ("α [rad]", "series/alpha"),
+            ("Object angle θ, θ̂, Δθ̄ (clockwise) [rad]", "series/object"),
+            ("Energy [J]", "series/energy"),
+            ("Constraint residuals", "series/residuals"),
+            ("Friction-cone ratio |λ|/(μf)", "series/friction_cone"),
+            ("Lockstep round trip [µs]", "series/lockstep"),
+        ],
+    )
+}
+
+/// The scene view and the events on the left, a two-column grid of time series (title,
+/// entity origin) on the right, on the `sim_time` timeline.
+fn layout(scene: ContainerLike, series: &[(&str, &str)]) -> Blueprint {
+    let plots = Grid::new(
+        series
+            .iter()
+            .map(|&(name, origin)| ContainerLike::from(TimeSeriesView::new(name).with_origin(origin))),
+    )
+    .with_grid_columns(2);
+    let left =
+        Vertical::new([scene, TextLogView::new("Events").with_origin("events").into()]).with_row_shares([3.0, 1.0]);
     Blueprint::new(Horizontal::new([left.into(), plots.into()]).with_column_shares([2.0, 3.0]))
         .with_time_panel(TimePanel::new().with_timeline(TIMELINE_SIM_TIME))
 }

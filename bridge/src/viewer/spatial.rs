@@ -19,14 +19,12 @@
 //! `series/energy/{kinetic,gravity,total}`, `series/residuals/{position,velocity,no_slip,no_spin}`.
 
 use handsim_schemas::{Description, SpatialContactTruth, SpatialGroundTruth};
-use rerun::blueprint::{
-    Blueprint, ContainerLike, Grid, Horizontal, Spatial3DView, TextLogView, TimePanel, TimeSeriesView, Vertical,
-};
+use rerun::blueprint::{Blueprint, Spatial3DView};
 use rerun::{Arrows3D, EntityPath, FillMode, LineStrips3D, Points3D, Radius, RecordingStream};
 
 use super::{
-    log, rgb, Series, ViewerError, FINGER_COLORS, JOINT_RADIUS_UI, LINE_RADIUS_UI, NORMAL_FORCE_COLOR, OBJECT_COLOR,
-    TANGENTIAL_FORCE_COLOR, TIMELINE_SIM_TIME,
+    layout, log, rgb, Series, ViewerError, FINGER_COLORS, JOINT_RADIUS_UI, LINE_RADIUS_UI, NORMAL_FORCE_COLOR,
+    OBJECT_COLOR, TANGENTIAL_FORCE_COLOR,
 };
 
 const FRAME_COLORS: [[u8; 3]; 3] = [[214, 39, 40], [44, 160, 44], [31, 119, 180]];
@@ -260,27 +258,21 @@ fn signal_series_path(signal: &str) -> Option<String> {
         .map(|rest| format!("series/force/predicted/{rest}"))
 }
 
-/// The 3-D run's blueprint: the scene and the events beside a grid of series.
+/// The 3-D run's blueprint: the 3-D scene and the events beside a grid of series.
 pub(super) fn blueprint() -> Blueprint {
-    let series = |name: &str, origin: &str| ContainerLike::from(TimeSeriesView::new(name).with_origin(origin));
-    let plots = Grid::new([
-        series("Normal force f_N and the law's prediction [N]", "series/force"),
-        series("Friction-cone ratio", "series/friction_cone"),
-        series("Contact coordinates η [rad]", "series/eta"),
-        series("Regulated contact-coordinate errors [rad]", "series/alpha_error"),
-        series("v_N vs v_Nd", "series/v_n"),
-        series("Energy [J]", "series/energy"),
-        series("Constraint residuals", "series/residuals"),
-        series("Lockstep round trip [µs]", "series/lockstep"),
-    ])
-    .with_grid_columns(2);
-    let left = Vertical::new([
+    layout(
         Spatial3DView::new("Scene").with_origin("scene").into(),
-        TextLogView::new("Events").with_origin("events").into(),
-    ])
-    .with_row_shares([3.0, 1.0]);
-    Blueprint::new(Horizontal::new([left.into(), plots.into()]).with_column_shares([2.0, 3.0]))
-        .with_time_panel(TimePanel::new().with_timeline(TIMELINE_SIM_TIME))
+        &[
+            ("Normal force f_N and the law's prediction [N]", "series/force"),
+            ("Friction-cone ratio", "series/friction_cone"),
+            ("Contact coordinates η [rad]", "series/eta"),
+            ("Regulated contact-coordinate errors [rad]", "series/alpha_error"),
+            ("v_N vs v_Nd", "series/v_n"),
+            ("Energy [J]", "series/energy"),
+            ("Constraint residuals", "series/residuals"),
+            ("Lockstep round trip [µs]", "series/lockstep"),
+        ],
+    )
 }
 
 fn f32x3(p: [f64; 3]) -> [f32; 3] {
