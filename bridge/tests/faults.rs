@@ -822,6 +822,9 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
     let mut run = Run::start_with("runtime-storm", LONG_DURATION_S, &[], SECOND_CONTROLLER);
     let _first = run.controller("controller");
     let _second = run.controller("second");
+    // Both live before the first request: a swap to a controller that has not joined yet is
+    // refused (on a loaded machine either may join second).
+    run.wait_for_join("controller");
     run.wait_for_join("second");
     run.wait_for_step(100);
     let publisher = run.publisher(keys::control_active(&run.session));
