@@ -653,3 +653,66 @@ fn a_3d_run_over_the_bus_is_the_sim_run_and_its_log_and_rrd_read_back() {
     assert_eq!(entities["series/v_n/1/v_n_d"]["rows"].as_u64(), Some(logged - 1));
     assert!(entities["events"]["rows"].as_u64() >= Some(2), "{}", entities["events"]);
 }
+
+/// `handsim record` next to the plant (a peer, no router): it refuses a scenario the plant
+/// does not run, naming both; with the right one it records the plant's own messages — the
+/// controllers' commands reach it only through a router (the multi-host test).
+#[test]
+fn handsim_record_checks_the_scenario_and_records_a_running_plant() {
+    let dir = temp_dir("record");
+    let (mut plant, _controller, port) = plant_and_controller(&dir, 4.0, "recorded", &["--no-record"]);
+    let record = |scenario: &Path, out: &str| {
+        let out = dir.join(out);
+        let args = [
+            "record",
+            "--session",
+            "recorded",
+            "--port",
+            &port,
+            "--scenario",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--no-rrd",
+            "--idle-timeout-s",
+            "10",
+        ];
+        (tool(HANDSIM, &args), out)
+    };
+    let (wrong, _) = record(&repo("scenarios/demo-finger-swing.toml"), "wrong");
+    assert_eq!(wrong.status.code(), Some(1), "{}", text(&wrong));
+    assert!(
+        text(&wrong).contains(r#"runs scenario "lengthened", not "demo-finger-swing""#),
+        "{}",
+        text(&wrong)
+    );
+    let (right, out) = record(&dir.join("lengthened.toml"), "right");
+    assert!(right.status.success(), "{}", text(&right));
+    let plant_status = plant.0.wait().unwrap();
+    assert!(
+        plant_status.code().is_some_and(|c| c == 0 || c == 2),
+        "plant: {plant_status}"
+    );
+    let log = mcap_log::read(&out.join("run.mcap")).unwrap();
+    assert!(log.truncated.is_none(), "{:?}", log.truncated);
+    assert_eq!(log.header.scenario_name, "lengthened");
+    let count = |suffix: &str| log.messages.iter().filter(|m| m.topic == log.topic(suffix)).count();
+    // Attached mid-run until the end: many states and ground truths, the last one included.
+    assert!(
+        count(keys::STATE) > 100 && count(keys::GROUND_TRUTH) > 100,
+        "{}",
+        count(keys::STATE)
+    );
+    let last_k = log
+        .messages
+        .iter()
+        .filter(|m| m.topic == log.topic(keys::STATE))
+        .map(|m| decode::<State>(&m.data).unwrap().k)
+        .max();
+    assert_eq!(last_k, Some(8000));
+    assert_eq!(
+        count(keys::COMMAND),
+        0,
+        "a peer of the plant does not get the controllers' commands"
+    );
+}
