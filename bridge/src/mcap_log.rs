@@ -10,8 +10,8 @@
 //! * a metadata record [`METADATA_NAME`] (scenario name, session, handsim version, git commit,
 //!   schema version, control period) and the scenario file as an attachment, both written
 //!   first so that they survive a crash;
-//! * zstd chunks closed at least every [`FLUSH_PERIOD`] (a crash loses at most the last
-//!   second), and the summary written by [`LogWriter::finish`] on every clean stop.
+//! * zstd chunks closed at least every [`FLUSH_PERIOD`] (a crash loses the open chunk and the
+//!   recorder's short backlog: less than the last second), and the summary written by [`LogWriter::finish`] on every clean stop.
 //!
 //! [`read`] reads a log back, tolerating a truncated tail (a killed recorder): it returns what
 //! the complete chunks hold and says where it stopped.
@@ -34,7 +34,7 @@ pub const SCHEMA_ENCODING: &str = "jsonschema";
 pub const METADATA_NAME: &str = "handsim";
 pub const SCENARIO_MEDIA_TYPE: &str = "application/toml";
 /// A chunk is closed (and so readable after a crash) at least this often.
-pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+pub const FLUSH_PERIOD: Duration = Duration::from_millis(500);
 
 /// The handsim version and the git commit it was built from.
 pub const HANDSIM_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -109,7 +109,8 @@ impl LogWriter {
         let mcap_err = mcap_error(path);
         let file = File::create(path).map_err(io)?;
         // zstd's fastest level, in the writer's own thread (mcap's default starts a worker per
-        // CPU): the recorder shares two cores with the lockstep and must stay in the idle class.
+        // CPU): the recorder shares two cores with the lockstep and must stay in its low-priority
+        // thread.
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)

@@ -14,11 +14,16 @@
 //! * The view is best effort: the recorder hands it the decimated steps through a small queue
 //!   and drops (and counts) what a slow or absent viewer cannot take, so a viewer never slows
 //!   or stalls a run.
-//! * Both threads (and the threads Rerun starts from the viewer thread, which inherit it) run
-//!   in Linux's idle scheduling class: they take only the CPU time the lockstep leaves, so on
-//!   two cores they never preempt the plant, the controller or Zenoh's threads. They keep up
-//!   because a blocking lockstep leaves a core mostly idle; when they cannot, the bounded
-//!   queue makes the publisher wait, which frees a core for them.
+//! * The viewer thread (and the threads Rerun starts from it, which inherit it) runs in
+//!   Linux's idle scheduling class: it takes only the CPU time the lockstep leaves, so on two
+//!   cores it never preempts the plant, the controller or Zenoh's threads; what it cannot
+//!   take in time is dropped from the view, not from the log.
+//! * The recorder thread runs in Linux's batch class at nice [`RECORDER_NICE`]: its wake-ups do
+//!   not preempt the lockstep, yet unlike an idle-class thread it is never starved when other
+//!   processes load every core (an idle-class recorder behind a full queue would stall the run).
+//!   So its backlog stays short: with the small queue ([`TAP_QUEUE`]) and chunks closed every
+//!   [`crate::mcap_log::FLUSH_PERIOD`], a killed plant loses less than the last second.
+//!   When it cannot keep up, the full queue makes the publisher wait.
 //! * In the plant process (as `handsim plant` and `handsim run` use it) the subscriber sees the
 //!   plant's own publications and every controller's commands, external ones included.
 
@@ -36,8 +41,11 @@ use crate::bus::codec::decode;
 use crate::mcap_log::{self, LogError, LogHeader, LogWriter, Stamp};
 use crate::viewer::{FinishReport, RunViewer, ViewerError, ViewerOptions, ViewerSinks};
 
-/// Samples waiting for the recorder thread (≈ a few seconds of lockstep at full rate).
-const TAP_QUEUE: usize = 16 * 1024;
+/// Samples waiting for the recorder thread (≈ 0.3 s of lockstep at full rate, 3 samples a
+/// step): what a killed plant loses besides the open chunk.
+const TAP_QUEUE: usize = 4 * 1024;
+/// Nice value of the recorder thread (0 is normal, 19 the lowest).
+pub const RECORDER_NICE: i32 = 10;
 /// How often the recorder thread looks at its queue when it is empty.
 const POLL_PERIOD: Duration = Duration::from_millis(1);
 /// Decimated steps waiting for the viewer thread.
@@ -121,7 +129,7 @@ impl BusTap {
         let thread = std::thread::Builder::new()
             .name("handsim-recorder".into())
             .spawn(move || {
-                lower_this_thread_priority();
+                move_this_thread_to_the_batch_class(RECORDER_NICE);
                 record(rx, log, viewer, &session_prefix)
             })
             .map_err(|e| TapError::Zenoh(format!("cannot start the recorder thread: {e}")))?;
@@ -169,7 +177,7 @@ fn record(
         let tapped = match rx.try_recv() {
             Ok(t) => t,
             Err(TryRecvError::Empty) => {
-                // Also while a paused run sends nothing: close the chunk once a second.
+                // Also while a paused run sends nothing: close the chunk when it is due.
                 if let Some(Err(e)) = log.as_mut().map(LogWriter::flush_if_due) {
                     first_error.get_or_insert(TapError::Log(e));
                     log = None;
@@ -234,7 +242,7 @@ impl ViewerFeed {
         let thread = std::thread::Builder::new()
             .name("handsim-viewer".into())
             .spawn(move || {
-                lower_this_thread_priority();
+                move_this_thread_to_the_idle_class();
                 let viewer = RunViewer::new(&description, &sinks, &options);
                 let viewer = match viewer {
                     Ok(viewer) => {
@@ -322,9 +330,27 @@ impl ViewerFeed {
     }
 }
 
+/// Moves the calling thread to Linux's batch scheduling class (its wake-ups do not preempt
+/// running threads, but it gets its fair share) at nice value `nice` (Linux; elsewhere a
+/// no-op). Best effort: if the kernel refuses, the thread keeps its priority.
+fn move_this_thread_to_the_batch_class(nice: i32) {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: plain syscalls on the calling thread's own id (0 for sched_setscheduler);
+        // `param` is valid for the call. Neither change needs a privilege.
+        unsafe {
+            let _ = libc::sched_setscheduler(0, libc::SCHED_BATCH, &param);
+            let _ = libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice);
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
+}
+
 /// Moves the calling thread to the idle scheduling class (Linux; elsewhere a no-op). Best
 /// effort: if the kernel refuses, the thread keeps its normal priority and the run goes on.
-fn lower_this_thread_priority() {
+fn move_this_thread_to_the_idle_class() {
     #[cfg(target_os = "linux")]
     {
         let param = libc::sched_param { sched_priority: 0 };

@@ -318,8 +318,9 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
         assert!(started.elapsed() < Duration::from_secs(60), "the plant wrote no log");
         std::thread::sleep(Duration::from_millis(50));
     }
-    // Meanwhile: the recorder and viewer threads, and the threads Rerun started from the
-    // viewer's, are in the idle scheduling class; the lockstep thread is not.
+    // Meanwhile: the viewer thread, and the threads Rerun started from it, are in the idle
+    // scheduling class; the recorder in the batch class at nice 10 (never starved); the
+    // lockstep thread at normal priority.
     let threads = thread_policies(plant.0.id());
     let policy = |name: &str| {
         threads
@@ -329,11 +330,16 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
             .1
     };
     const SCHED_OTHER: u32 = 0;
+    const SCHED_BATCH: u32 = 3;
     const SCHED_IDLE: u32 = 5;
-    assert_eq!(policy("handsim-recorde"), SCHED_IDLE, "{threads:?}");
-    assert_eq!(policy("handsim-viewer"), SCHED_IDLE, "{threads:?}");
-    assert_eq!(policy("file_writer"), SCHED_IDLE, "Rerun's file sink: {threads:?}");
-    assert_eq!(policy("handsim"), SCHED_OTHER, "the lockstep thread: {threads:?}");
+    assert_eq!(
+        policy("handsim-recorde"),
+        (SCHED_BATCH, handsim_bridge::tap::RECORDER_NICE),
+        "{threads:?}"
+    );
+    assert_eq!(policy("handsim-viewer").0, SCHED_IDLE, "{threads:?}");
+    assert_eq!(policy("file_writer").0, SCHED_IDLE, "Rerun's file sink: {threads:?}");
+    assert_eq!(policy("handsim"), (SCHED_OTHER, 0), "the lockstep thread: {threads:?}");
     drop(plant); // SIGKILL
     let stream = python_mcap("stream", &log);
     let messages = stream["messages"].as_u64().unwrap();
@@ -351,8 +357,9 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
     assert!(out.status.success(), "{}", text(&out));
 }
 
-/// `(name, scheduling policy)` of every thread of process `pid` (Linux `/proc`, `stat` field 41).
-fn thread_policies(pid: u32) -> Vec<(String, u32)> {
+/// `(name, (scheduling policy, nice))` of every thread of process `pid` (Linux `/proc`, `stat`
+/// fields 41 and 19).
+fn thread_policies(pid: u32) -> Vec<(String, (u32, i32))> {
     let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).unwrap();
     tasks
         .filter_map(|task| {
@@ -360,8 +367,10 @@ fn thread_policies(pid: u32) -> Vec<(String, u32)> {
             let (head, tail) = stat.rsplit_once(')')?;
             let name = head.split_once('(')?.1.to_string();
             // `tail` starts at field 3 (state).
-            let policy = tail.split_whitespace().nth(41 - 3)?.parse().ok()?;
-            Some((name, policy))
+            let fields: Vec<&str> = tail.split_whitespace().collect();
+            let policy = fields.get(41 - 3)?.parse().ok()?;
+            let nice = fields.get(19 - 3)?.parse().ok()?;
+            Some((name, (policy, nice)))
         })
         .collect()
 }
