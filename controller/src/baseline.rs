@@ -56,8 +56,8 @@ impl JointPd {
         let configured_target = match &gains.target_q_rad {
             None => None,
             Some(lists) => {
-                if lists.len() != model.fingers.len()
-                    || lists.iter().zip(&model.fingers).any(|(l, f)| l.len() != f.dof())
+                if lists.len() != model.fingers().len()
+                    || lists.iter().zip(model.fingers()).any(|(l, f)| l.len() != f.dof())
                 {
                     return Err(ControllerError::Gains {
                         key: "target_q_rad".into(),
@@ -130,10 +130,10 @@ pub(crate) fn check_length(model: &Model, obs: &Observation) -> Result<(), Contr
 /// Adds the model's generalised gravity `g(q)` (the torque that holds the fingers still).
 pub(crate) fn add_gravity(model: &Model, obs: &Observation, torques_nm: &mut [f64]) {
     let mut g = DVector::zeros(model.joint_count());
-    for finger in &model.fingers {
+    for finger in model.fingers() {
         let r = finger.dofs();
         let kin = FingerKinematics::at(finger, &obs.q_rad[r.clone()], &obs.qdot_rad_per_s[r]);
-        kin.gravity(finger, model.gravity_m_per_s2, &mut g, finger.first_dof);
+        kin.gravity(finger, model.gravity_m_per_s2(), &mut g, finger.first_dof);
     }
     for (t, gi) in torques_nm.iter_mut().zip(g.iter()) {
         *t += gi;

@@ -548,7 +548,7 @@ pub struct Paper000 {
 impl Paper000 {
     fn new(model: Model, cfg: Config) -> Result<Self, ControllerError> {
         let law = cfg.law;
-        let (object_radius, object_mass) = match model.object {
+        let (object_radius, object_mass) = match *model.object() {
             Object::Disc { radius_m, mass_kg, .. } => (radius_m, mass_kg),
             _ => {
                 return Err(ControllerError::Knowledge {
@@ -557,22 +557,22 @@ impl Paper000 {
                 })
             }
         };
-        if model.fingers.len() != 2 {
+        if model.fingers().len() != 2 {
             return Err(ControllerError::Knowledge {
                 law,
                 problem: format!(
                     "needs exactly two fingers (left = paper's i = 1, right = i = 2), the model has {}",
-                    model.fingers.len()
+                    model.fingers().len()
                 ),
             });
         }
         let mut stiffness = [None; 2];
-        for c in &model.contacts {
+        for c in model.contacts() {
             if let ContactLaw::Soft { stiffness_n_per_m2 } = c.law {
                 stiffness[c.finger] = Some(stiffness_n_per_m2);
             }
         }
-        let f = &model.fingers;
+        let f = model.fingers();
         Ok(Self {
             tip_radius: [f[0].tip_radius_m, f[1].tip_radius_m],
             // e_i = (−1)^i·s_hand: left (i = 1) −s, right (i = 2) +s.
@@ -645,7 +645,7 @@ impl Controller for Paper000 {
 
         let kin: Vec<FingerKinematics> = self
             .model
-            .fingers
+            .fingers()
             .iter()
             .map(|f| {
                 let r = f.dofs();
@@ -676,7 +676,7 @@ impl Controller for Paper000 {
         let beta_bar_rate = r[0] * alpha_rate[0] - r[1] * alpha_rate[1];
         let delta_beta_bar = beta_bar - cfg.beta_d;
         let f_beta = cfg.k_beta_p * delta_beta_bar + cfg.k_beta_v * beta_bar_rate;
-        let mg = self.object_mass * self.model.gravity_m_per_s2;
+        let mg = self.object_mass * self.model.gravity_m_per_s2();
         let mut f_d = [0.0; 2];
         let mut lambda_d = [0.0; 2];
         for i in 0..2 {
@@ -712,12 +712,12 @@ impl Controller for Paper000 {
 
         let mut gravity = DVector::zeros(self.model.joint_count());
         if cfg.gravity {
-            for (f, k) in self.model.fingers.iter().zip(&kin) {
-                k.gravity(f, self.model.gravity_m_per_s2, &mut gravity, f.first_dof);
+            for (f, k) in self.model.fingers().iter().zip(&kin) {
+                k.gravity(f, self.model.gravity_m_per_s2(), &mut gravity, f.first_dof);
             }
         }
 
-        for (i, (finger, k)) in self.model.fingers.iter().zip(&kin).enumerate() {
+        for (i, (finger, k)) in self.model.fingers().iter().zip(&kin).enumerate() {
             let sign_i = if i == 0 { -1.0 } else { 1.0 };
             let normal = Vector2::new(c[i], -s[i]);
             let tangent = Vector2::new(s[i], c[i]);

@@ -179,7 +179,7 @@ impl Paper001Pinch {
         f_d: f64,
         orientation: Option<Orientation>,
     ) -> Result<Self, ControllerError> {
-        let faces = match &model.object {
+        let faces = match model.object() {
             Object::Slab { faces, .. } => *faces,
             _ => {
                 return Err(ControllerError::Knowledge {
@@ -190,7 +190,7 @@ impl Paper001Pinch {
         };
         // Which finger touches which face: match the contact's face against the slab's two.
         let mut fingers = [None, None];
-        for contact in &model.contacts {
+        for contact in model.contacts() {
             if let Surface::Face(face) = contact.surface {
                 let side = if face == faces[0] { 0 } else { 1 };
                 fingers[side] = Some(contact.finger);
@@ -208,7 +208,7 @@ impl Paper001Pinch {
                 problem: "the left and right faces must be touched by two different fingers".into(),
             });
         }
-        let f = &model.fingers;
+        let f = model.fingers();
         Ok(Self {
             law,
             fingers: [left, right],
@@ -270,7 +270,7 @@ impl Controller for Paper001Pinch {
             .fingers
             .iter()
             .map(|&f| {
-                let finger = &self.model.fingers[f];
+                let finger = &self.model.fingers()[f];
                 let r = finger.dofs();
                 FingerKinematics::at(finger, &obs.q_rad[r.clone()], &obs.qdot_rad_per_s[r])
             })
@@ -294,7 +294,7 @@ impl Controller for Paper001Pinch {
         let mut dr: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
         for i in 0..2 {
             let sign_i = if i == 0 { -1.0 } else { 1.0 }; // (−1)^i, paper i = 1, 2
-            let finger = &self.model.fingers[self.fingers[i]];
+            let finger = &self.model.fingers()[self.fingers[i]];
             let e = self.e_sign[i];
             for m in 0..finger.dof() {
                 let j = finger.first_dof + m;

@@ -176,7 +176,7 @@ impl Paper001Pivot {
         f_d: f64,
         posture: Option<Posture>,
     ) -> Result<Self, ControllerError> {
-        let (pivot, face) = match &model.object {
+        let (pivot, face) = match model.object() {
             Object::Pivoted {
                 pivot_in_world, face, ..
             } => (*pivot_in_world, *face),
@@ -187,17 +187,17 @@ impl Paper001Pivot {
                 })
             }
         };
-        if model.contacts.len() != 1 {
+        if model.contacts().len() != 1 {
             return Err(ControllerError::Knowledge {
                 law,
                 problem: format!(
                     "needs exactly one finger in contact with the face, the model has {} contacts",
-                    model.contacts.len()
+                    model.contacts().len()
                 ),
             });
         }
-        let finger = model.contacts[0].finger;
-        let f = &model.fingers[finger];
+        let finger = model.contacts()[0].finger;
+        let f = &model.fingers()[finger];
         Ok(Self {
             law,
             finger,
@@ -257,7 +257,7 @@ impl Controller for Paper001Pivot {
         let th = std::f64::consts::PI - self.face_normal_angle + theta; // θ of eqs. (2)–(9)
         let (sin, cos) = th.sin_cos();
 
-        let finger = &self.model.fingers[self.finger];
+        let finger = &self.model.fingers()[self.finger];
         let dofs = finger.dofs();
         let kin = FingerKinematics::at(finger, &obs.q_rad[dofs.clone()], &obs.qdot_rad_per_s[dofs.clone()]);
         let o = kin.tip_center_in_world;

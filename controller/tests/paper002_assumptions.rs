@@ -80,7 +80,7 @@ fn a_four_bar_grasp_fails_assumption_6_with_a_typed_error() {
     let q = [0.0, 0.5, 0.6];
     setup.initial.q_rad = vec![q.to_vec(), q.to_vec()];
     let model = Model::new(&setup.model).unwrap();
-    let tip = |f: usize| ChainKinematics::at(&model.fingers[f], &q, &[0.0; 3]).tip_center_in_world_m;
+    let tip = |f: usize| ChainKinematics::at(&model.fingers()[f], &q, &[0.0; 3]).tip_center_in_world_m;
     let (t1, t2) = (tip(0), tip(1));
     let reach = setups::TIP_RADIUS_M + setups::OBJECT_RADIUS_M;
     let half = 0.5 * (t2 - t1).norm();

@@ -46,7 +46,7 @@ fn run(setup: &Setup) -> Run {
         }
         worst
     };
-    let eta = |r: &handsim_plant::spatial::StepReport| r.contacts.iter().map(|c| c.eta).collect::<Vec<_>>();
+    let eta = |r: &handsim_plant::spatial::StepReport| r.contacts.iter().map(|c| c.eta_rad).collect::<Vec<_>>();
     let mut out = Run {
         initial_error_rad: error(&eta(lp.plant.report())),
         smallest_normal_force_n: f64::INFINITY,
@@ -54,7 +54,7 @@ fn run(setup: &Setup) -> Run {
     };
     let steps = (setup.duration_s * 1e9 / setup.period_ns as f64).round() as usize;
     let model = lp.plant.model().clone();
-    let m = model.joint_count;
+    let m = model.joint_count();
     for _ in 0..steps {
         let command = lp.command();
         let report = lp.apply(&command);

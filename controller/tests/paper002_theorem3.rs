@@ -177,8 +177,8 @@ fn rolling_map_of_eq_27_gives_the_plants_contact_coordinate_rates() {
         let rate = (eta(&plus) - eta(&minus)) / (2.0 * EPSILON_S);
         let map = rolling_map(
             &at.contacts[c].eta,
-            model.fingers[model.contacts[c].finger].tip_radius_m,
-            model.object.surface.radius_m,
+            model.fingers()[model.contacts()[c].finger].tip_radius_m,
+            model.object().surface.radius_m,
         );
         let predicted = map * omega_c.fixed_rows::<2>(2 * c);
         let error = (DVector::from_column_slice(predicted.as_slice()) - &rate).amax();

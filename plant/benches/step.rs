@@ -75,9 +75,9 @@ fn plant(integrator: IntegratorSpec) -> Plant {
 fn hold(p: &Plant, q0: &[f64], tau: &mut [f64]) {
     let (model, r) = (p.model(), p.report());
     let mut g = DVector::zeros(model.joint_count());
-    for f in &model.fingers {
+    for f in model.fingers() {
         let k = FingerKinematics::at(f, &r.q_rad[f.dofs()], &r.qdot_rad_per_s[f.dofs()]);
-        k.gravity(f, model.gravity_m_per_s2, &mut g, f.first_dof);
+        k.gravity(f, model.gravity_m_per_s2(), &mut g, f.first_dof);
     }
     for (i, t) in tau.iter_mut().enumerate() {
         *t = g[i] - (r.q_rad[i] - q0[i]) - 0.002 * r.qdot_rad_per_s[i];

@@ -68,16 +68,20 @@ pub struct Workspace {
 
 impl Workspace {
     pub fn new(model: &Model) -> Self {
-        let n = model.dof;
+        let n = model.dof();
         Self {
-            fingers: model.fingers.iter().map(FingerKinematics::new).collect(),
+            fingers: model.fingers().iter().map(FingerKinematics::new).collect(),
             contacts: model
-                .contacts
+                .contacts()
                 .iter()
-                .map(|c| ContactKinematics::new(model.fingers[c.finger].dof()))
+                .map(|c| ContactKinematics::new(model.fingers()[c.finger].dof()))
                 .collect(),
             object: ObjectState::default(),
-            finger_factor: model.fingers.iter().map(|f| DMatrix::zeros(f.dof(), f.dof())).collect(),
+            finger_factor: model
+                .fingers()
+                .iter()
+                .map(|f| DMatrix::zeros(f.dof(), f.dof()))
+                .collect(),
             object_mass: [0.0; 3],
             passive_force: DVector::zeros(n),
             force: DVector::zeros(n),
@@ -102,8 +106,8 @@ pub struct SingularConstraints;
 
 /// `ν, ν̇` ⇒ object state (pivoted objects sit at their pivot).
 pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> ObjectState {
-    let o = model.object_first_dof;
-    match &model.object {
+    let o = model.joint_count();
+    match model.object() {
         Object::None => ObjectState::default(),
         Object::Pivoted { pivot_in_world, .. } => ObjectState {
             position_in_world: *pivot_in_world,
@@ -129,12 +133,12 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
 /// `ν` (and `ν̇` for the object state) ⇒ finger positions, object state and contact geometry
 /// in `ws`; finger rates and contact biases are left stale (see [`update_rate_kinematics`]).
 pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
-    for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
+    for (finger, kin) in model.fingers().iter().zip(ws.fingers.iter_mut()) {
         kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+    for (c, contact) in model.contacts().iter().enumerate() {
+        let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
     }
 }
@@ -142,12 +146,12 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
 /// `ν̇` at the `ν` of the last position update ⇒ finger rates, object state, contact
 /// biases and slip in `ws` (no trigonometry, no geometry: the positions' terms are kept).
 pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
-    for (finger, kin) in model.fingers.iter().zip(ws.fingers.iter_mut()) {
+    for (finger, kin) in model.fingers().iter().zip(ws.fingers.iter_mut()) {
         kin.update_rates(finger, &velocity[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let (finger, kin) = (&model.fingers[contact.finger], &ws.fingers[contact.finger]);
+    for (c, contact) in model.contacts().iter().enumerate() {
+        let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
     }
 }
@@ -155,12 +159,12 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
 /// Kinematics ⇒ the finger blocks `H_i` of the block-diagonal mass matrix, factored as
 /// `L_i·D_i·L_iᵀ`, and the object's diagonal.
 pub fn factor_mass(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
-    for (i, (finger, kin)) in model.fingers.iter().zip(&ws.fingers).enumerate() {
+    for (i, (finger, kin)) in model.fingers().iter().zip(&ws.fingers).enumerate() {
         kin.add_mass_matrix(finger, &mut ws.finger_factor[i], 0);
         factor_ldlt(&mut ws.finger_factor[i])?;
     }
-    let (mass, inertia) = model.object.mass_and_inertia();
-    ws.object_mass = match model.object {
+    let (mass, inertia) = model.object().mass_and_inertia();
+    ws.object_mass = match *model.object() {
         Object::None => [0.0; 3],
         Object::Pivoted { .. } => [inertia, 0.0, 0.0],
         Object::Disc { .. } | Object::Slab { .. } => [mass, mass, inertia],
@@ -221,15 +225,15 @@ fn solve_ldlt(l: &DMatrix<f64>, b: &mut [f64]) {
 
 /// `v ⇒` its object part divided by the object's masses, in place.
 fn solve_object_mass(model: &Model, object_mass: &[f64; 3], v: &mut [f64]) {
-    let o = model.object_first_dof;
-    for j in 0..model.object.dof() {
+    let o = model.joint_count();
+    for j in 0..model.object().dof() {
         v[o + j] /= object_mass[j];
     }
 }
 
 /// `v ⇒ H⁻¹·v` in place, block by block (needs `factor_mass`).
 fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64; 3], v: &mut [f64]) {
-    for (finger, factor) in model.fingers.iter().zip(finger_factor) {
+    for (finger, factor) in model.fingers().iter().zip(finger_factor) {
         solve_ldlt(factor, &mut v[finger.dofs()]);
     }
     solve_object_mass(model, object_mass, v);
@@ -238,7 +242,7 @@ fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64;
 /// Active set ⇒ the list of constraint rows (rolling for every active contact, normal for rigid).
 pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
     ws.rows.clear();
-    for (c, contact) in model.contacts.iter().enumerate() {
+    for (c, contact) in model.contacts().iter().enumerate() {
         if matches!(contact.law, ContactLaw::Rigid) {
             ws.rows.push(ActiveRow {
                 contact: c,
@@ -252,14 +256,14 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
             });
         }
     }
-    let n = model.dof;
+    let n = model.dof();
     if ws.jacobian_transpose.ncols() != ws.rows.len() {
         ws.jacobian_transpose = DMatrix::zeros(n, ws.rows.len());
         ws.row_scratch = DVector::zeros(ws.rows.len());
     }
     ws.jacobian_transpose.as_mut_slice().fill(0.0);
     for (i, row) in ws.rows.iter().enumerate() {
-        let contact = &model.contacts[row.contact];
+        let contact = &model.contacts()[row.contact];
         let k = &ws.contacts[row.contact];
         let r = match row.kind {
             RowKind::Rolling => &k.rolling,
@@ -306,10 +310,10 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// A contact row over one finger's joints and the object ⇒ the same row over `ν`.
 fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut [f64]) {
-    let first = model.fingers[finger].first_dof;
+    let first = model.fingers()[finger].first_dof;
     out[first..first + row.joints.len()].copy_from_slice(&row.joints);
-    let o = model.object_first_dof;
-    match model.object {
+    let o = model.joint_count();
+    match *model.object() {
         Object::None => {}
         Object::Pivoted { .. } => out[o] = row.object[2],
         Object::Disc { .. } | Object::Slab { .. } => out[o..o + 3].copy_from_slice(&row.object),
@@ -329,15 +333,15 @@ pub fn soft_normal_force_n(law: ContactLaw, deformation_m: f64) -> f64 {
 /// Kinematics and `q̇` ⇒ `ws.passive_force` (all generalised forces but joint torques and
 /// constraint forces, minus `C·ν̇`) and the friction power.
 pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace) {
-    let g = model.gravity_m_per_s2;
-    for (finger, kin) in model.fingers.iter().zip(&ws.fingers) {
+    let g = model.gravity_m_per_s2();
+    for (finger, kin) in model.fingers().iter().zip(&ws.fingers) {
         kin.coriolis(finger, &mut ws.coriolis, finger.first_dof);
         kin.gravity(finger, g, &mut ws.gravity, finger.first_dof);
     }
     let force = ws.passive_force.as_mut_slice();
     let (coriolis, gravity) = (ws.coriolis.as_slice(), ws.gravity.as_slice());
     let mut dissipated = 0.0;
-    for finger in &model.fingers {
+    for finger in model.fingers() {
         for (j, link) in finger.links.iter().enumerate() {
             let i = finger.first_dof + j;
             let qd = velocity[i];
@@ -349,8 +353,8 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
             force[i] = -friction - coriolis[i] - gravity[i];
         }
     }
-    let o = model.object_first_dof;
-    match model.object {
+    let o = model.joint_count();
+    match *model.object() {
         Object::None => {}
         Object::Pivoted { .. } => force[o] = 0.0,
         Object::Disc { mass_kg, .. } | Object::Slab { mass_kg, .. } => {
@@ -359,14 +363,14 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
             force[o + 2] = 0.0;
         }
     }
-    for (contact, k) in model.contacts.iter().zip(&ws.contacts) {
+    for (contact, k) in model.contacts().iter().zip(&ws.contacts) {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
-            let first = model.fingers[contact.finger].first_dof;
+            let first = model.fingers()[contact.finger].first_dof;
             for (out, gc) in force[first..].iter_mut().zip(&k.normal.joints) {
                 *out += f * gc;
             }
-            match model.object {
+            match *model.object() {
                 Object::None => {}
                 Object::Pivoted { .. } => force[o] += f * k.normal.object[2],
                 Object::Disc { .. } | Object::Slab { .. } => {
@@ -397,13 +401,13 @@ pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
 
 /// Position-level value of an active holonomic row (0 for a non-holonomic row).
 pub fn row_position(model: &Model, ws: &Workspace, references: &[contact::RollingReference], row: &ActiveRow) -> f64 {
-    let contact = &model.contacts[row.contact];
+    let contact = &model.contacts()[row.contact];
     let k = &ws.contacts[row.contact];
     match row.kind {
         RowKind::Normal => -k.deformation_m,
         RowKind::Rolling if contact.rolling_is_holonomic() => contact::rolling_position(
             contact,
-            model.fingers[contact.finger].tip_radius_m,
+            model.fingers()[contact.finger].tip_radius_m,
             &ws.fingers[contact.finger],
             &ws.object,
             k,
@@ -422,13 +426,13 @@ pub fn row_rate(ws: &Workspace, i: usize, velocity: &[f64]) -> f64 {
 pub fn row_is_holonomic(model: &Model, row: &ActiveRow) -> bool {
     match row.kind {
         RowKind::Normal => true,
-        RowKind::Rolling => model.contacts[row.contact].rolling_is_holonomic(),
+        RowKind::Rolling => model.contacts()[row.contact].rolling_is_holonomic(),
     }
 }
 
 /// Rows and mass factors ⇒ `H⁻¹·Gᵀ` and the factored Schur complement `G·H⁻¹·Gᵀ`.
 pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), SingularConstraints> {
-    let (n, m) = (model.dof, ws.rows.len());
+    let (n, m) = (model.dof(), ws.rows.len());
     if ws.minv_gt.ncols() != m {
         ws.minv_gt = DMatrix::zeros(n, m);
         ws.multipliers = DVector::zeros(m);
@@ -439,9 +443,9 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         .copy_from_slice(ws.jacobian_transpose.as_slice());
     for (j, row) in ws.rows.iter().enumerate() {
         // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
-        let finger = model.contacts[row.contact].finger;
+        let finger = model.contacts()[row.contact].finger;
         let x = column_mut(&mut ws.minv_gt, j);
-        solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers[finger].dofs()]);
+        solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
         solve_object_mass(model, &ws.object_mass, x);
     }
     // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
@@ -525,7 +529,7 @@ pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
 /// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).
 pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 {
     let fingers: f64 = model
-        .fingers
+        .fingers()
         .iter()
         .zip(&ws.finger_factor)
         .map(|(f, factor)| {
@@ -536,8 +540,8 @@ pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 
             0.5 * (0..n).map(|i| column(i)[i] * lt_v(i).powi(2)).sum::<f64>()
         })
         .sum();
-    let o = model.object_first_dof;
-    let object: f64 = (0..model.object.dof())
+    let o = model.joint_count();
+    let object: f64 = (0..model.object().dof())
         .map(|j| 0.5 * ws.object_mass[j] * velocity[o + j].powi(2))
         .sum();
     fingers + object
@@ -545,21 +549,21 @@ pub fn kinetic_energy_j(model: &Model, ws: &Workspace, velocity: &[f64]) -> f64 
 
 /// Gravitational potential of fingers and object.
 pub fn gravity_energy_j(model: &Model, ws: &Workspace) -> f64 {
-    let g = model.gravity_m_per_s2;
+    let g = model.gravity_m_per_s2();
     let fingers: f64 = model
-        .fingers
+        .fingers()
         .iter()
         .zip(&ws.fingers)
         .map(|(f, k)| k.gravity_energy_j(f, g))
         .sum();
-    let (mass, _) = model.object.mass_and_inertia();
+    let (mass, _) = model.object().mass_and_inertia();
     fingers + mass * g * ws.object.position_in_world.y
 }
 
 /// Elastic potential `Σ k·δ³/3` of the soft tips (the potential of `f = k·δ²`).
 pub fn elastic_energy_j(model: &Model, ws: &Workspace) -> f64 {
     model
-        .contacts
+        .contacts()
         .iter()
         .zip(&ws.contacts)
         .map(|(c, k)| match c.law {

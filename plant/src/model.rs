@@ -303,16 +303,16 @@ impl Contact {
 /// The validated model. Immutable once built.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
-    pub gravity_m_per_s2: f64,
-    pub fingers: Vec<Finger>,
-    pub object: Object,
-    pub contacts: Vec<Contact>,
+    gravity_m_per_s2: f64,
+    fingers: Vec<Finger>,
+    object: Object,
+    contacts: Vec<Contact>,
     /// Index of the object's first coordinate in `ν` (= number of joints).
-    pub object_first_dof: usize,
+    object_first_dof: usize,
     /// Length of `ν`.
-    pub dof: usize,
+    dof: usize,
     /// The spec this model was built from (kept for reports and controllers' defaults).
-    pub spec: ModelSpec,
+    spec: ModelSpec,
 }
 
 impl Model {
@@ -425,9 +425,40 @@ impl Model {
         })
     }
 
-    /// Number of joints of all fingers.
+    /// Gravity along world `−y`, m/s² (0 or more).
+    pub fn gravity_m_per_s2(&self) -> f64 {
+        self.gravity_m_per_s2
+    }
+
+    /// The fingers, in model order.
+    pub fn fingers(&self) -> &[Finger] {
+        &self.fingers
+    }
+
+    /// The object (`Object::None` without one).
+    pub fn object(&self) -> &Object {
+        &self.object
+    }
+
+    /// The contacts, in model order.
+    pub fn contacts(&self) -> &[Contact] {
+        &self.contacts
+    }
+
+    /// Number of joints of all fingers, which is also the index of the object's first
+    /// coordinate in `ν`.
     pub fn joint_count(&self) -> usize {
         self.object_first_dof
+    }
+
+    /// Length of `ν`.
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// The spec this model was built from (kept for reports and controllers' defaults).
+    pub fn spec(&self) -> &ModelSpec {
+        &self.spec
     }
 
     /// The contact made by finger `finger`, if any.

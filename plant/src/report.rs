@@ -34,7 +34,7 @@ pub struct ObjectReport {
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct TipReport {
-    pub tip_center_in_world: [f64; 2],
+    pub tip_center_in_world_m: [f64; 2],
     /// Absolute angle of the last link.
     pub tip_angle_rad: f64,
     /// Disc object: smallest distance from the disc's surface to this finger's links (negative:
@@ -58,7 +58,7 @@ pub struct ContactReport {
     pub alpha_rad: f64,
     /// Disc: `D` (tip centre to object centre); face: tip centre to the face.
     pub distance_m: f64,
-    pub contact_point_in_world: [f64; 2],
+    pub contact_point_in_world_m: [f64; 2],
     pub normal_in_world: [f64; 2],
     /// `|λ|/(μ·f)`; above 1 a real contact would slip; infinite when `f ≤ 0` with `λ ≠ 0`.
     pub friction_cone_ratio: f64,

@@ -137,7 +137,7 @@ pub struct Plant {
 impl Plant {
     /// Model, solver and initial spec ⇒ a plant at step 0, or why the initial state is impossible.
     pub fn new(model: Model, solver: SolverSpec, initial: &InitialSpec) -> Result<Self, InitError> {
-        let n = model.dof;
+        let n = model.dof();
         let mut state = DVector::zeros(2 * n + 2);
         fill_initial_state(&model, initial, &mut state)?;
         let mut plant = Self {
@@ -145,10 +145,10 @@ impl Plant {
                 step: 0,
                 time_ns: 0,
                 state,
-                active: vec![true; model.contacts.len()],
-                references: vec![RollingReference::default(); model.contacts.len()],
-                pulling: vec![false; model.contacts.len()],
-                link_inside: vec![false; model.fingers.len()],
+                active: vec![true; model.contacts().len()],
+                references: vec![RollingReference::default(); model.contacts().len()],
+                pulling: vec![false; model.contacts().len()],
+                link_inside: vec![false; model.fingers().len()],
                 impact_loss_j: 0.0,
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
@@ -272,7 +272,7 @@ impl Plant {
         // The first evaluation is at the accepted state, of which `ws` usually holds much.
         let mut first = true;
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
-            let n = model.dof;
+            let n = model.dof();
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
             let (active, refs) = (&data.active, &data.references);
             let at_state = std::mem::replace(&mut first, false);
@@ -349,7 +349,7 @@ impl Plant {
     /// (δ > 0, with a new rolling reference); returns (set changed, some contact regained).
     fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
         let (mut changed, mut regained) = (false, false);
-        for (c, contact) in self.model.contacts.iter().enumerate() {
+        for (c, contact) in self.model.contacts().iter().enumerate() {
             if !matches!(contact.law, ContactLaw::Soft { .. }) {
                 continue;
             }
@@ -359,7 +359,7 @@ impl Plant {
             }
             changed = true;
             self.data.active[c] = pressed;
-            let finger = self.model.fingers[contact.finger].name.clone();
+            let finger = self.model.fingers()[contact.finger].name.clone();
             let time_ns = self.data.time_ns;
             if pressed {
                 let ws = &self.data.ws;
@@ -380,13 +380,13 @@ impl Plant {
 
     /// Kinetic energy of the current state (needs the mass factored at this position).
     fn kinetic_energy(&self) -> f64 {
-        let n = self.model.dof;
+        let n = self.model.dof();
         dynamics::kinetic_energy_j(&self.model, &self.data.ws, &self.data.state.as_slice()[n..2 * n])
     }
 
     /// Current position ⇒ position kinematics, factored mass matrix and constraint rows.
     fn factor_at_state(&mut self) -> Result<(), dynamics::SingularConstraints> {
-        let n = self.model.dof;
+        let n = self.model.dof();
         let s = self.data.state.as_slice();
         let ws = &mut self.data.ws;
         dynamics::update_position_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
@@ -400,10 +400,10 @@ impl Plant {
     /// `ν` ⇒ `ν` on the holonomic constraints (mass-weighted Gauss–Newton; non-holonomic rows
     /// are held at zero change); returns the residual.
     fn project_positions(&mut self) -> Result<f64, dynamics::SingularConstraints> {
-        let n = self.model.dof;
+        let n = self.model.dof();
         let any_holonomic = |model: &Model, active: &[bool]| {
             model
-                .contacts
+                .contacts()
                 .iter()
                 .zip(active)
                 .any(|(c, &a)| matches!(c.law, ContactLaw::Rigid) || (a && c.rolling_is_holonomic()))
@@ -434,7 +434,7 @@ impl Plant {
         if self.data.held == Held::Nothing {
             self.factor_at_state()?;
         }
-        let n = self.model.dof;
+        let n = self.model.dof();
         let velocity = &mut self.data.state.as_mut_slice()[n..2 * n];
         dynamics::load_row_rates(&mut self.data.ws, velocity);
         dynamics::subtract_correction(&mut self.data.ws, velocity);
@@ -445,14 +445,14 @@ impl Plant {
     /// Initial state ⇒ consistent with the contacts (checked, or projected when allowed), and
     /// rolling references taken from it.
     fn make_initial_state_consistent(&mut self, policy: InconsistentInitial) -> Result<(), InitError> {
-        let n = self.model.dof;
+        let n = self.model.dof();
         let before = self.data.state.clone();
         {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
         }
-        for (c, contact) in self.model.contacts.iter().enumerate() {
-            let finger = self.model.fingers[contact.finger].name.clone();
+        for (c, contact) in self.model.contacts().iter().enumerate() {
+            let finger = self.model.fingers()[contact.finger].name.clone();
             let deformation_m = self.data.ws.contacts[c].deformation_m;
             match contact.law {
                 ContactLaw::Soft { .. } if deformation_m <= 0.0 => {
@@ -496,11 +496,11 @@ impl Plant {
     }
 
     fn take_rolling_references(&mut self) {
-        let n = self.model.dof;
+        let n = self.model.dof();
         let s = self.data.state.as_slice();
         dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
         let ws = &self.data.ws;
-        for (c, contact) in self.model.contacts.iter().enumerate() {
+        for (c, contact) in self.model.contacts().iter().enumerate() {
             self.data.references[c] =
                 contact::rolling_reference(contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
         }
@@ -509,7 +509,7 @@ impl Plant {
     /// Final state and held torques ⇒ the report (forces are those at the end of the period).
     fn update_report(&mut self, torques_nm: &[f64], mut events: Vec<PlantEvent>) -> Result<(), StepError> {
         let model = &self.model;
-        let n = model.dof;
+        let n = model.dof();
         let time_ns = self.data.time_ns;
         let data = &mut self.data;
         let s = data.state.as_slice();
@@ -533,18 +533,18 @@ impl Plant {
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
-        if report.contacts.len() != model.contacts.len() {
+        if report.contacts.len() != model.contacts().len() {
             report.contacts = model
-                .contacts
+                .contacts()
                 .iter()
                 .map(|c| ContactReport {
-                    finger: model.fingers[c.finger].name.clone(),
+                    finger: model.fingers()[c.finger].name.clone(),
                     ..ContactReport::default()
                 })
                 .collect();
         }
         let mut residuals = ResidualReport::default();
-        for (c, contact) in model.contacts.iter().enumerate() {
+        for (c, contact) in model.contacts().iter().enumerate() {
             let k = &ws.contacts[c];
             let mut normal_force_n = dynamics::soft_normal_force_n(contact.law, k.deformation_m);
             let mut tangential_force_n = 0.0;
@@ -564,7 +564,7 @@ impl Plant {
                 residuals.no_slip_max_m_per_s = residuals.no_slip_max_m_per_s.max(k.slip_velocity_m_per_s.abs());
             }
             if matches!(contact.law, ContactLaw::Rigid) {
-                let finger = model.fingers[contact.finger].name.clone();
+                let finger = model.fingers()[contact.finger].name.clone();
                 let pulling = normal_force_n < 0.0;
                 if pulling != data.pulling[c] {
                     data.pulling[c] = pulling;
@@ -597,7 +597,7 @@ impl Plant {
             out.deformation_m = k.deformation_m;
             out.alpha_rad = k.alpha_rad();
             out.distance_m = k.distance_m;
-            out.contact_point_in_world = k.contact_point_in_world.into();
+            out.contact_point_in_world_m = k.contact_point_in_world.into();
             out.normal_in_world = k.normal_in_world.into();
             out.friction_cone_ratio = friction_cone_ratio;
             out.slip_velocity_m_per_s = k.slip_velocity_m_per_s;
@@ -619,7 +619,7 @@ impl Plant {
             impact_loss_j: data.impact_loss_j,
             balance_error_j: total_j - (data.initial_energy_j + input_work_j - dissipated_j - data.impact_loss_j),
         };
-        let object = (model.object.dof() > 0).then(|| ObjectReport {
+        let object = (model.object().dof() > 0).then(|| ObjectReport {
             position_m: ws.object.position_in_world.into(),
             angle_rad: ws.object.angle_rad,
             velocity_m_per_s: ws.object.velocity_in_world.into(),
@@ -633,12 +633,12 @@ impl Plant {
         report.qdot_rad_per_s.extend_from_slice(&vel[..model.joint_count()]);
         report.object = object;
         report.tips.clear();
-        let clearance = |k: &crate::kinematics::FingerKinematics| match model.object {
+        let clearance = |k: &crate::kinematics::FingerKinematics| match *model.object() {
             crate::model::Object::Disc { radius_m, .. } => k.links_distance_to(ws.object.position_in_world) - radius_m,
             _ => f64::INFINITY,
         };
         report.tips.extend(ws.fingers.iter().map(|k| TipReport {
-            tip_center_in_world: k.tip_center_in_world.into(),
+            tip_center_in_world_m: k.tip_center_in_world.into(),
             tip_angle_rad: k.tip_angle_rad(),
             link_clearance_m: clearance(k),
         }));
@@ -646,7 +646,7 @@ impl Plant {
             let inside = tip.link_clearance_m < 0.0;
             if inside != data.link_inside[f] {
                 data.link_inside[f] = inside;
-                let finger = model.fingers[f].name.clone();
+                let finger = model.fingers()[f].name.clone();
                 events.push(if inside {
                     PlantEvent::LinkInsideObject {
                         finger,
@@ -716,7 +716,7 @@ fn evaluate(
 
 /// Initial spec ⇒ `[ν, ν̇, 0, 0]`, checking counts and units.
 fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<f64>) -> Result<(), InitError> {
-    let n = model.dof;
+    let n = model.dof();
     let q = match (&initial.q_rad, &initial.q_deg) {
         (Some(_), Some(_)) => {
             return Err(InitError::RadAndDeg {
@@ -744,7 +744,7 @@ fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<
         (None, Some(a)) => a.to_radians(),
         (None, None) => 0.0,
     };
-    let o = model.object_first_dof;
+    let o = model.joint_count();
     let omega = initial.object_angular_velocity_rad_per_s.unwrap_or(0.0);
     let values = [("object_angle", angle), ("object_angular_velocity_rad_per_s", omega)];
     for (key, value) in values {
@@ -755,7 +755,7 @@ fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<
             });
         }
     }
-    match model.object.dof() {
+    match model.object().dof() {
         0 => {}
         1 => {
             state[o] = angle;
@@ -829,13 +829,13 @@ fn write_joint_lists(
     state: &mut DVector<f64>,
     offset: usize,
 ) -> Result<(), InitError> {
-    if lists.len() != model.fingers.len() {
+    if lists.len() != model.fingers().len() {
         return Err(InitError::FingerCount {
-            expected: model.fingers.len(),
+            expected: model.fingers().len(),
             got: lists.len(),
         });
     }
-    for (i, (finger, values)) in model.fingers.iter().zip(lists).enumerate() {
+    for (i, (finger, values)) in model.fingers().iter().zip(lists).enumerate() {
         if values.len() != finger.dof() {
             return Err(InitError::JointCount {
                 key,

@@ -16,12 +16,12 @@ fn opening_torques(plant: &Plant, pull_n: f64, normals: &[[f64; 2]]) -> Vec<f64>
     let model = plant.model();
     let r = plant.report();
     let mut tau = vec![0.0; model.joint_count()];
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let finger = &model.fingers[contact.finger];
+    for (c, contact) in model.contacts().iter().enumerate() {
+        let finger = &model.fingers()[contact.finger];
         let dofs = finger.dofs();
         let kin = FingerKinematics::at(finger, &r.q_rad[dofs.clone()], &r.qdot_rad_per_s[dofs.clone()]);
         let mut g = nalgebra::DVector::zeros(finger.dof());
-        kin.gravity(finger, model.gravity_m_per_s2, &mut g, 0);
+        kin.gravity(finger, model.gravity_m_per_s2(), &mut g, 0);
         let n = normals[c];
         for (m, i) in dofs.enumerate() {
             let col = kin.tip_jacobian_column(m);

@@ -74,13 +74,13 @@ fn pivoted() -> ObjectSpec {
 
 impl Case {
     fn finger(&self) -> &Finger {
-        &self.model.fingers[0]
+        &self.model.fingers()[0]
     }
     fn contact(&self) -> &Contact {
-        &self.model.contacts[0]
+        &self.model.contacts()[0]
     }
     fn pivoted(&self) -> bool {
-        self.model.object.dof() == 1
+        self.model.object().dof() == 1
     }
     /// State advanced by `s` along the motion (velocities kept).
     fn at(&self, s: f64) -> (FingerKinematics, ObjectState, ContactKinematics) {

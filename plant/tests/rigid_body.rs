@@ -17,7 +17,7 @@ const QDOT: [f64; 4] = [0.3, -0.7, 1.1, 0.5];
 
 fn left_finger() -> Finger {
     let (spec, _) = common::paper000(G, Default::default());
-    Model::new(&spec).unwrap().fingers[0].clone()
+    Model::new(&spec).unwrap().fingers()[0].clone()
 }
 
 /// COM positions and link angles written out independently of the plant's recursion:

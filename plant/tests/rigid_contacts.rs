@@ -14,8 +14,8 @@ fn pushing_torques(plant: &Plant, push_n: f64) -> Vec<f64> {
     let model = plant.model();
     let r = plant.report();
     let mut tau = vec![0.0; model.joint_count()];
-    for (c, contact) in model.contacts.iter().enumerate() {
-        let finger = &model.fingers[contact.finger];
+    for (c, contact) in model.contacts().iter().enumerate() {
+        let finger = &model.fingers()[contact.finger];
         let dofs = finger.dofs();
         let kin = FingerKinematics::at(finger, &r.q_rad[dofs.clone()], &r.qdot_rad_per_s[dofs.clone()]);
         let n = r.contacts[c].normal_in_world;
@@ -101,7 +101,7 @@ fn pivoted_object_tables_1_and_2() {
     // Table 2 is printed to 1e-4 degree: the projection moved the tip onto the face by little.
     let adj = plant.data().initial_adjustment;
     assert!(adj.position_change > 0.0 && adj.position_change < 1e-4, "{adj:?}");
-    let tip = plant.report().tips[0].tip_center_in_world;
+    let tip = plant.report().tips[0].tip_center_in_world_m;
     assert!(
         (tip[0] - 0.007).abs() < 1e-5 && (tip[1] - 0.082).abs() < 1e-5,
         "tip {tip:?}"
@@ -120,7 +120,7 @@ fn pinching_tables_5_and_6() {
     let mut plant = common::plant(&common::paper001_pinching(), common::rk4(1));
     let r0 = plant.report().clone();
     // DESIGN-NOTES §1: tips at (0.0100, 0.0560) and (0.0600, 0.0590).
-    let (t1, t2) = (r0.tips[0].tip_center_in_world, r0.tips[1].tip_center_in_world);
+    let (t1, t2) = (r0.tips[0].tip_center_in_world_m, r0.tips[1].tip_center_in_world_m);
     assert!((t1[0] - 0.0100).abs() < 1e-5 && (t1[1] - 0.0560).abs() < 1e-5, "{t1:?}");
     assert!((t2[0] - 0.0600).abs() < 1e-5 && (t2[1] - 0.0590).abs() < 1e-5, "{t2:?}");
     let reports = run_pushing(&mut plant, 0.5, 2000);

@@ -261,13 +261,13 @@ fn planar_chain_matches_the_planar_plant() {
         for _ in 0..5 {
             let q = rng.vec(4);
             let qdot: Vec<f64> = rng.vec(4).iter().map(|v| 2.0 * v).collect();
-            let flat = FingerKinematics::at(&planar.fingers[0], &q, &qdot);
+            let flat = FingerKinematics::at(&planar.fingers()[0], &q, &qdot);
             let mut h_planar = DMatrix::zeros(4, 4);
-            flat.add_mass_matrix(&planar.fingers[0], &mut h_planar, 0);
+            flat.add_mass_matrix(&planar.fingers()[0], &mut h_planar, 0);
             let mut c_planar = DVector::zeros(4);
-            flat.coriolis(&planar.fingers[0], &mut c_planar, 0);
+            flat.coriolis(&planar.fingers()[0], &mut c_planar, 0);
             let mut g_planar = DVector::zeros(4);
-            flat.gravity(&planar.fingers[0], g, &mut g_planar, 0);
+            flat.gravity(&planar.fingers()[0], g, &mut g_planar, 0);
 
             let k = ChainKinematics::at(&finger, &q, &qdot);
             let tip = k.tip_center_in_world_m;

@@ -30,7 +30,7 @@ fn setup() -> Setup {
 
 /// The position `s` along the straight motion with velocity `velocity`.
 fn along(model: &Model, position: &[f64], velocity: &[f64], s: f64) -> Vec<f64> {
-    let m = model.joint_count;
+    let m = model.joint_count();
     let mut out = position.to_vec();
     for i in 0..m + 3 {
         out[i] += s * velocity[i];
@@ -49,7 +49,7 @@ fn kinematics(model: &Model, position: &[f64], velocity: &[f64]) -> Workspace {
 }
 
 fn object_pose(model: &Model, position: &[f64]) -> (Vector3<f64>, Matrix3<f64>) {
-    let m = model.joint_count;
+    let m = model.joint_count();
     let r = dynamics::object_rotation(model, position)
         .to_rotation_matrix()
         .into_inner();
@@ -57,7 +57,7 @@ fn object_pose(model: &Model, position: &[f64]) -> (Vector3<f64>, Matrix3<f64>) 
 }
 
 fn finger_q<'a>(model: &Model, position: &'a [f64], finger: usize) -> &'a [f64] {
-    &position[model.fingers[finger].dofs()]
+    &position[model.fingers()[finger].dofs()]
 }
 
 /// Random states near the grasp: on it, and moved off it (the rows hold everywhere).
@@ -90,7 +90,7 @@ fn rows_are_the_relative_velocity_of_the_material_points_and_spin() {
             along(model, &position, &velocity, -H),
             along(model, &position, &velocity, H),
         );
-        for (c, contact) in model.contacts.iter().enumerate() {
+        for (c, contact) in model.contacts().iter().enumerate() {
             let f = contact.finger;
             let kin = &ws.contacts[c];
             let x_c = Point3::from(kin.contact_point_in_world_m);
@@ -111,7 +111,7 @@ fn rows_are_the_relative_velocity_of_the_material_points_and_spin() {
                 &last(&after).rotation.to_rotation_matrix(),
                 H,
             );
-            let w_object = Vector3::from_column_slice(&velocity[model.joint_count + 3..]);
+            let w_object = Vector3::from_column_slice(&velocity[model.joint_count() + 3..]);
             let spin = kin.normal_in_world.dot(&(w_tip - w_object));
             let rows = rates.fixed_rows::<3>(4 * c).into_owned();
             worst[0] = worst[0]
@@ -167,11 +167,11 @@ fn paper_rows_give_the_relative_motion_in_the_contact_frame() {
     let mut rng = Lcg(13);
     for (position, velocity) in states(&s, &mut rng) {
         let ws = kinematics(model, &position, &velocity);
-        let m = model.joint_count;
-        for (c, contact) in model.contacts.iter().enumerate() {
+        let m = model.joint_count();
+        for (c, contact) in model.contacts().iter().enumerate() {
             let kin = &ws.contacts[c];
             let (a_f, a_o) = kin.paper_rows();
-            let dofs = model.fingers[contact.finger].dofs();
+            let dofs = model.fingers()[contact.finger].dofs();
             let theta_dot = DVector::from_column_slice(&velocity[dofs]);
             let x_o_dot = nalgebra::Vector6::from_column_slice(&velocity[m..m + 6]);
             let lhs = &a_f * theta_dot - DVector::from_column_slice((a_o * x_o_dot).as_slice());
@@ -208,7 +208,7 @@ fn contact_coordinates_satisfy_the_contact_equations() {
     let velocity = vec![0.0; model.velocity_dof()];
     let ws = kinematics(model, &s.position, &velocity);
     let (p_o, r_o) = object_pose(model, &s.position);
-    for (c, contact) in model.contacts.iter().enumerate() {
+    for (c, contact) in model.contacts().iter().enumerate() {
         let f = contact.finger;
         let eta = ws.contacts[c].eta;
         let last = *link_poses(&s.spec.fingers[f], finger_q(model, &s.position, f))

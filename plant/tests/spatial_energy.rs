@@ -22,7 +22,7 @@ fn grasp(integrator: IntegratorSpec) -> Plant {
 }
 
 fn run(plant: &mut Plant, period_ns: u64, steps: usize) -> Vec<StepReport> {
-    let zero = vec![0.0; plant.model().joint_count];
+    let zero = vec![0.0; plant.model().joint_count()];
     let mut out = vec![plant.report().clone()];
     for _ in 0..steps {
         out.push(plant.step(period_ns, &zero).expect("step").clone());
@@ -54,7 +54,7 @@ fn lossless_grasp_conserves_energy_and_stays_on_the_constraints() {
     let (vs_total, vs_kinetic) = energy_drift(&reports);
     let worst = |f: fn(&StepReport) -> f64| reports.iter().map(f).fold(0.0, f64::max);
     let position = worst(|r| r.residuals.position_max_m);
-    let velocity = worst(|r| r.residuals.velocity_max);
+    let velocity = worst(|r| r.residuals.velocity_max_m_or_rad_per_s);
     let slip = worst(|r| r.residuals.no_slip_max_m_per_s);
     let spin = worst(|r| r.residuals.no_spin_max_rad_per_s);
     let balance = worst(|r| r.energy.balance_error_j.abs());

@@ -24,7 +24,7 @@ fn moving_grasp() -> Plant {
 
 /// Reports `k − 1, k, k + 1` around `t` with steps of `h_ns`.
 fn around(plant: &mut Plant, steps_before: usize, h_ns: u64) -> [StepReport; 3] {
-    let zero = vec![0.0; plant.model().joint_count];
+    let zero = vec![0.0; plant.model().joint_count()];
     for _ in 0..steps_before {
         plant.step(1_000_000, &zero).unwrap();
     }
@@ -51,7 +51,7 @@ fn reported_contact_forces_move_the_object_by_newton_euler() {
     let alpha = (v3(after.object.angular_velocity_in_world_rad_per_s)
         - v3(before.object.angular_velocity_in_world_rad_per_s))
         / (2.0 * h);
-    let spec = &plant.model().spec.object;
+    let spec = &plant.model().spec().object;
     let mut force = spec.mass_kg * Vector3::new(0.0, 0.0, -9.81);
     let mut torque = Vector3::zeros();
     for c in &at.contacts {
@@ -79,7 +79,7 @@ fn reported_contact_forces_move_the_object_by_newton_euler() {
 #[test]
 fn a_pulling_contact_is_an_event() {
     let mut plant = moving_grasp();
-    let zero = vec![0.0; plant.model().joint_count];
+    let zero = vec![0.0; plant.model().joint_count()];
     let mut pulls = 0;
     let mut pulling = [false; 2];
     for _ in 0..500 {
@@ -126,9 +126,9 @@ fn contact_coordinates_follow_montanas_rolling_equations() {
     let h = h_ns as f64 * 1e-9;
     let radii = [TIP_RADIUS_M, OBJECT_RADIUS_M];
     for c in 0..2 {
-        let eta = at.contacts[c].eta;
+        let eta = at.contacts[c].eta_rad;
         let rate: Vec<f64> = (0..5)
-            .map(|i| (after.contacts[c].eta[i] - before.contacts[c].eta[i]) / (2.0 * h))
+            .map(|i| (after.contacts[c].eta_rad[i] - before.contacts[c].eta_rad[i]) / (2.0 * h))
             .collect();
         let metric = |rho: f64, u: f64| Matrix2::new(rho, 0.0, 0.0, rho * u.cos());
         let torsion = |rho: f64, u: f64| Vector2::new(0.0, -u.tan() / rho);

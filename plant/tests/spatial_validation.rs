@@ -161,7 +161,7 @@ fn tips_off_the_sphere_are_an_error_or_projected() {
     initial.inconsistent = InconsistentInitial::Project;
     let plant = Plant::new(model, RK4, &initial).unwrap();
     let r = plant.report();
-    assert!(r.residuals.position_max_m < 1e-15 && r.residuals.velocity_max < 1e-15);
+    assert!(r.residuals.position_max_m < 1e-15 && r.residuals.velocity_max_m_or_rad_per_s < 1e-15);
     let moved = plant.data().initial_adjustment.position_change;
     // Mass-weighted: the light fingers move (radians) more than the object (metres).
     assert!(moved > 5e-4 && moved < 0.1, "{moved}");
@@ -179,7 +179,7 @@ fn an_initial_velocity_that_breaks_rolling_is_an_error_or_projected() {
     );
     initial.inconsistent = InconsistentInitial::Project;
     let plant = Plant::new(model, RK4, &initial).unwrap();
-    assert!(plant.report().residuals.velocity_max < 1e-15);
+    assert!(plant.report().residuals.velocity_max_m_or_rad_per_s < 1e-15);
     assert!(plant.data().initial_adjustment.velocity_change > 1e-3);
 }
 

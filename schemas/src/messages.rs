@@ -237,6 +237,22 @@ pub enum Event {
     RunFinished { k: u64, reason: FinishReason },
 }
 
+impl Event {
+    /// An event of the bus and the lockstep (joins, swaps, pauses, rejections, the end), not
+    /// of the plant's physics (contacts, links).
+    pub fn is_bus_event(&self) -> bool {
+        !matches!(
+            self,
+            Event::ContactLost { .. }
+                | Event::ContactRegained { .. }
+                | Event::ContactPulling { .. }
+                | Event::ContactPushing { .. }
+                | Event::LinkInsideObject { .. }
+                | Event::LinkClear { .. }
+        )
+    }
+}
+
 /// Why a [`Command`] was rejected.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -309,7 +325,7 @@ pub struct TipTruth {
     /// `p_j`: the finger's joints, base first (the links run from each to the next, the last
     /// one to the tip centre).
     pub joints_in_world_m: Vec<[f64; 2]>,
-    pub tip_center_in_world: [f64; 2],
+    pub tip_center_in_world_m: [f64; 2],
     /// Absolute angle of the last link.
     pub tip_angle_rad: f64,
     /// Disc object: smallest distance from the disc's surface to this finger's links
@@ -332,7 +348,7 @@ pub struct ContactTruth {
     pub alpha_rad: f64,
     /// `D`: tip centre to object centre (disc) or to the face.
     pub distance_m: f64,
-    pub contact_point_in_world: [f64; 2],
+    pub contact_point_in_world_m: [f64; 2],
     pub normal_in_world: [f64; 2],
     /// `|λ|/(μ·f)`; above 1 a real contact would slip; infinite when `f ≤ 0` with `λ ≠ 0`.
     pub friction_cone_ratio: f64,
@@ -430,7 +446,7 @@ pub struct SpatialContactTruth {
     /// `n`, from the tip into the object.
     pub normal_in_world: [f64; 3],
     /// Montana's contact coordinates `(u_f, v_f, u_o, v_o, ψ)`.
-    pub eta: [f64; 5],
+    pub eta_rad: [f64; 5],
     /// The normal constraint's value (≈ 0: the contact is holonomic).
     pub penetration_m: f64,
 }
@@ -439,8 +455,8 @@ pub struct SpatialContactTruth {
 pub struct SpatialResidualTruth {
     /// Largest |holonomic constraint value|.
     pub position_max_m: f64,
-    /// Largest |row of the constraint velocity| (m/s and rad/s rows).
-    pub velocity_max: f64,
+    /// Largest |row of the constraint velocity| (m/s and rad/s rows, so the unit is either).
+    pub velocity_max_m_or_rad_per_s: f64,
     pub no_slip_max_m_per_s: f64,
     /// Largest |relative angular velocity about a contact normal|.
     pub no_spin_max_rad_per_s: f64,

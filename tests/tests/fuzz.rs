@@ -8,11 +8,11 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use handsim_bridge::bus::codec::{decode, encode};
-use handsim_bridge::bus::convert;
-use handsim_bridge::scenario::AnyScenario;
-use handsim_bridge::Scenario;
+use handsim_scenario::planar::wire as convert;
+use handsim_scenario::AnyScenario;
+use handsim_scenario::PlanarScenario as Scenario;
 use handsim_schemas::{ActivateRequest, Command, Description, Event, GroundTruth, State};
+use handsim_wire::codec::{decode, encode};
 use proptest::prelude::*;
 use serde::de::DeserializeOwned;
 
@@ -52,7 +52,7 @@ fn seeds() -> &'static [Vec<u8>] {
             object_position: true,
             object_angle: true,
         };
-        let report = plant.report();
+        let report = handsim_scenario::SimPlant::report(&plant);
         let torques = vec![0.5; report.q_rad.len()];
         let command = Command {
             k: 3,

@@ -5,8 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use handsim_bridge::run::RunOptions;
-use handsim_bridge::scenario::AnyScenario;
+use handsim_run::RunOptions;
+use handsim_scenario::AnyScenario;
 
 fn scenario_files() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -26,7 +26,8 @@ fn check(path: &Path) -> (String, bool) {
         Ok(s) => s,
         Err(e) => return (format!("{name}: INVALID {e}"), false),
     };
-    match scenario.run_in_process(
+    match handsim_run::run_any(
+        &scenario,
         &RunOptions {
             out_dir: None,
             record_every: 1,

@@ -4,11 +4,12 @@
 
 use std::path::{Path, PathBuf};
 
-use handsim_bridge::scenario::{AnyScenario, Problem, SpecError};
-use handsim_bridge::spatial::{SpatialControllerSpec, SpatialScenario};
-use handsim_bridge::{Scenario, ScenarioError};
 use handsim_controller::paper002::setups::{self, Setup};
 use handsim_plant::IntegratorSpec;
+use handsim_scenario::spatial::SpatialControllerSpec;
+use handsim_scenario::SpatialScenario;
+use handsim_scenario::{AnyScenario, Problem, SpecError};
+use handsim_scenario::{PlanarScenario as Scenario, ScenarioError};
 
 fn scenario_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
@@ -23,10 +24,10 @@ fn spatial(name: &str) -> SpatialScenario {
 
 fn assert_same_case(name: &str, setup: Setup) {
     let s = spatial(name);
-    assert_eq!(s.model, setup.model, "{name}: model");
-    assert_eq!(s.initial, setup.initial, "{name}: initial state");
+    assert_eq!(s.sections.model, setup.model, "{name}: model");
+    assert_eq!(s.sections.initial, setup.initial, "{name}: initial state");
     assert_eq!(
-        s.controller,
+        s.sections.controller,
         SpatialControllerSpec::Paper002(setup.gains),
         "{name}: gains"
     );
@@ -148,7 +149,13 @@ fn an_unknown_plant_kind_is_refused_and_the_planar_loader_refuses_3d_scenarios()
     assert!(e.to_string().contains("\"planar\" or \"spatial\""), "{e}");
     // The planar loader says why, not a model error.
     let e = Scenario::from_source(base(), "scenario.toml").unwrap_err();
-    assert!(matches!(&*e.problem, Problem::Spec(SpecError::NotPlanar)), "{e}");
+    assert!(
+        matches!(
+            &*e.problem,
+            Problem::Spec(SpecError::WrongKind { expected: "planar", .. })
+        ),
+        "{e}"
+    );
     assert!(e.to_string().contains("AnyScenario"), "{e}");
 }
 
@@ -160,5 +167,5 @@ fn the_integrator_of_the_file_is_used() {
         "{:?}",
         s.timing
     );
-    assert_eq!(s.controller, SpatialControllerSpec::Zero);
+    assert_eq!(s.sections.controller, SpatialControllerSpec::Zero);
 }

@@ -40,7 +40,7 @@ class FakePlant:
         self.z = zenoh.open(c)
         self.n = joint_count
         self.description = msgpack.packb({
-            "schema_version": 1, "session": S, "scenario": "fake", "control_period_ns": 1000000,
+            "schema_version": handsim_client.protocol.SCHEMA_VERSION, "session": S, "scenario": "fake", "control_period_ns": 1000000,
             "fingers": [{"name": "f", "joints": [f"f.q{j + 1}" for j in range(joint_count)], "dof": joint_count}],
             "joint_count": joint_count, "object": "none",
             "sensors": {"object_position": False, "object_angle": False},

@@ -4,7 +4,7 @@ example controller, over Zenoh on a free loopback port, and meets the scenarios'
 Opt-in: set `HANDSIM_BIN` to a `handsim` binary built from this checkout (a stale binary from
 a build cache would test the wrong plant), e.g.
 
-    cargo build -p handsim-bridge --locked
+    cargo build -p handsim --locked
     HANDSIM_BIN="${CARGO_TARGET_DIR:-target}/debug/handsim" \
         python3 -m unittest discover -s clients/python/tests -t clients/python -p 'test_end_to_end.py' -v
 

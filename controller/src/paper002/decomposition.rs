@@ -113,7 +113,7 @@ fn require(c: RankCheck) -> Result<RankCheck, Paper002Error> {
 
 /// `P_c = [x_fᵀ; y_fᵀ]` of contact `c` and the relative angular velocity `ω_F − ω_O`.
 fn rolling_axes(ws: &Workspace, model: &Model, c: usize) -> (Matrix3<f64>, Vector3<f64>) {
-    let chain = &ws.chains[model.contacts[c].finger];
+    let chain = &ws.chains[model.contacts()[c].finger];
     let relative = chain.angular_velocity_rad_per_s[chain.last()] - ws.object.angular_velocity_in_world_rad_per_s;
     (ws.contacts[c].tip_frame_in_world, relative)
 }
@@ -121,10 +121,10 @@ fn rolling_axes(ws: &Workspace, model: &Model, c: usize) -> (Matrix3<f64>, Vecto
 /// `𝒜` of eqs. (29)–(30): per contact the 4 rows of (14) in `Σ_CF` (`B_Cᵀ·V_C`: `v_Cx, v_Cy,
 /// v_Cz, ω_Cz`) then the 2 rolling rows of (34) (`ω_Cx, ω_Cy`), over `ν̇ = (θ̇, v_O, ω_O)`.
 pub fn rolling_matrix(model: &Model, ws: &Workspace) -> DMatrix<f64> {
-    let m = model.joint_count;
+    let m = model.joint_count();
     let mut a = DMatrix::zeros(12, m + 6);
-    for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
-        let finger = &model.fingers[contact.finger];
+    for (c, (contact, kin)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
+        let finger = &model.fingers()[contact.finger];
         let (a_f, a_o) = kin.paper_rows();
         a.view_mut((6 * c, finger.first_dof), (4, finger.dof())).copy_from(&a_f);
         a.view_mut((6 * c, m), (4, 6)).copy_from(&-a_o);
@@ -201,11 +201,11 @@ impl Decomposition {
         velocity: &DVector<f64>,
         t_a: &DMatrix<f64>,
     ) -> Result<Self, Paper002Error> {
-        let m = model.joint_count;
+        let m = model.joint_count();
         let mut a_f = DMatrix::zeros(8, m);
         let mut a_o = DMatrix::zeros(8, 6);
-        for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
-            let finger = &model.fingers[contact.finger];
+        for (c, (contact, kin)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
+            let finger = &model.fingers()[contact.finger];
             let (f, o) = kin.paper_rows();
             a_f.view_mut((4 * c, finger.first_dof), (4, finger.dof())).copy_from(&f);
             a_o.view_mut((4 * c, 0), (4, 6)).copy_from(&o);
@@ -314,7 +314,7 @@ fn right_inverse(x: &DMatrix<f64>) -> Option<DMatrix<f64>> {
 /// `[Σ̇_CFᵀ·Δv + Σ_CFᵀ·(Ġ·ν̇)_{1..3}; (Ġ·ν̇)_4; Ṗ·(ω_F − ω_O) + P·ω̇_F|_{θ̈=0}]`.
 fn rolling_rate(model: &Model, ws: &Workspace) -> DVector<f64> {
     let mut rate = DVector::zeros(12);
-    for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
+    for (c, (contact, kin)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
         let chain = &ws.chains[contact.finger];
         let last = chain.last();
         let frame_rate = tip_frame_rate(

@@ -228,12 +228,12 @@ pub struct Paper002 {
 impl Paper002 {
     /// Model knowledge and gains ⇒ the controller, or what is missing or invalid.
     pub fn new(model: Model, gains: Paper002Gains) -> Result<Self, Paper002Error> {
-        if model.contacts.len() != 2 {
+        if model.contacts().len() != 2 {
             return Err(Paper002Error::Knowledge {
-                problem: format!("two contacts needed, the model has {}", model.contacts.len()),
+                problem: format!("two contacts needed, the model has {}", model.contacts().len()),
             });
         }
-        let m = model.joint_count;
+        let m = model.joint_count();
         if m < 6 {
             return Err(Paper002Error::Knowledge {
                 problem: format!("m = {m} joints: ω_C needs m ≥ 6 (Theorem 2)"),
@@ -306,7 +306,7 @@ impl Paper002 {
         let u_omega = (&omega_c_d - &d.omega_c_rad_per_s) * g.k_omega_per_s;
         let t_s = obs.time_ns as f64 * 1e-9;
         let phase = TAU * g.v_n_frequency_hz * t_s;
-        let amplitude = DVector::from_fn(model.joint_count - 6, |i, _| {
+        let amplitude = DVector::from_fn(model.joint_count() - 6, |i, _| {
             g.v_n_amplitude.get(i).copied().unwrap_or(0.0)
         });
         let v_n_d = &amplitude * phase.sin();
@@ -330,7 +330,7 @@ impl Paper002 {
 
     /// Observation ⇒ the workspace at that state (kinematics, `H`, rows, `−(C·ν̇ + N)`) and `ν̇`.
     fn refresh(&mut self, obs: &SpatialObservation) -> Result<DVector<f64>, Paper002Error> {
-        let m = self.model.joint_count;
+        let m = self.model.joint_count();
         for (key, got) in [("q_rad", obs.q_rad.len()), ("qdot_rad_per_s", obs.qdot_rad_per_s.len())] {
             if got != m {
                 return Err(Paper002Error::ObservationLength { key, expected: m, got });
@@ -363,9 +363,9 @@ impl Paper002 {
         let offset = g.regulated.offset();
         let mut omega = DVector::zeros(4);
         let mut errors = [0.0; 4];
-        for (c, (contact, kin)) in self.model.contacts.iter().zip(&self.ws.contacts).enumerate() {
-            let tip_radius_m = self.model.fingers[contact.finger].tip_radius_m;
-            let map = contact::rolling_map(&kin.eta, tip_radius_m, self.model.object.surface.radius_m);
+        for (c, (contact, kin)) in self.model.contacts().iter().zip(&self.ws.contacts).enumerate() {
+            let tip_radius_m = self.model.fingers()[contact.finger].tip_radius_m;
+            let map = contact::rolling_map(&kin.eta, tip_radius_m, self.model.object().surface.radius_m);
             let b: Matrix2<f64> = map.fixed_view::<2, 2>(offset, 0).into_owned();
             let eta = [kin.eta.tip_rad, kin.eta.object_rad][offset / 2];
             let error = Vector2::new(

@@ -162,7 +162,7 @@ fn initial_eta(
     integrator: IntegratorSpec,
 ) -> Result<Vec<[f64; 5]>, SetupError> {
     let plant = Plant::new(Model::new(model)?, integrator, initial)?;
-    Ok(plant.report().contacts.iter().map(|c| c.eta).collect())
+    Ok(plant.report().contacts.iter().map(|c| c.eta_rad).collect())
 }
 
 /// Targets of the `side` coordinates: the initial ones moved by `offset_rad` (per contact).

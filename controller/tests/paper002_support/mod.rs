@@ -51,7 +51,7 @@ pub fn kinematics(model: &Model, y: &DVector<f64>) -> Workspace {
 /// Eq. (33): `ω_Ci = (x_f·(ω_F − ω_O), y_f·(ω_F − ω_O))` with `ω_F` the last link's.
 pub fn rolling_velocity(model: &Model, ws: &Workspace) -> Vector4<f64> {
     let mut out = Vector4::zeros();
-    for (c, contact) in model.contacts.iter().enumerate() {
+    for (c, contact) in model.contacts().iter().enumerate() {
         let chain = &ws.chains[contact.finger];
         let relative = chain.angular_velocity_rad_per_s[chain.last()] - ws.object.angular_velocity_in_world_rad_per_s;
         let frame = ws.contacts[c].tip_frame_in_world;

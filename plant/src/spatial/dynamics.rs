@@ -46,12 +46,12 @@ impl Workspace {
     pub fn new(model: &Model) -> Self {
         let (n, rows) = (model.velocity_dof(), model.row_count());
         Self {
-            chains: model.fingers.iter().map(ChainKinematics::new).collect(),
+            chains: model.fingers().iter().map(ChainKinematics::new).collect(),
             object: ObjectState::default(),
             contacts: model
-                .contacts
+                .contacts()
                 .iter()
-                .map(|c| ContactKinematics::new(model.fingers[c.finger].dof()))
+                .map(|c| ContactKinematics::new(model.fingers()[c.finger].dof()))
                 .collect(),
             mass: DMatrix::zeros(n, n),
             force: DVector::zeros(n),
@@ -74,7 +74,7 @@ impl Workspace {
 /// The quaternion `[w, x, y, z]` stored at `position[m + 3..m + 7]` ⇒ the object's rotation
 /// (normalised here, so that a stage of an integrator may leave the unit sphere slightly).
 pub fn object_rotation(model: &Model, position: &[f64]) -> UnitQuaternion<f64> {
-    let o = model.joint_count + 3;
+    let o = model.joint_count() + 3;
     UnitQuaternion::from_quaternion(Quaternion::new(
         position[o],
         position[o + 1],
@@ -85,13 +85,13 @@ pub fn object_rotation(model: &Model, position: &[f64]) -> UnitQuaternion<f64> {
 
 /// A rotation ⇒ stored as the quaternion `[w, x, y, z]` at `position[m + 3..m + 7]`.
 pub fn set_object_rotation(model: &Model, position: &mut [f64], rotation: &UnitQuaternion<f64>) {
-    let o = model.joint_count + 3;
+    let o = model.joint_count() + 3;
     position[o..o + 4].copy_from_slice(&[rotation.w, rotation.i, rotation.j, rotation.k]);
 }
 
 /// Positions and velocities ⇒ the object's pose and velocity.
 pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> ObjectState {
-    let m = model.joint_count;
+    let m = model.joint_count();
     ObjectState {
         position_in_world_m: Vector3::from_column_slice(&position[m..m + 3]),
         rotation: object_rotation(model, position).to_rotation_matrix().into_inner(),
@@ -102,26 +102,26 @@ pub fn object_state(model: &Model, position: &[f64], velocity: &[f64]) -> Object
 
 /// Positions, velocities ⇒ chain, object and contact kinematics in `ws`.
 pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
-    for (finger, chain) in model.fingers.iter().zip(ws.chains.iter_mut()) {
+    for (finger, chain) in model.fingers().iter().zip(ws.chains.iter_mut()) {
         chain.update(finger, &position[finger.dofs()], &velocity[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (contact, kin) in model.contacts.iter().zip(ws.contacts.iter_mut()) {
+    for (contact, kin) in model.contacts().iter().zip(ws.contacts.iter_mut()) {
         let f = contact.finger;
-        kin.update(&model.fingers[f], &ws.chains[f], &ws.object, &model.object.surface);
+        kin.update(&model.fingers()[f], &ws.chains[f], &ws.object, &model.object().surface);
     }
 }
 
 /// `I_O = R_O·I_body·R_Oᵀ`.
 pub fn object_inertia_in_world(model: &Model, object: &ObjectState) -> Matrix3<f64> {
-    object.rotation * model.object.inertia_about_com_in_object_kgm2 * object.rotation.transpose()
+    object.rotation * model.object().inertia_about_com_in_object_kgm2 * object.rotation.transpose()
 }
 
 /// Kinematics ⇒ `H`, `G` and `Ġ·ν̇` in `ws`.
 pub fn update_mass_and_rows(model: &Model, ws: &mut Workspace) {
-    let m = model.joint_count;
+    let m = model.joint_count();
     ws.mass.fill(0.0);
-    for (finger, chain) in model.fingers.iter().zip(&ws.chains) {
+    for (finger, chain) in model.fingers().iter().zip(&ws.chains) {
         let r = finger.dofs();
         ws.mass
             .view_mut((r.start, r.start), (r.len(), r.len()))
@@ -129,13 +129,13 @@ pub fn update_mass_and_rows(model: &Model, ws: &mut Workspace) {
     }
     ws.mass
         .view_mut((m, m), (3, 3))
-        .copy_from(&(Matrix3::identity() * model.object.mass_kg));
+        .copy_from(&(Matrix3::identity() * model.object().mass_kg));
     ws.mass
         .view_mut((m + 3, m + 3), (3, 3))
         .copy_from(&object_inertia_in_world(model, &ws.object));
     ws.jacobian.fill(0.0);
-    for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
-        let first = model.fingers[contact.finger].first_dof;
+    for (c, (contact, kin)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
+        let first = model.fingers()[contact.finger].first_dof;
         ws.jacobian
             .view_mut((4 * c, first), (4, kin.finger_rows.ncols()))
             .copy_from(&kin.finger_rows);
@@ -146,9 +146,9 @@ pub fn update_mass_and_rows(model: &Model, ws: &mut Workspace) {
 
 /// Kinematics, torques ⇒ `τ − C·ν̇ − N` in `ws`.
 pub fn update_forces(model: &Model, torques_nm: &[f64], ws: &mut Workspace) {
-    let g = &model.gravity_in_world_m_per_s2;
-    let m = model.joint_count;
-    for (finger, chain) in model.fingers.iter().zip(&ws.chains) {
+    let g = model.gravity_in_world_m_per_s2();
+    let m = model.joint_count();
+    for (finger, chain) in model.fingers().iter().zip(&ws.chains) {
         let rest = chain.coriolis(finger) + chain.gravity(finger, g);
         for (k, i) in finger.dofs().enumerate() {
             ws.force[i] = torques_nm[i] - rest[k];
@@ -156,7 +156,7 @@ pub fn update_forces(model: &Model, torques_nm: &[f64], ws: &mut Workspace) {
     }
     let inertia = object_inertia_in_world(model, &ws.object);
     let w = ws.object.angular_velocity_in_world_rad_per_s;
-    ws.force.fixed_rows_mut::<3>(m).copy_from(&(model.object.mass_kg * g));
+    ws.force.fixed_rows_mut::<3>(m).copy_from(&(model.object().mass_kg * g));
     ws.force.fixed_rows_mut::<3>(m + 3).copy_from(&-w.cross(&(inertia * w)));
 }
 
@@ -204,12 +204,12 @@ pub fn kinetic_energy_j(ws: &Workspace, velocity: &[f64]) -> f64 {
 
 /// Gravitational potential of the links and the object.
 pub fn gravity_energy_j(model: &Model, ws: &Workspace) -> f64 {
-    let g = &model.gravity_in_world_m_per_s2;
+    let g = model.gravity_in_world_m_per_s2();
     let fingers: f64 = model
-        .fingers
+        .fingers()
         .iter()
         .zip(&ws.chains)
         .map(|(f, k)| k.gravity_energy_j(f, g))
         .sum();
-    fingers - model.object.mass_kg * g.dot(&ws.object.position_in_world_m)
+    fingers - model.object().mass_kg * g.dot(&ws.object.position_in_world_m)
 }

@@ -133,13 +133,13 @@ pub struct Contact {
 /// and angular velocity in the world); positions `[θ, p_O, quaternion (w, x, y, z)]`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
-    pub gravity_in_world_m_per_s2: Vector3<f64>,
-    pub fingers: Vec<Finger>,
-    pub object: Object,
-    pub contacts: Vec<Contact>,
+    gravity_in_world_m_per_s2: Vector3<f64>,
+    fingers: Vec<Finger>,
+    object: Object,
+    contacts: Vec<Contact>,
     /// Number of joints of all fingers (`m`); the object's velocities start here.
-    pub joint_count: usize,
-    pub spec: ModelSpec,
+    joint_count: usize,
+    spec: ModelSpec,
 }
 
 impl Model {
@@ -204,6 +204,36 @@ impl Model {
             joint_count: first_dof,
             spec: spec.clone(),
         })
+    }
+
+    /// Gravity in the world frame, m/s².
+    pub fn gravity_in_world_m_per_s2(&self) -> &Vector3<f64> {
+        &self.gravity_in_world_m_per_s2
+    }
+
+    /// The fingers, in model order.
+    pub fn fingers(&self) -> &[Finger] {
+        &self.fingers
+    }
+
+    /// The free object.
+    pub fn object(&self) -> &Object {
+        &self.object
+    }
+
+    /// The contacts, in model order.
+    pub fn contacts(&self) -> &[Contact] {
+        &self.contacts
+    }
+
+    /// Number of joints of all fingers (`m`); the object's velocities start here.
+    pub fn joint_count(&self) -> usize {
+        self.joint_count
+    }
+
+    /// The spec this model was built from.
+    pub fn spec(&self) -> &ModelSpec {
+        &self.spec
     }
 
     /// Length of `ν̇` (joints + 6).

@@ -95,7 +95,7 @@ impl Plant {
                 step: 0,
                 time_ns: 0,
                 state,
-                pulling: vec![false; model.contacts.len()],
+                pulling: vec![false; model.contacts().len()],
                 initial_energy_j: 0.0,
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
@@ -108,7 +108,7 @@ impl Plant {
             integrator,
         };
         plant.make_initial_state_consistent(initial.inconsistent)?;
-        let zero = vec![0.0; plant.model.joint_count];
+        let zero = vec![0.0; plant.model.joint_count()];
         plant.update_report(&zero).map_err(|_| InitError::Singular)?;
         plant.data.initial_energy_j = plant.data.report.energy.total_j;
         plant.data.report.energy.balance_error_j = 0.0;
@@ -149,7 +149,7 @@ impl Plant {
 
     /// Torques ⇒ error unless one finite value per joint.
     fn check_torques(&self, torques_nm: &[f64]) -> Result<(), StepError> {
-        let expected = self.model.joint_count;
+        let expected = self.model.joint_count();
         if torques_nm.len() != expected {
             return Err(StepError::TorqueLength {
                 expected,
@@ -208,10 +208,10 @@ impl Plant {
         let (np, nv) = (model.position_len(), model.velocity_dof());
         refresh(model, ws, y).map_err(|_| InitError::Singular)?;
         if policy == InconsistentInitial::Error {
-            for (contact, kin) in model.contacts.iter().zip(&ws.contacts) {
+            for (contact, kin) in model.contacts().iter().zip(&ws.contacts) {
                 if kin.penetration_m.abs() > INITIAL_POSITION_TOLERANCE_M {
                     return Err(InitError::OffSurface {
-                        finger: model.fingers[contact.finger].name.clone(),
+                        finger: model.fingers()[contact.finger].name.clone(),
                         gap_m: -kin.penetration_m,
                     });
                 }
@@ -237,7 +237,7 @@ impl Plant {
     fn update_report(&mut self, torques_nm: &[f64]) -> Result<(), Singular> {
         let model = &self.model;
         let (np, nv) = (model.position_len(), model.velocity_dof());
-        let m = model.joint_count;
+        let m = model.joint_count();
         let data = &mut self.data;
         let time_ns = data.time_ns;
         let mut dy = DVector::zeros(data.state.len());
@@ -248,13 +248,13 @@ impl Plant {
         let rates = &ws.jacobian * DVector::from_column_slice(vel);
 
         let mut residuals = ResidualReport {
-            velocity_max: rates.amax(),
+            velocity_max_m_or_rad_per_s: rates.amax(),
             ..ResidualReport::default()
         };
-        let mut contacts = Vec::with_capacity(model.contacts.len());
+        let mut contacts = Vec::with_capacity(model.contacts().len());
         let mut events = Vec::new();
-        for (c, (contact, kin)) in model.contacts.iter().zip(&ws.contacts).enumerate() {
-            let finger = model.fingers[contact.finger].name.clone();
+        for (c, (contact, kin)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
+            let finger = model.fingers()[contact.finger].name.clone();
             let force = kin.contact_force(&ws.contact_multipliers(c));
             let normal_force_n = force[2];
             let friction_cone_ratio = soft_finger_cone_ratio(contact, &force);
@@ -291,7 +291,7 @@ impl Plant {
                 friction_cone_ratio,
                 contact_point_in_world_m: kin.contact_point_in_world_m.into(),
                 normal_in_world: kin.normal_in_world.into(),
-                eta: [
+                eta_rad: [
                     eta.tip_rad.x,
                     eta.tip_rad.y,
                     eta.object_rad.x,
@@ -356,7 +356,7 @@ pub fn evaluate(
     y: &DVector<f64>,
     dy: &mut DVector<f64>,
 ) -> Result<(), Singular> {
-    let (np, nv, m) = (model.position_len(), model.velocity_dof(), model.joint_count);
+    let (np, nv, m) = (model.position_len(), model.velocity_dof(), model.joint_count());
     let s = y.as_slice();
     let (pos, vel) = (&s[..np], &s[np..np + nv]);
     refresh(model, ws, y)?;
@@ -421,8 +421,8 @@ fn accept(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>, time_ns: u64)
 /// object turned by the rotation vector of the step); returns the final `max |δ|` with `ws`
 /// refreshed at the result.
 fn project_positions(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>) -> Result<f64, Singular> {
-    let (m, nv) = (model.joint_count, model.velocity_dof());
-    let k = model.contacts.len();
+    let (m, nv) = (model.joint_count(), model.velocity_dof());
+    let k = model.contacts().len();
     refresh(model, ws, y)?;
     for _ in 0..PROJECTION_ITERATIONS {
         let penetration = DVector::from_iterator(k, ws.contacts.iter().map(|c| c.penetration_m));
@@ -450,7 +450,7 @@ fn project_positions(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>) ->
 /// Velocities ⇒ satisfying every row (mass-weighted, the impulsive solution); needs `ws`
 /// refreshed at the current positions.
 fn project_velocities(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>) -> Result<(), Singular> {
-    if model.contacts.is_empty() {
+    if model.contacts().is_empty() {
         return Ok(());
     }
     let (np, nv) = (model.position_len(), model.velocity_dof());
@@ -463,7 +463,7 @@ fn project_velocities(model: &Model, ws: &mut Workspace, y: &mut DVector<f64>) -
 
 /// Initial spec ⇒ `y` (counts and finiteness checked, quaternion normalised).
 fn initial_state(model: &Model, initial: &InitialSpec) -> Result<DVector<f64>, InitError> {
-    let (np, nv, m) = (model.position_len(), model.velocity_dof(), model.joint_count);
+    let (np, nv, m) = (model.position_len(), model.velocity_dof(), model.joint_count());
     let mut y = DVector::zeros(np + nv + 1);
     write_joint_lists(model, &initial.q_rad, "q_rad", &mut y, 0)?;
     if let Some(qdot) = &initial.qdot_rad_per_s {
@@ -554,14 +554,14 @@ fn write_joint_lists(
     y: &mut DVector<f64>,
     offset: usize,
 ) -> Result<(), InitError> {
-    if lists.len() != model.fingers.len() {
+    if lists.len() != model.fingers().len() {
         return Err(InitError::FingerCount {
             key,
-            expected: model.fingers.len(),
+            expected: model.fingers().len(),
             got: lists.len(),
         });
     }
-    for (i, (finger, values)) in model.fingers.iter().zip(lists).enumerate() {
+    for (i, (finger, values)) in model.fingers().iter().zip(lists).enumerate() {
         if values.len() != finger.dof() {
             return Err(InitError::JointCount {
                 key,

@@ -48,7 +48,7 @@ pub struct ContactReport {
     /// From the tip into the object.
     pub normal_in_world: [f64; 3],
     /// Montana's `η_i = (u_f, v_f, u_o, v_o, ψ)`.
-    pub eta: [f64; 5],
+    pub eta_rad: [f64; 5],
     /// `δ`: the holonomic normal constraint's value (0 on the manifold).
     pub penetration_m: f64,
 }
@@ -68,8 +68,9 @@ pub struct EnergyReport {
 pub struct ResidualReport {
     /// Largest `|δ|` (holonomic normal constraints).
     pub position_max_m: f64,
-    /// Largest `|G·ν̇|` over all rows.
-    pub velocity_max: f64,
+    /// Largest `|G·ν̇|` over all rows: m/s for the three translational rows of a contact,
+    /// rad/s for its spin row, so the maximum mixes the two units.
+    pub velocity_max_m_or_rad_per_s: f64,
     /// Largest `|Δv|` at a contact point (translational slip, normal included).
     pub no_slip_max_m_per_s: f64,
     /// Largest `|nᵀ·(ω_F − ω_O)|`.

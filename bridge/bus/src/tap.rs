@@ -1,0 +1,157 @@
+//! The bus recorder: a subscriber on `handsim/<s>/**` that hands every message to its
+//! [`MessageSink`]s (the MCAP log, the Rerun view), off the lockstep path.
+//!
+//! ```text
+//! Zenoh callback ──(bounded, blocking)──▶ recorder thread ──▶ each sink, in arrival order
+//! ```
+//!
+//! * The callback only copies the sample into a bounded queue. If a sink cannot keep up, the
+//!   queue fills and the publisher waits: a log never silently loses a message. A sink that
+//!   must not slow the run (a view) hands the messages on to a lossy queue of its own.
+//! * The recorder thread runs in Linux's batch class at nice [`RECORDER_NICE`]: its wake-ups do
+//!   not preempt the lockstep, yet unlike an idle-class thread it is never starved when other
+//!   processes load every core (an idle-class recorder behind a full queue would stall the run).
+//!   So its backlog stays short: with the small queue ([`TAP_QUEUE`]) and a log that closes
+//!   its chunks every half second, a killed plant loses less than the last second.
+//! * A sink that fails is dropped (its error is the recorder's result at the end); the queue is
+//!   still drained, so a failing disk does not stall the run.
+//! * In the plant process (as `handsim plant` and `handsim run` use it) the subscriber sees the
+//!   plant's own publications and every controller's commands, external ones included.
+
+use std::sync::mpsc::{self, Receiver, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use handsim_schemas::keys;
+use handsim_wire::{unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport};
+use thiserror::Error;
+use zenoh::Wait;
+
+/// Samples waiting for the recorder thread (≈ 0.3 s of lockstep at full rate, 3 samples a
+/// step): what a killed plant loses besides the open chunk.
+pub const TAP_QUEUE: usize = 4 * 1024;
+/// Nice value of the recorder thread (0 is normal, 19 the lowest).
+pub const RECORDER_NICE: i32 = 10;
+/// How often the recorder thread looks at its queue when it is empty.
+const POLL_PERIOD: Duration = Duration::from_millis(1);
+
+#[derive(Debug, Error)]
+pub enum TapError {
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("{0}")]
+    Sink(SinkError),
+    #[error("the recorder thread panicked")]
+    Panicked,
+}
+
+/// A running recorder; [`BusTap::finish`] stops it and closes its sinks.
+pub struct BusTap {
+    subscriber: zenoh::pubsub::Subscriber<()>,
+    thread: JoinHandle<Result<SinkReport, TapError>>,
+}
+
+impl BusTap {
+    /// Subscribes to everything of `session_name` and starts the recorder thread feeding `sinks`.
+    pub fn start(
+        session: &zenoh::Session,
+        session_name: &str,
+        sinks: Vec<Box<dyn MessageSink>>,
+    ) -> Result<Self, TapError> {
+        let (tx, rx) = mpsc::sync_channel::<BusMessage>(TAP_QUEUE);
+        let thread = std::thread::Builder::new()
+            .name("handsim-recorder".into())
+            .spawn(move || {
+                move_this_thread_to_the_batch_class(RECORDER_NICE);
+                record(rx, sinks)
+            })
+            .map_err(|e| TapError::Zenoh(format!("cannot start the recorder thread: {e}")))?;
+        let session_prefix = format!("{}/{session_name}/", keys::ROOT);
+        let subscriber = session
+            .declare_subscriber(keys::everything(session_name))
+            .callback(move |sample| {
+                let key = sample.key_expr().as_str();
+                let message = BusMessage {
+                    key: key.to_string(),
+                    suffix: key.strip_prefix(&session_prefix).map(str::to_string),
+                    encoding: sample.encoding().to_string(),
+                    payload: sample.payload().to_bytes().into_owned(),
+                    received: Instant::now(),
+                    received_unix_ns: unix_time_ns(),
+                };
+                // Blocks when the recorder is behind (never drops); fails only once it stopped.
+                let _ = tx.send(message);
+            })
+            .wait()
+            .map_err(|e| TapError::Zenoh(e.to_string()))?;
+        Ok(Self { subscriber, thread })
+    }
+
+    /// Stops listening, lets the recorder drain its queue, closes the sinks.
+    pub fn finish(self) -> Result<SinkReport, TapError> {
+        // Undeclaring drops the callback and with it the queue's sender: the thread then ends.
+        self.subscriber
+            .undeclare()
+            .wait()
+            .map_err(|e| TapError::Zenoh(e.to_string()))?;
+        self.thread.join().map_err(|_| TapError::Panicked)?
+    }
+}
+
+/// The recorder thread: queue ⇒ every sink.
+fn record(rx: Receiver<BusMessage>, mut sinks: Vec<Box<dyn MessageSink>>) -> Result<SinkReport, TapError> {
+    let mut first_error = None;
+    // A sink that fails is dropped; the queue is drained in any case (a stuck queue would
+    // stall the run).
+    let keep = |result: Result<(), SinkError>, error: &mut Option<SinkError>| match result {
+        Ok(()) => true,
+        Err(e) => {
+            error.get_or_insert(e);
+            false
+        }
+    };
+    loop {
+        // Polled, not woken per message: a wake-up per sample would cost the lockstep's own
+        // thread wake-ups on two cores (the queue holds seconds of samples).
+        match rx.try_recv() {
+            Ok(message) => sinks.retain_mut(|sink| keep(sink.message(&message), &mut first_error)),
+            Err(TryRecvError::Empty) => {
+                // Also while a paused run sends nothing: a log closes the chunk when it is due.
+                sinks.retain_mut(|sink| keep(sink.idle(), &mut first_error));
+                std::thread::sleep(POLL_PERIOD);
+            }
+            Err(TryRecvError::Disconnected) => break,
+        }
+    }
+    let mut report = SinkReport::default();
+    for sink in sinks {
+        match sink.finish() {
+            Ok(r) => report = report + r,
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    match first_error {
+        Some(e) => Err(TapError::Sink(e)),
+        None => Ok(report),
+    }
+}
+
+/// Moves the calling thread to Linux's batch scheduling class (its wake-ups do not preempt
+/// running threads, but it gets its fair share) at nice value `nice` (Linux; elsewhere a
+/// no-op). Best effort: if the kernel refuses, the thread keeps its priority.
+fn move_this_thread_to_the_batch_class(nice: i32) {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: plain syscalls on the calling thread's own id (0 for sched_setscheduler);
+        // `param` is valid for the call. Neither change needs a privilege.
+        unsafe {
+            let _ = libc::sched_setscheduler(0, libc::SCHED_BATCH, &param);
+            let _ = libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, nice);
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
+}

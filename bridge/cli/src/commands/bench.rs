@@ -1,0 +1,178 @@
+//! `handsim bench`: the lockstep beside the transport's floor, and the soak.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use handsim_bus::{ping, BusConfig, WaitStrategy};
+
+use crate::exit::Exit;
+use crate::{lockstep, soak};
+
+/// Benchmarks (`handsim bench lockstep`, `handsim bench soak`).
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    #[command(subcommand)]
+    pub what: BenchCommand,
+}
+
+/// `handsim bench …`.
+#[derive(clap::Subcommand, Debug)]
+pub enum BenchCommand {
+    /// Lockstep steps/s and round-trip percentiles beside a raw Zenoh pub/sub ping-pong of a
+    /// State-sized payload, per wait strategy, measured in the same run; prints a table.
+    ///
+    /// Each measurement runs separate processes on a free loopback port: `handsim bench
+    /// ping` + `handsim bench pong` for the raw round trip, then `handsim plant` + `handsim
+    /// controller` on the built-in demo grasp (lengthened to --steps). With spin, the children
+    /// get a single-worker ZENOH_RUNTIME (last column) unless ZENOH_RUNTIME is set. Use a
+    /// release build (`cargo run --release -- bench lockstep`) for meaningful figures.
+    Lockstep {
+        /// Lockstep steps per wait strategy.
+        #[arg(long, value_name = "N", default_value_t = 20_000)]
+        steps: u64,
+        /// Raw round trips per wait strategy (after a tenth as many warm-up ones).
+        #[arg(long, value_name = "N", default_value_t = 20_000)]
+        pings: usize,
+        /// Only this wait strategy [default: block and spin].
+        #[arg(long, value_name = "block|spin")]
+        wait: Option<WaitStrategy>,
+        /// Zenoh low-latency transport (lowlatency, qos off) for every process.
+        #[arg(long)]
+        low_latency: bool,
+        /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
+        #[arg(long, value_name = "off|on|both", default_value = "both")]
+        recording: RecordingArg,
+    },
+    /// A long co-simulated run (the demo grasp as `handsim plant`, recording, + `handsim
+    /// controller`) that samples both processes' resident memory and checks the MCAP log:
+    /// missed steps, memory growth after warm-up, messages per topic. Use a release build.
+    Soak {
+        /// Lockstep steps.
+        #[arg(long, value_name = "N", default_value_t = 1_000_000)]
+        steps: u64,
+        /// Seconds between memory samples.
+        #[arg(long, value_name = "S", default_value_t = 1.0)]
+        sample_s: f64,
+        /// The plant's --record-every (trajectory.csv rows; the log keeps every message).
+        #[arg(long, value_name = "N", default_value_t = 100)]
+        record_every: u64,
+        /// Keep the run's files in DIR (default: a temporary directory, removed).
+        #[arg(long, value_name = "DIR")]
+        keep: Option<PathBuf>,
+    },
+    /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
+    #[command(hide = true)]
+    Ping {
+        #[arg(long)]
+        port: u16,
+        #[arg(long, default_value = "block")]
+        wait: WaitStrategy,
+        #[arg(long)]
+        low_latency: bool,
+        #[arg(long, default_value_t = 200)]
+        size: usize,
+        #[arg(long, default_value_t = 20_000)]
+        count: usize,
+    },
+    /// (internal) The echoing end of the raw ping-pong: connects.
+    #[command(hide = true)]
+    Pong {
+        #[arg(long)]
+        port: u16,
+        #[arg(long, default_value = "block")]
+        wait: WaitStrategy,
+        #[arg(long)]
+        low_latency: bool,
+    },
+}
+
+/// `handsim bench lockstep --recording`.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+pub enum RecordingArg {
+    Off,
+    On,
+    Both,
+}
+
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    match args.what {
+        BenchCommand::Lockstep {
+            steps,
+            pings,
+            wait,
+            low_latency,
+            recording,
+        } => {
+            let exe = std::env::current_exe().context("locating the handsim executable")?;
+            let work = std::env::temp_dir().join(format!("handsim-bench-{}", std::process::id()));
+            let options = lockstep::BenchOptions {
+                steps,
+                pings,
+                waits: wait.map_or_else(|| vec![WaitStrategy::Block, WaitStrategy::Spin], |w| vec![w]),
+                low_latency,
+                recording: match recording {
+                    RecordingArg::Off => vec![false],
+                    RecordingArg::On => vec![true],
+                    RecordingArg::Both => vec![false, true],
+                },
+            };
+            let report = lockstep::run(&exe, &work, &options);
+            let _ = std::fs::remove_dir_all(&work);
+            print!("{}", report?.table());
+            Ok(Exit::Success)
+        }
+        BenchCommand::Soak {
+            steps,
+            sample_s,
+            record_every,
+            keep,
+        } => {
+            anyhow::ensure!(sample_s > 0.0 && sample_s.is_finite(), "--sample-s must be > 0");
+            let exe = std::env::current_exe().context("locating the handsim executable")?;
+            let work = keep
+                .clone()
+                .unwrap_or_else(|| std::env::temp_dir().join(format!("handsim-soak-{}", std::process::id())));
+            let options = soak::SoakOptions {
+                steps,
+                sample_period: Duration::from_secs_f64(sample_s),
+                record_every,
+            };
+            let report = soak::soak(&exe, &work, &options);
+            if keep.is_none() {
+                let _ = std::fs::remove_dir_all(&work);
+            }
+            let report = report?;
+            print!("{}", report.text());
+            let complete = report.incomplete_topics().is_empty() && report.steps == steps;
+            Ok(Exit::passed(complete && report.deadline_misses == 0))
+        }
+        BenchCommand::Ping {
+            port,
+            wait,
+            low_latency,
+            size,
+            count,
+        } => {
+            let config = BusConfig {
+                low_latency,
+                ..BusConfig::loopback(port)
+            };
+            let result = ping::ping(&config, wait, size, count)?;
+            println!("{}", serde_json::to_string(&result)?);
+            Ok(Exit::Success)
+        }
+        BenchCommand::Pong {
+            port,
+            wait,
+            low_latency,
+        } => {
+            let config = BusConfig {
+                low_latency,
+                ..BusConfig::loopback(port)
+            };
+            ping::pong(&config, wait)?;
+            Ok(Exit::Success)
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! `handsim list`: every scenario of a directory with its one-line description.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use handsim_scenario::AnyScenario;
+
+use crate::exit::Exit;
+
+/// List the scenarios in a directory with their one-line descriptions.
+///
+/// Every *.toml file is loaded and validated; a file with an error is listed with it.
+/// Exit status: 0 when all are valid, 1 otherwise.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Directory of scenario files.
+    #[arg(default_value = "scenarios")]
+    pub dir: PathBuf,
+}
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let dir = &args.dir;
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading the scenario directory {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml") && p.is_file())
+        .collect();
+    files.sort();
+    let loaded: Vec<(String, Result<AnyScenario, String>)> = files
+        .iter()
+        .map(|p| {
+            let stem = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            (stem, AnyScenario::load(p).map_err(|e| e.to_string()))
+        })
+        .collect();
+    let width = loaded
+        .iter()
+        .map(|(stem, r)| r.as_ref().map_or(stem.len(), |s| s.name().len()))
+        .max()
+        .unwrap_or(0);
+    let mut invalid = 0;
+    for (stem, r) in &loaded {
+        match r {
+            Ok(s) => println!("{:<width$}  {}", s.name(), s.description()),
+            Err(e) => {
+                invalid += 1;
+                println!("{stem:<width$}  INVALID: {e}");
+            }
+        }
+    }
+    if loaded.is_empty() {
+        println!("no scenario files (*.toml) in {}", dir.display());
+    }
+    if invalid > 0 {
+        eprintln!("{invalid} of {} scenarios are invalid", loaded.len());
+        return Ok(Exit::Error);
+    }
+    Ok(Exit::Success)
+}

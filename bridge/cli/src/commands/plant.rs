@@ -1,0 +1,109 @@
+//! `handsim plant`: the plant as a bus service, with the run's recording.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use handsim_bus::services::{self, PlantRunOptions};
+use handsim_log::LogHeader;
+use handsim_run::RunResult;
+use handsim_scenario::{KindVisitor, PlantKind, Scenario};
+
+use super::{load, out_dir, print_result};
+use crate::args::{BusArgs, LockstepArgs, ObserveArgs};
+use crate::exit::Exit;
+use crate::recording::Plan;
+
+/// Run a scenario's plant as a bus service (lockstep over Zenoh) and check its expectations.
+///
+/// Publishes the plant description, waits for a controller (with a [[schedule]]: for
+/// "controller" and every scheduled one), then runs lockstep: state k ⇒ command k ⇒ one
+/// control period. Writes the same DIR/trajectory.csv and DIR/summary.json as `sim`; the
+/// summary also carries the lockstep figures (steps/s, round-trip percentiles, rejected
+/// commands by reason, bus events). Exit status as `sim`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    #[command(flatten)]
+    pub bus: BusArgs,
+    #[command(flatten)]
+    pub lockstep: LockstepArgs,
+    /// How long to wait for the controllers at start (seconds).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub start_timeout_s: f64,
+    /// Output directory [default: out/NAME, with NAME the scenario's name].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub observe: ObserveArgs,
+    /// Print only the verdict line and errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `seconds` as a duration, or an error naming the option.
+pub fn seconds(option: &str, seconds: f64) -> anyhow::Result<Duration> {
+    Duration::try_from_secs_f64(seconds)
+        .map_err(|_| anyhow::anyhow!("{option} {seconds}: must be a finite number of seconds, 0 or more"))
+}
+
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let options = PlantRunOptions {
+        bus: args.bus.config(),
+        session: args.bus.session.clone(),
+        wait: args.lockstep.wait,
+        on_fault: args.lockstep.policy(),
+        deadline: Duration::from_millis(args.lockstep.deadline_ms),
+        pause_timeout: args
+            .lockstep
+            .pause_timeout_s
+            .map(|s| seconds("--pause-timeout-s", s))
+            .transpose()?,
+        start_timeout: seconds("--start-timeout-s", args.start_timeout_s)?,
+        out_dir: None,
+        record_every: args.observe.record_every,
+    };
+    let scenario = match load(&args.scenario) {
+        Ok(s) => s,
+        Err(exit) => return Ok(exit),
+    };
+    let out_dir = out_dir(args.out, &scenario);
+    let options = PlantRunOptions {
+        out_dir: Some(out_dir.clone()),
+        ..options
+    };
+    let mut plan = Plan::in_dir(
+        &out_dir,
+        !args.observe.no_record,
+        LogHeader::of(scenario.header(), &options.session),
+        scenario.timing().steps,
+    );
+    plan.connect_url = args.observe.connect.clone();
+    plan.spawn_viewer = args.observe.viewer;
+    plan.view_rate_hz = args.observe.view_rate_hz;
+    let result = scenario
+        .visit(Service {
+            options: &options,
+            plan: &plan,
+        })
+        .with_context(|| format!("plant service for {}", args.scenario.display()))?;
+    print_result(scenario.name(), &result, &out_dir, args.quiet);
+    if let Some(err) = &result.summary.error {
+        eprintln!("error: {}: {err}", args.scenario.display());
+        return Ok(Exit::Error);
+    }
+    Ok(Exit::passed(result.passed()))
+}
+
+struct Service<'a> {
+    options: &'a PlantRunOptions,
+    plan: &'a Plan,
+}
+
+impl KindVisitor for Service<'_> {
+    type Output = Result<RunResult, services::ServiceError>;
+    fn visit<K: PlantKind>(self, scenario: &Scenario<K>) -> Self::Output {
+        services::run_plant(scenario, self.options, &|d| self.plan.sinks(d))
+    }
+}

@@ -1,0 +1,34 @@
+//! `handsim plot`: PNG figures of a recorded planar run.
+
+use std::path::PathBuf;
+
+use handsim_log::{mcap_log, replay};
+
+use crate::exit::Exit;
+
+/// Plot a recorded run (run.mcap) as PNG figures in the layout of the papers' figures
+/// (force errors, α_i, object coordinates and θ, Δθ̄, energies).
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The log.
+    pub log: PathBuf,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+#[cfg(feature = "view")]
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let log = mcap_log::read(&args.log)?;
+    let (description, truths) = replay::ground_truths(&log)?;
+    for f in handsim_view::plot::write_figures(&description, &truths, &args.out)? {
+        println!("{}", f.path.display());
+    }
+    Ok(Exit::Success)
+}
+
+#[cfg(not(feature = "view"))]
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let _ = (mcap_log::read, replay::ground_truths, args);
+    anyhow::bail!(crate::recording::NO_VIEW)
+}

@@ -1,0 +1,97 @@
+//! `handsim replay`: a recorded run re-simulated and checked bit for bit, or streamed into
+//! Rerun.
+
+use std::path::PathBuf;
+
+use handsim_log::{mcap_log, replay, Log};
+
+use crate::args::DEFAULT_SCENE_RATE_HZ;
+use crate::exit::Exit;
+
+/// Stream a recorded run (run.mcap) into Rerun, or re-simulate it and check it bit for bit.
+///
+/// --verify rebuilds the plant from the scenario attached to the log, applies the
+/// recorded commands and compares every recorded state and ground truth byte for byte;
+/// it prints the first divergence (message, step, field) and exits 2 if there is one.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The log (run.mcap of `handsim run` / `handsim plant`).
+    pub log: PathBuf,
+    /// Re-simulate and compare instead of viewing.
+    #[arg(long, conflicts_with_all = ["viewer", "connect", "rrd"])]
+    pub verify: bool,
+    /// Spawn a Rerun viewer.
+    #[arg(long)]
+    pub viewer: bool,
+    /// Stream to the viewer at URL.
+    #[arg(long, value_name = "URL", conflicts_with = "viewer")]
+    pub connect: Option<String>,
+    /// Write the view to FILE (.rrd).
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["verify", "viewer", "connect"])]
+    pub rrd: Option<PathBuf>,
+    /// Scene and time-series rate of the view, in simulated-time Hz.
+    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ)]
+    pub view_rate_hz: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<Exit> {
+    let log = mcap_log::read(&args.log)?;
+    if let Some(why) = &log.truncated {
+        eprintln!(
+            "warning: {}: the log ends early ({why}); using its {} complete messages",
+            args.log.display(),
+            log.messages.len()
+        );
+    }
+    if !args.verify {
+        return view(&args, &log);
+    }
+    let v = replay::verify(&log)?;
+    let path = args.log.display();
+    match &v.divergence {
+        None => {
+            println!(
+                "{path}: verified bit for bit: {} states, {} ground truths, {} steps re-simulated",
+                v.states_checked, v.ground_truths_checked, v.steps_simulated
+            );
+            Ok(Exit::Success)
+        }
+        Some(d) => {
+            println!(
+                "{path}: DIVERGES at {d} (after {} states and {} ground truths matched)",
+                v.states_checked, v.ground_truths_checked
+            );
+            Ok(Exit::Failed)
+        }
+    }
+}
+
+/// The log's description, ground truths and events ⇒ Rerun.
+#[cfg(feature = "view")]
+fn view(args: &Args, log: &Log) -> anyhow::Result<Exit> {
+    let description = replay::description(log)?;
+    let sinks = handsim_view::ViewerSinks {
+        rrd: args.rrd.clone(),
+        connect_url: args.connect.clone(),
+        spawn_viewer: args.viewer,
+    };
+    let mut options = crate::args::view_options(args.view_rate_hz);
+    options.recording_name = log.header.scenario_name.clone();
+    let prefix = log.topic("");
+    let messages = log
+        .messages
+        .iter()
+        .filter_map(|m| Some((m.topic.strip_prefix(&prefix)?, m.data.as_slice())));
+    let drawn = handsim_view::feed::replay(&description, messages, &sinks, &options)?;
+    let into = args
+        .rrd
+        .as_ref()
+        .map_or_else(|| "the viewer".to_string(), |p| p.display().to_string());
+    println!("{}: {drawn} steps streamed into {into}", args.log.display());
+    Ok(Exit::Success)
+}
+
+#[cfg(not(feature = "view"))]
+fn view(_: &Args, _: &Log) -> anyhow::Result<Exit> {
+    anyhow::bail!(crate::recording::NO_VIEW)
+}

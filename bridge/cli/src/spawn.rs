@@ -1,0 +1,142 @@
+//! Process orchestration, in one place: child `handsim` processes (`run`, the benches and the
+//! soak) started on a free loopback port, guarded so that nothing is left running on an
+//! error, their stderr kept so that a failing child's message is shown.
+
+use std::io::Read;
+use std::path::Path;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use handsim_bus::WaitStrategy;
+
+/// The `ZENOH_RUNTIME` value for busy-polling: one worker in the RX pool (Zenoh's default is
+/// two; every other pool already has one), and the acceptor and application pools handed over
+/// to it. A TCP link's socket is registered with the I/O driver of the pool that opened it
+/// (acceptor in the plant, application in a controller), which then wakes the RX worker for
+/// every message; with one pool for the three, the RX worker polls the socket itself: about
+/// one context switch less per message and process (measured ≈ 2.2 instead of ≈ 3.4 per
+/// lockstep step in the plant with blocking waits). Never set the variable empty: Zenoh panics.
+pub const SINGLE_WORKER_RUNTIME: &str = "(acc: (handover: rx), app: (handover: rx), rx: (worker_threads: 1))";
+
+/// The environment a child process should get for `wait`: `ZENOH_RUNTIME` =
+/// [`SINGLE_WORKER_RUNTIME`] for `spin` when the user has not set it, else nothing.
+pub fn child_env(wait: WaitStrategy) -> Option<(&'static str, &'static str)> {
+    (wait == WaitStrategy::Spin && std::env::var_os("ZENOH_RUNTIME").is_none())
+        .then_some(("ZENOH_RUNTIME", SINGLE_WORKER_RUNTIME))
+}
+
+/// A free loopback port: bind 127.0.0.1:0, read the port, release it.
+pub fn free_port() -> anyhow::Result<u16> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("choosing a free loopback port")?;
+    Ok(listener.local_addr()?.port())
+}
+
+/// A `handsim` child: its stdout and stderr read by threads of their own (a full pipe would
+/// block it), killed and reaped when dropped.
+pub struct Process {
+    pub name: String,
+    child: Child,
+    stdout: Option<JoinHandle<String>>,
+    stderr: Option<JoinHandle<String>>,
+}
+
+/// What a child printed and how it ended.
+#[derive(Debug)]
+pub struct Ended {
+    pub status: ExitStatus,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+impl Ended {
+    /// The child's stderr, indented, for a message about it (empty: nothing).
+    pub fn stderr_block(&self) -> String {
+        self.stderr.lines().map(|l| format!("  | {l}\n")).collect()
+    }
+}
+
+fn read_all(pipe: Option<impl Read + Send + 'static>) -> Option<JoinHandle<String>> {
+    pipe.map(|mut p| {
+        std::thread::spawn(move || {
+            let mut text = String::new();
+            let _ = p.read_to_string(&mut text);
+            text
+        })
+    })
+}
+
+impl Process {
+    /// Starts `exe` with `args` (and `wait`'s environment), stdout and stderr captured.
+    pub fn start(name: impl Into<String>, exe: &Path, args: &[String], wait: WaitStrategy) -> anyhow::Result<Self> {
+        let name = name.into();
+        let mut command = Command::new(exe);
+        if let Some((key, value)) = child_env(wait) {
+            command.env(key, value);
+        }
+        let mut child = command
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .with_context(|| format!("starting the {name} process"))?;
+        Ok(Self {
+            stdout: read_all(child.stdout.take()),
+            stderr: read_all(child.stderr.take()),
+            name,
+            child,
+        })
+    }
+
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Its exit status if it has ended.
+    pub fn try_status(&mut self) -> anyhow::Result<Option<ExitStatus>> {
+        Ok(self.child.try_wait()?)
+    }
+
+    /// Waits up to `timeout` (then kills it and says so) ⇒ how it ended.
+    pub fn wait(mut self, timeout: Option<Duration>) -> anyhow::Result<Ended> {
+        let give_up = timeout.map(|t| Instant::now() + t);
+        let status = loop {
+            if let Some(status) = self.child.try_wait()? {
+                break status;
+            }
+            if give_up.is_some_and(|t| Instant::now() >= t) {
+                let _ = self.child.kill();
+                let status = self.child.wait()?;
+                let ended = self.collect(status);
+                anyhow::bail!(
+                    "the {} process took more than {:?} and was killed\n{}",
+                    self.name,
+                    timeout.unwrap_or_default(),
+                    ended.stderr_block()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        Ok(self.collect(status))
+    }
+
+    fn collect(&mut self, status: ExitStatus) -> Ended {
+        let join = |h: Option<JoinHandle<String>>| h.and_then(|h| h.join().ok()).unwrap_or_default();
+        Ended {
+            status,
+            stdout: join(self.stdout.take()),
+            stderr: join(self.stderr.take()),
+        }
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+        }
+        let _ = self.child.wait();
+    }
+}

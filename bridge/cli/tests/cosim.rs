@@ -1,0 +1,283 @@
+//! Co-simulation over real Zenoh: `handsim run` (plant and controllers as separate processes of
+//! the built binary) against `handsim sim`, and bad commands injected on the bus.
+//!
+//! These tests live in the bridge crate because `CARGO_BIN_EXE_handsim` is only defined for
+//! the crate that builds the binary. Every run uses a free loopback port (`handsim run` picks
+//! its own; the in-test plant binds 127.0.0.1:0 first), every child has a bounded wait and is
+//! killed on failure.
+
+use handsim_bus::zenoh;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Process, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use handsim_bus::controller_service::{self, ControllerOptions};
+use handsim_bus::services::{self as cosim, PlantRunOptions};
+use handsim_bus::{BusConfig, Role};
+use handsim_scenario::PlanarScenario as Scenario;
+use handsim_scenario::{Law, LawError};
+use handsim_schemas::{keys, Command};
+use handsim_schemas::{Space, State};
+use handsim_wire::codec::encode;
+use zenoh::Wait;
+
+const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
+
+fn scenario_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../scenarios")
+        .join(format!("{name}.toml"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("handsim-cosim-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A child killed (and reaped) when dropped.
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+        }
+        let _ = self.0.wait();
+    }
+}
+
+/// Runs `handsim ARGS…` to completion within `timeout` (killed otherwise).
+fn handsim(args: &[&str], out: &Path, timeout: Duration) -> ExitStatus {
+    let child = Process::new(HANDSIM)
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn handsim");
+    let mut guard = Guard(child);
+    let give_up = Instant::now() + timeout;
+    loop {
+        if let Some(status) = guard.0.try_wait().expect("wait for handsim") {
+            return status;
+        }
+        assert!(Instant::now() < give_up, "handsim {args:?} took more than {timeout:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// `handsim sim` and `handsim run` of `name` ⇒ their output directories (both runs passed).
+fn sim_and_run(name: &str) -> (PathBuf, PathBuf) {
+    let path = scenario_path(name);
+    let path = path.to_str().unwrap();
+    let sim = temp_dir(&format!("{name}-sim"));
+    let run = temp_dir(&format!("{name}-run"));
+    assert!(
+        handsim(&["sim", path], &sim, Duration::from_secs(20)).success(),
+        "sim {name}"
+    );
+    assert!(
+        handsim(&["run", path], &run, Duration::from_secs(40)).success(),
+        "run {name}"
+    );
+    let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(run.join("trajectory.csv")).unwrap();
+    assert!(!a.is_empty());
+    assert!(
+        a == b,
+        "{name}: the co-simulated trajectory differs from the in-process one"
+    );
+    (sim, run)
+}
+
+fn lockstep_of(dir: &Path) -> serde_json::Value {
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    summary["lockstep"].clone()
+}
+
+#[test]
+fn run_of_a_paper001_scenario_and_the_demo_grasp_is_byte_identical_to_sim() {
+    for name in ["paper001-fig04-05-pivot-stop", "demo-disc-grasp-hold"] {
+        let (sim, run) = sim_and_run(name);
+        let lockstep = lockstep_of(&run);
+        assert!(lockstep["steps_per_s"].as_f64().unwrap() > 0.0, "{lockstep}");
+        assert_eq!(lockstep["rejected"], serde_json::json!({}), "{lockstep}");
+        assert!(lockstep_of(&sim).is_null(), "sim has no lockstep figures");
+        let _ = std::fs::remove_dir_all(sim);
+        let _ = std::fs::remove_dir_all(run);
+    }
+}
+
+#[test]
+fn the_swap_scenario_under_run_swaps_at_5_s_and_matches_sim() {
+    let (sim, run) = sim_and_run("paper000-swap-grasping-to-orientation");
+    let lockstep = lockstep_of(&run);
+    let activated: Vec<(String, u64)> = lockstep["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "controller_activated")
+        .map(|e| {
+            (
+                e["controller_id"].as_str().unwrap().to_string(),
+                e["k"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        activated,
+        vec![("controller".to_string(), 0), ("orientation".to_string(), 10_000)],
+        "{lockstep}"
+    );
+    let _ = std::fs::remove_dir_all(sim);
+    let _ = std::fs::remove_dir_all(run);
+}
+
+/// Wraps the scenario's law and, at every 100th state, publishes bad commands on the same
+/// session just before the service publishes the real one (same link: ordered before it).
+struct Injecting {
+    inner: Box<dyn Law>,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    id: String,
+    instance: String,
+    joints: usize,
+    injected: u64,
+}
+
+impl Law for Injecting {
+    fn space(&self) -> Space {
+        self.inner.space()
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+    fn answer(
+        &mut self,
+        state: &State,
+        torques_nm: &mut [f64],
+        signals: &mut Vec<(String, f64)>,
+    ) -> Result<(), LawError> {
+        self.inner.answer(state, torques_nm, signals)?;
+        if state.k % 100 == 50 {
+            let n = self.joints;
+            let command = |k, id: &str, torques: Vec<f64>| {
+                encode(&Command {
+                    k,
+                    controller_id: id.into(),
+                    torques_nm: torques,
+                    instance: Some(self.instance.clone()),
+                    signals: Vec::new(),
+                })
+                .unwrap()
+            };
+            let k = state.k;
+            let mut nan = vec![0.0; n];
+            nan[1] = f64::NAN;
+            for payload in [
+                command(k, "intruder", vec![0.0; n]),
+                command(k + 1000, &self.id, vec![0.0; n]),
+                command(k, &self.id, vec![0.0; n - 1]),
+                command(k, &self.id, nan),
+                command(k, &self.id, vec![f64::INFINITY; n]),
+                b"\xc1 not msgpack".to_vec(),
+            ] {
+                self.publisher.put(payload).wait().unwrap();
+            }
+            self.injected += 1;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn bad_commands_are_rejected_counted_and_never_applied() {
+    let name = "demo-disc-grasp-hold";
+    let path = scenario_path(name);
+    let scenario = Scenario::load(&path).unwrap();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let session_name = "badcommands";
+    let out = temp_dir("bad-commands");
+    let plant = {
+        let scenario = scenario.clone();
+        let options = PlantRunOptions {
+            bus: BusConfig::loopback(port),
+            session: session_name.into(),
+            start_timeout: Duration::from_secs(20),
+            pause_timeout: Some(Duration::from_secs(10)),
+            out_dir: Some(out.clone()),
+            ..PlantRunOptions::default()
+        };
+        std::thread::spawn(move || cosim::run_plant(&scenario, &options, &|_| Ok(Default::default())))
+    };
+    let session = BusConfig::loopback(port).open(Role::Controller).unwrap();
+    let publisher = session
+        .declare_publisher(keys::command(session_name))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .unwrap();
+    let joints = scenario.build_plant().unwrap().model().joint_count();
+    let mut law = Injecting {
+        inner: scenario.build_law("controller").unwrap(),
+        publisher,
+        id: "pd".into(),
+        instance: session.zid().to_string(),
+        joints,
+        injected: 0,
+    };
+    let options = ControllerOptions {
+        session: session_name.into(),
+        id: "pd".into(),
+        start_timeout: Duration::from_secs(20),
+        idle_timeout: Some(Duration::from_secs(20)),
+        ..ControllerOptions::default()
+    };
+    let answered = controller_service::run(&session, &mut law, joints, &options).map(|c| c.answered);
+    session.close().wait().unwrap();
+    let result = plant.join().unwrap().unwrap();
+    let steps = scenario.timing.steps;
+    assert_eq!(answered.unwrap(), steps + 1, "states 0 … steps answered");
+    let n = law.injected;
+    assert_eq!(n, steps.div_ceil(100));
+    let lockstep = result.summary.lockstep.clone().unwrap();
+    let expected: std::collections::BTreeMap<String, u64> = [
+        ("undecodable", n),
+        ("not_active", n),
+        ("wrong_step", n),
+        ("wrong_length", n),
+        ("non_finite", 2 * n),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    assert_eq!(lockstep.rejected, expected);
+    let rejected_events = lockstep
+        .bus_events
+        .iter()
+        .filter(|e| matches!(e, handsim_schemas::Event::CommandRejected { .. }))
+        .count() as u64;
+    assert_eq!(rejected_events, 6 * n);
+    assert!(result.summary.passed, "{}", result.summary.table());
+
+    // Nothing bad was ever applied: the trajectory is the in-process one, byte for byte.
+    let reference = handsim_run::run_in_process(
+        &scenario,
+        &handsim_run::RunOptions {
+            out_dir: Some(temp_dir("bad-commands-reference")),
+            record_every: 1,
+        },
+        |_| {},
+    )
+    .unwrap();
+    let a = std::fs::read(reference.trajectory_path().unwrap()).unwrap();
+    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    assert!(a == b, "a rejected command changed the trajectory");
+    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(reference.out_dir.unwrap());
+}

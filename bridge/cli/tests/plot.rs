@@ -1,0 +1,318 @@
+//! `write_figures` on synthetic runs (two fingers `left`/`right` on a disc: forces converging to
+//! their desired values, α to 0, θ to a target), checked by decoding the PNGs it writes.
+
+use std::collections::HashSet;
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use handsim_schemas::{
+    ContactTruth, Description, EnergyTruth, FingerDescription, GroundTruth, ObjectGeometry, ObjectKind, ObjectTruth,
+    Sensors,
+};
+use handsim_view::plot::{write_figures, PlotError, SERIES_COLOURS_RGB};
+
+const PERIOD_NS: u64 = 1_000_000;
+const THETA_TARGET_RAD: f64 = -0.2;
+
+fn description(object: ObjectKind) -> Description {
+    let finger = |name: &str| FingerDescription {
+        name: name.into(),
+        joints: (1..=4).map(|j| format!("{name}_q{j}")).collect(),
+        dof: 4,
+        tip_radius_m: 0.02,
+    };
+    Description {
+        schema_version: handsim_schemas::SCHEMA_VERSION,
+        session: "test".into(),
+        scenario: "synthetic_grasp".into(),
+        control_period_ns: PERIOD_NS,
+        fingers: vec![finger("left"), finger("right")],
+        joint_count: 8,
+        object,
+        object_geometry: ObjectGeometry {
+            radius_m: Some(0.05),
+            faces: vec![],
+        },
+        sensors: Sensors::default(),
+        space: handsim_schemas::Space::Planar,
+    }
+}
+
+/// `steps` ground truths 1 ms apart; the law's signals from step 1 on, as the plant records them.
+fn run(steps: u64, with_object: bool) -> Vec<GroundTruth> {
+    (0..steps)
+        .map(|k| {
+            let t_s = (k * PERIOD_NS) as f64 * 1e-9;
+            let decay = |tau_s: f64| (-t_s / tau_s).exp();
+            let f_d_n = 2.5;
+            let lambda_d_n = 0.1;
+            let contact = |finger: &str, f_n: f64, lambda_n: f64, alpha_rad: f64| ContactTruth {
+                finger: finger.into(),
+                in_contact: true,
+                normal_force_n: f_n,
+                tangential_force_n: lambda_n,
+                alpha_rad,
+                friction_cone_ratio: lambda_n.abs() / (0.8 * f_n),
+                ..ContactTruth::default()
+            };
+            let theta_rad = THETA_TARGET_RAD + 0.4 * decay(0.6);
+            let theta_hat_rad = theta_rad + 0.05 * decay(1.0);
+            let signals = if k == 0 {
+                vec![]
+            } else {
+                vec![
+                    ("f_d_left_n".to_owned(), f_d_n),
+                    ("f_d_right_n".to_owned(), f_d_n),
+                    ("lambda_d_left_n".to_owned(), lambda_d_n),
+                    ("lambda_d_right_n".to_owned(), lambda_d_n),
+                    ("theta_hat_rad".to_owned(), theta_hat_rad),
+                    ("delta_theta_bar_rad".to_owned(), theta_hat_rad - THETA_TARGET_RAD),
+                ]
+            };
+            GroundTruth {
+                k,
+                time_ns: k * PERIOD_NS,
+                object: with_object.then_some(ObjectTruth {
+                    position_m: [0.075 + 0.01 * decay(0.5), 0.155 - 0.005 * decay(0.3)],
+                    angle_rad: theta_rad,
+                    ..ObjectTruth::default()
+                }),
+                contacts: vec![
+                    contact(
+                        "left",
+                        f_d_n + 1.5 * decay(0.4) * (2.0 * PI * t_s).cos(),
+                        lambda_d_n + 0.5 * decay(0.8),
+                        0.3 * decay(0.5),
+                    ),
+                    contact(
+                        "right",
+                        f_d_n - 1.0 * decay(0.5),
+                        lambda_d_n - 0.3 * decay(0.8),
+                        -0.2 * decay(0.8),
+                    ),
+                ],
+                energy: EnergyTruth {
+                    kinetic_j: 0.01 * decay(0.3),
+                    gravity_j: 0.002 * (1.0 - decay(1.0)),
+                    elastic_j: 0.004 + 0.002 * decay(0.4),
+                    total_j: 0.006 + 0.01 * decay(0.3),
+                    ..EnergyTruth::default()
+                },
+                signals,
+                ..GroundTruth::default()
+            }
+        })
+        .collect()
+}
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("plot").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+struct Image {
+    width: u32,
+    height: u32,
+    rgb: Vec<[u8; 3]>,
+}
+
+impl Image {
+    fn decode(path: &Path) -> Image {
+        let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut reader = png::Decoder::new(file).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(info.color_type, png::ColorType::Rgb, "{}", path.display());
+        assert_eq!(info.bit_depth, png::BitDepth::Eight);
+        let rgb = buf[..info.buffer_size()]
+            .chunks(3)
+            .map(|p| [p[0], p[1], p[2]])
+            .collect();
+        Image {
+            width: info.width,
+            height: info.height,
+            rgb,
+        }
+    }
+
+    /// Text, axes, grid and curves drawn: many colours (anti-aliased text), a fair share of ink.
+    fn assert_not_blank(&self, what: &str) {
+        let colours: HashSet<[u8; 3]> = self.rgb.iter().copied().collect();
+        let ink = self.rgb.iter().filter(|&&p| p != [255, 255, 255]).count();
+        assert!(colours.len() >= 50, "{what}: {} colours", colours.len());
+        let ink_fraction = ink as f64 / self.rgb.len() as f64;
+        assert!(ink_fraction > 0.03, "{what}: ink fraction {ink_fraction}");
+    }
+
+    /// Columns and rows holding pixels of exactly this colour, in the rows `rows`.
+    fn extent_px(&self, (r, g, b): (u8, u8, u8), rows: std::ops::Range<u32>) -> (usize, usize) {
+        let mut columns = HashSet::new();
+        let mut lines = HashSet::new();
+        for (i, p) in self.rgb.iter().enumerate() {
+            let (x, y) = (i as u32 % self.width, i as u32 / self.width);
+            if *p == [r, g, b] && rows.contains(&y) {
+                columns.insert(x);
+                lines.insert(y);
+            }
+        }
+        (columns.len(), lines.len())
+    }
+}
+
+/// The first series of the top panel is drawn across the time axis and over most of the panel's
+/// height (it converges from far off): the data reached the axes and set their ranges.
+fn assert_top_series_fills_its_panel(image: &Image, panels: u32, what: &str) {
+    let (columns, rows) = image.extent_px(SERIES_COLOURS_RGB[0], 0..image.height / panels);
+    assert!(
+        columns as f64 > 0.6 * image.width as f64,
+        "{what}: curve spans {columns} columns"
+    );
+    assert!(rows > 100, "{what}: curve spans {rows} rows");
+}
+
+#[test]
+fn a_grasp_run_gives_every_figure_with_its_curves() {
+    let dir = fresh_dir("grasp");
+    let figures = write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir).unwrap();
+    let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
+    assert_eq!(names, ["forces", "alpha", "object", "theta", "energy"]);
+    for figure in &figures {
+        assert_eq!(figure.path, dir.join(format!("{}.png", figure.name)));
+        let image = Image::decode(&figure.path);
+        image.assert_not_blank(figure.name);
+        // Every figure's first panel shows its first series in the first colour.
+        let (columns, _) = image.extent_px(SERIES_COLOURS_RGB[0], 0..image.height);
+        assert!(columns > 500, "{}: first series spans {columns} columns", figure.name);
+    }
+    let forces = Image::decode(&dir.join("forces.png"));
+    assert_top_series_fills_its_panel(&forces, 2, "forces");
+    // Both fingers are drawn, in both panels (f and λ).
+    for (i, colour) in SERIES_COLOURS_RGB[..2].iter().enumerate() {
+        for half in [0..forces.height / 2, forces.height / 2..forces.height] {
+            let (columns, _) = forces.extent_px(*colour, half.clone());
+            assert!(columns > 500, "forces, finger {i}, rows {half:?}: {columns} columns");
+        }
+    }
+    // θ and θ̂ in the first panel of theta.png.
+    let theta = Image::decode(&dir.join("theta.png"));
+    let (columns, _) = theta.extent_px(SERIES_COLOURS_RGB[1], 0..theta.height / 2);
+    assert!(columns > 500, "theta: θ̂ spans {columns} columns");
+    assert_eq!(
+        Image::decode(&dir.join("object.png")).height,
+        40 + 3 * 280,
+        "one panel per coordinate"
+    );
+}
+
+#[test]
+fn an_empty_run_is_a_typed_error_and_writes_nothing() {
+    let dir = fresh_dir("empty");
+    let err = write_figures(&description(ObjectKind::Disc), &[], &dir).unwrap_err();
+    assert!(matches!(err, PlotError::EmptyRun), "{err}");
+    assert!(!dir.exists());
+    let spatial = Description {
+        space: handsim_schemas::Space::Spatial,
+        ..description(ObjectKind::Sphere)
+    };
+    let err = write_figures(&spatial, &[], &dir).unwrap_err();
+    assert!(matches!(err, PlotError::Spatial), "{err}");
+    assert!(!dir.exists());
+}
+
+#[test]
+fn a_run_without_object_has_no_object_figure() {
+    let dir = fresh_dir("no_object");
+    let mut truths = run(500, false);
+    for t in &mut truths {
+        t.signals.retain(|(name, _)| !name.contains("theta"));
+    }
+    let figures = write_figures(&description(ObjectKind::None), &truths, &dir).unwrap();
+    let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
+    assert_eq!(names, ["forces", "alpha", "energy"]);
+    assert!(!dir.join("object.png").exists());
+    assert!(!dir.join("theta.png").exists());
+}
+
+#[test]
+fn non_finite_samples_are_skipped_and_leave_the_axis_ranges_alone() {
+    let dir = fresh_dir("non_finite");
+    let mut truths = run(3000, true);
+    truths[1500].contacts[0].normal_force_n = f64::INFINITY;
+    truths[1600].contacts[0].normal_force_n = f64::NAN;
+    truths[1700].contacts[0].alpha_rad = f64::NEG_INFINITY;
+    truths[10].object.as_mut().unwrap().position_m[0] = f64::NAN;
+    // plotters loops forever on an infinite axis range: a hang here must fail, not stall CI.
+    let (done, outcome) = std::sync::mpsc::channel();
+    let out_dir = dir.clone();
+    std::thread::spawn(move || done.send(write_figures(&description(ObjectKind::Disc), &truths, &out_dir)));
+    let figures = outcome
+        .recv_timeout(Duration::from_secs(60))
+        .expect("write_figures hung")
+        .unwrap();
+    assert_eq!(figures.len(), 5);
+    // An infinite sample in the range would squash the curve into one row (or fail to draw).
+    assert_top_series_fills_its_panel(&Image::decode(&dir.join("forces.png")), 2, "forces");
+    assert_top_series_fills_its_panel(&Image::decode(&dir.join("alpha.png")), 1, "alpha");
+    assert_top_series_fills_its_panel(&Image::decode(&dir.join("object.png")), 3, "object");
+}
+
+#[test]
+fn a_series_without_any_finite_sample_is_a_typed_error() {
+    let dir = fresh_dir("nan_only");
+    let mut truths = run(300, true);
+    for t in &mut truths {
+        for (name, value) in &mut t.signals {
+            if name == "theta_hat_rad" {
+                *value = f64::NAN;
+            }
+        }
+    }
+    let err = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap_err();
+    match &err {
+        PlotError::NoFiniteSample { figure, series, .. } => {
+            assert_eq!(*figure, "theta");
+            assert!(series.starts_with("θ_hat"), "{series}");
+        }
+        other => panic!("unexpected error: {other}"),
+    }
+    assert!(!dir.join("forces.png").exists(), "checked before writing");
+}
+
+#[test]
+fn a_write_failure_names_the_file() {
+    let dir = fresh_dir("unwritable");
+    let blocker = dir.join("alpha.png");
+    std::fs::create_dir_all(&blocker).unwrap();
+    let err = write_figures(&description(ObjectKind::Disc), &run(100, true), &dir).unwrap_err();
+    match &err {
+        PlotError::Write { path, .. } => assert_eq!(path, &blocker),
+        other => panic!("unexpected error: {other}"),
+    }
+    assert!(err.to_string().contains("alpha.png"), "{err}");
+}
+
+#[test]
+fn a_long_run_keeps_a_one_step_spike() {
+    let dir = fresh_dir("long");
+    let mut truths = run(80_000, true);
+    // One step of 80 000, after the transient: decimation by stride would likely drop it.
+    truths[54_333].contacts[0].normal_force_n += 3.0;
+    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap();
+    assert_eq!(figures.len(), 5);
+    let forces = Image::decode(&dir.join("forces.png"));
+    forces.assert_not_blank("forces");
+    // The spike is a vertical stroke in the right half of the top panel (the converged curves
+    // there are flat: one stroke width per column).
+    let (r, g, b) = SERIES_COLOURS_RGB[0];
+    let tallest_px = (forces.width / 2..forces.width)
+        .map(|x| {
+            (0..forces.height / 2)
+                .filter(|&y| forces.rgb[(y * forces.width + x) as usize] == [r, g, b])
+                .count()
+        })
+        .max()
+        .unwrap();
+    assert!(tallest_px > 50, "tallest stroke of the left finger: {tallest_px} px");
+}

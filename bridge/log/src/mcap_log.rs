@@ -1,0 +1,501 @@
+//! MCAP logs of the bus: every message on its own channel with its exact bytes.
+//!
+//! Layout of a handsim log (`run.mcap`):
+//! * one channel per Zenoh key (`handsim/<s>/state`, `…/command`, …), message encoding
+//!   [`MESSAGE_ENCODING`] (`msgpack`: the bus bytes, untouched), schema encoding
+//!   [`SCHEMA_ENCODING`] (`jsonschema`, from [`handsim_schemas::all_schemas`]); a key handsim
+//!   does not know is logged too, schemaless, with its Zenoh encoding as message encoding;
+//! * log time = simulation time in ns (`time_ns`, else `k · control_period_ns`, else the last
+//!   one seen), publish time = wall-clock receipt time (ns since the Unix epoch);
+//! * a metadata record [`METADATA_NAME`] (scenario name, session, handsim version, git commit,
+//!   schema version, control period) and the scenario file as an attachment, both written
+//!   first so that they survive a crash;
+//! * zstd chunks closed at least every [`FLUSH_PERIOD`] (a crash loses the open chunk and the
+//!   recorder's short backlog: less than the last second), and the summary written by [`LogWriter::finish`] on every clean stop.
+//!
+//! [`read`] reads a log back, tolerating a truncated tail (a killed recorder): it returns what
+//! the complete chunks hold and says where it stopped.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use enumset::EnumSet;
+use handsim_scenario::any::Header;
+use handsim_schemas::{keys, SCHEMA_VERSION};
+use handsim_wire::{codec, message_of_key, unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport, Stamp};
+use thiserror::Error;
+
+/// Message encoding of every handsim channel (registered in the MCAP spec).
+pub const MESSAGE_ENCODING: &str = "msgpack";
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Name of the metadata record.
+pub const METADATA_NAME: &str = "handsim";
+pub const SCENARIO_MEDIA_TYPE: &str = "application/toml";
+/// A chunk is closed (and so readable after a crash) at least this often.
+pub const FLUSH_PERIOD: Duration = Duration::from_millis(500);
+
+/// The handsim version and the git commit it was built from.
+pub const HANDSIM_VERSION: &str = env!("CARGO_PKG_VERSION");
+pub const GIT_COMMIT: &str = env!("HANDSIM_GIT_COMMIT");
+
+#[derive(Debug, Error)]
+pub enum LogError {
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: mcap: {source}", path.display())]
+    Mcap { path: PathBuf, source: mcap::McapError },
+    #[error("{}: not a handsim log: {detail}", path.display())]
+    NotHandsim { path: PathBuf, detail: String },
+}
+
+/// What a log says about its run (its metadata record and scenario attachment).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogHeader {
+    pub session: String,
+    pub scenario_name: String,
+    /// File name of the scenario (the attachment's name).
+    pub scenario_file: String,
+    /// The scenario file's text, verbatim.
+    pub scenario_source: String,
+    pub control_period_ns: u64,
+}
+
+impl LogHeader {
+    /// The header of a log of `scenario` on session `session`.
+    pub fn of(scenario: Header<'_>, session: &str) -> Self {
+        Self {
+            session: session.into(),
+            scenario_name: scenario.name.to_string(),
+            scenario_file: scenario.path.file_name().map_or_else(
+                || format!("{}.toml", scenario.name),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            scenario_source: scenario.source.to_string(),
+            control_period_ns: scenario.timing.control_period_ns,
+        }
+    }
+}
+
+/// Writes a handsim MCAP log.
+pub struct LogWriter {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    session_prefix: String,
+    control_period_ns: u64,
+    schema_ids: HashMap<&'static str, u16>,
+    channels: HashMap<String, Channel>,
+    last_time_ns: u64,
+    last_flush: Instant,
+    messages: u64,
+}
+
+struct Channel {
+    id: u16,
+    next_sequence: u32,
+}
+
+impl LogWriter {
+    /// Creates `path` and writes the header records (metadata, scenario attachment, schemas).
+    pub fn create(path: &Path, header: &LogHeader) -> Result<Self, LogError> {
+        let io = |source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mcap_err = mcap_error(path);
+        let file = File::create(path).map_err(io)?;
+        // zstd's fastest level, in the writer's own thread (mcap's default starts a worker per
+        // CPU): the recorder shares two cores with the lockstep and must stay in its low-priority
+        // thread.
+        let options = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
+            .compression_threads(0)
+            .profile("handsim")
+            .library(format!("handsim {HANDSIM_VERSION}"));
+        let mut writer = options.create(BufWriter::new(file)).map_err(&mcap_err)?;
+        let metadata = BTreeMap::from([
+            ("session".to_string(), header.session.clone()),
+            ("scenario".to_string(), header.scenario_name.clone()),
+            ("scenario_file".to_string(), header.scenario_file.clone()),
+            ("handsim_version".to_string(), HANDSIM_VERSION.to_string()),
+            ("git_commit".to_string(), GIT_COMMIT.to_string()),
+            ("schema_version".to_string(), SCHEMA_VERSION.to_string()),
+            ("control_period_ns".to_string(), header.control_period_ns.to_string()),
+        ]);
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: METADATA_NAME.into(),
+                metadata,
+            })
+            .map_err(&mcap_err)?;
+        let now_ns = unix_time_ns();
+        writer
+            .attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: now_ns,
+                name: header.scenario_file.clone(),
+                media_type: SCENARIO_MEDIA_TYPE.into(),
+                data: header.scenario_source.as_bytes().into(),
+            })
+            .map_err(&mcap_err)?;
+        let mut schema_ids = HashMap::new();
+        for (name, schema) in handsim_schemas::all_schemas() {
+            let text = serde_json::to_vec(&schema).expect("a JSON Schema serialises");
+            let id = writer
+                .add_schema(&schema_name(name), SCHEMA_ENCODING, &text)
+                .map_err(&mcap_err)?;
+            schema_ids.insert(name, id);
+        }
+        writer.flush().map_err(&mcap_err)?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer,
+            session_prefix: format!("{}/{}/", keys::ROOT, header.session),
+            control_period_ns: header.control_period_ns,
+            schema_ids,
+            channels: HashMap::new(),
+            last_time_ns: 0,
+            last_flush: Instant::now(),
+            messages: 0,
+        })
+    }
+
+    /// One bus message (its key, Zenoh encoding and exact payload) ⇒ the log.
+    pub fn write(
+        &mut self,
+        key: &str,
+        zenoh_encoding: &str,
+        payload: &[u8],
+        publish_time_ns: u64,
+    ) -> Result<(), LogError> {
+        let channel_id = self.channel(key, zenoh_encoding)?;
+        let channel = self.channels.get_mut(key).expect("just added");
+        let sequence = channel.next_sequence;
+        channel.next_sequence = channel.next_sequence.wrapping_add(1);
+        if let Ok(stamp) = codec::decode::<Stamp>(payload) {
+            if let Some(t) = stamp.time_ns.or(stamp.k.map(|k| k * self.control_period_ns)) {
+                self.last_time_ns = t;
+            }
+        }
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: self.last_time_ns,
+            publish_time: publish_time_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, payload)
+            .map_err(mcap_error(&self.path))?;
+        self.messages += 1;
+        self.flush_if_due()
+    }
+
+    /// Closes the current chunk if the last one is [`FLUSH_PERIOD`] old.
+    pub fn flush_if_due(&mut self) -> Result<(), LogError> {
+        if self.last_flush.elapsed() >= FLUSH_PERIOD {
+            self.writer.flush().map_err(mcap_error(&self.path))?;
+            self.last_flush = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// Writes the summary and closes the file; returns the number of messages logged.
+    pub fn finish(mut self) -> Result<u64, LogError> {
+        self.writer.finish().map_err(mcap_error(&self.path))?;
+        Ok(self.messages)
+    }
+
+    fn channel(&mut self, key: &str, zenoh_encoding: &str) -> Result<u16, LogError> {
+        if let Some(c) = self.channels.get(key) {
+            return Ok(c.id);
+        }
+        let message = key.strip_prefix(&self.session_prefix).and_then(message_of_key);
+        let (schema_id, encoding) = match message {
+            Some(name) => (self.schema_ids[name], MESSAGE_ENCODING),
+            None => (0, zenoh_encoding),
+        };
+        let metadata = BTreeMap::from([("zenoh_encoding".to_string(), zenoh_encoding.to_string())]);
+        let id = self
+            .writer
+            .add_channel(schema_id, key, encoding, &metadata)
+            .map_err(mcap_error(&self.path))?;
+        self.channels.insert(key.to_string(), Channel { id, next_sequence: 0 });
+        Ok(id)
+    }
+}
+
+/// The log as a sink of the bus recorder: every message, in arrival order.
+impl MessageSink for LogWriter {
+    fn message(&mut self, m: &BusMessage) -> Result<(), SinkError> {
+        Ok(self.write(&m.key, &m.encoding, &m.payload, m.received_unix_ns)?)
+    }
+    fn idle(&mut self) -> Result<(), SinkError> {
+        Ok(self.flush_if_due()?)
+    }
+    fn finish(self: Box<Self>) -> Result<SinkReport, SinkError> {
+        let logged = LogWriter::finish(*self)?;
+        Ok(SinkReport { logged, dropped: 0 })
+    }
+}
+
+/// MCAP schema name of a message (`handsim.state`, …).
+pub fn schema_name(message: &str) -> String {
+    format!("handsim.{message}")
+}
+
+fn mcap_error(path: &Path) -> impl Fn(mcap::McapError) -> LogError + '_ {
+    move |source| LogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading.
+
+/// A finished log's size in bytes and its messages per topic, from its summary section (a log
+/// without one was not finished: an error).
+pub fn message_counts(path: &Path) -> Result<(u64, BTreeMap<String, u64>), LogError> {
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let not_finished = |detail: &str| LogError::NotHandsim {
+        path: path.to_path_buf(),
+        detail: detail.into(),
+    };
+    let summary = mcap::Summary::read(&bytes)
+        .map_err(mcap_error(path))?
+        .ok_or_else(|| not_finished("no summary section: the log was not finished"))?;
+    let stats = summary.stats.ok_or_else(|| not_finished("no statistics record"))?;
+    let counts = stats
+        .channel_message_counts
+        .iter()
+        .map(|(id, n)| {
+            let topic = summary
+                .channels
+                .get(id)
+                .map_or_else(|| format!("channel {id}"), |c| c.topic.clone());
+            (topic, *n)
+        })
+        .collect();
+    Ok((bytes.len() as u64, counts))
+}
+
+/// One logged message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoggedMessage {
+    /// The Zenoh key (MCAP topic).
+    pub topic: String,
+    pub message_encoding: String,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// A log read back.
+#[derive(Debug, Clone)]
+pub struct Log {
+    pub header: LogHeader,
+    /// The whole metadata record (version, commit, …).
+    pub metadata: BTreeMap<String, String>,
+    /// In file order (the bus order as the recorder saw it).
+    pub messages: Vec<LoggedMessage>,
+    /// Why reading stopped before the end (a truncated file), if it did.
+    pub truncated: Option<String>,
+}
+
+impl Log {
+    /// The topic of key `handsim/<session>/<suffix>` of this log's session.
+    pub fn topic(&self, suffix: &str) -> String {
+        format!("{}/{}/{suffix}", keys::ROOT, self.header.session)
+    }
+}
+
+/// Reads a handsim log, checking chunk CRCs; a truncated tail ends the messages (and is noted
+/// in [`Log::truncated`]), a missing metadata record or scenario attachment is an error.
+pub fn read(path: &Path) -> Result<Log, LogError> {
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let not_handsim = |detail: String| LogError::NotHandsim {
+        path: path.to_path_buf(),
+        detail,
+    };
+    let options = EnumSet::from(mcap::read::Options::IgnoreEndMagic);
+    let mut metadata = None;
+    let mut attachment = None;
+    let records = mcap::read::LinearReader::new_with_options(&bytes, options).map_err(mcap_error(path))?;
+    for (i, record) in records.enumerate() {
+        match record {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == METADATA_NAME => metadata = Some(m.metadata),
+            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.media_type == SCENARIO_MEDIA_TYPE => {
+                attachment = Some((header.name, String::from_utf8_lossy(&data).into_owned()))
+            }
+            Ok(_) => {}
+            // Not even a header: not an MCAP file. Later: a truncated tail, read on.
+            Err(e) if i == 0 => return Err(mcap_error(path)(e)),
+            Err(_) => break,
+        }
+    }
+    let metadata = metadata.ok_or_else(|| not_handsim(format!("no {METADATA_NAME:?} metadata record")))?;
+    let (scenario_file, scenario_source) =
+        attachment.ok_or_else(|| not_handsim("no scenario attachment".to_string()))?;
+    let field = |name: &str| {
+        metadata
+            .get(name)
+            .cloned()
+            .ok_or_else(|| not_handsim(format!("metadata has no {name:?}")))
+    };
+    let control_period_ns = field("control_period_ns")?
+        .parse()
+        .map_err(|e| not_handsim(format!("control_period_ns: {e}")))?;
+    let header = LogHeader {
+        session: field("session")?,
+        scenario_name: field("scenario")?,
+        scenario_file,
+        scenario_source,
+        control_period_ns,
+    };
+    let mut messages = Vec::new();
+    let mut truncated = None;
+    let stream = mcap::MessageStream::new_with_options(&bytes, options | mcap::read::Options::ValidateChunkCrcs)
+        .map_err(mcap_error(path))?;
+    for message in stream {
+        match message {
+            Ok(m) => messages.push(LoggedMessage {
+                topic: m.channel.topic.clone(),
+                message_encoding: m.channel.message_encoding.clone(),
+                log_time_ns: m.log_time,
+                publish_time_ns: m.publish_time,
+                data: m.data.into_owned(),
+            }),
+            Err(e) => {
+                truncated = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    Ok(Log {
+        header,
+        metadata,
+        messages,
+        truncated,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handsim_schemas::{Command, State};
+
+    fn header() -> LogHeader {
+        LogHeader {
+            session: "s1".into(),
+            scenario_name: "demo".into(),
+            scenario_file: "demo.toml".into(),
+            scenario_source: "name = \"demo\"\n".into(),
+            control_period_ns: 1_000_000,
+        }
+    }
+
+    fn temp(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("handsim-mcap-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir.join("run.mcap")
+    }
+
+    #[test]
+    fn messages_round_trip_with_their_bytes_and_simulation_times() {
+        let path = temp("round-trip");
+        let mut log = LogWriter::create(&path, &header()).unwrap();
+        let state = codec::encode(&State {
+            k: 2,
+            time_ns: 2_000_000,
+            ..State::default()
+        })
+        .unwrap();
+        let command = codec::encode(&Command {
+            k: 3,
+            controller_id: "pd".into(),
+            ..Command::default()
+        })
+        .unwrap();
+        log.write("handsim/s1/state", "application/msgpack", &state, 11)
+            .unwrap();
+        log.write("handsim/s1/command", "application/msgpack", &command, 12)
+            .unwrap();
+        log.write("handsim/s1/user/extra", "text/plain", b"hello", 13).unwrap();
+        assert_eq!(log.finish().unwrap(), 3);
+
+        let back = read(&path).unwrap();
+        assert_eq!(back.header, header());
+        assert_eq!(back.metadata["git_commit"], GIT_COMMIT);
+        assert_eq!(back.truncated, None);
+        let got: Vec<_> = back
+            .messages
+            .iter()
+            .map(|m| {
+                (
+                    m.topic.as_str(),
+                    m.message_encoding.as_str(),
+                    m.log_time_ns,
+                    m.data.clone(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("handsim/s1/state", "msgpack", 2_000_000, state),
+                ("handsim/s1/command", "msgpack", 3_000_000, command),
+                // No time of its own: the last one seen.
+                ("handsim/s1/user/extra", "text/plain", 3_000_000, b"hello".to_vec()),
+            ]
+        );
+        assert_eq!(back.topic(keys::STATE), "handsim/s1/state");
+    }
+
+    #[test]
+    fn a_truncated_log_gives_its_complete_chunks() {
+        let path = temp("truncated");
+        let mut log = LogWriter::create(&path, &header()).unwrap();
+        for k in 0..100u64 {
+            let state = codec::encode(&State {
+                k,
+                time_ns: k * 1_000_000,
+                ..State::default()
+            })
+            .unwrap();
+            log.write("handsim/s1/state", "application/msgpack", &state, 0).unwrap();
+            if k == 49 {
+                log.writer.flush().unwrap();
+            }
+        }
+        log.finish().unwrap();
+        let full = std::fs::read(&path).unwrap();
+        // Cut inside the last chunk: the one before (50 states) stays readable.
+        let summary = mcap::Summary::read(&full).unwrap().unwrap();
+        let last = summary.chunk_indexes.last().unwrap();
+        std::fs::write(&path, &full[..last.chunk_start_offset as usize + 20]).unwrap();
+        let back = read(&path).unwrap();
+        assert!(back.truncated.is_some());
+        assert_eq!(back.messages.len(), 50);
+        assert_eq!(back.messages[49].log_time_ns, 49_000_000);
+    }
+
+    #[test]
+    fn a_file_without_handsim_metadata_is_refused() {
+        let path = temp("foreign");
+        let mut w = mcap::Writer::new(BufWriter::new(File::create(&path).unwrap())).unwrap();
+        w.finish().unwrap();
+        drop(w);
+        assert!(matches!(read(&path), Err(LogError::NotHandsim { .. })));
+        std::fs::write(&path, b"not an mcap").unwrap();
+        assert!(matches!(read(&path), Err(LogError::Mcap { .. })));
+    }
+}

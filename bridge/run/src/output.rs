@@ -1,0 +1,312 @@
+//! Run outputs: `trajectory.csv` (one row per recorded step, header row) and `summary.json`,
+//! plus the short text table printed after a run.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::io::{self, BufWriter};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::ser::SerializeMap;
+use serde::{Serialize, Serializer};
+
+use handsim_scenario::any::Header;
+use handsim_scenario::{ExpectationResult, InitialProjection, ResidualMax};
+
+use crate::record::{EnergySummary, EventRecord, Recording, RowSink};
+
+pub const TRAJECTORY_FILE: &str = "trajectory.csv";
+pub const SUMMARY_FILE: &str = "summary.json";
+/// The MCAP log of the bus (`handsim plant` / `handsim run`).
+pub const MCAP_FILE: &str = "run.mcap";
+/// The Rerun recording (`handsim plant` / `handsim run`).
+pub const RRD_FILE: &str = "run.rrd";
+
+/// Rows to a CSV file. Floats are written with Rust's `{}` (shortest round-trip decimal).
+pub struct CsvSink {
+    writer: csv::Writer<BufWriter<File>>,
+    field: String,
+}
+
+impl CsvSink {
+    pub fn create(path: &Path) -> io::Result<Self> {
+        let file = File::create(path)?;
+        Ok(Self {
+            writer: csv::WriterBuilder::new().from_writer(BufWriter::new(file)),
+            field: String::new(),
+        })
+    }
+}
+
+impl RowSink for CsvSink {
+    fn write_header(&mut self, columns: &[String]) -> io::Result<()> {
+        self.writer.write_record(columns)?;
+        Ok(())
+    }
+
+    fn write_row(&mut self, row: &[f64]) -> io::Result<()> {
+        for v in row {
+            self.field.clear();
+            // Writing to a String cannot fail.
+            let _ = write!(self.field, "{v}");
+            self.writer.write_field(&self.field)?;
+        }
+        self.writer.write_record(None::<&[u8]>)?;
+        Ok(())
+    }
+
+    fn finish(&mut self) -> io::Result<()> {
+        self.writer.flush()
+    }
+}
+
+/// `(name, value)` pairs serialized as a JSON object in their order (non-finite ⇒ `null`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct OrderedValues(pub Vec<(String, f64)>);
+
+impl OrderedValues {
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+}
+
+impl Serialize for OrderedValues {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let mut map = serializer.serialize_map(Some(self.0.len()))?;
+        for (k, v) in &self.0 {
+            map.serialize_entry(k, v)?;
+        }
+        map.end()
+    }
+}
+
+/// Everything `summary.json` says about a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub path: String,
+    pub description: String,
+    /// Control steps taken.
+    pub steps: u64,
+    /// Control steps the scenario asks for.
+    pub planned_steps: u64,
+    pub control_period_s: f64,
+    pub simulated_time_s: f64,
+    pub wall_time_s: f64,
+    /// simulated / wall time (`null` when the wall time is 0).
+    pub real_time_factor: Option<f64>,
+    /// Rows in trajectory.csv.
+    pub rows_written: u64,
+    /// Last value of every signal (column order).
+    pub final_values: OrderedValues,
+    pub max_residuals: ResidualMax,
+    pub energy: EnergySummary,
+    pub events: Vec<EventRecord>,
+    pub expectations: Vec<ExpectationResult>,
+    /// How far `initial.inconsistent = "project"` moved the initial state onto the contact
+    /// constraints (zero when it was consistent).
+    pub initial_projection: InitialProjection,
+    /// Why the run stopped early, if it did.
+    pub error: Option<String>,
+    /// No error and every expectation passed.
+    pub passed: bool,
+    /// Co-simulation figures (`handsim plant` / `handsim run` only; absent for `handsim sim`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lockstep: Option<Lockstep>,
+    /// What the bus recorder wrote (`handsim plant` / `handsim run` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<BusRecording>,
+}
+
+/// The bus recorder's outputs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BusRecording {
+    pub mcap: Option<String>,
+    pub rrd: Option<String>,
+    /// Bus messages in the MCAP log.
+    pub messages_logged: u64,
+    /// Steps the Rerun view dropped because it was behind (never dropped from the MCAP log).
+    pub viewer_dropped: u64,
+}
+
+/// What the lockstep over the bus did.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Lockstep {
+    /// Control steps per wall-clock second of the lockstep loop.
+    pub steps_per_s: f64,
+    /// Wall time from publishing State k to receiving the accepted Command k.
+    pub round_trip_us: Percentiles,
+    /// Rejected commands by reason (`wrong_step`, `wrong_length`, `non_finite`, `not_active`,
+    /// `undecodable`, `duplicate_id`).
+    pub rejected: std::collections::BTreeMap<String, u64>,
+    pub deadline_misses: u64,
+    /// Bus events (controllers joined/left/activated, swaps, pauses, rejections), in order.
+    pub bus_events: Vec<handsim_schemas::Event>,
+}
+
+/// Latency figures (nearest-rank percentiles, in µs; NaN, i.e. `null`, without samples).
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct Percentiles {
+    pub count: usize,
+    pub mean_us: f64,
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+}
+
+impl Summary {
+    pub fn new(scenario: Header<'_>, recording: &Recording, wall: Duration, error: Option<String>) -> Self {
+        let simulated_time_s = recording.last_time_ns as f64 / 1e9;
+        let wall_time_s = wall.as_secs_f64();
+        let passed = error.is_none() && recording.expectations.iter().all(|e| e.passed);
+        Self {
+            scenario: scenario.name.to_string(),
+            path: scenario.path.display().to_string(),
+            description: scenario.description.to_string(),
+            steps: recording.samples.saturating_sub(1),
+            planned_steps: scenario.timing.steps,
+            control_period_s: scenario.timing.control_period_s(),
+            simulated_time_s,
+            wall_time_s,
+            real_time_factor: (wall_time_s > 0.0).then(|| simulated_time_s / wall_time_s),
+            rows_written: recording.rows_written,
+            final_values: OrderedValues(
+                recording
+                    .columns
+                    .iter()
+                    .cloned()
+                    .zip(recording.final_row.iter().copied())
+                    .collect(),
+            ),
+            max_residuals: recording.residuals,
+            energy: recording.energy,
+            events: recording.events.clone(),
+            expectations: recording.expectations.clone(),
+            initial_projection: InitialProjection::default(),
+            error,
+            passed,
+            lockstep: None,
+            recording: None,
+        }
+    }
+
+    /// The short text report printed after a run.
+    pub fn table(&self) -> String {
+        let mut out = String::new();
+        let rtf = self
+            .real_time_factor
+            .map_or(String::new(), |r| format!(", {r:.3}× real time"));
+        let _ = writeln!(
+            out,
+            "{}: {} of {} steps, {} s simulated in {:.3} s{rtf}",
+            self.scenario, self.steps, self.planned_steps, self.simulated_time_s, self.wall_time_s
+        );
+        let keys: Vec<&(String, f64)> = self
+            .final_values
+            .0
+            .iter()
+            .filter(|(k, _)| {
+                k.starts_with("object.") && ["x_m", "y_m", "theta_rad"].iter().any(|s| k.ends_with(s))
+                    || ["in_contact", "normal_force_n", "deformation_m", "friction_cone_ratio"]
+                        .iter()
+                        .any(|s| k.ends_with(&format!(".{s}")))
+                    || k == "energy.total_j"
+            })
+            .collect();
+        let keys: Vec<&(String, f64)> = if keys.len() > 1 {
+            keys
+        } else {
+            // No object or contacts: show the fingertips.
+            self.final_values
+                .0
+                .iter()
+                .filter(|(k, _)| k.ends_with(".tip_x_m") || k.ends_with(".tip_y_m") || k == "energy.total_j")
+                .collect()
+        };
+        let width = keys.iter().map(|(k, _)| k.len()).max().unwrap_or(0);
+        let _ = writeln!(out, "final values (t = {} s):", self.simulated_time_s);
+        for (k, v) in keys {
+            let _ = writeln!(out, "  {k:<width$}  {v:.6e}");
+        }
+        let r = &self.max_residuals;
+        let _ = writeln!(
+            out,
+            "max residuals: position {:.3e} m, velocity {:.3e} m/s, no-slip {:.3e} m/s",
+            r.position_max_m, r.velocity_max_m_per_s, r.no_slip_max_m_per_s
+        );
+        let e = &self.energy;
+        let relative = e
+            .max_abs_balance_error_relative
+            .map_or(String::new(), |x| format!(" ({x:.3e} of |initial total|)"));
+        let _ = writeln!(
+            out,
+            "energy balance: max |error| {:.3e} J at t = {} s{relative}; initial total {:.6e} J",
+            e.max_abs_balance_error_j, e.max_abs_balance_error_at_s, e.initial_total_j
+        );
+        let p = self.initial_projection;
+        if p.position_change != 0.0 || p.velocity_change != 0.0 {
+            let _ = writeln!(
+                out,
+                "initial state projected onto the contacts: |Δν| = {:.3e}, |Δν̇| = {:.3e}",
+                p.position_change, p.velocity_change
+            );
+        }
+        if !self.events.is_empty() {
+            let _ = writeln!(out, "events: {}", self.events.len());
+            for ev in self.events.iter().take(10) {
+                let text = serde_json::to_string(&ev.event).unwrap_or_default();
+                let _ = writeln!(out, "  t = {} s  {text}", ev.t_s);
+            }
+            if self.events.len() > 10 {
+                let _ = writeln!(out, "  … {} more in summary.json", self.events.len() - 10);
+            }
+        }
+        if !self.expectations.is_empty() {
+            let _ = writeln!(out, "expectations:");
+            for x in &self.expectations {
+                let verdict = if x.passed { "PASS" } else { "FAIL" };
+                let _ = writeln!(
+                    out,
+                    "  {verdict}  {} {} {:e}: {}",
+                    x.signal, x.criterion, x.bound, x.message
+                );
+            }
+        }
+        if let Some(l) = &self.lockstep {
+            let r = &l.round_trip_us;
+            let rejected: u64 = l.rejected.values().sum();
+            let _ = writeln!(
+                out,
+                "lockstep: {:.0} steps/s, round trip p50 {:.1} µs, p90 {:.1} µs, p99 {:.1} µs; {rejected} commands rejected {:?}, {} deadline misses",
+                l.steps_per_s, r.p50_us, r.p90_us, r.p99_us, l.rejected, l.deadline_misses
+            );
+        }
+        if let Some(err) = &self.error {
+            let _ = writeln!(out, "error: {err}");
+        }
+        let passed = self.expectations.iter().filter(|x| x.passed).count();
+        let _ = writeln!(
+            out,
+            "{}: {passed}/{} expectations passed",
+            if self.passed { "PASSED" } else { "FAILED" },
+            self.expectations.len()
+        );
+        out
+    }
+}
+
+/// Creates `dir` (and parents).
+pub fn create_out_dir(dir: &Path) -> io::Result<()> {
+    std::fs::create_dir_all(dir)
+}
+
+/// Writes `dir/summary.json` (pretty) ⇒ its path.
+pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<PathBuf> {
+    let path = dir.join(SUMMARY_FILE);
+    let mut w = BufWriter::new(File::create(&path)?);
+    serde_json::to_writer_pretty(&mut w, summary)?;
+    io::Write::write_all(&mut w, b"\n")?;
+    io::Write::flush(&mut w)?;
+    Ok(path)
+}

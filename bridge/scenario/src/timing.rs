@@ -1,0 +1,252 @@
+//! `[timing]`: the control period, the duration, the integrator and the stabilization.
+
+use handsim_plant::{IntegratorSpec, SolverSpec, Stabilization};
+use serde::Deserialize;
+
+use crate::SpecError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+enum IntegratorKind {
+    #[default]
+    Rk4,
+    Adaptive,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+enum StabilizationKind {
+    #[default]
+    Projection,
+    Baumgarte,
+    None,
+}
+
+/// `[timing]` as written.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingFile {
+    control_period_s: f64,
+    duration_s: f64,
+    #[serde(default)]
+    integrator: IntegratorKind,
+    #[serde(default)]
+    substeps: Option<u32>,
+    #[serde(default)]
+    relative_tolerance: Option<f64>,
+    #[serde(default)]
+    absolute_tolerance: Option<f64>,
+    #[serde(default)]
+    stabilization: StabilizationKind,
+    #[serde(default)]
+    baumgarte_alpha_per_s: Option<f64>,
+    #[serde(default)]
+    baumgarte_beta_per_s: Option<f64>,
+}
+
+/// Default relative tolerance of the adaptive integrator.
+pub const DEFAULT_RELATIVE_TOLERANCE: f64 = 1e-9;
+/// Default absolute tolerance of the adaptive integrator.
+pub const DEFAULT_ABSOLUTE_TOLERANCE: f64 = 1e-12;
+
+/// `[timing]`, validated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    /// Control period (zero-order hold of the torques), a whole number of nanoseconds ≥ 1.
+    pub control_period_ns: u64,
+    /// Duration as written.
+    pub duration_s: f64,
+    /// `round(duration_s / control_period_s)` control steps, at least 1.
+    pub steps: u64,
+    pub solver: SolverSpec,
+}
+
+impl Timing {
+    /// Simulation time at the end of the run (`steps · control_period_ns`).
+    pub fn end_ns(&self) -> u64 {
+        self.steps * self.control_period_ns
+    }
+
+    pub fn control_period_s(&self) -> f64 {
+        self.control_period_ns as f64 / 1e9
+    }
+}
+
+pub(crate) fn positive(key: &str, value: f64) -> Result<f64, SpecError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(SpecError::NotPositive { key: key.into(), value })
+    }
+}
+
+pub(crate) fn finite(key: &str, value: f64) -> Result<f64, SpecError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(SpecError::NotFinite { key: key.into(), value })
+    }
+}
+
+pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
+    let period_s = positive("timing.control_period_s", t.control_period_s)?;
+    let ns = period_s * 1e9;
+    if ns.round() < 1.0 {
+        return Err(SpecError::PeriodBelowNs { value: period_s });
+    }
+    // Sub-picosecond slack absorbs the decimal-to-binary rounding of e.g. 0.001.
+    if (ns - ns.round()).abs() > 1e-3 {
+        return Err(SpecError::PeriodNotWholeNs { value: period_s, ns });
+    }
+    let control_period_ns = ns.round() as u64;
+    let duration_s = positive("timing.duration_s", t.duration_s)?;
+    let steps = (duration_s * 1e9 / control_period_ns as f64).round();
+    if steps < 1.0 {
+        return Err(SpecError::NoSteps { duration_s, period_s });
+    }
+
+    let not_applicable = |key: &str, applies, chosen| SpecError::NotApplicable {
+        key: format!("timing.{key}"),
+        applies,
+        chosen,
+    };
+    let integrator = match t.integrator {
+        IntegratorKind::Rk4 => {
+            for (key, given) in [
+                ("relative_tolerance", t.relative_tolerance.is_some()),
+                ("absolute_tolerance", t.absolute_tolerance.is_some()),
+            ] {
+                if given {
+                    return Err(not_applicable(key, "integrator = \"adaptive\"", "integrator = \"rk4\""));
+                }
+            }
+            let substeps = t.substeps.unwrap_or(1);
+            if substeps == 0 {
+                return Err(SpecError::ZeroSubsteps);
+            }
+            IntegratorSpec::Rk4 { substeps }
+        }
+        IntegratorKind::Adaptive => {
+            if t.substeps.is_some() {
+                return Err(not_applicable(
+                    "substeps",
+                    "integrator = \"rk4\"",
+                    "integrator = \"adaptive\"",
+                ));
+            }
+            IntegratorSpec::Adaptive {
+                relative_tolerance: positive(
+                    "timing.relative_tolerance",
+                    t.relative_tolerance.unwrap_or(DEFAULT_RELATIVE_TOLERANCE),
+                )?,
+                absolute_tolerance: positive(
+                    "timing.absolute_tolerance",
+                    t.absolute_tolerance.unwrap_or(DEFAULT_ABSOLUTE_TOLERANCE),
+                )?,
+            }
+        }
+    };
+    let stabilization = match t.stabilization {
+        StabilizationKind::Baumgarte => {
+            let get = |key: &str, v: Option<f64>| match v {
+                Some(v) => positive(&format!("timing.{key}"), v),
+                None => Err(SpecError::MissingBaumgarte {
+                    key: format!("timing.{key}"),
+                }),
+            };
+            Stabilization::Baumgarte {
+                alpha_per_s: get("baumgarte_alpha_per_s", t.baumgarte_alpha_per_s)?,
+                beta_per_s: get("baumgarte_beta_per_s", t.baumgarte_beta_per_s)?,
+            }
+        }
+        kind => {
+            let chosen = if kind == StabilizationKind::None {
+                "stabilization = \"none\""
+            } else {
+                "stabilization = \"projection\""
+            };
+            for (key, given) in [
+                ("baumgarte_alpha_per_s", t.baumgarte_alpha_per_s.is_some()),
+                ("baumgarte_beta_per_s", t.baumgarte_beta_per_s.is_some()),
+            ] {
+                if given {
+                    return Err(not_applicable(key, "stabilization = \"baumgarte\"", chosen));
+                }
+            }
+            if kind == StabilizationKind::None {
+                Stabilization::None
+            } else {
+                Stabilization::Projection
+            }
+        }
+    };
+    Ok(Timing {
+        control_period_ns,
+        duration_s,
+        steps: steps as u64,
+        solver: SolverSpec {
+            integrator,
+            stabilization,
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn timing(extra: &str) -> Result<Timing, SpecError> {
+        let src = format!("control_period_s = 0.001\nduration_s = 0.5\n{extra}");
+        validate_timing(&toml::from_str(&src).unwrap())
+    }
+
+    #[test]
+    fn timing_defaults_and_conversion() {
+        let t = timing("").unwrap();
+        assert_eq!(t.control_period_ns, 1_000_000);
+        assert_eq!(t.steps, 500);
+        assert_eq!(t.solver, SolverSpec::default());
+        let t = timing("integrator = \"adaptive\"\nstabilization = \"baumgarte\"\nbaumgarte_alpha_per_s = 5.0\nbaumgarte_beta_per_s = 7.0").unwrap();
+        assert_eq!(
+            t.solver.integrator,
+            IntegratorSpec::Adaptive {
+                relative_tolerance: 1e-9,
+                absolute_tolerance: 1e-12
+            }
+        );
+        assert_eq!(
+            t.solver.stabilization,
+            Stabilization::Baumgarte {
+                alpha_per_s: 5.0,
+                beta_per_s: 7.0
+            }
+        );
+    }
+
+    #[test]
+    fn timing_rejects_what_does_not_apply() {
+        assert!(matches!(timing("substeps = 0"), Err(SpecError::ZeroSubsteps)));
+        assert!(matches!(
+            timing("relative_tolerance = 1e-6"),
+            Err(SpecError::NotApplicable { key, .. }) if key == "timing.relative_tolerance"
+        ));
+        assert!(matches!(
+            timing("integrator = \"adaptive\"\nsubsteps = 2"),
+            Err(SpecError::NotApplicable { key, .. }) if key == "timing.substeps"
+        ));
+        assert!(matches!(
+            timing("stabilization = \"baumgarte\"\nbaumgarte_alpha_per_s = 1.0"),
+            Err(SpecError::MissingBaumgarte { key }) if key == "timing.baumgarte_beta_per_s"
+        ));
+        let src = "control_period_s = 1.5e-9\nduration_s = 1.0";
+        assert!(matches!(
+            validate_timing(&toml::from_str(src).unwrap()),
+            Err(SpecError::PeriodNotWholeNs { .. })
+        ));
+        let src = "control_period_s = 1e-10\nduration_s = 1.0";
+        assert!(matches!(
+            validate_timing(&toml::from_str(src).unwrap()),
+            Err(SpecError::PeriodBelowNs { .. })
+        ));
+    }
+}
