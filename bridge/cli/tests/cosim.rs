@@ -6,13 +6,13 @@
 //! its own; the in-test plant binds 127.0.0.1:0 first), every child has a bounded wait and is
 //! killed on failure.
 
-use handsim_bus::zenoh;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use handsim_bus::controller_service::{self, ControllerOptions};
 use handsim_bus::services::{self as cosim, PlantRunOptions};
+use handsim_bus::zenoh;
 use handsim_bus::{BusConfig, Role};
 use handsim_scenario::PlanarScenario as Scenario;
 use handsim_scenario::{Law, LawError};
@@ -280,4 +280,73 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     assert!(a == b, "a rejected command changed the trajectory");
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(reference.out_dir.unwrap());
+}
+
+/// The children of process `parent` whose command line contains `word` (from `/proc`).
+fn children_with(parent: u32, word: &str) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            // Field 4 (after the parenthesised command name) is the parent's pid.
+            let ppid = stat
+                .rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().nth(1));
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            ppid == Some(&parent.to_string()[..]) && cmdline.split(|b| *b == 0).any(|arg| arg == word.as_bytes())
+        })
+        .collect()
+}
+
+#[test]
+fn a_failing_controller_child_of_run_has_its_stderr_shown() {
+    // The plant is killed mid-run: its controller sees the plant's token go, says so on its
+    // stderr and exits non-zero; `handsim run` shows that message instead of discarding it.
+    let out = temp_dir("controller-stderr");
+    let path = scenario_path("paper000-fig08-09-orientation");
+    let child = Process::new(HANDSIM)
+        .args(["run", path.to_str().unwrap(), "--no-record", "--quiet", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn handsim run");
+    let run_pid = child.id();
+    let guard = Guard(child);
+    let give_up = Instant::now() + Duration::from_secs(30);
+    // Kill the plant once the run is under way (its trajectory has rows).
+    let plant = loop {
+        let plants = children_with(run_pid, "plant");
+        let started = std::fs::read_to_string(out.join("trajectory.csv")).is_ok_and(|t| t.lines().count() > 100);
+        if let (Some(&pid), true) = (plants.first(), started) {
+            break pid;
+        }
+        assert!(Instant::now() < give_up, "the plant of handsim run never started");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(Process::new("kill")
+        .args(["-9", &plant.to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let mut child = guard;
+    while child.0.try_wait().unwrap().is_none() {
+        assert!(
+            Instant::now() < give_up,
+            "handsim run did not end after its plant was killed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+    let status = child.0.wait().unwrap();
+    assert_eq!(status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the plant process ended with"), "{stderr}");
+    assert!(stderr.contains("controller controller exited with"), "{stderr}");
+    // The controller's own words, relayed.
+    assert!(stderr.contains("the plant is gone"), "{stderr}");
+    let _ = std::fs::remove_dir_all(out);
 }

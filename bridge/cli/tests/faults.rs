@@ -11,7 +11,6 @@
 
 mod common;
 
-use handsim_bus::zenoh;
 use std::path::{Path, PathBuf};
 use std::process::{Command as Process, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -19,6 +18,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::Guard;
+use handsim_bus::zenoh;
 use handsim_bus::{BusConfig, Role};
 use handsim_schemas::{keys, Event, RejectReason, State};
 use handsim_wire::codec::{decode, encode};

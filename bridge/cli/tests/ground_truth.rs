@@ -2,13 +2,13 @@
 //! lockstep's path, after the next state); a subscriber present from the start gets every
 //! step's, once, in order, consistent with `trajectory.csv`.
 
-use handsim_bus::zenoh;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use handsim_bus::controller_service::ControllerOptions;
 use handsim_bus::services::{self as cosim, PlantRunOptions};
+use handsim_bus::zenoh;
 use handsim_bus::{BusConfig, Role};
 use handsim_scenario::PlanarScenario as Scenario;
 use handsim_schemas::{keys, GroundTruth};

@@ -21,7 +21,6 @@
 
 mod common;
 
-use handsim_bus::zenoh;
 use std::path::{Path, PathBuf};
 use std::process::{Command as Process, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -29,6 +28,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use common::{matched_publisher, Guard};
+use handsim_bus::zenoh;
 use handsim_schemas::{keys, Command, Event, State};
 use handsim_wire::codec::{decode, encode};
 use rcgen::{

@@ -2,8 +2,9 @@
 //! to break it one key at a time.
 #![allow(dead_code)]
 
-use handsim_bus::zenoh;
 use std::path::PathBuf;
+
+use handsim_bus::zenoh;
 
 pub const BASE: &str = r#"description = "test grasp"
 
