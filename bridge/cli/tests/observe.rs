@@ -263,7 +263,15 @@ fn export_writes_one_csv_per_topic_and_a_foxglove_copy() {
 /// The demo grasp lengthened to `duration_s` in `dir`, run as `handsim plant` (outputs in
 /// `dir/out`, with `plant_args`) and `handsim controller` processes on a free port of
 /// session `session`; returns both and the port.
-fn plant_and_controller(dir: &Path, duration_s: f64, session: &str, plant_args: &[&str]) -> (Guard, Guard, String) {
+/// A plant (`plant_args`) and its controller (`controller_args`) as processes on a free port,
+/// running the demo grasp lengthened to `duration_s`.
+fn plant_and_controller(
+    dir: &Path,
+    duration_s: f64,
+    session: &str,
+    plant_args: &[&str],
+    controller_args: &[&str],
+) -> (Guard, Guard, String) {
     let text_in = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml"))).unwrap();
     assert!(text_in.contains("duration_s = 1.0"));
     let scenario = dir.join("lengthened.toml");
@@ -298,6 +306,7 @@ fn plant_and_controller(dir: &Path, duration_s: f64, session: &str, plant_args: 
             .arg("--scenario")
             .arg(&scenario)
             .args(common)
+            .args(controller_args)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -310,7 +319,7 @@ fn plant_and_controller(dir: &Path, duration_s: f64, session: &str, plant_args: 
 fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
     let dir = temp_dir("killed");
     let out = dir.join("out");
-    let (plant, _controller, _port) = plant_and_controller(&dir, 600.0, "killed", &[]);
+    let (plant, _controller, _port) = plant_and_controller(&dir, 600.0, "killed", &[], &[]);
     // Let it run past a few chunk flushes (at least one per second).
     let log = out.join("run.mcap");
     let started = Instant::now();
@@ -481,7 +490,9 @@ fn handsim_view_attaches_to_a_running_plant_and_records_what_it_saw() {
         .unwrap()
         .port();
     let url = format!("rerun+http://127.0.0.1:{nobody}/proxy");
-    let (mut plant, _controller, port) = plant_and_controller(&dir, 4.0, "viewed", &["--no-record"]);
+    // A slow law, as for `handsim record` below: the view attaches mid-run.
+    let (mut plant, _controller, port) =
+        plant_and_controller(&dir, 4.0, "viewed", &["--no-record"], &["--delay-ms", "1"]);
     let rrd = dir.join("view.rrd");
     let view = tool(
         HANDSIM,
@@ -669,7 +680,10 @@ fn a_3d_run_over_the_bus_is_the_sim_run_and_its_log_and_rrd_read_back() {
 #[test]
 fn handsim_record_checks_the_scenario_and_records_a_running_plant() {
     let dir = temp_dir("record");
-    let (mut plant, _controller, port) = plant_and_controller(&dir, 4.0, "recorded", &["--no-record"]);
+    // A slow law (1 ms a step: the 8000 steps last 8 s and more) so that the recorder
+    // attaches mid-run even on a loaded machine.
+    let (mut plant, _controller, port) =
+        plant_and_controller(&dir, 4.0, "recorded", &["--no-record"], &["--delay-ms", "1"]);
     let record = |scenario: &Path, out: &str| {
         let out = dir.join(out);
         let args = [
