@@ -28,8 +28,10 @@ pub struct Plan {
     /// Simulated-time rate of the view.
     pub view_rate_hz: f64,
     /// The recording's name (empty: the scenario's, as the plant describes it).
+    #[cfg_attr(not(feature = "view"), allow(dead_code))] // read by the view only
     pub recording_name: String,
     /// Close the .rrd with its footer manifest.
+    #[cfg_attr(not(feature = "view"), allow(dead_code))]
     pub rrd_footer: bool,
 }
 

@@ -2,8 +2,6 @@
 
 use std::path::PathBuf;
 
-use handsim_log::{mcap_log, replay};
-
 use crate::exit::Exit;
 
 /// Plot a recorded run (run.mcap) as PNG figures in the layout of the papers' figures
@@ -19,6 +17,7 @@ pub struct Args {
 
 #[cfg(feature = "view")]
 pub fn run(args: Args) -> anyhow::Result<Exit> {
+    use handsim_log::{mcap_log, replay};
     let log = mcap_log::read(&args.log)?;
     let (description, truths) = replay::ground_truths(&log)?;
     for f in handsim_view::plot::write_figures(&description, &truths, &args.out)? {
@@ -28,7 +27,6 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
 }
 
 #[cfg(not(feature = "view"))]
-pub fn run(args: Args) -> anyhow::Result<Exit> {
-    let _ = (mcap_log::read, replay::ground_truths, args);
+pub fn run(_: Args) -> anyhow::Result<Exit> {
     anyhow::bail!(crate::recording::NO_VIEW)
 }
