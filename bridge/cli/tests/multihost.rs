@@ -132,6 +132,9 @@ fn plant_controller_recorder_and_router_on_four_hosts_give_the_trajectory_of_sim
     let net = 200 + (std::process::id() % 50) as u8;
     let hosts = match Hosts::create(&tag, net) {
         Ok(h) => h,
+        // Under CI (which runs as root on a machine that has them) a missing namespace is a
+        // failure, not a pass.
+        Err(e) if std::env::var_os("CI").is_some() => panic!("CI: cannot create network namespaces ({e})"),
         Err(e) => {
             eprintln!("SKIPPED: cannot create network namespaces here ({e})");
             return;
