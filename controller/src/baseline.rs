@@ -1,4 +1,4 @@
-//! Baselines: zero torque, joint PD to a posture, gravity compensation.
+//! Baselines: zero torque, constant torques, joint PD to a posture, gravity compensation.
 
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::Model;
@@ -14,6 +14,50 @@ impl Controller for Zero {
     fn reset(&mut self) {}
     fn step(&mut self, _obs: &Observation, torques_nm: &mut [f64]) -> Result<(), ControllerError> {
         torques_nm.fill(0.0);
+        Ok(())
+    }
+}
+
+/// The torques of [`ConstantTorque`], one list per finger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstantTorqueGains {
+    pub torques_nm: Vec<Vec<f64>>,
+}
+
+/// `τ = τ_0`, held whatever the state (an open-loop squeeze or push).
+pub struct ConstantTorque {
+    torques_nm: Vec<f64>,
+}
+
+impl ConstantTorque {
+    pub fn new(model: &Model, gains: &ConstantTorqueGains) -> Result<Self, ControllerError> {
+        let lists = &gains.torques_nm;
+        if lists.len() != model.fingers().len() || lists.iter().zip(model.fingers()).any(|(l, f)| l.len() != f.dof()) {
+            return Err(ControllerError::Gains {
+                key: "torques_nm".into(),
+                problem: format!(
+                    "needs one list per finger with one torque per joint (fingers have {:?} joints, given {:?})",
+                    model.fingers().iter().map(|f| f.dof()).collect::<Vec<_>>(),
+                    lists.iter().map(Vec::len).collect::<Vec<_>>()
+                ),
+            });
+        }
+        let torques_nm = lists.concat();
+        if let Some(bad) = torques_nm.iter().find(|t| !t.is_finite()) {
+            return Err(ControllerError::Gains {
+                key: "torques_nm".into(),
+                problem: format!("{bad} is not a finite torque"),
+            });
+        }
+        Ok(Self { torques_nm })
+    }
+}
+
+impl Controller for ConstantTorque {
+    fn reset(&mut self) {}
+    fn step(&mut self, _obs: &Observation, torques_nm: &mut [f64]) -> Result<(), ControllerError> {
+        torques_nm.copy_from_slice(&self.torques_nm);
         Ok(())
     }
 }

@@ -10,7 +10,7 @@
 //!
 //! | `law` | module | paper, equations | needs |
 //! |---|---|---|---|
-//! | `zero`, `joint_pd`, `gravity_compensation` | [`baseline`] | — | joints |
+//! | `zero`, `constant_torque`, `joint_pd`, `gravity_compensation` | [`baseline`] | — | joints |
 //! | `paper000_optimal_grasping` | [`paper000`] | 000 (16)–(20), `ū_θ = 0` | joints, object position |
 //! | `paper000_orientation` | [`paper000`] | 000 (16)–(20) + (17) | joints, object position |
 //! | `paper000_gravity` | [`paper000`] | 000 (30) with (28)–(29), `ū_x = ū_y = 0` | joints, object position |
@@ -68,6 +68,8 @@ pub trait Controller: Send {
 pub enum ControllerSpec {
     /// τ = 0.
     Zero,
+    /// τ = the given torques, held (`torques_nm`, one list per finger).
+    ConstantTorque(baseline::ConstantTorqueGains),
     /// τ = −K_p·(q − q_d) − K_d·q̇ (+ g(q) when `gravity_compensation`); q_d defaults to the
     /// first observed posture (a hold).
     JointPd(baseline::JointPdGains),
@@ -113,6 +115,7 @@ pub fn build(spec: &ControllerSpec, knowledge: &ModelSpec) -> Result<Box<dyn Con
     let model = Model::new(knowledge)?;
     Ok(match spec {
         ControllerSpec::Zero => Box::new(baseline::Zero),
+        ControllerSpec::ConstantTorque(gains) => Box::new(baseline::ConstantTorque::new(&model, gains)?),
         ControllerSpec::JointPd(gains) => Box::new(baseline::JointPd::new(model, gains.clone())?),
         ControllerSpec::GravityCompensation => Box::new(baseline::GravityCompensation::new(model)),
         ControllerSpec::Paper000OptimalGrasping(g) => Box::new(paper000::Paper000::optimal_grasping(model, g)?),

@@ -1,7 +1,7 @@
 //! Test support, independent of the laws: the papers' models as specs, tip positions written out
 //! as explicit cos/sin sums, central finite differences, observations.
 
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::ModelSpec;
 
 use crate::{Controller, ControllerError, Observation};
@@ -60,7 +60,9 @@ pub fn paper000_model(gravity: f64) -> ModelSpec {
                 model: ContactModelSpec::Soft,
                 stiffness_n_per_m2: Some(10000.0),
                 rolling: RollingForm::Paper,
+                friction: FrictionSpec::Ideal,
                 friction_coefficient: 1.0,
+                kinetic_friction_coefficient: None,
             })
             .collect(),
     }
@@ -73,7 +75,9 @@ fn rigid(finger: &str, surface: Option<&str>) -> ContactSpec {
         model: ContactModelSpec::Rigid,
         stiffness_n_per_m2: None,
         rolling: RollingForm::Exact,
+        friction: FrictionSpec::Ideal,
         friction_coefficient: 1.0,
+        kinetic_friction_coefficient: None,
     }
 }
 

@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use handsim_plant::kinematics::FingerKinematics;
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 use nalgebra::DVector;
 
@@ -52,7 +52,9 @@ fn plant(integrator: IntegratorSpec) -> Plant {
                 model: ContactModelSpec::Soft,
                 stiffness_n_per_m2: Some(1e4),
                 rolling: RollingForm::Exact,
+                friction: FrictionSpec::Ideal,
                 friction_coefficient: 1.0,
+                kinetic_friction_coefficient: None,
             })
             .collect(),
     };

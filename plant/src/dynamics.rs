@@ -5,11 +5,15 @@
 //! H(ν)·ν̈ + C(ν,ν̇)·ν̇ + g(ν) = u − τ_F(q̇) + Σ_soft f_i·G_n,iᵀ + Gᵀ·λ,     G(ν)·ν̈ = −Ġ·ν̇ (− Baumgarte)
 //! ```
 //!
-//! with the saddle point eliminated through the Schur complement `G·H⁻¹·Gᵀ`.
+//! with the saddle point eliminated through the Schur complement `G·H⁻¹·Gᵀ`. Coulomb friction
+//! in slip (`friction.rs`) adds the soft tips' kinetic forces `λ_i·G_t,iᵀ` to the applied
+//! forces and turns a slipping rigid tip's normal force direction into `w = G_n − μk·σ·s_f·G_t`:
+//! the system is then `G·H⁻¹·Wᵀ·λ = …`, unsymmetric, and solved by LU instead of `L·D·Lᵀ`.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Dyn, LU};
 
 use crate::contact::{self, ContactKinematics, ObjectState};
+use crate::friction::{self, ContactMode};
 use crate::kinematics::FingerKinematics;
 use crate::model::{ContactLaw, Model, Object};
 use crate::spec::Stabilization;
@@ -24,10 +28,13 @@ pub enum RowKind {
 }
 
 /// One active constraint row and where it came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActiveRow {
     pub contact: usize,
     pub kind: RowKind,
+    /// `c` in the row's force direction `G_n + c·G_t`: `−μk·σ·s_f` for the normal row of a
+    /// slipping rigid tip, else 0 (the force acts along the row itself).
+    pub tangential_coupling: f64,
 }
 
 /// Scratch reused across evaluations: kinematics of every finger and contact, the system
@@ -49,10 +56,14 @@ pub struct Workspace {
     pub rows: Vec<ActiveRow>,
     /// `Gᵀ`: column `i` is active constraint row `i` over `ν`.
     pub jacobian_transpose: DMatrix<f64>,
-    /// `H⁻¹·Gᵀ`.
+    /// `Wᵀ`, the rows' force directions, when some differ from `Gᵀ` (slipping rigid tips).
+    force_transpose: Option<DMatrix<f64>>,
+    /// `H⁻¹·Wᵀ` (`W = G` unless `force_transpose`).
     minv_gt: DMatrix<f64>,
     /// `L·D·Lᵀ` factors of the Schur complement `G·H⁻¹·Gᵀ`.
     schur_factor: DMatrix<f64>,
+    /// LU factors of `G·H⁻¹·Wᵀ` instead, when `W ≠ G`.
+    schur_lu: Option<LU<f64, Dyn, Dyn>>,
     /// A residual per row, removed by [`subtract_correction`].
     row_scratch: DVector<f64>,
     pub acceleration: DVector<f64>,
@@ -62,6 +73,10 @@ pub struct Workspace {
     pub dissipated_power_w: f64,
     /// Power injected by the joint torques, `u·q̇`.
     pub input_power_w: f64,
+    /// Per contact: the kinetic tangential force in slip (`λ`, on the object along `t`), else 0.
+    pub slip_force_n: Vec<f64>,
+    /// Per contact: power taken by friction sliding, `−λ·v_t` (≥ 0 while the slip direction holds).
+    pub friction_power_w: Vec<f64>,
     coriolis: DVector<f64>,
     gravity: DVector<f64>,
 }
@@ -87,13 +102,17 @@ impl Workspace {
             force: DVector::zeros(n),
             rows: Vec::new(),
             jacobian_transpose: DMatrix::zeros(n, 0),
+            force_transpose: None,
             minv_gt: DMatrix::zeros(n, 0),
             schur_factor: DMatrix::zeros(0, 0),
+            schur_lu: None,
             row_scratch: DVector::zeros(0),
             acceleration: DVector::zeros(n),
             multipliers: DVector::zeros(0),
             dissipated_power_w: 0.0,
             input_power_w: 0.0,
+            slip_force_n: vec![0.0; model.contacts().len()],
+            friction_power_w: vec![0.0; model.contacts().len()],
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -239,20 +258,32 @@ fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64;
     solve_object_mass(model, object_mass, v);
 }
 
-/// Active set ⇒ the list of constraint rows (rolling for every active contact, normal for rigid).
-pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
+/// Contact modes ⇒ the list of constraint rows (normal for rigid tips, rolling for sticking
+/// ones) and their force directions.
+pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     ws.rows.clear();
+    let mut coupled = false;
     for (c, contact) in model.contacts().iter().enumerate() {
         if matches!(contact.law, ContactLaw::Rigid) {
+            let tangential_coupling = match modes[c] {
+                ContactMode::Slip {
+                    direction,
+                    normal_sign,
+                } => friction::slip_force_n(contact.friction, normal_sign, direction),
+                _ => 0.0,
+            };
+            coupled |= tangential_coupling != 0.0;
             ws.rows.push(ActiveRow {
                 contact: c,
                 kind: RowKind::Normal,
+                tangential_coupling,
             });
         }
-        if active[c] {
+        if modes[c].is_stick() {
             ws.rows.push(ActiveRow {
                 contact: c,
                 kind: RowKind::Rolling,
+                tangential_coupling: 0.0,
             });
         }
     }
@@ -271,6 +302,18 @@ pub fn update_rows(model: &Model, active: &[bool], ws: &mut Workspace) {
         };
         scatter_row(model, contact.finger, r, column_mut(&mut ws.jacobian_transpose, i));
     }
+    ws.force_transpose = coupled.then(|| {
+        let mut w = ws.jacobian_transpose.clone();
+        let mut tangent = vec![0.0; n];
+        for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.tangential_coupling != 0.0) {
+            let contact = &model.contacts()[row.contact];
+            scatter_row(model, contact.finger, &ws.contacts[row.contact].rolling, &mut tangent);
+            for (w_k, t_k) in column_mut(&mut w, i).iter_mut().zip(&tangent) {
+                *w_k += row.tangential_coupling * t_k;
+            }
+        }
+        w
+    });
 }
 
 /// Column `j` of a (column-major) matrix.
@@ -330,9 +373,10 @@ pub fn soft_normal_force_n(law: ContactLaw, deformation_m: f64) -> f64 {
     }
 }
 
-/// Kinematics and `q̇` ⇒ `ws.passive_force` (all generalised forces but joint torques and
-/// constraint forces, minus `C·ν̇`) and the friction power.
-pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace) {
+/// Kinematics, contact modes and `q̇` ⇒ `ws.passive_force` (all generalised forces but joint
+/// torques and constraint forces, minus `C·ν̇`; soft tips' slip forces included) and the
+/// joint friction power.
+pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f64], ws: &mut Workspace) {
     let g = model.gravity_m_per_s2();
     for (finger, kin) in model.fingers().iter().zip(&ws.fingers) {
         kin.coriolis(finger, &mut ws.coriolis, finger.first_dof);
@@ -363,25 +407,91 @@ pub fn update_passive_forces(model: &Model, velocity: &[f64], ws: &mut Workspace
             force[o + 2] = 0.0;
         }
     }
-    for (contact, k) in model.contacts().iter().zip(&ws.contacts) {
+    for (c, (contact, k)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
-            let first = model.fingers()[contact.finger].first_dof;
-            for (out, gc) in force[first..].iter_mut().zip(&k.normal.joints) {
-                *out += f * gc;
+            add_row_force(model, contact.finger, &k.normal, f, force);
+            let lambda = match modes[c] {
+                ContactMode::Slip { direction, .. } => friction::slip_force_n(contact.friction, f, direction),
+                _ => 0.0,
+            };
+            ws.slip_force_n[c] = lambda;
+            if lambda != 0.0 {
+                add_row_force(model, contact.finger, &k.rolling, lambda, force);
             }
-            match *model.object() {
-                Object::None => {}
-                Object::Pivoted { .. } => force[o] += f * k.normal.object[2],
-                Object::Disc { .. } | Object::Slab { .. } => {
-                    for (out, gc) in force[o..o + 3].iter_mut().zip(&k.normal.object) {
-                        *out += f * gc;
-                    }
-                }
-            }
+        } else if matches!(contact.law, ContactLaw::Soft { .. }) {
+            ws.slip_force_n[c] = 0.0;
         }
     }
     ws.dissipated_power_w = dissipated;
+}
+
+/// A contact row, a force along it and the generalised forces ⇒ `force + f·rowᵀ`.
+fn add_row_force(model: &Model, finger: usize, row: &contact::Row, f: f64, force: &mut [f64]) {
+    let first = model.fingers()[finger].first_dof;
+    for (out, gc) in force[first..].iter_mut().zip(&row.joints) {
+        *out += f * gc;
+    }
+    let o = model.joint_count();
+    match *model.object() {
+        Object::None => {}
+        Object::Pivoted { .. } => force[o] += f * row.object[2],
+        Object::Disc { .. } | Object::Slab { .. } => {
+            for (out, gc) in force[o..o + 3].iter_mut().zip(&row.object) {
+                *out += f * gc;
+            }
+        }
+    }
+}
+
+/// Multipliers and modes ⇒ contact `c`'s normal force `f` and tangential force `λ` (stick: the
+/// rolling multiplier; slip: the kinetic force; off: none).
+pub fn contact_forces(model: &Model, ws: &Workspace, modes: &[ContactMode], c: usize) -> (f64, f64) {
+    let contact = &model.contacts()[c];
+    let mut normal_force_n = soft_normal_force_n(contact.law, ws.contacts[c].deformation_m);
+    let mut tangential_force_n = if modes[c].is_slip() { ws.slip_force_n[c] } else { 0.0 };
+    for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
+        match row.kind {
+            RowKind::Rolling => tangential_force_n = ws.multipliers[i],
+            RowKind::Normal => normal_force_n = ws.multipliers[i],
+        }
+    }
+    (normal_force_n, tangential_force_n)
+}
+
+/// A contact row and `ν̇` ⇒ the row's rate.
+pub fn contact_row_rate(model: &Model, finger: usize, row: &contact::Row, velocity: &[f64]) -> f64 {
+    let first = model.fingers()[finger].first_dof;
+    let joints = dot(&row.joints, &velocity[first..first + row.joints.len()]);
+    let o = model.joint_count();
+    let object = match *model.object() {
+        Object::None => 0.0,
+        Object::Pivoted { .. } => row.object[2] * velocity[o],
+        Object::Disc { .. } | Object::Slab { .. } => dot(&row.object, &velocity[o..o + 3]),
+    };
+    joints + object
+}
+
+/// Multipliers, modes and `ν̇` ⇒ every contact's slip force (rigid tips: from their normal
+/// multiplier) and the power friction sliding takes, `−λ·v_t`.
+pub fn update_friction_power(model: &Model, modes: &[ContactMode], velocity: &[f64], ws: &mut Workspace) {
+    for (c, contact) in model.contacts().iter().enumerate() {
+        if !modes[c].is_slip() {
+            ws.friction_power_w[c] = 0.0;
+            continue;
+        }
+        if matches!(contact.law, ContactLaw::Rigid) {
+            let (i, row) = ws
+                .rows
+                .iter()
+                .enumerate()
+                .find(|(_, r)| r.contact == c && r.kind == RowKind::Normal)
+                .expect("a rigid contact always has its normal row");
+            ws.slip_force_n[c] = row.tangential_coupling * ws.multipliers[i];
+        }
+        let rate = contact_row_rate(model, contact.finger, &ws.contacts[c].rolling, velocity);
+        ws.friction_power_w[c] = -ws.slip_force_n[c] * rate;
+    }
 }
 
 /// Passive forces, torques and `q̇` ⇒ `ws.force` (passive forces plus torques) and the input
@@ -438,9 +548,8 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         ws.multipliers = DVector::zeros(m);
         ws.schur_factor = DMatrix::zeros(m, m);
     }
-    ws.minv_gt
-        .as_mut_slice()
-        .copy_from_slice(ws.jacobian_transpose.as_slice());
+    let directions = ws.force_transpose.as_ref().unwrap_or(&ws.jacobian_transpose);
+    ws.minv_gt.as_mut_slice().copy_from_slice(directions.as_slice());
     for (j, row) in ws.rows.iter().enumerate() {
         // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
         let finger = model.contacts()[row.contact].finger;
@@ -448,6 +557,21 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
         solve_object_mass(model, &ws.object_mass, x);
     }
+    if ws.force_transpose.is_some() {
+        let mut a = DMatrix::zeros(m, m);
+        for j in 0..m {
+            for i in 0..m {
+                a[(i, j)] = dot(column(&ws.jacobian_transpose, i), column(&ws.minv_gt, j));
+            }
+        }
+        let lu = a.lu();
+        if !lu.is_invertible() {
+            return Err(SingularConstraints);
+        }
+        ws.schur_lu = Some(lu);
+        return Ok(());
+    }
+    ws.schur_lu = None;
     // Lower triangle of `G·H⁻¹·Gᵀ` (all that the factorisation reads).
     for j in 0..m {
         for i in j..m {
@@ -455,6 +579,26 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         }
     }
     factor_ldlt(&mut ws.schur_factor)
+}
+
+/// Schur factors and `b` ⇒ `(G·H⁻¹·Wᵀ)⁻¹·b` in place.
+fn solve_schur(schur_factor: &DMatrix<f64>, schur_lu: &Option<LU<f64, Dyn, Dyn>>, b: &mut DVector<f64>) {
+    match schur_lu {
+        Some(lu) => {
+            // Invertible: checked when factored.
+            lu.solve_mut(b);
+        }
+        None => solve_ldlt(schur_factor, b.as_mut_slice()),
+    }
+}
+
+/// Schur factors ⇒ `(A⁻¹)_ii` of row `i`: how that row's multiplier answers its own
+/// right-hand side (positive for a well-posed row; see the Painlevé check in `friction.rs`).
+pub fn own_response(ws: &Workspace, i: usize) -> f64 {
+    let mut e = DVector::zeros(ws.rows.len());
+    e[i] = 1.0;
+    solve_schur(&ws.schur_factor, &ws.schur_lu, &mut e);
+    e[i]
 }
 
 /// Factors, forces and row biases ⇒ `ws.multipliers` from `G·H⁻¹·Gᵀ·λ = rhs − (H⁻¹·Gᵀ)ᵀ·f`
@@ -480,9 +624,21 @@ pub fn solve_multipliers(
             rhs -= 2.0 * alpha_per_s * row_rate(ws, i, velocity)
                 + beta_per_s * beta_per_s * row_position(model, ws, references, row);
         }
-        ws.multipliers[i] = rhs - dot(column(&ws.minv_gt, i), ws.force.as_slice());
+        // `G·H⁻¹·f`: with `W ≠ G` the columns of `H⁻¹·Wᵀ` are not `H⁻¹·Gᵀ`'s, so solve for `H⁻¹·f`.
+        ws.multipliers[i] = rhs;
     }
-    solve_ldlt(&ws.schur_factor, ws.multipliers.as_mut_slice());
+    if ws.force_transpose.is_some() {
+        let mut minv_f = ws.force.clone();
+        solve_mass(model, &ws.finger_factor, &ws.object_mass, minv_f.as_mut_slice());
+        for i in 0..ws.rows.len() {
+            ws.multipliers[i] -= dot(column(&ws.jacobian_transpose, i), minv_f.as_slice());
+        }
+    } else {
+        for i in 0..ws.rows.len() {
+            ws.multipliers[i] -= dot(column(&ws.minv_gt, i), ws.force.as_slice());
+        }
+    }
+    solve_schur(&ws.schur_factor, &ws.schur_lu, &mut ws.multipliers);
 }
 
 /// Factors, forces and multipliers ⇒ `ws.acceleration = H⁻¹·f + H⁻¹·Gᵀ·λ`.
@@ -522,7 +678,7 @@ pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
     if ws.rows.is_empty() {
         return;
     }
-    solve_ldlt(&ws.schur_factor, ws.row_scratch.as_mut_slice());
+    solve_schur(&ws.schur_factor, &ws.schur_lu, &mut ws.row_scratch);
     add_columns(&ws.minv_gt, -1.0, ws.row_scratch.as_slice(), x);
 }
 

@@ -142,8 +142,9 @@ pub trait AdaptiveSystem {
     type Error;
     /// One Dormand–Prince attempt of size `h` from the current state ⇒ candidate, error norm.
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), Self::Error>;
-    /// An accepted candidate ⇒ the current state (projection, contact set, …).
-    fn accept(&mut self, next: DVector<f64>) -> Result<(), Self::Error>;
+    /// An accepted candidate `h` ahead ⇒ the current state (projection, contact set, …);
+    /// returns the time actually advanced (less than `h` when an event cut the step short).
+    fn accept(&mut self, next: DVector<f64>, h: f64) -> Result<f64, Self::Error>;
     /// The last accepted step size, kept across periods (≤ 0: none yet).
     fn step_s(&mut self) -> &mut f64;
     /// The error of a step size that fell below `dt_s · 1e-12`.
@@ -163,8 +164,7 @@ pub fn adaptive_period<S: AdaptiveSystem>(system: &mut S, dt_s: f64) -> Result<(
         let (next, err) = system.attempt(h)?;
         let proposal = next_step_size(h, err);
         if err <= 1.0 {
-            system.accept(next)?;
-            done_s += h;
+            done_s += system.accept(next, h)?;
             // Clipping to the period end must not shrink the step for the next period.
             if h == step_s || proposal > step_s {
                 *system.step_s() = proposal;

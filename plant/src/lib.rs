@@ -14,8 +14,10 @@
 //! * [`simulation`] — [`Plant`]: model + data, one control period per [`Plant::step`];
 //! * [`report`] — what every step reports.
 
+pub mod collision;
 pub mod contact;
 pub mod dynamics;
+pub mod friction;
 pub mod integrate;
 pub mod kinematics;
 pub mod model;
@@ -27,4 +29,4 @@ pub mod spec;
 pub use model::{Model, ModelError};
 pub use report::{PlantEvent, StepReport};
 pub use simulation::{InitError, Plant, StepError};
-pub use spec::{InitialSpec, IntegratorSpec, ModelSpec, SolverSpec, Stabilization};
+pub use spec::{FrictionSpec, InitialSpec, IntegratorSpec, ModelSpec, SolverSpec, Stabilization};

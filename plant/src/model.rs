@@ -7,7 +7,7 @@
 use nalgebra::Vector2;
 use thiserror::Error;
 
-use crate::spec::{ContactModelSpec, ContactSpec, FingerSpec, ModelSpec, ObjectSpec, RollingForm};
+use crate::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ModelSpec, ObjectSpec, RollingForm};
 
 /// A scenario value the plant cannot simulate. `key` is the path of the offending value in the
 /// scenario (e.g. `model.fingers[1].links[0].mass_kg`).
@@ -43,6 +43,14 @@ pub enum ModelError {
     MissingStiffness { key: String },
     #[error("{key}: stiffness_n_per_m2 applies only to soft contacts")]
     StiffnessOnRigid { key: String },
+    #[error("{key} = {kinetic}: the kinetic coefficient must not exceed the static one (friction_coefficient = {static_coefficient})")]
+    KineticAboveStatic {
+        key: String,
+        kinetic: f64,
+        static_coefficient: f64,
+    },
+    #[error("{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")")]
+    KineticWithIdeal { key: String },
 }
 
 /// One link of a finger (joint `j` drives link `j`).
@@ -284,12 +292,25 @@ pub enum ContactLaw {
     Rigid,
 }
 
+/// The tangential law of a contact (`friction.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Friction {
+    /// Never slips.
+    Ideal,
+    Coulomb {
+        static_coefficient: f64,
+        kinetic_coefficient: f64,
+    },
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
     pub finger: usize,
     pub surface: Surface,
     pub law: ContactLaw,
     pub rolling: RollingForm,
+    pub friction: Friction,
+    /// μ of the reported cone ratio (the static coefficient).
     pub friction_coefficient: f64,
 }
 
@@ -311,6 +332,8 @@ pub struct Model {
     object_first_dof: usize,
     /// Length of `ν`.
     dof: usize,
+    /// Some contact has Coulomb friction.
+    coulomb: bool,
     /// The spec this model was built from (kept for reports and controllers' defaults).
     spec: ModelSpec,
 }
@@ -349,7 +372,9 @@ impl Model {
             contacts.push(contact);
         }
         let dof = first_dof + object.dof();
+        let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
         Ok(Self {
+            coulomb,
             gravity_m_per_s2: spec.gravity_m_per_s2,
             fingers,
             object,
@@ -416,11 +441,32 @@ impl Model {
             }
         };
         positive(&format!("{key}.friction_coefficient"), cs.friction_coefficient)?;
+        let kinetic_key = format!("{key}.kinetic_friction_coefficient");
+        let friction = match (cs.friction, cs.kinetic_friction_coefficient) {
+            (FrictionSpec::Ideal, None) => Friction::Ideal,
+            (FrictionSpec::Ideal, Some(_)) => return Err(ModelError::KineticWithIdeal { key: kinetic_key }),
+            (FrictionSpec::Coulomb, kinetic) => {
+                let kinetic = kinetic.unwrap_or(cs.friction_coefficient);
+                positive(&kinetic_key, kinetic)?;
+                if kinetic > cs.friction_coefficient {
+                    return Err(ModelError::KineticAboveStatic {
+                        key: kinetic_key,
+                        kinetic,
+                        static_coefficient: cs.friction_coefficient,
+                    });
+                }
+                Friction::Coulomb {
+                    static_coefficient: cs.friction_coefficient,
+                    kinetic_coefficient: kinetic,
+                }
+            }
+        };
         Ok(Contact {
             finger,
             surface,
             law,
             rolling: cs.rolling,
+            friction,
             friction_coefficient: cs.friction_coefficient,
         })
     }
@@ -459,6 +505,11 @@ impl Model {
     /// The spec this model was built from (kept for reports and controllers' defaults).
     pub fn spec(&self) -> &ModelSpec {
         &self.spec
+    }
+
+    /// Whether some contact has Coulomb friction (the state then carries friction work).
+    pub fn has_coulomb_friction(&self) -> bool {
+        self.coulomb
     }
 
     /// The contact made by finger `finger`, if any.

@@ -64,6 +64,39 @@ pub struct ContactReport {
     pub friction_cone_ratio: f64,
     /// Relative tangential velocity of the material points at the contact point.
     pub slip_velocity_m_per_s: f64,
+    /// Stick, slip or off (`friction.rs`); ideal contacts stick unless lost.
+    pub mode: Mode,
+    /// Work taken by this contact's sliding friction since the start (≥ 0).
+    pub friction_work_j: f64,
+}
+
+/// A contact's tangential mode, as reported.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    #[default]
+    Stick,
+    Slip,
+    Off,
+}
+
+impl Mode {
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Stick => "stick",
+            Mode::Slip => "slip",
+            Mode::Off => "off",
+        }
+    }
+
+    /// The number recorded in trajectory columns: 0 off, 1 stick, 2 slip.
+    pub fn code(self) -> f64 {
+        match self {
+            Mode::Off => 0.0,
+            Mode::Stick => 1.0,
+            Mode::Slip => 2.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -77,9 +110,13 @@ pub struct EnergyReport {
     pub dissipated_j: f64,
     /// Work done by the joint torques since the start.
     pub input_work_j: f64,
-    /// Kinetic energy removed by rolling re-established on regained contacts.
+    /// Kinetic energy removed by rolling re-established on regained contacts (and by the
+    /// tangential impulse that ends a slip).
     pub impact_loss_j: f64,
-    /// `total − (total(0) + input − dissipated − impact loss)`: zero for an exact integration.
+    /// Work taken by sliding friction at the contacts since the start (≥ 0).
+    pub contact_friction_j: f64,
+    /// `total − (total(0) + input − dissipated − impact loss − contact friction)`: zero for an
+    /// exact integration.
     pub balance_error_j: f64,
 }
 
@@ -126,4 +163,17 @@ pub enum PlantEvent {
     },
     /// Every link of this finger is outside the disc again.
     LinkClear { finger: String, time_ns: u64 },
+    /// A sticking contact's tangential force reached the static cone (located in time):
+    /// it slides from here.
+    SlipStarted {
+        finger: String,
+        time_ns: u64,
+        /// `|λ|/(μs·|f|)` at the located instant (1 up to the location tolerance; above 1 when
+        /// a torque jump pushed it out of the cone at a step start).
+        friction_cone_ratio: f64,
+        normal_force_n: f64,
+    },
+    /// A slipping contact's slip velocity reached zero with the sticking force inside the
+    /// static cone: it sticks again.
+    SlipStopped { finger: String, time_ns: u64 },
 }

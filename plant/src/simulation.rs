@@ -2,18 +2,24 @@
 //!
 //! [`Plant::step`] reads as its stages:
 //! 1. `check_torques`       — torques ⇒ error unless one finite value per joint;
-//! 2. `integrate_period`    — state, held torques ⇒ state one period later (RK4 substeps or
-//!    adaptive steps, each followed by `after_substep`: contact set update, then projection);
-//! 3. `update_report`       — final state ⇒ forces, energies, residuals, events.
+//! 2. `settle_modes`        — state, new torques ⇒ friction modes consistent with them
+//!    (a torque jump can push a sticking contact out of its cone at once; `modes.rs`);
+//! 3. `integrate_period`    — state, held torques ⇒ state one period later (RK4 substeps or
+//!    adaptive steps, each followed by `accept`: friction switches located inside the step,
+//!    contact set update, then projection);
+//! 4. `update_report`       — final state ⇒ forces, energies, residuals, events.
 
 use nalgebra::DVector;
 use thiserror::Error;
 
 use crate::contact::{self, RollingReference};
-use crate::dynamics::{self, RowKind, Workspace};
+use crate::dynamics::{self, Workspace};
+use crate::friction::{self, ContactMode};
 use crate::integrate;
-use crate::model::{ContactLaw, Model};
+use crate::model::{ContactLaw, Friction, Model};
 use crate::report::{ContactReport, EnergyReport, ObjectReport, PlantEvent, ResidualReport, StepReport, TipReport};
+
+mod modes;
 use crate::spec::{InconsistentInitial, InitialSpec, IntegratorSpec, SolverSpec, Stabilization};
 
 /// Tolerance on an initial rigid contact's distance from the surface, and on initial
@@ -80,6 +86,19 @@ pub enum StepError {
     Diverged { time_ns: u64 },
     #[error("at t = {time_ns} ns the adaptive step fell to {step_s:.3e} s without meeting the tolerances")]
     StepSizeUnderflow { time_ns: u64, step_s: f64 },
+    #[error(
+        "at t = {time_s:.9} s contact {finger:?} (rigid, slipping, μk = {kinetic_coefficient}) has {problem}: \
+         Coulomb friction on a rigid contact is inconsistent here (Painlevé); make the contact soft \
+         or lower its friction"
+    )]
+    Painleve {
+        finger: String,
+        time_s: f64,
+        kinetic_coefficient: f64,
+        problem: &'static str,
+    },
+    #[error("at t = {time_s:.9} s contact {finger:?} switched between stick and slip {switches} times in one control period (Zeno chattering); shorten the control period or soften the contact")]
+    FrictionChattering { finger: String, time_s: f64, switches: u32 },
 }
 
 /// How far `initial.inconsistent = "project"` moved the initial state.
@@ -96,10 +115,11 @@ pub struct InitialAdjustment {
 pub struct Data {
     pub step: u64,
     pub time_ns: u64,
-    /// `[ν, ν̇, dissipated work, input work]`.
+    /// `[ν, ν̇, joint friction work, input work]`, then each contact's friction work when
+    /// some contact has Coulomb friction.
     pub state: DVector<f64>,
-    /// Whether each contact's rolling is enforced.
-    pub active: Vec<bool>,
+    /// Each contact's tangential mode (ideal friction: stick, or off when a soft tip is lost).
+    pub modes: Vec<ContactMode>,
     pub references: Vec<RollingReference>,
     /// Whether each rigid contact was last seen pulling.
     pub pulling: Vec<bool>,
@@ -112,6 +132,8 @@ pub struct Data {
     pub initial_adjustment: InitialAdjustment,
     /// What `ws` holds about the current state.
     held: Held,
+    /// Friction switching bookkeeping (Coulomb contacts only).
+    switching: modes::Switching,
     rk4: integrate::Rk4,
     dopri5: integrate::Dopri5,
     ws: Workspace,
@@ -137,15 +159,14 @@ pub struct Plant {
 impl Plant {
     /// Model, solver and initial spec ⇒ a plant at step 0, or why the initial state is impossible.
     pub fn new(model: Model, solver: SolverSpec, initial: &InitialSpec) -> Result<Self, InitError> {
-        let n = model.dof();
-        let mut state = DVector::zeros(2 * n + 2);
+        let mut state = DVector::zeros(state_len(&model));
         fill_initial_state(&model, initial, &mut state)?;
         let mut plant = Self {
             data: Data {
                 step: 0,
                 time_ns: 0,
                 state,
-                active: vec![true; model.contacts().len()],
+                modes: vec![ContactMode::Stick; model.contacts().len()],
                 references: vec![RollingReference::default(); model.contacts().len()],
                 pulling: vec![false; model.contacts().len()],
                 link_inside: vec![false; model.fingers().len()],
@@ -154,6 +175,7 @@ impl Plant {
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
                 held: Held::Nothing,
+                switching: modes::Switching::new(&model),
                 rk4: integrate::Rk4::default(),
                 dopri5: integrate::Dopri5::default(),
                 ws: Workspace::new(&model),
@@ -196,6 +218,8 @@ impl Plant {
             return Err(StepError::ZeroPeriod);
         }
         let mut events = Vec::new();
+        self.data.switching.period_start(self.data.time_ns);
+        self.settle_modes(torques_nm, &mut events)?;
         self.integrate_period(dt_ns as f64 * 1e-9, torques_nm, &mut events)?;
         self.data.time_ns += dt_ns;
         self.data.step += 1;
@@ -232,15 +256,12 @@ impl Plant {
             IntegratorSpec::Rk4 { substeps } => {
                 let h = dt_s / f64::from(substeps.max(1));
                 for _ in 0..substeps.max(1) {
-                    let mut y = std::mem::take(&mut self.data.state);
-                    let mut rk4 = std::mem::take(&mut self.data.rk4);
-                    let result = rk4.step(&mut y, h, &mut self.derivative_fn(torques_nm));
-                    self.data.rk4 = rk4;
-                    if let Err(e) = result {
-                        self.data.state = y; // a failed step leaves `y` untouched
-                        return Err(e);
+                    // A friction switch inside the substep splits it at the switch.
+                    let mut left_s = h;
+                    while left_s > h * 1e-12 {
+                        let y = self.rk4_step(left_s, torques_nm)?;
+                        left_s -= self.accept(y, left_s, torques_nm, events)?;
                     }
-                    self.accept(y, events)?;
                 }
             }
             IntegratorSpec::Adaptive {
@@ -260,7 +281,25 @@ impl Plant {
         Ok(())
     }
 
-    /// `y ⇒ ẏ = [ν̇, ν̈, dissipated power, input power]` with the active set of the substep start.
+    /// Current state ⇒ the candidate one RK4 step of `h` later (the start is remembered when
+    /// a friction switch may have to be located inside the step).
+    fn rk4_step(&mut self, h: f64, torques_nm: &[f64]) -> Result<DVector<f64>, StepError> {
+        if self.model.has_coulomb_friction() {
+            self.data.switching.remember_start(&self.data.state);
+        }
+        let mut y = std::mem::take(&mut self.data.state);
+        let mut rk4 = std::mem::take(&mut self.data.rk4);
+        let result = rk4.step(&mut y, h, &mut self.derivative_fn(torques_nm));
+        self.data.rk4 = rk4;
+        if let Err(e) = result {
+            self.data.state = y; // a failed step leaves `y` untouched
+            return Err(e);
+        }
+        Ok(y)
+    }
+
+    /// `y ⇒ ẏ = [ν̇, ν̈, joint friction power, input power, contact friction powers]` with the
+    /// contact modes of the substep start.
     fn derivative_fn<'a>(
         &'a mut self,
         torques_nm: &'a [f64],
@@ -274,7 +313,7 @@ impl Plant {
         move |y: &DVector<f64>, dy: &mut DVector<f64>| {
             let n = model.dof();
             let (pos, vel) = (&y.as_slice()[..n], &y.as_slice()[n..2 * n]);
-            let (active, refs) = (&data.active, &data.references);
+            let (modes, refs) = (&data.modes, &data.references);
             let at_state = std::mem::replace(&mut first, false);
             let held = if at_state { data.held } else { Held::Nothing };
             data.held = Held::Nothing;
@@ -282,7 +321,7 @@ impl Plant {
                 model,
                 &mut data.ws,
                 held,
-                active,
+                modes,
                 refs,
                 stabilization,
                 torques_nm,
@@ -298,12 +337,23 @@ impl Plant {
             dy.as_mut_slice()[n..2 * n].copy_from_slice(data.ws.acceleration.as_slice());
             dy[2 * n] = data.ws.dissipated_power_w;
             dy[2 * n + 1] = data.ws.input_power_w;
+            if dy.len() > 2 * n + 2 {
+                dy.as_mut_slice()[2 * n + 2..].copy_from_slice(&data.ws.friction_power_w);
+            }
             Ok(())
         }
     }
 
-    /// A new substep state ⇒ stored, factored, contact set updated (events), projected.
-    fn accept(&mut self, next: DVector<f64>, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+    /// A candidate `h` after the current state ⇒ stored (or, when a friction mode switches
+    /// inside the step, the state at the switch with the new modes), factored, contact set
+    /// updated (events), projected. Returns the time taken (`h`, or the switch's offset).
+    fn accept(
+        &mut self,
+        next: DVector<f64>,
+        h: f64,
+        torques_nm: &[f64],
+        events: &mut Vec<PlantEvent>,
+    ) -> Result<f64, StepError> {
         if next.as_slice().iter().any(|v| !v.is_finite()) {
             return Err(StepError::Diverged {
                 time_ns: self.data.time_ns,
@@ -313,6 +363,11 @@ impl Plant {
         let time_ns = self.data.time_ns;
         self.factor_at_state()
             .map_err(|_| failure(time_ns, self.data.state.as_slice(), &self.data.ws))?;
+        let taken = if self.model.has_coulomb_friction() {
+            self.locate_switches(h, torques_nm, events)?
+        } else {
+            h
+        };
         let singular = |_| StepError::SingularConstraints { time_ns };
         let (changed, regained) = self.update_contact_set(events);
         if changed {
@@ -342,7 +397,7 @@ impl Plant {
             self.project_positions().map_err(singular)?;
             self.project_velocities().map_err(singular)?;
         }
-        Ok(())
+        Ok(taken)
     }
 
     /// Contact kinematics of the current state ⇒ soft contacts lost (δ ≤ 0) or regained
@@ -354,24 +409,40 @@ impl Plant {
                 continue;
             }
             let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
-            if self.data.active[c] == pressed {
+            if (self.data.modes[c] != ContactMode::Off) == pressed {
                 continue;
             }
             changed = true;
-            self.data.active[c] = pressed;
             let finger = self.model.fingers()[contact.finger].name.clone();
-            let time_ns = self.data.time_ns;
+            let time_ns = self.data.switching.event_time_ns();
             if pressed {
                 let ws = &self.data.ws;
                 self.data.references[c] =
                     contact::rolling_reference(contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
-                regained = true;
+                self.data.modes[c] = match contact.friction {
+                    // Rolling re-established by an impulse (a perfectly inelastic tangential impact).
+                    Friction::Ideal => {
+                        regained = true;
+                        ContactMode::Stick
+                    }
+                    // At touch-down `f = 0`: a soft tip with a tangential velocity lands sliding.
+                    Friction::Coulomb { .. } => {
+                        let n = self.model.dof();
+                        let velocity = &self.data.state.as_slice()[n..2 * n];
+                        let rate = dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, velocity);
+                        ContactMode::Slip {
+                            direction: friction::sign(rate),
+                            normal_sign: 1.0,
+                        }
+                    }
+                };
                 events.push(PlantEvent::ContactRegained {
                     finger,
                     time_ns,
                     impact_loss_j: 0.0,
                 });
             } else {
+                self.data.modes[c] = ContactMode::Off;
                 events.push(PlantEvent::ContactLost { finger, time_ns });
             }
         }
@@ -391,7 +462,7 @@ impl Plant {
         let ws = &mut self.data.ws;
         dynamics::update_position_kinematics(&self.model, &s[..n], &s[n..2 * n], ws);
         dynamics::factor_mass(&self.model, ws)?;
-        dynamics::update_rows(&self.model, &self.data.active, ws);
+        dynamics::update_rows(&self.model, &self.data.modes, ws);
         dynamics::factor_constraints(&self.model, ws)?;
         self.data.held = Held::Factors;
         Ok(())
@@ -401,14 +472,14 @@ impl Plant {
     /// are held at zero change); returns the residual.
     fn project_positions(&mut self) -> Result<f64, dynamics::SingularConstraints> {
         let n = self.model.dof();
-        let any_holonomic = |model: &Model, active: &[bool]| {
+        let any_holonomic = |model: &Model, modes: &[ContactMode]| {
             model
                 .contacts()
                 .iter()
-                .zip(active)
-                .any(|(c, &a)| matches!(c.law, ContactLaw::Rigid) || (a && c.rolling_is_holonomic()))
+                .zip(modes)
+                .any(|(c, m)| matches!(c.law, ContactLaw::Rigid) || (m.is_stick() && c.rolling_is_holonomic()))
         };
-        if !any_holonomic(&self.model, &self.data.active) {
+        if !any_holonomic(&self.model, &self.data.modes) {
             return Ok(0.0);
         }
         let mut residual = 0.0;
@@ -479,7 +550,7 @@ impl Plant {
         let velocity_violation = {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
-            dynamics::update_rows(&self.model, &self.data.active, &mut self.data.ws);
+            dynamics::update_rows(&self.model, &self.data.modes, &mut self.data.ws);
             dynamics::load_row_rates(&mut self.data.ws, &s[n..2 * n])
         };
         if velocity_violation > INITIAL_VELOCITY_TOLERANCE_M_PER_S && policy == InconsistentInitial::Error {
@@ -520,7 +591,7 @@ impl Plant {
             model,
             &mut data.ws,
             data.held,
-            &data.active,
+            &data.modes,
             &data.references,
             self.solver.stabilization,
             torques_nm,
@@ -546,13 +617,8 @@ impl Plant {
         let mut residuals = ResidualReport::default();
         for (c, contact) in model.contacts().iter().enumerate() {
             let k = &ws.contacts[c];
-            let mut normal_force_n = dynamics::soft_normal_force_n(contact.law, k.deformation_m);
-            let mut tangential_force_n = 0.0;
+            let (normal_force_n, tangential_force_n) = dynamics::contact_forces(model, ws, &data.modes, c);
             for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
-                match row.kind {
-                    RowKind::Rolling => tangential_force_n = ws.multipliers[i],
-                    RowKind::Normal => normal_force_n = ws.multipliers[i],
-                }
                 let rate = dynamics::row_rate(ws, i, vel);
                 residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(rate.abs());
                 if dynamics::row_is_holonomic(model, row) {
@@ -560,7 +626,7 @@ impl Plant {
                     residuals.position_max_m = residuals.position_max_m.max(position.abs());
                 }
             }
-            if data.active[c] {
+            if data.modes[c].is_stick() {
                 residuals.no_slip_max_m_per_s = residuals.no_slip_max_m_per_s.max(k.slip_velocity_m_per_s.abs());
             }
             if matches!(contact.law, ContactLaw::Rigid) {
@@ -591,7 +657,9 @@ impl Plant {
                 f64::INFINITY
             };
             let out = &mut report.contacts[c];
-            out.in_contact = data.active[c];
+            out.in_contact = data.modes[c] != ContactMode::Off;
+            out.mode = data.modes[c].report();
+            out.friction_work_j = data.state.get(2 * n + 2 + c).copied().unwrap_or(0.0);
             out.normal_force_n = normal_force_n;
             out.tangential_force_n = tangential_force_n;
             out.deformation_m = k.deformation_m;
@@ -609,6 +677,7 @@ impl Plant {
         let total_j = kinetic_j + gravity_j + elastic_j;
         let dissipated_j = s[2 * n];
         let input_work_j = s[2 * n + 1];
+        let contact_friction_j: f64 = s[2 * n + 2..].iter().sum();
         let energy = EnergyReport {
             kinetic_j,
             gravity_j,
@@ -617,7 +686,9 @@ impl Plant {
             dissipated_j,
             input_work_j,
             impact_loss_j: data.impact_loss_j,
-            balance_error_j: total_j - (data.initial_energy_j + input_work_j - dissipated_j - data.impact_loss_j),
+            contact_friction_j,
+            balance_error_j: total_j
+                - (data.initial_energy_j + input_work_j - dissipated_j - data.impact_loss_j - contact_friction_j),
         };
         let object = (model.object().dof() > 0).then(|| ObjectReport {
             position_m: ws.object.position_in_world.into(),
@@ -680,7 +751,7 @@ fn failure(time_ns: u64, state: &[f64], ws: &Workspace) -> StepError {
     }
 }
 
-/// State, torques, active set and what `ws` already `held` of this state ⇒ the multipliers
+/// State, torques, contact modes and what `ws` already `held` of this state ⇒ the multipliers
 /// (constraint forces) in `ws`, which then holds the whole evaluation of this state but the
 /// accelerations ([`dynamics::solve_accelerations`], not needed by the report).
 #[allow(clippy::too_many_arguments)]
@@ -688,7 +759,7 @@ fn evaluate(
     model: &Model,
     ws: &mut Workspace,
     held: Held,
-    active: &[bool],
+    modes: &[ContactMode],
     references: &[RollingReference],
     stabilization: Stabilization,
     torques_nm: &[f64],
@@ -699,22 +770,36 @@ fn evaluate(
         Held::Nothing => {
             dynamics::update_kinematics(model, position, velocity, ws);
             dynamics::factor_mass(model, ws)?;
-            dynamics::update_passive_forces(model, velocity, ws);
-            dynamics::update_rows(model, active, ws);
+            dynamics::update_passive_forces(model, modes, velocity, ws);
+            dynamics::update_rows(model, modes, ws);
             dynamics::factor_constraints(model, ws)?;
         }
         Held::Factors => {
             dynamics::update_rate_kinematics(model, position, velocity, ws);
-            dynamics::update_passive_forces(model, velocity, ws);
+            dynamics::update_passive_forces(model, modes, velocity, ws);
         }
         Held::Evaluation => {}
     }
     dynamics::apply_torques(model, torques_nm, velocity, ws);
     dynamics::solve_multipliers(model, ws, velocity, stabilization, references);
+    if model.has_coulomb_friction() {
+        dynamics::update_friction_power(model, modes, velocity, ws);
+    }
     Ok(())
 }
 
-/// Initial spec ⇒ `[ν, ν̇, 0, 0]`, checking counts and units.
+/// `[ν, ν̇, joint friction work, input work]`, and one friction work per contact when some
+/// contact has Coulomb friction (ideal models keep the papers' state, and so their steps).
+fn state_len(model: &Model) -> usize {
+    let friction = if model.has_coulomb_friction() {
+        model.contacts().len()
+    } else {
+        0
+    };
+    2 * model.dof() + 2 + friction
+}
+
+/// Initial spec ⇒ `[ν, ν̇, 0, …]`, checking counts and units.
 fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<f64>) -> Result<(), InitError> {
     let n = model.dof();
     let q = match (&initial.q_rad, &initial.q_deg) {
@@ -796,6 +881,9 @@ impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
     type Error = StepError;
 
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
+        if self.plant.model.has_coulomb_friction() {
+            self.plant.data.switching.remember_start(&self.plant.data.state);
+        }
         let y = self.plant.data.state.clone();
         let mut dopri5 = std::mem::take(&mut self.plant.data.dopri5);
         let attempt = {
@@ -806,8 +894,8 @@ impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
         attempt
     }
 
-    fn accept(&mut self, next: DVector<f64>) -> Result<(), StepError> {
-        self.plant.accept(next, self.events)
+    fn accept(&mut self, next: DVector<f64>, h: f64) -> Result<f64, StepError> {
+        self.plant.accept(next, h, self.torques_nm, self.events)
     }
 
     fn step_s(&mut self) -> &mut f64 {

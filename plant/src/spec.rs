@@ -123,9 +123,29 @@ pub struct ContactSpec {
     pub stiffness_n_per_m2: Option<f64>,
     #[serde(default)]
     pub rolling: RollingForm,
-    /// Coulomb coefficient μ used only to report the friction-cone ratio |λ|/(μ·f).
+    /// Tangential law: `coulomb` (default: stick and slip, `friction.rs`) or `ideal` (the
+    /// papers' contact that never slips).
+    #[serde(default)]
+    pub friction: FrictionSpec,
+    /// Static Coulomb coefficient μs; with `ideal` friction it only scales the reported cone
+    /// ratio |λ|/(μ·f).
     #[serde(default = "default_mu")]
     pub friction_coefficient: f64,
+    /// Kinetic coefficient μk ≤ μs (default: μs); `coulomb` friction only.
+    #[serde(default)]
+    pub kinetic_friction_coefficient: Option<f64>,
+}
+
+/// The tangential law of a contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FrictionSpec {
+    /// Stick while the tangential force is inside the static cone, slip with the kinetic
+    /// force outside it (the physical default).
+    #[default]
+    Coulomb,
+    /// Rolling never slips, whatever the tangential force (the papers' idealisation).
+    Ideal,
 }
 
 fn default_mu() -> f64 {

@@ -8,7 +8,7 @@ mod common;
 use handsim_plant::contact::{self, ContactKinematics, ObjectState};
 use handsim_plant::kinematics::{perp, FingerKinematics};
 use handsim_plant::model::{Contact, Finger};
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, ObjectSpec, RollingForm};
 use handsim_plant::{Model, ModelSpec};
 use nalgebra::Vector2;
 
@@ -34,7 +34,9 @@ fn case(object: ObjectSpec, surface: Option<&str>, law: ContactModelSpec, rollin
             model: law,
             stiffness_n_per_m2: (law == ContactModelSpec::Soft).then_some(1e4),
             rolling,
+            friction: FrictionSpec::Ideal,
             friction_coefficient: 1.0,
+            kinetic_friction_coefficient: None,
         }],
     };
     Case {

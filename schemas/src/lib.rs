@@ -43,7 +43,7 @@ pub use messages::*;
 /// Version of the message schemas; bumped on any incompatible change (2: fields renamed to
 /// carry their units — `tip_center_in_world_m`, `contact_point_in_world_m`, `eta_rad`,
 /// `velocity_max_m_or_rad_per_s`).
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Zenoh encoding of every payload.
 pub const ENCODING: &str = "application/msgpack";

@@ -204,6 +204,18 @@ pub enum Event {
     },
     /// Every link of this finger is outside the disc again.
     LinkClear { finger: String, time_ns: u64 },
+    /// A sticking contact's tangential force reached the static friction cone (located in
+    /// time): it slides from here.
+    SlipStarted {
+        finger: String,
+        time_ns: u64,
+        /// `|λ|/(μs·|f|)` at that instant (1 up to the location tolerance; above 1 when a
+        /// torque jump at a step start pushed it out of the cone).
+        friction_cone_ratio: f64,
+        normal_force_n: f64,
+    },
+    /// A slipping contact's slip velocity reached zero with the sticking force inside the cone.
+    SlipStopped { finger: String, time_ns: u64 },
     /// A controller's liveliness token appeared (at plant step `k`).
     ControllerJoined { controller_id: String, k: u64 },
     /// A controller's liveliness token disappeared (it exited, was killed, or its link lease expired).
@@ -249,6 +261,8 @@ impl Event {
                 | Event::ContactPushing { .. }
                 | Event::LinkInsideObject { .. }
                 | Event::LinkClear { .. }
+                | Event::SlipStarted { .. }
+                | Event::SlipStopped { .. }
         )
     }
 }
@@ -354,6 +368,23 @@ pub struct ContactTruth {
     pub friction_cone_ratio: f64,
     /// Relative tangential velocity of the material points at the contact point.
     pub slip_velocity_m_per_s: f64,
+    /// Stick, slip, or off (a soft tip that no longer presses).
+    pub mode: ContactMode,
+    /// Work taken by this contact's sliding friction since the start.
+    pub friction_work_j: f64,
+}
+
+/// A contact's tangential mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactMode {
+    /// No slip: the tangential force is inside the static cone.
+    #[default]
+    Stick,
+    /// Sliding, with the kinetic force opposing the slip.
+    Slip,
+    /// Not touching.
+    Off,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
@@ -369,7 +400,9 @@ pub struct EnergyTruth {
     pub input_work_j: f64,
     /// Kinetic energy removed when rolling is re-established.
     pub impact_loss_j: f64,
-    /// `total − (total(0) + input − dissipated − impact loss)`.
+    /// Work taken by sliding friction at the contacts since the start.
+    pub contact_friction_j: f64,
+    /// `total − (total(0) + input − dissipated − impact loss − contact friction)`.
     pub balance_error_j: f64,
 }
 

@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use handsim_schemas::{
-    ContactTruth, Description, EnergyTruth, Event, FingerDescription, FinishReason, GroundTruth, ObjectGeometry,
+    ContactMode, ContactTruth, Description, EnergyTruth, Event, FingerDescription, FinishReason, GroundTruth, ObjectGeometry,
     ObjectKind, ObjectTruth, ResidualTruth, Sensors, TipTruth,
 };
 use handsim_view::viewer::{FinishReport, RunViewer, ViewerError, ViewerOptions, ViewerSinks};
@@ -158,6 +158,8 @@ fn ground_truth(k: u64) -> GroundTruth {
             normal_in_world: n,
             friction_cone_ratio: lambda.abs() / (0.8 * f),
             slip_velocity_m_per_s: 0.0,
+            mode: ContactMode::Stick,
+            friction_work_j: 0.0,
         });
     }
     if k > 0 {

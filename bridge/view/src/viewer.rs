@@ -658,10 +658,12 @@ fn event_time_and_level(event: &Event) -> (EventTime, &'static str) {
     match event {
         Event::ContactLost { time_ns, .. }
         | Event::ContactPulling { time_ns, .. }
-        | Event::LinkInsideObject { time_ns, .. } => (Ns(*time_ns), TextLogLevel::WARN),
+        | Event::LinkInsideObject { time_ns, .. }
+        | Event::SlipStarted { time_ns, .. } => (Ns(*time_ns), TextLogLevel::WARN),
         Event::ContactRegained { time_ns, .. }
         | Event::ContactPushing { time_ns, .. }
-        | Event::LinkClear { time_ns, .. } => (Ns(*time_ns), TextLogLevel::INFO),
+        | Event::LinkClear { time_ns, .. }
+        | Event::SlipStopped { time_ns, .. } => (Ns(*time_ns), TextLogLevel::INFO),
         Event::SwapRefused { k, .. }
         | Event::DeadlineMissed { k, .. }
         | Event::CommandRejected { k, .. }

@@ -3,7 +3,7 @@
 
 use handsim_controller::{build, Controller, ControllerSpec, Observation};
 use handsim_plant::spec::{
-    ContactModelSpec, ContactSpec, FingerSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
+    ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
 };
 use handsim_plant::{InitialSpec, Model, ModelSpec, Plant, SolverSpec, StepReport};
 
@@ -64,7 +64,9 @@ pub fn paper000(gravity: f64, rolling: RollingForm) -> (ModelSpec, InitialSpec) 
                 model: ContactModelSpec::Soft,
                 stiffness_n_per_m2: Some(10000.0),
                 rolling,
+                friction: FrictionSpec::Ideal,
                 friction_coefficient: 1.0,
+                kinetic_friction_coefficient: None,
             })
             .collect(),
     };
@@ -84,7 +86,9 @@ fn rigid(finger: &str, surface: Option<&str>) -> ContactSpec {
         model: ContactModelSpec::Rigid,
         stiffness_n_per_m2: None,
         rolling: RollingForm::Exact,
+        friction: FrictionSpec::Ideal,
         friction_coefficient: 1.0,
+        kinetic_friction_coefficient: None,
     }
 }
 

@@ -529,10 +529,10 @@ impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
         )
     }
 
-    fn accept(&mut self, mut next: DVector<f64>) -> Result<(), StepError> {
+    fn accept(&mut self, mut next: DVector<f64>, h: f64) -> Result<f64, StepError> {
         accept(self.model, &mut self.data.ws, &mut next, self.time_ns)?;
         self.data.state = next;
-        Ok(())
+        Ok(h)
     }
 
     fn step_s(&mut self) -> &mut f64 {

@@ -1,7 +1,7 @@
 //! Models of the papers, built in code for the physics tests.
 #![allow(dead_code)]
 
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, ModelSpec};
 
 /// Paper 000 Table 1: one 4-link finger.
@@ -60,7 +60,9 @@ pub fn paper000(gravity: f64, rolling: RollingForm) -> (ModelSpec, InitialSpec) 
                 model: ContactModelSpec::Soft,
                 stiffness_n_per_m2: Some(10000.0),
                 rolling,
+                friction: FrictionSpec::Ideal,
                 friction_coefficient: 1.0,
+                kinetic_friction_coefficient: None,
             })
             .collect(),
     };
@@ -120,7 +122,9 @@ fn rigid(finger: &str, surface: Option<&str>) -> ContactSpec {
         model: ContactModelSpec::Rigid,
         stiffness_n_per_m2: None,
         rolling: RollingForm::Exact,
+        friction: FrictionSpec::Ideal,
         friction_coefficient: 1.0,
+        kinetic_friction_coefficient: None,
     }
 }
 

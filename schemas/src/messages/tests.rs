@@ -241,6 +241,8 @@ fn ground_truth() -> GroundTruth {
             normal_in_world: [0.99, 0.1],
             friction_cone_ratio: 0.04,
             slip_velocity_m_per_s: 1e-15,
+            mode: ContactMode::Slip,
+            friction_work_j: 2e-3,
         }],
         energy: EnergyTruth {
             kinetic_j: 1.0,
@@ -250,6 +252,7 @@ fn ground_truth() -> GroundTruth {
             dissipated_j: 0.5,
             input_work_j: 0.25,
             impact_loss_j: 0.0,
+            contact_friction_j: 2e-3,
             balance_error_j: 1e-12,
         },
         residuals: ResidualTruth {

@@ -45,7 +45,7 @@ pub struct Layout {
 }
 
 /// Per-contact columns, in order (prefixed by `<finger>.`).
-pub const CONTACT_COLUMNS: [&str; 10] = [
+pub const CONTACT_COLUMNS: [&str; 12] = [
     "in_contact",
     "normal_force_n",
     "tangential_force_n",
@@ -56,6 +56,8 @@ pub const CONTACT_COLUMNS: [&str; 10] = [
     "contact_y_m",
     "friction_cone_ratio",
     "slip_velocity_m_per_s",
+    "mode",
+    "friction_work_j",
 ];
 
 /// Object columns, in order.
@@ -69,7 +71,7 @@ pub const OBJECT_COLUMNS: [&str; 6] = [
 ];
 
 /// Energy columns, in order.
-pub const ENERGY_COLUMNS: [&str; 8] = [
+pub const ENERGY_COLUMNS: [&str; 9] = [
     "energy.kinetic_j",
     "energy.gravity_j",
     "energy.elastic_j",
@@ -77,6 +79,7 @@ pub const ENERGY_COLUMNS: [&str; 8] = [
     "energy.dissipated_j",
     "energy.input_work_j",
     "energy.impact_loss_j",
+    "energy.contact_friction_j",
     "energy.balance_error_j",
 ];
 
@@ -195,6 +198,8 @@ impl RowLayout for Layout {
                         k.contact_point_in_world_m[1],
                         k.friction_cone_ratio,
                         k.slip_velocity_m_per_s,
+                        k.mode.code(),
+                        k.friction_work_j,
                     ] {
                         put(v);
                     }
@@ -211,6 +216,7 @@ impl RowLayout for Layout {
             e.dissipated_j,
             e.input_work_j,
             e.impact_loss_j,
+            e.contact_friction_j,
             e.balance_error_j,
         ] {
             put(v);

@@ -5,10 +5,10 @@
 use handsim_controller::Observation;
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::model::{Face, Object};
-use handsim_plant::report::{ContactReport, EnergyReport, ObjectReport, ResidualReport, TipReport};
+use handsim_plant::report::{ContactReport, EnergyReport, Mode, ObjectReport, ResidualReport, TipReport};
 use handsim_plant::{Model, Plant, PlantEvent, StepReport};
 use handsim_schemas::{
-    Command, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, GroundTruth, ObjectGeometry, ObjectKind,
+    Command, ContactMode, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, GroundTruth, ObjectGeometry, ObjectKind,
     ObjectTruth, ResidualTruth, Sensors, Space, State, TipTruth,
 };
 
@@ -185,6 +185,18 @@ pub fn event(e: &PlantEvent) -> Event {
             link_clearance_m,
         },
         PlantEvent::LinkClear { finger, time_ns } => Event::LinkClear { finger, time_ns },
+        PlantEvent::SlipStarted {
+            finger,
+            time_ns,
+            friction_cone_ratio,
+            normal_force_n,
+        } => Event::SlipStarted {
+            finger,
+            time_ns,
+            friction_cone_ratio,
+            normal_force_n,
+        },
+        PlantEvent::SlipStopped { finger, time_ns } => Event::SlipStopped { finger, time_ns },
     }
 }
 
@@ -245,6 +257,12 @@ fn contact_truth(c: &ContactReport) -> ContactTruth {
         normal_in_world: c.normal_in_world,
         friction_cone_ratio: c.friction_cone_ratio,
         slip_velocity_m_per_s: c.slip_velocity_m_per_s,
+        mode: match c.mode {
+            Mode::Stick => ContactMode::Stick,
+            Mode::Slip => ContactMode::Slip,
+            Mode::Off => ContactMode::Off,
+        },
+        friction_work_j: c.friction_work_j,
     }
 }
 
@@ -257,6 +275,7 @@ fn energy_truth(e: &EnergyReport) -> EnergyTruth {
         dissipated_j: e.dissipated_j,
         input_work_j: e.input_work_j,
         impact_loss_j: e.impact_loss_j,
+        contact_friction_j: e.contact_friction_j,
         balance_error_j: e.balance_error_j,
     }
 }

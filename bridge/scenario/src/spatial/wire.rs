@@ -176,6 +176,7 @@ pub fn ground_truth(
             dissipated_j: 0.0,
             input_work_j: e.input_work_j,
             impact_loss_j: 0.0,
+            contact_friction_j: 0.0,
             balance_error_j: e.balance_error_j,
         },
         residuals: SpatialResidualTruth {

@@ -1,0 +1,397 @@
+//! Stick–slip switching of Coulomb contacts: switches found at a step's start
+//! ([`Plant::settle_modes`]) or located inside a step ([`Plant::locate_switches`]), and the
+//! rules that pick the next mode ([`Plant::switch_modes`]). The formulation is in
+//! `friction.rs`.
+
+use nalgebra::DVector;
+
+use super::{evaluate, failure, Held, Plant};
+use crate::dynamics::{self, RowKind};
+use crate::friction::{self, ContactMode};
+use crate::model::{ContactLaw, Friction, Model};
+use crate::report::PlantEvent;
+use crate::spec::IntegratorSpec;
+use crate::StepError;
+
+/// A switching value below `−SWITCH_TOLERANCE` means the mode no longer holds (values are
+/// dimensionless for stick, in m/s for slip, in N for a rigid tip's normal sign).
+const SWITCH_TOLERANCE: f64 = 1e-12;
+/// Location stops when the bracket is this fraction of the step, or after this many trials.
+const LOCATION_RESOLUTION: f64 = 1e-13;
+const LOCATION_TRIALS: usize = 200;
+/// More switches of one contact in one control period than this is chattering.
+const MAX_SWITCHES_PER_PERIOD: u32 = 64;
+
+/// Bookkeeping of the switches in the current control period.
+#[derive(Debug, Clone)]
+pub(super) struct Switching {
+    /// The state at the start of the step being taken (to go back to a switch inside it).
+    start: DVector<f64>,
+    period_start_ns: u64,
+    /// Time advanced in the current period.
+    elapsed_s: f64,
+    /// Switches per contact in the current period.
+    switches: Vec<u32>,
+}
+
+impl Switching {
+    pub(super) fn new(model: &Model) -> Self {
+        Self {
+            start: DVector::zeros(0),
+            period_start_ns: 0,
+            elapsed_s: 0.0,
+            switches: vec![0; model.contacts().len()],
+        }
+    }
+
+    /// A new control period starts at `time_ns`.
+    pub(super) fn period_start(&mut self, time_ns: u64) {
+        self.period_start_ns = time_ns;
+        self.elapsed_s = 0.0;
+        self.switches.fill(0);
+    }
+
+    /// The state a step starts from (copied without allocating once sized).
+    pub(super) fn remember_start(&mut self, state: &DVector<f64>) {
+        if self.start.len() != state.len() {
+            self.start = DVector::zeros(state.len());
+        }
+        self.start.copy_from(state);
+    }
+
+    /// Time of an event at the current point of the period, in ns.
+    pub(super) fn event_time_ns(&self) -> u64 {
+        self.period_start_ns + (self.elapsed_s * 1e9).round() as u64
+    }
+
+    fn event_time_s(&self) -> f64 {
+        self.period_start_ns as f64 * 1e-9 + self.elapsed_s
+    }
+}
+
+/// The switching values of one contact (`friction.rs`): tangential, and a rigid tip's normal sign.
+#[derive(Debug, Clone, Copy)]
+struct Values {
+    tangential: Option<f64>,
+    normal_sign: Option<f64>,
+}
+
+impl Values {
+    fn min(self) -> f64 {
+        self.tangential
+            .unwrap_or(f64::INFINITY)
+            .min(self.normal_sign.unwrap_or(f64::INFINITY))
+    }
+}
+
+impl Plant {
+    /// State with evaluated multipliers ⇒ contact `c`'s switching values.
+    fn switching_values(&self, c: usize) -> Values {
+        let (model, ws, modes) = (&self.model, &self.data.ws, &self.data.modes);
+        let contact = &model.contacts()[c];
+        let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
+        let n = model.dof();
+        let velocity = &self.data.state.as_slice()[n..2 * n];
+        let rate = dynamics::contact_row_rate(model, contact.finger, &ws.contacts[c].rolling, velocity);
+        let rigid = matches!(contact.law, ContactLaw::Rigid);
+        Values {
+            tangential: friction::switching_value(modes[c], contact.friction, f, lambda, rate),
+            normal_sign: if rigid { friction::normal_sign_value(modes[c], f) } else { None },
+        }
+    }
+
+    /// Current state (factored), torques ⇒ the evaluation held in `ws`.
+    fn evaluate_here(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
+        let n = self.model.dof();
+        let (model, data) = (&self.model, &mut self.data);
+        let s = data.state.as_slice();
+        let time_ns = data.time_ns;
+        evaluate(
+            model,
+            &mut data.ws,
+            data.held,
+            &data.modes,
+            &data.references,
+            self.solver.stabilization,
+            torques_nm,
+            &s[..n],
+            &s[n..2 * n],
+        )
+        .map_err(|_| failure(time_ns, s, &data.ws))?;
+        data.held = Held::Evaluation;
+        Ok(())
+    }
+
+    /// Contacts whose mode no longer holds at the evaluated current state.
+    fn broken_modes(&self) -> Vec<usize> {
+        (0..self.model.contacts().len())
+            .filter(|&c| self.switching_values(c).min() < -SWITCH_TOLERANCE)
+            .collect()
+    }
+
+    /// State, new torques ⇒ modes that hold at this instant (switching at once where a torque
+    /// jump broke one).
+    pub(super) fn settle_modes(&mut self, torques_nm: &[f64], events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+        if !self.model.has_coulomb_friction() {
+            return Ok(());
+        }
+        for _ in 0..=self.model.contacts().len() {
+            self.evaluate_here(torques_nm)?;
+            let broken = self.broken_modes();
+            if broken.is_empty() {
+                self.check_painleve(torques_nm)?;
+                return Ok(());
+            }
+            self.switch_modes(&broken, torques_nm, events)?;
+        }
+        Err(self.chattering(0))
+    }
+
+    /// The candidate `h` after the step's start is the current state (factored) ⇒ unchanged
+    /// when every mode holds there; else the state at the first switch inside the step, with
+    /// the new modes. Returns the time advanced.
+    pub(super) fn locate_switches(
+        &mut self,
+        h: f64,
+        torques_nm: &[f64],
+        events: &mut Vec<PlantEvent>,
+    ) -> Result<f64, StepError> {
+        self.evaluate_here(torques_nm)?;
+        let broken = self.broken_modes();
+        if broken.is_empty() {
+            self.check_painleve(torques_nm)?;
+            self.data.switching.elapsed_s += h;
+            return Ok(h);
+        }
+        // φ(τ) = the smallest switching value of the broken contacts, τ after the start:
+        // φ(0) ≥ −tolerance, φ(h) < −tolerance. Illinois (regula falsi that halves the value
+        // at a kept end) on φ = 0 keeps a bracket and converges superlinearly.
+        let phi = |plant: &Plant| {
+            broken
+                .iter()
+                .map(|&c| plant.switching_values(c).min())
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut hi = (h, phi(self));
+        let mut best = self.data.state.clone();
+        self.trial(0.0, torques_nm)?;
+        let mut lo = (0.0, phi(self));
+        if lo.1 <= 0.0 {
+            best.copy_from(&self.data.state);
+            hi = lo;
+        }
+        let mut kept_side = 0i8;
+        for _ in 0..LOCATION_TRIALS {
+            if hi.0 - lo.0 <= LOCATION_RESOLUTION * h || hi.1 > -SWITCH_TOLERANCE || hi.0 == 0.0 {
+                break;
+            }
+            let mut tau = hi.0 - hi.1 * (hi.0 - lo.0) / (hi.1 - lo.1);
+            if !(tau > lo.0 && tau < hi.0) {
+                tau = 0.5 * (lo.0 + hi.0);
+            }
+            self.trial(tau, torques_nm)?;
+            let value = phi(self);
+            if value < 0.0 {
+                hi = (tau, value);
+                best.copy_from(&self.data.state);
+                if kept_side == -1 {
+                    lo.1 *= 0.5;
+                }
+                kept_side = -1;
+            } else {
+                lo = (tau, value);
+                if kept_side == 1 {
+                    hi.1 *= 0.5;
+                }
+                kept_side = 1;
+            }
+        }
+        // The switch is at `hi.0` (just past φ = 0): the state there, evaluated, switched.
+        self.data.state.copy_from(&best);
+        self.data.held = Held::Nothing;
+        self.factor_here()?;
+        self.evaluate_here(torques_nm)?;
+        self.data.switching.elapsed_s += hi.0;
+        let switching: Vec<usize> = broken
+            .into_iter()
+            .filter(|&c| self.switching_values(c).min() < 0.0)
+            .collect();
+        self.switch_modes(&switching, torques_nm, events)?;
+        Ok(hi.0)
+    }
+
+    /// The step's start ⇒ the current state is the start advanced by `tau`, evaluated.
+    fn trial(&mut self, tau: f64, torques_nm: &[f64]) -> Result<(), StepError> {
+        let start = self.data.switching.start.clone();
+        self.data.state.copy_from(&start);
+        self.data.held = Held::Nothing;
+        if tau > 0.0 {
+            let next = match self.solver.integrator {
+                IntegratorSpec::Rk4 { .. } => self.rk4_step(tau, torques_nm)?,
+                IntegratorSpec::Adaptive {
+                    relative_tolerance,
+                    absolute_tolerance,
+                } => {
+                    let mut dopri5 = std::mem::take(&mut self.data.dopri5);
+                    let attempt = {
+                        let mut f = self.derivative_fn(torques_nm);
+                        dopri5.attempt(&start, tau, relative_tolerance, absolute_tolerance, &mut f)
+                    };
+                    self.data.dopri5 = dopri5;
+                    attempt?.0
+                }
+            };
+            // `rk4_step` remembered its own start: the same state.
+            self.data.state = next;
+            self.data.held = Held::Nothing;
+        }
+        self.factor_here()?;
+        self.evaluate_here(torques_nm)
+    }
+
+    /// Current position ⇒ its factors, or the step error of a failed factorisation.
+    fn factor_here(&mut self) -> Result<(), StepError> {
+        let time_ns = self.data.time_ns;
+        self.factor_at_state()
+            .map_err(|_| failure(time_ns, self.data.state.as_slice(), &self.data.ws))
+    }
+
+    /// Evaluated current state and the contacts whose mode broke ⇒ their next modes (events
+    /// pushed), factored for them. Rules in `friction.rs`.
+    fn switch_modes(&mut self, broken: &[usize], torques_nm: &[f64], events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+        let time_ns = self.data.switching.event_time_ns();
+        for &c in broken {
+            self.data.switching.switches[c] += 1;
+            if self.data.switching.switches[c] > MAX_SWITCHES_PER_PERIOD {
+                return Err(self.chattering(c));
+            }
+            let contact = self.model.contacts()[c].clone();
+            let Friction::Coulomb {
+                static_coefficient, ..
+            } = contact.friction
+            else {
+                continue;
+            };
+            let finger = self.model.fingers()[contact.finger].name.clone();
+            let values = self.switching_values(c);
+            let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
+            match self.data.modes[c] {
+                ContactMode::Off => {}
+                ContactMode::Stick => {
+                    self.data.modes[c] = ContactMode::Slip {
+                        direction: -friction::sign(lambda),
+                        normal_sign: friction::sign(f),
+                    };
+                    events.push(PlantEvent::SlipStarted {
+                        finger,
+                        time_ns,
+                        friction_cone_ratio: lambda.abs() / (static_coefficient * f.abs()),
+                        normal_force_n: f,
+                    });
+                }
+                ContactMode::Slip {
+                    direction,
+                    normal_sign,
+                } if values.normal_sign.is_some_and(|v| v < 0.0) => {
+                    self.data.modes[c] = ContactMode::Slip {
+                        direction,
+                        normal_sign: -normal_sign,
+                    };
+                }
+                ContactMode::Slip { .. } => {
+                    // The slip velocity reached zero: stick if the force that takes is inside
+                    // the static cone, else slide the way that force cannot stop.
+                    self.data.modes[c] = ContactMode::Stick;
+                    self.factor_here()?;
+                    self.evaluate_here(torques_nm)?;
+                    let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
+                    if lambda.abs() <= static_coefficient * f.abs() {
+                        self.end_slip_impulse()?;
+                        events.push(PlantEvent::SlipStopped { finger, time_ns });
+                    } else {
+                        self.data.modes[c] = ContactMode::Slip {
+                            direction: -friction::sign(lambda),
+                            normal_sign: friction::sign(f),
+                        };
+                    }
+                }
+            }
+        }
+        self.data.held = Held::Nothing;
+        self.factor_here()?;
+        self.evaluate_here(torques_nm)?;
+        self.check_painleve(torques_nm)
+    }
+
+    /// A contact that just stuck at `v_t ≈ 0` ⇒ velocities on its rolling row (the tiny
+    /// tangential impulse's energy counted as impact loss).
+    fn end_slip_impulse(&mut self) -> Result<(), StepError> {
+        let before = self.kinetic_energy();
+        let time_ns = self.data.time_ns;
+        self.project_velocities()
+            .map_err(|_| StepError::SingularConstraints { time_ns })?;
+        self.data.impact_loss_j += before - self.kinetic_energy();
+        Ok(())
+    }
+
+    /// Evaluated current state ⇒ an error unless every slipping rigid tip's normal force
+    /// answers its own row positively for both signs of `f` (`friction.rs`, Painlevé).
+    fn check_painleve(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
+        let rigid_slipping: Vec<usize> = (0..self.model.contacts().len())
+            .filter(|&c| matches!(self.model.contacts()[c].law, ContactLaw::Rigid) && self.data.modes[c].is_slip())
+            .collect();
+        for c in rigid_slipping {
+            for flip in [false, true] {
+                let saved = self.data.modes[c];
+                if let (true, ContactMode::Slip { direction, normal_sign }) = (flip, saved) {
+                    self.data.modes[c] = ContactMode::Slip {
+                        direction,
+                        normal_sign: -normal_sign,
+                    };
+                    self.factor_here()?;
+                }
+                let ws = &self.data.ws;
+                let row = ws
+                    .rows
+                    .iter()
+                    .position(|r| r.contact == c && r.kind == RowKind::Normal)
+                    .expect("a rigid contact always has its normal row");
+                let response = dynamics::own_response(ws, row);
+                if flip {
+                    self.data.modes[c] = saved;
+                    self.factor_here()?;
+                    self.evaluate_here(torques_nm)?;
+                }
+                if response <= 0.0 {
+                    let contact = &self.model.contacts()[c];
+                    let kinetic_coefficient = match contact.friction {
+                        Friction::Coulomb {
+                            kinetic_coefficient, ..
+                        } => kinetic_coefficient,
+                        Friction::Ideal => 0.0,
+                    };
+                    return Err(StepError::Painleve {
+                        finger: self.model.fingers()[contact.finger].name.clone(),
+                        time_s: self.data.switching.event_time_s(),
+                        kinetic_coefficient,
+                        problem: if flip {
+                            "two consistent motions (its normal force could take either sign)"
+                        } else {
+                            "no consistent motion (its normal force answers its own row negatively)"
+                        },
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn chattering(&self, c: usize) -> StepError {
+        let contact = &self.model.contacts()[c];
+        StepError::FrictionChattering {
+            finger: self.model.fingers()[contact.finger].name.clone(),
+            time_s: self.data.switching.event_time_s(),
+            switches: self.data.switching.switches[c],
+        }
+    }
+}
