@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use handsim_plant::kinematics::FingerKinematics;
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, FingerSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 use nalgebra::DVector;
 

@@ -266,10 +266,9 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     for (c, contact) in model.contacts().iter().enumerate() {
         if matches!(contact.law, ContactLaw::Rigid) {
             let tangential_coupling = match modes[c] {
-                ContactMode::Slip {
-                    direction,
-                    normal_sign,
-                } => friction::slip_force_n(contact.friction, normal_sign, direction),
+                ContactMode::Slip { direction, normal_sign } => {
+                    normal_sign * friction::slip_force_n(contact.friction, 1.0, direction)
+                }
                 _ => 0.0,
             };
             coupled |= tangential_coupling != 0.0;

@@ -84,10 +84,7 @@ pub fn switching_value(
     tangential_force_n: f64,
     slip_velocity_m_per_s: f64,
 ) -> Option<f64> {
-    let Friction::Coulomb {
-        static_coefficient, ..
-    } = friction
-    else {
+    let Friction::Coulomb { static_coefficient, .. } = friction else {
         return None;
     };
     match mode {
@@ -148,7 +145,10 @@ mod tests {
         assert!(v.abs() < 1e-15, "{v}");
         assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 0.9, 0.0).unwrap() > 0.0);
         assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 1.1, 0.0).unwrap() < 0.0);
-        assert_eq!(switching_value(ContactMode::Stick, Friction::Ideal, 2.0, 9.0, 0.0), None);
+        assert_eq!(
+            switching_value(ContactMode::Stick, Friction::Ideal, 2.0, 9.0, 0.0),
+            None
+        );
     }
 
     #[test]

@@ -49,7 +49,9 @@ pub enum ModelError {
         kinetic: f64,
         static_coefficient: f64,
     },
-    #[error("{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")")]
+    #[error(
+        "{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")"
+    )]
     KineticWithIdeal { key: String },
 }
 

@@ -429,7 +429,8 @@ impl Plant {
                     Friction::Coulomb { .. } => {
                         let n = self.model.dof();
                         let velocity = &self.data.state.as_slice()[n..2 * n];
-                        let rate = dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, velocity);
+                        let rate =
+                            dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, velocity);
                         ContactMode::Slip {
                             direction: friction::sign(rate),
                             normal_sign: 1.0,
@@ -547,6 +548,7 @@ impl Plant {
             return Err(InitError::ProjectionFailed { residual_m: residual });
         }
         self.take_rolling_references();
+        self.start_sliding_contacts();
         let velocity_violation = {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
@@ -564,6 +566,26 @@ impl Plant {
             velocity_change: (self.data.state.rows(n, n) - before.rows(n, n)).norm(),
         };
         Ok(())
+    }
+
+    /// Initial velocities ⇒ Coulomb contacts whose material points slide start in slip (the
+    /// others stick; an ideal contact's sliding is an inconsistent initial state).
+    fn start_sliding_contacts(&mut self) {
+        let n = self.model.dof();
+        let velocity = &self.data.state.as_slice()[n..2 * n];
+        for (c, contact) in self.model.contacts().iter().enumerate() {
+            if matches!(contact.friction, Friction::Ideal) {
+                continue;
+            }
+            let row = &self.data.ws.contacts[c].rolling;
+            let rate = dynamics::contact_row_rate(&self.model, contact.finger, row, velocity);
+            if rate.abs() > INITIAL_VELOCITY_TOLERANCE_M_PER_S {
+                self.data.modes[c] = ContactMode::Slip {
+                    direction: friction::sign(rate),
+                    normal_sign: 1.0,
+                };
+            }
+        }
     }
 
     fn take_rolling_references(&mut self) {

@@ -7,8 +7,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use handsim_schemas::{
-    ContactMode, ContactTruth, Description, EnergyTruth, Event, FingerDescription, FinishReason, GroundTruth, ObjectGeometry,
-    ObjectKind, ObjectTruth, ResidualTruth, Sensors, TipTruth,
+    ContactMode, ContactTruth, Description, EnergyTruth, Event, FingerDescription, FinishReason, GroundTruth,
+    ObjectGeometry, ObjectKind, ObjectTruth, ResidualTruth, Sensors, TipTruth,
 };
 use handsim_view::viewer::{FinishReport, RunViewer, ViewerError, ViewerOptions, ViewerSinks};
 use serde_json::Value;

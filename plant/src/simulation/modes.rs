@@ -96,7 +96,11 @@ impl Plant {
         let rigid = matches!(contact.law, ContactLaw::Rigid);
         Values {
             tangential: friction::switching_value(modes[c], contact.friction, f, lambda, rate),
-            normal_sign: if rigid { friction::normal_sign_value(modes[c], f) } else { None },
+            normal_sign: if rigid {
+                friction::normal_sign_value(modes[c], f)
+            } else {
+                None
+            },
         }
     }
 
@@ -258,7 +262,12 @@ impl Plant {
 
     /// Evaluated current state and the contacts whose mode broke ⇒ their next modes (events
     /// pushed), factored for them. Rules in `friction.rs`.
-    fn switch_modes(&mut self, broken: &[usize], torques_nm: &[f64], events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+    fn switch_modes(
+        &mut self,
+        broken: &[usize],
+        torques_nm: &[f64],
+        events: &mut Vec<PlantEvent>,
+    ) -> Result<(), StepError> {
         let time_ns = self.data.switching.event_time_ns();
         for &c in broken {
             self.data.switching.switches[c] += 1;
@@ -266,10 +275,7 @@ impl Plant {
                 return Err(self.chattering(c));
             }
             let contact = self.model.contacts()[c].clone();
-            let Friction::Coulomb {
-                static_coefficient, ..
-            } = contact.friction
-            else {
+            let Friction::Coulomb { static_coefficient, .. } = contact.friction else {
                 continue;
             };
             let finger = self.model.fingers()[contact.finger].name.clone();
@@ -289,10 +295,7 @@ impl Plant {
                         normal_force_n: f,
                     });
                 }
-                ContactMode::Slip {
-                    direction,
-                    normal_sign,
-                } if values.normal_sign.is_some_and(|v| v < 0.0) => {
+                ContactMode::Slip { direction, normal_sign } if values.normal_sign.is_some_and(|v| v < 0.0) => {
                     self.data.modes[c] = ContactMode::Slip {
                         direction,
                         normal_sign: -normal_sign,

@@ -538,8 +538,8 @@ fn json_schemas_list_the_required_fields() {
 
     // Nested definitions are in `$defs`, with their required fields too.
     let defs = &schemas["ground_truth"]["$defs"];
-    assert_eq!(required(&defs["ContactTruth"]).len(), 11);
-    assert_eq!(required(&defs["EnergyTruth"]).len(), 8);
+    assert_eq!(required(&defs["ContactTruth"]).len(), 13);
+    assert_eq!(required(&defs["EnergyTruth"]).len(), 9);
     let defs = &schemas["description"]["$defs"];
     assert_eq!(
         required(&defs["FingerDescription"]),

@@ -8,8 +8,8 @@ use handsim_plant::model::{Face, Object};
 use handsim_plant::report::{ContactReport, EnergyReport, Mode, ObjectReport, ResidualReport, TipReport};
 use handsim_plant::{Model, Plant, PlantEvent, StepReport};
 use handsim_schemas::{
-    Command, ContactMode, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, GroundTruth, ObjectGeometry, ObjectKind,
-    ObjectTruth, ResidualTruth, Sensors, Space, State, TipTruth,
+    Command, ContactMode, ContactTruth, Description, EnergyTruth, Event, FaceGeometry, GroundTruth, ObjectGeometry,
+    ObjectKind, ObjectTruth, ResidualTruth, Sensors, Space, State, TipTruth,
 };
 
 use crate::kind::describe_fingers;
