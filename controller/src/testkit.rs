@@ -1,7 +1,7 @@
 //! Test support, independent of the laws: the papers' models as specs, tip positions written out
 //! as explicit cos/sin sums, central finite differences, observations.
 
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::ModelSpec;
 
 use crate::{Controller, ControllerError, Observation};
@@ -15,6 +15,7 @@ pub fn link(length_m: f64, com_m: f64, mass_kg: f64, inertia_kgm2: f64) -> LinkS
         viscous_nms_per_rad: 0.0,
         coulomb_nm: 0.0,
         coulomb_gain_s_per_rad: 100.0,
+        radius_m: None,
     }
 }
 
@@ -42,6 +43,7 @@ pub fn paper000_model(gravity: f64) -> ModelSpec {
         (0..4).map(|j| link(T1_L[j], T1_LC[j], T1_M[j], i[j])).collect()
     };
     ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: gravity,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.02, links()),
@@ -90,6 +92,7 @@ pub fn paper001_pivot_model() -> ModelSpec {
         link(0.04, 0.02, 0.015, 2e-6),
     ];
     ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![finger("finger", [0.0, 0.0], true, 0.010, links)],
         object: ObjectSpec::Pivoted {
@@ -107,6 +110,7 @@ pub fn paper001_pivot_model() -> ModelSpec {
 pub fn paper001_pinch_model() -> ModelSpec {
     let links = || vec![link(0.04, 0.02, 0.04, 5.3333e-6), link(0.04, 0.02, 0.04, 5.3333e-6)];
     ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.010, links()),

@@ -4,7 +4,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use handsim_plant::kinematics::FingerKinematics;
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 use nalgebra::DVector;
 
@@ -30,6 +30,7 @@ fn finger(name: &str, base_x: f64, mirrored: bool) -> FingerSpec {
                 viscous_nms_per_rad: 0.0,
                 coulomb_nm: 0.0,
                 coulomb_gain_s_per_rad: 100.0,
+                radius_m: None,
             })
             .collect(),
     }
@@ -37,6 +38,7 @@ fn finger(name: &str, base_x: f64, mirrored: bool) -> FingerSpec {
 
 fn plant(integrator: IntegratorSpec) -> Plant {
     let spec = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 9.81,
         fingers: vec![finger("left", 0.0, true), finger("right", 0.1523, false)],
         object: ObjectSpec::Disc {

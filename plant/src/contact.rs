@@ -95,6 +95,8 @@ pub struct ContactKinematics {
     pub rolling: Row,
     /// `t·(v_obj − v_tip)` of the material points at `P` (exact, whatever form is imposed).
     pub slip_velocity_m_per_s: f64,
+    /// A link contact's distance along its link from the link's joint (0 for a tip).
+    pub along_link_m: f64,
 }
 
 impl ContactKinematics {
@@ -114,6 +116,7 @@ impl ContactKinematics {
             normal: Row::new(finger_dof),
             rolling: Row::new(finger_dof),
             slip_velocity_m_per_s: 0.0,
+            along_link_m: 0.0,
         }
     }
 }

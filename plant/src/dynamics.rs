@@ -15,7 +15,8 @@ use nalgebra::{DMatrix, DVector, Dyn, LU};
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::friction::{self, ContactMode};
 use crate::kinematics::FingerKinematics;
-use crate::model::{ContactLaw, Model, Object};
+use crate::link_contact;
+use crate::model::{ContactKind, ContactLaw, Model, Object};
 use crate::spec::Stabilization;
 
 /// What a constraint row enforces.
@@ -87,7 +88,7 @@ impl Workspace {
         Self {
             fingers: model.fingers().iter().map(FingerKinematics::new).collect(),
             contacts: model
-                .contacts()
+                .all_contacts()
                 .iter()
                 .map(|c| ContactKinematics::new(model.fingers()[c.finger].dof()))
                 .collect(),
@@ -111,8 +112,8 @@ impl Workspace {
             multipliers: DVector::zeros(0),
             dissipated_power_w: 0.0,
             input_power_w: 0.0,
-            slip_force_n: vec![0.0; model.contacts().len()],
-            friction_power_w: vec![0.0; model.contacts().len()],
+            slip_force_n: vec![0.0; model.all_contacts().len()],
+            friction_power_w: vec![0.0; model.all_contacts().len()],
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -156,9 +157,15 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
         kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (c, contact) in model.contacts().iter().enumerate() {
+    for (c, contact) in model.all_contacts().iter().enumerate() {
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
-        contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
+        let out = &mut ws.contacts[c];
+        match contact.kind {
+            ContactKind::Tip => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
+            ContactKind::Link { link, radius_m } => {
+                out.along_link_m = link_contact::evaluate_geometry(model.object(), link, radius_m, kin, &ws.object, out);
+            }
+        }
     }
 }
 
@@ -169,9 +176,32 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         kin.update_rates(finger, &velocity[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (c, contact) in model.contacts().iter().enumerate() {
+    let o = &ws.object;
+    let object_velocity = [o.velocity_in_world.x, o.velocity_in_world.y, o.angular_velocity_rad_per_s];
+    for (c, contact) in model.all_contacts().iter().enumerate() {
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
-        contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, &mut ws.contacts[c]);
+        let out = &mut ws.contacts[c];
+        match contact.kind {
+            ContactKind::Tip => contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, out),
+            ContactKind::Link { link, radius_m } => {
+                let shifted = |tau_s: f64| ObjectState {
+                    position_in_world: o.position_in_world + tau_s * o.velocity_in_world,
+                    angle_rad: o.angle_rad + tau_s * o.angular_velocity_rad_per_s,
+                    ..*o
+                };
+                link_contact::evaluate_rates(
+                    model.object(),
+                    finger,
+                    link,
+                    radius_m,
+                    &position[finger.dofs()],
+                    &velocity[finger.dofs()],
+                    object_velocity,
+                    shifted,
+                    out,
+                );
+            }
+        }
     }
 }
 
@@ -263,7 +293,7 @@ fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64;
 pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     ws.rows.clear();
     let mut coupled = false;
-    for (c, contact) in model.contacts().iter().enumerate() {
+    for (c, contact) in model.all_contacts().iter().enumerate() {
         if matches!(contact.law, ContactLaw::Rigid) {
             let tangential_coupling = match modes[c] {
                 ContactMode::Slip { direction, normal_sign } => {
@@ -293,7 +323,7 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     }
     ws.jacobian_transpose.as_mut_slice().fill(0.0);
     for (i, row) in ws.rows.iter().enumerate() {
-        let contact = &model.contacts()[row.contact];
+        let contact = &model.all_contacts()[row.contact];
         let k = &ws.contacts[row.contact];
         let r = match row.kind {
             RowKind::Rolling => &k.rolling,
@@ -305,7 +335,7 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
         let mut w = ws.jacobian_transpose.clone();
         let mut tangent = vec![0.0; n];
         for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.tangential_coupling != 0.0) {
-            let contact = &model.contacts()[row.contact];
+            let contact = &model.all_contacts()[row.contact];
             scatter_row(model, contact.finger, &ws.contacts[row.contact].rolling, &mut tangent);
             for (w_k, t_k) in column_mut(&mut w, i).iter_mut().zip(&tangent) {
                 *w_k += row.tangential_coupling * t_k;
@@ -406,7 +436,7 @@ pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f
             force[o + 2] = 0.0;
         }
     }
-    for (c, (contact, k)) in model.contacts().iter().zip(&ws.contacts).enumerate() {
+    for (c, (contact, k)) in model.all_contacts().iter().zip(&ws.contacts).enumerate() {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
             add_row_force(model, contact.finger, &k.normal, f, force);
@@ -446,7 +476,7 @@ fn add_row_force(model: &Model, finger: usize, row: &contact::Row, f: f64, force
 /// Multipliers and modes ⇒ contact `c`'s normal force `f` and tangential force `λ` (stick: the
 /// rolling multiplier; slip: the kinetic force; off: none).
 pub fn contact_forces(model: &Model, ws: &Workspace, modes: &[ContactMode], c: usize) -> (f64, f64) {
-    let contact = &model.contacts()[c];
+    let contact = &model.all_contacts()[c];
     let mut normal_force_n = soft_normal_force_n(contact.law, ws.contacts[c].deformation_m);
     let mut tangential_force_n = if modes[c].is_slip() { ws.slip_force_n[c] } else { 0.0 };
     for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
@@ -474,7 +504,7 @@ pub fn contact_row_rate(model: &Model, finger: usize, row: &contact::Row, veloci
 /// Multipliers, modes and `ν̇` ⇒ every contact's slip force (rigid tips: from their normal
 /// multiplier) and the power friction sliding takes, `−λ·v_t`.
 pub fn update_friction_power(model: &Model, modes: &[ContactMode], velocity: &[f64], ws: &mut Workspace) {
-    for (c, contact) in model.contacts().iter().enumerate() {
+    for (c, contact) in model.all_contacts().iter().enumerate() {
         if !modes[c].is_slip() {
             ws.friction_power_w[c] = 0.0;
             continue;
@@ -510,7 +540,7 @@ pub fn apply_torques(model: &Model, torques_nm: &[f64], velocity: &[f64], ws: &m
 
 /// Position-level value of an active holonomic row (0 for a non-holonomic row).
 pub fn row_position(model: &Model, ws: &Workspace, references: &[contact::RollingReference], row: &ActiveRow) -> f64 {
-    let contact = &model.contacts()[row.contact];
+    let contact = &model.all_contacts()[row.contact];
     let k = &ws.contacts[row.contact];
     match row.kind {
         RowKind::Normal => -k.deformation_m,
@@ -535,7 +565,7 @@ pub fn row_rate(ws: &Workspace, i: usize, velocity: &[f64]) -> f64 {
 pub fn row_is_holonomic(model: &Model, row: &ActiveRow) -> bool {
     match row.kind {
         RowKind::Normal => true,
-        RowKind::Rolling => model.contacts()[row.contact].rolling_is_holonomic(),
+        RowKind::Rolling => model.all_contacts()[row.contact].rolling_is_holonomic(),
     }
 }
 
@@ -551,7 +581,7 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
     ws.minv_gt.as_mut_slice().copy_from_slice(directions.as_slice());
     for (j, row) in ws.rows.iter().enumerate() {
         // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
-        let finger = model.contacts()[row.contact].finger;
+        let finger = model.all_contacts()[row.contact].finger;
         let x = column_mut(&mut ws.minv_gt, j);
         solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
         solve_object_mass(model, &ws.object_mass, x);
@@ -715,10 +745,10 @@ pub fn gravity_energy_j(model: &Model, ws: &Workspace) -> f64 {
     fingers + mass * g * ws.object.position_in_world.y
 }
 
-/// Elastic potential `Σ k·δ³/3` of the soft tips (the potential of `f = k·δ²`).
+/// Elastic potential `Σ k·δ³/3` of the soft tip and link contacts (the potential of `f = k·δ²`).
 pub fn elastic_energy_j(model: &Model, ws: &Workspace) -> f64 {
     model
-        .contacts()
+        .all_contacts()
         .iter()
         .zip(&ws.contacts)
         .map(|(c, k)| match c.law {

@@ -20,6 +20,7 @@ pub mod dynamics;
 pub mod friction;
 pub mod integrate;
 pub mod kinematics;
+pub mod link_contact;
 pub mod model;
 pub mod report;
 pub mod simulation;

@@ -7,7 +7,7 @@
 use nalgebra::Vector2;
 use thiserror::Error;
 
-use crate::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ModelSpec, ObjectSpec, RollingForm};
+use crate::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ModelSpec, ObjectSpec, RollingForm};
 
 /// A scenario value the plant cannot simulate. `key` is the path of the offending value in the
 /// scenario (e.g. `model.fingers[1].links[0].mass_kg`).
@@ -53,6 +53,12 @@ pub enum ModelError {
         "{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")"
     )]
     KineticWithIdeal { key: String },
+    #[error("{key} = {radius_m}: a link's capsule radius must be less than the finger's tip radius ({tip_radius_m} m), so that the tip touches first")]
+    LinkRadiusAboveTip {
+        key: String,
+        radius_m: f64,
+        tip_radius_m: f64,
+    },
 }
 
 /// One link of a finger (joint `j` drives link `j`).
@@ -65,6 +71,8 @@ pub struct Link {
     pub viscous_nms_per_rad: f64,
     pub coulomb_nm: f64,
     pub coulomb_gain_s_per_rad: f64,
+    /// Capsule radius for link collisions (0: a segment).
+    pub radius_m: f64,
 }
 
 /// A finger: link `j` points along `β_j = base_link_angle_rad + sign·(q_1 + … + q_j)`.
@@ -92,7 +100,7 @@ impl Finger {
         self.first_dof..self.first_dof + self.links.len()
     }
 
-    fn from_spec(spec: &FingerSpec, key: &str, first_dof: usize) -> Result<Self, ModelError> {
+    fn from_spec(spec: &FingerSpec, key: &str, first_dof: usize, collisions: &CollisionSpec) -> Result<Self, ModelError> {
         finite(&format!("{key}.base_m[0]"), spec.base_m[0])?;
         finite(&format!("{key}.base_m[1]"), spec.base_m[1])?;
         finite(&format!("{key}.base_angle_rad"), spec.base_angle_rad)?;
@@ -119,6 +127,19 @@ impl Finger {
             non_negative(&format!("{k}.viscous_nms_per_rad"), l.viscous_nms_per_rad)?;
             non_negative(&format!("{k}.coulomb_nm"), l.coulomb_nm)?;
             positive(&format!("{k}.coulomb_gain_s_per_rad"), l.coulomb_gain_s_per_rad)?;
+            let radius_key = match l.radius_m {
+                Some(_) => format!("{k}.radius_m"),
+                None => "model.collisions.link_radius_m".to_string(),
+            };
+            let radius_m = l.radius_m.unwrap_or(collisions.link_radius_m);
+            non_negative(&radius_key, radius_m)?;
+            if radius_m >= spec.tip_radius_m {
+                return Err(ModelError::LinkRadiusAboveTip {
+                    key: radius_key,
+                    radius_m,
+                    tip_radius_m: spec.tip_radius_m,
+                });
+            }
             links.push(Link {
                 length_m: l.length_m,
                 com_m: l.com_m,
@@ -127,6 +148,7 @@ impl Finger {
                 viscous_nms_per_rad: l.viscous_nms_per_rad,
                 coulomb_nm: l.coulomb_nm,
                 coulomb_gain_s_per_rad: l.coulomb_gain_s_per_rad,
+                radius_m,
             });
         }
         let (base_link_angle_rad, sign) = if spec.mirrored {
@@ -305,8 +327,19 @@ pub enum Friction {
     },
 }
 
+/// What touches the object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ContactKind {
+    /// The fingertip's hemisphere (one per `[[model.contacts]]` entry).
+    Tip,
+    /// Link `link` of the finger, a capsule of `radius_m`, on the object's outline
+    /// (`[model.collisions] link_object`).
+    Link { link: usize, radius_m: f64 },
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
+    pub kind: ContactKind,
     pub finger: usize,
     pub surface: Surface,
     pub law: ContactLaw,
@@ -329,7 +362,10 @@ pub struct Model {
     gravity_m_per_s2: f64,
     fingers: Vec<Finger>,
     object: Object,
+    /// Tip contacts (model order), then link contacts (finger by finger, link by link).
     contacts: Vec<Contact>,
+    /// Number of tip contacts at the head of `contacts`.
+    tip_contacts: usize,
     /// Index of the object's first coordinate in `ν` (= number of joints).
     object_first_dof: usize,
     /// Length of `ν`.
@@ -357,7 +393,7 @@ impl Model {
                     name: f.name.clone(),
                 });
             }
-            let finger = Finger::from_spec(f, &key, first_dof)?;
+            let finger = Finger::from_spec(f, &key, first_dof, &spec.collisions)?;
             first_dof += finger.dof();
             fingers.push(finger);
         }
@@ -373,10 +409,13 @@ impl Model {
             }
             contacts.push(contact);
         }
+        let tip_contacts = contacts.len();
+        contacts.extend(Self::link_contacts_from_spec(&spec.collisions, &fingers, &object)?);
         let dof = first_dof + object.dof();
         let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
         Ok(Self {
             coulomb,
+            tip_contacts,
             gravity_m_per_s2: spec.gravity_m_per_s2,
             fingers,
             object,
@@ -442,28 +481,9 @@ impl Model {
                 })
             }
         };
-        positive(&format!("{key}.friction_coefficient"), cs.friction_coefficient)?;
-        let kinetic_key = format!("{key}.kinetic_friction_coefficient");
-        let friction = match (cs.friction, cs.kinetic_friction_coefficient) {
-            (FrictionSpec::Ideal, None) => Friction::Ideal,
-            (FrictionSpec::Ideal, Some(_)) => return Err(ModelError::KineticWithIdeal { key: kinetic_key }),
-            (FrictionSpec::Coulomb, kinetic) => {
-                let kinetic = kinetic.unwrap_or(cs.friction_coefficient);
-                positive(&kinetic_key, kinetic)?;
-                if kinetic > cs.friction_coefficient {
-                    return Err(ModelError::KineticAboveStatic {
-                        key: kinetic_key,
-                        kinetic,
-                        static_coefficient: cs.friction_coefficient,
-                    });
-                }
-                Friction::Coulomb {
-                    static_coefficient: cs.friction_coefficient,
-                    kinetic_coefficient: kinetic,
-                }
-            }
-        };
+        let friction = friction_from_spec(key, cs.friction, cs.friction_coefficient, cs.kinetic_friction_coefficient)?;
         Ok(Contact {
+            kind: ContactKind::Tip,
             finger,
             surface,
             law,
@@ -471,6 +491,52 @@ impl Model {
             friction,
             friction_coefficient: cs.friction_coefficient,
         })
+    }
+
+    /// `[model.collisions]` ⇒ one potential contact per link and object (none without object).
+    fn link_contacts_from_spec(
+        collisions: &CollisionSpec,
+        fingers: &[Finger],
+        object: &Object,
+    ) -> Result<Vec<Contact>, ModelError> {
+        let key = "model.collisions";
+        positive(&format!("{key}.stiffness_n_per_m2"), collisions.stiffness_n_per_m2)?;
+        let friction = friction_from_spec(
+            key,
+            collisions.friction,
+            collisions.friction_coefficient,
+            collisions.kinetic_friction_coefficient,
+        )?;
+        if !collisions.link_object || matches!(object, Object::None) {
+            return Ok(Vec::new());
+        }
+        // A link contact uses the object's whole outline; `surface` only keeps the type uniform.
+        let surface = match object {
+            Object::Disc { radius_m, .. } => Surface::Disc { radius_m: *radius_m },
+            Object::Pivoted { face, .. } => Surface::Face(*face),
+            Object::Slab { faces, .. } => Surface::Face(faces[0]),
+            Object::None => unreachable!("checked above"),
+        };
+        Ok(fingers
+            .iter()
+            .enumerate()
+            .flat_map(|(f, finger)| {
+                finger.links.iter().enumerate().map(move |(link, l)| Contact {
+                    kind: ContactKind::Link {
+                        link,
+                        radius_m: l.radius_m,
+                    },
+                    finger: f,
+                    surface,
+                    law: ContactLaw::Soft {
+                        stiffness_n_per_m2: collisions.stiffness_n_per_m2,
+                    },
+                    rolling: RollingForm::Exact,
+                    friction,
+                    friction_coefficient: collisions.friction_coefficient,
+                })
+            })
+            .collect())
     }
 
     /// Gravity along world `−y`, m/s² (0 or more).
@@ -488,8 +554,14 @@ impl Model {
         &self.object
     }
 
-    /// The contacts, in model order.
+    /// The fingertip contacts, in model order.
     pub fn contacts(&self) -> &[Contact] {
+        &self.contacts[..self.tip_contacts]
+    }
+
+    /// Every contact the dynamics handles: the tips' (as [`Model::contacts`]), then each
+    /// link's with the object.
+    pub fn all_contacts(&self) -> &[Contact] {
         &self.contacts
     }
 
@@ -516,7 +588,37 @@ impl Model {
 
     /// The contact made by finger `finger`, if any.
     pub fn contact_of(&self, finger: usize) -> Option<usize> {
-        self.contacts.iter().position(|c| c.finger == finger)
+        self.contacts().iter().position(|c| c.finger == finger)
+    }
+}
+
+/// A contact's friction keys (under `key`) ⇒ its law, or the offending value.
+fn friction_from_spec(
+    key: &str,
+    friction: FrictionSpec,
+    static_coefficient: f64,
+    kinetic: Option<f64>,
+) -> Result<Friction, ModelError> {
+    positive(&format!("{key}.friction_coefficient"), static_coefficient)?;
+    let kinetic_key = format!("{key}.kinetic_friction_coefficient");
+    match (friction, kinetic) {
+        (FrictionSpec::Ideal, None) => Ok(Friction::Ideal),
+        (FrictionSpec::Ideal, Some(_)) => Err(ModelError::KineticWithIdeal { key: kinetic_key }),
+        (FrictionSpec::Coulomb, kinetic) => {
+            let kinetic_coefficient = kinetic.unwrap_or(static_coefficient);
+            positive(&kinetic_key, kinetic_coefficient)?;
+            if kinetic_coefficient > static_coefficient {
+                return Err(ModelError::KineticAboveStatic {
+                    key: kinetic_key,
+                    kinetic: kinetic_coefficient,
+                    static_coefficient,
+                });
+            }
+            Ok(Friction::Coulomb {
+                static_coefficient,
+                kinetic_coefficient,
+            })
+        }
     }
 }
 

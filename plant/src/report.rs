@@ -46,6 +46,10 @@ pub struct TipReport {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct ContactReport {
     pub finger: String,
+    /// `None` for the fingertip's contact; a link contact's link index on `finger`.
+    pub link: Option<usize>,
+    /// A link contact's position along its link from the proximal joint (0 for tips).
+    pub along_link_m: f64,
     /// Rolling is enforced (a soft contact with δ ≤ 0 is lost; rigid contacts never are).
     pub in_contact: bool,
     /// `f`, force of the tip on the object along the normal (positive = pushing).
@@ -173,6 +177,17 @@ pub enum PlantEvent {
         friction_cone_ratio: f64,
         normal_force_n: f64,
     },
+    /// A link of this finger touched the object (its contact is soft, with friction).
+    LinkContactStarted {
+        finger: String,
+        /// The link's index (0 = proximal).
+        link: usize,
+        time_ns: u64,
+        /// Where along the link, from its joint.
+        along_link_m: f64,
+    },
+    /// That link no longer touches the object.
+    LinkContactEnded { finger: String, link: usize, time_ns: u64 },
     /// A slipping contact's slip velocity reached zero with the sticking force inside the
     /// static cone: it sticks again.
     SlipStopped { finger: String, time_ns: u64 },

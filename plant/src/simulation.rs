@@ -12,11 +12,12 @@
 use nalgebra::DVector;
 use thiserror::Error;
 
+use crate::collision::{self, ObjectOutline};
 use crate::contact::{self, RollingReference};
 use crate::dynamics::{self, Workspace};
 use crate::friction::{self, ContactMode};
 use crate::integrate;
-use crate::model::{ContactLaw, Friction, Model};
+use crate::model::{ContactKind, ContactLaw, Friction, Model};
 use crate::report::{ContactReport, EnergyReport, ObjectReport, PlantEvent, ResidualReport, StepReport, TipReport};
 
 mod modes;
@@ -166,9 +167,17 @@ impl Plant {
                 step: 0,
                 time_ns: 0,
                 state,
-                modes: vec![ContactMode::Stick; model.contacts().len()],
-                references: vec![RollingReference::default(); model.contacts().len()],
-                pulling: vec![false; model.contacts().len()],
+                // Tips start sticking, links apart (until the initial state says otherwise).
+                modes: model
+                    .all_contacts()
+                    .iter()
+                    .map(|c| match c.kind {
+                        ContactKind::Tip => ContactMode::Stick,
+                        ContactKind::Link { .. } => ContactMode::Off,
+                    })
+                    .collect(),
+                references: vec![RollingReference::default(); model.all_contacts().len()],
+                pulling: vec![false; model.all_contacts().len()],
                 link_inside: vec![false; model.fingers().len()],
                 impact_loss_j: 0.0,
                 initial_energy_j: 0.0,
@@ -404,7 +413,7 @@ impl Plant {
     /// (δ > 0, with a new rolling reference); returns (set changed, some contact regained).
     fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
         let (mut changed, mut regained) = (false, false);
-        for (c, contact) in self.model.contacts().iter().enumerate() {
+        for (c, contact) in self.model.all_contacts().iter().enumerate() {
             if !matches!(contact.law, ContactLaw::Soft { .. }) {
                 continue;
             }
@@ -437,14 +446,25 @@ impl Plant {
                         }
                     }
                 };
-                events.push(PlantEvent::ContactRegained {
-                    finger,
-                    time_ns,
-                    impact_loss_j: 0.0,
+                events.push(match contact.kind {
+                    ContactKind::Tip => PlantEvent::ContactRegained {
+                        finger,
+                        time_ns,
+                        impact_loss_j: 0.0,
+                    },
+                    ContactKind::Link { link, .. } => PlantEvent::LinkContactStarted {
+                        finger,
+                        link,
+                        time_ns,
+                        along_link_m: ws.contacts[c].along_link_m,
+                    },
                 });
             } else {
                 self.data.modes[c] = ContactMode::Off;
-                events.push(PlantEvent::ContactLost { finger, time_ns });
+                events.push(match contact.kind {
+                    ContactKind::Tip => PlantEvent::ContactLost { finger, time_ns },
+                    ContactKind::Link { link, .. } => PlantEvent::LinkContactEnded { finger, link, time_ns },
+                });
             }
         }
         (changed, regained)
@@ -475,7 +495,7 @@ impl Plant {
         let n = self.model.dof();
         let any_holonomic = |model: &Model, modes: &[ContactMode]| {
             model
-                .contacts()
+                .all_contacts()
                 .iter()
                 .zip(modes)
                 .any(|(c, m)| matches!(c.law, ContactLaw::Rigid) || (m.is_stick() && c.rolling_is_holonomic()))
@@ -523,9 +543,15 @@ impl Plant {
             let s = self.data.state.as_slice();
             dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
         }
-        for (c, contact) in self.model.contacts().iter().enumerate() {
+        for (c, contact) in self.model.all_contacts().iter().enumerate() {
             let finger = self.model.fingers()[contact.finger].name.clone();
             let deformation_m = self.data.ws.contacts[c].deformation_m;
+            if let ContactKind::Link { .. } = contact.kind {
+                if deformation_m > 0.0 {
+                    self.data.modes[c] = ContactMode::Stick;
+                }
+                continue;
+            }
             match contact.law {
                 ContactLaw::Soft { .. } if deformation_m <= 0.0 => {
                     return Err(InitError::NoDeformation { finger, deformation_m })
@@ -573,7 +599,7 @@ impl Plant {
     fn start_sliding_contacts(&mut self) {
         let n = self.model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
-        for (c, contact) in self.model.contacts().iter().enumerate() {
+        for (c, contact) in self.model.all_contacts().iter().enumerate() {
             if matches!(contact.friction, Friction::Ideal) {
                 continue;
             }
@@ -593,7 +619,7 @@ impl Plant {
         let s = self.data.state.as_slice();
         dynamics::update_kinematics(&self.model, &s[..n], &s[n..2 * n], &mut self.data.ws);
         let ws = &self.data.ws;
-        for (c, contact) in self.model.contacts().iter().enumerate() {
+        for (c, contact) in self.model.all_contacts().iter().enumerate() {
             self.data.references[c] =
                 contact::rolling_reference(contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
         }
@@ -626,18 +652,22 @@ impl Plant {
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
-        if report.contacts.len() != model.contacts().len() {
+        if report.contacts.len() != model.all_contacts().len() {
             report.contacts = model
-                .contacts()
+                .all_contacts()
                 .iter()
                 .map(|c| ContactReport {
                     finger: model.fingers()[c.finger].name.clone(),
+                    link: match c.kind {
+                        ContactKind::Tip => None,
+                        ContactKind::Link { link, .. } => Some(link),
+                    },
                     ..ContactReport::default()
                 })
                 .collect();
         }
         let mut residuals = ResidualReport::default();
-        for (c, contact) in model.contacts().iter().enumerate() {
+        for (c, contact) in model.all_contacts().iter().enumerate() {
             let k = &ws.contacts[c];
             let (normal_force_n, tangential_force_n) = dynamics::contact_forces(model, ws, &data.modes, c);
             for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
@@ -680,6 +710,7 @@ impl Plant {
             };
             let out = &mut report.contacts[c];
             out.in_contact = data.modes[c] != ContactMode::Off;
+            out.along_link_m = k.along_link_m;
             out.mode = data.modes[c].report();
             out.friction_work_j = data.state.get(2 * n + 2 + c).copied().unwrap_or(0.0);
             out.normal_force_n = normal_force_n;
@@ -726,9 +757,15 @@ impl Plant {
         report.qdot_rad_per_s.extend_from_slice(&vel[..model.joint_count()]);
         report.object = object;
         report.tips.clear();
-        let clearance = |k: &crate::kinematics::FingerKinematics| match *model.object() {
-            crate::model::Object::Disc { radius_m, .. } => k.links_distance_to(ws.object.position_in_world) - radius_m,
-            _ => f64::INFINITY,
+        let outline = ObjectOutline::from_model(model.object(), &ws.object);
+        let clearance = |k: &crate::kinematics::FingerKinematics| match &outline {
+            Some(outline) => (0..k.dof())
+                .map(|j| {
+                    let (a, b) = collision::link_segment_in_world(k, j);
+                    outline.capsule_proximity(a, b, 0.0).gap_m
+                })
+                .fold(f64::INFINITY, f64::min),
+            None => f64::INFINITY,
         };
         report.tips.extend(ws.fingers.iter().map(|k| TipReport {
             tip_center_in_world_m: k.tip_center_in_world.into(),
@@ -814,7 +851,7 @@ fn evaluate(
 /// contact has Coulomb friction (ideal models keep the papers' state, and so their steps).
 fn state_len(model: &Model) -> usize {
     let friction = if model.has_coulomb_friction() {
-        model.contacts().len()
+        model.all_contacts().len()
     } else {
         0
     };

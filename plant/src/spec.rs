@@ -19,6 +19,67 @@ pub struct ModelSpec {
     /// One entry per finger that touches the object.
     #[serde(default)]
     pub contacts: Vec<ContactSpec>,
+    /// Which bodies collide besides the fingertips with the object (default: links with the
+    /// object, soft and with Coulomb friction).
+    #[serde(default)]
+    pub collisions: CollisionSpec,
+}
+
+/// `[model.collisions]`: contacts of the links, each a capsule (a segment from joint to joint
+/// with a radius), with the object. They are soft (`f = k·δ²` on the penetration `δ`),
+/// unilateral, appear anywhere along a link and have stick–slip Coulomb friction like the
+/// tips' (`friction.rs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSpec {
+    /// Links collide with the object (the papers' plant has no such contact: `false` there).
+    #[serde(default = "yes")]
+    pub link_object: bool,
+    /// Capsule radius of every link that does not give its own `radius_m` (0: a segment).
+    #[serde(default)]
+    pub link_radius_m: f64,
+    /// `k` of the link contacts' normal force `k·δ²`.
+    #[serde(default = "default_link_stiffness")]
+    pub stiffness_n_per_m2: f64,
+    #[serde(default)]
+    pub friction: FrictionSpec,
+    /// Static coefficient μs of the link contacts.
+    #[serde(default = "default_mu")]
+    pub friction_coefficient: f64,
+    /// Kinetic coefficient μk ≤ μs (default: μs).
+    #[serde(default)]
+    pub kinetic_friction_coefficient: Option<f64>,
+}
+
+impl CollisionSpec {
+    /// No collisions but the tips' (the papers' idealised plant).
+    pub fn none() -> Self {
+        Self {
+            link_object: false,
+            ..Self::default()
+        }
+    }
+}
+
+impl Default for CollisionSpec {
+    fn default() -> Self {
+        Self {
+            link_object: true,
+            link_radius_m: 0.0,
+            stiffness_n_per_m2: default_link_stiffness(),
+            friction: FrictionSpec::default(),
+            friction_coefficient: default_mu(),
+            kinetic_friction_coefficient: None,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_link_stiffness() -> f64 {
+    1e6
 }
 
 /// A planar serial chain of revolute joints ending in a hemispherical tip.
@@ -60,6 +121,10 @@ pub struct LinkSpec {
     /// Smoothing gain `D` in `C·tanh(D·q̇)`.
     #[serde(default = "default_coulomb_gain")]
     pub coulomb_gain_s_per_rad: f64,
+    /// Capsule radius for link collisions (default: `model.collisions.link_radius_m`); less
+    /// than the tip radius, so that the tip's hemisphere, not the last link, touches first.
+    #[serde(default)]
+    pub radius_m: Option<f64>,
 }
 
 fn default_coulomb_gain() -> f64 {

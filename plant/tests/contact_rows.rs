@@ -8,7 +8,7 @@ mod common;
 use handsim_plant::contact::{self, ContactKinematics, ObjectState};
 use handsim_plant::kinematics::{perp, FingerKinematics};
 use handsim_plant::model::{Contact, Finger};
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FrictionSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FrictionSpec, ObjectSpec, RollingForm};
 use handsim_plant::{Model, ModelSpec};
 use nalgebra::Vector2;
 
@@ -25,6 +25,7 @@ struct Case {
 
 fn case(object: ObjectSpec, surface: Option<&str>, law: ContactModelSpec, rolling: RollingForm) -> Case {
     let spec = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![common::finger("left", [0.0, 0.0], true, 0.02, common::table1_links())],
         object,

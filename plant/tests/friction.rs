@@ -4,7 +4,7 @@
 //! balance with friction work, and the Painlevé check of a rigid contact.
 
 use handsim_plant::report::{Mode, PlantEvent};
-use handsim_plant::spec::{
+use handsim_plant::spec::{CollisionSpec, 
     ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
 };
 use handsim_plant::{
@@ -53,6 +53,7 @@ fn hanging_finger(name: &str, base_x_m: f64, mirrored: bool) -> FingerSpec {
             viscous_nms_per_rad: 0.0,
             coulomb_nm: 0.0,
             coulomb_gain_s_per_rad: 100.0,
+            radius_m: None,
         }],
     }
 }
@@ -75,6 +76,7 @@ fn coulomb(finger: &str, model: ContactModelSpec) -> ContactSpec {
 fn pinch_model(normal_force_n: f64, gravity_m_per_s2: f64) -> ModelSpec {
     let base_x_m = DISC_RADIUS_M + TIP_RADIUS_M - (normal_force_n / STIFFNESS).sqrt();
     ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2,
         fingers: vec![
             hanging_finger("left", -base_x_m, true),
@@ -299,6 +301,7 @@ fn pusher(psi_rad: f64, mu: f64) -> Plant {
     let tip = [length_m * beta.cos(), length_m * beta.sin()];
     let face_y_m = tip[1] - TIP_RADIUS_M;
     let spec = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![FingerSpec {
             name: "pusher".into(),
@@ -314,6 +317,7 @@ fn pusher(psi_rad: f64, mu: f64) -> Plant {
                 viscous_nms_per_rad: 0.0,
                 coulomb_nm: 0.0,
                 coulomb_gain_s_per_rad: 100.0,
+                radius_m: None,
             }],
         }],
         // Pivot on the face line, 5 cm to the side: turning moves the contact point along the

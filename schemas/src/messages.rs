@@ -214,6 +214,17 @@ pub enum Event {
         friction_cone_ratio: f64,
         normal_force_n: f64,
     },
+    /// A link of this finger touched the object.
+    LinkContactStarted {
+        finger: String,
+        /// The link's index (0 = proximal).
+        link: u32,
+        time_ns: u64,
+        /// Where along the link, from its joint.
+        along_link_m: f64,
+    },
+    /// That link no longer touches the object.
+    LinkContactEnded { finger: String, link: u32, time_ns: u64 },
     /// A slipping contact's slip velocity reached zero with the sticking force inside the cone.
     SlipStopped { finger: String, time_ns: u64 },
     /// A controller's liveliness token appeared (at plant step `k`).
@@ -263,6 +274,8 @@ impl Event {
                 | Event::LinkClear { .. }
                 | Event::SlipStarted { .. }
                 | Event::SlipStopped { .. }
+                | Event::LinkContactStarted { .. }
+                | Event::LinkContactEnded { .. }
         )
     }
 }
@@ -350,6 +363,11 @@ pub struct TipTruth {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
 pub struct ContactTruth {
     pub finger: String,
+    /// `nil` for the fingertip's contact; for a link contact, the link's index (0 = the
+    /// proximal link) on `finger`.
+    pub link: Option<u32>,
+    /// A link contact's position along its link from the link's proximal joint (0 for tips).
+    pub along_link_m: f64,
     /// Rolling is enforced (a soft contact with `δ ≤ 0` is lost).
     pub in_contact: bool,
     /// `f`, force of the tip on the object along the normal (positive = pushing).

@@ -1,5 +1,7 @@
 //! `write_figures` on synthetic runs (two fingers `left`/`right` on a disc: forces converging to
-//! their desired values, α to 0, θ to a target), checked by decoding the PNGs it writes.
+//! their desired values, α to 0, θ to a target; the left tip slips twice, the right one is off
+//! once; a link contact with outlandish values that the figures must ignore), checked by decoding
+//! the PNGs it writes.
 
 use std::collections::HashSet;
 use std::f64::consts::PI;
@@ -7,13 +9,19 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use handsim_schemas::{
-    ContactTruth, Description, EnergyTruth, FingerDescription, GroundTruth, ObjectGeometry, ObjectKind, ObjectTruth,
-    Sensors,
+    ContactMode, ContactTruth, Description, EnergyTruth, FingerDescription, GroundTruth, ObjectGeometry, ObjectKind,
+    ObjectTruth, Sensors,
 };
 use handsim_view::plot::{write_figures, PlotError, SERIES_COLOURS_RGB};
 
 const PERIOD_NS: u64 = 1_000_000;
 const THETA_TARGET_RAD: f64 = -0.2;
+/// The left tip slips over these times [s]; 0.7 s of slip in all.
+const LEFT_SLIP_S: [std::ops::Range<f64>; 2] = [0.5..1.0, 1.8..2.0];
+/// The right tip is off (not touching) over this time [s].
+const RIGHT_OFF_S: std::ops::Range<f64> = 2.2..2.5;
+/// The tip contacts' indices in `GroundTruth::contacts` (a link contact comes first).
+const LEFT_TIP: usize = 1;
 
 fn description(object: ObjectKind) -> Description {
     let finger = |name: &str| FingerDescription {
@@ -47,13 +55,42 @@ fn run(steps: u64, with_object: bool) -> Vec<GroundTruth> {
             let decay = |tau_s: f64| (-t_s / tau_s).exp();
             let f_d_n = 2.5;
             let lambda_d_n = 0.1;
-            let contact = |finger: &str, f_n: f64, lambda_n: f64, alpha_rad: f64| ContactTruth {
-                finger: finger.into(),
+            let contact = |finger: &str, f_n: f64, lambda_n: f64, alpha_rad: f64| {
+                let slipping = finger == "left" && LEFT_SLIP_S.iter().any(|r| r.contains(&t_s));
+                let off = finger == "right" && RIGHT_OFF_S.contains(&t_s);
+                ContactTruth {
+                    finger: finger.into(),
+                    in_contact: !off,
+                    normal_force_n: f_n,
+                    tangential_force_n: lambda_n,
+                    alpha_rad,
+                    // Kinetic over static while slipping; the ratio of the forces otherwise.
+                    friction_cone_ratio: if slipping { 0.75 } else { lambda_n.abs() / (0.8 * f_n) },
+                    slip_velocity_m_per_s: if slipping {
+                        0.02 * (1.0 + (9.0 * t_s).sin())
+                    } else {
+                        0.0
+                    },
+                    mode: match (off, slipping) {
+                        (true, _) => ContactMode::Off,
+                        (false, true) => ContactMode::Slip,
+                        (false, false) => ContactMode::Stick,
+                    },
+                    ..ContactTruth::default()
+                }
+            };
+            // Link 1 of the left finger, listed before the tips: the figures plot tips only.
+            let link_contact = ContactTruth {
+                finger: "left".into(),
+                link: Some(1),
+                along_link_m: 0.03,
                 in_contact: true,
-                normal_force_n: f_n,
-                tangential_force_n: lambda_n,
-                alpha_rad,
-                friction_cone_ratio: lambda_n.abs() / (0.8 * f_n),
+                normal_force_n: 100.0,
+                tangential_force_n: 50.0,
+                alpha_rad: 5.0,
+                friction_cone_ratio: 5.0,
+                slip_velocity_m_per_s: 10.0,
+                mode: ContactMode::Slip,
                 ..ContactTruth::default()
             };
             let theta_rad = THETA_TARGET_RAD + 0.4 * decay(0.6);
@@ -79,6 +116,7 @@ fn run(steps: u64, with_object: bool) -> Vec<GroundTruth> {
                     ..ObjectTruth::default()
                 }),
                 contacts: vec![
+                    link_contact,
                     contact(
                         "left",
                         f_d_n + 1.5 * decay(0.4) * (2.0 * PI * t_s).cos(),
@@ -177,7 +215,7 @@ fn a_grasp_run_gives_every_figure_with_its_curves() {
     let dir = fresh_dir("grasp");
     let figures = write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir).unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
-    assert_eq!(names, ["forces", "alpha", "object", "theta", "energy"]);
+    assert_eq!(names, ["forces", "alpha", "object", "theta", "energy", "slip"]);
     for figure in &figures {
         assert_eq!(figure.path, dir.join(format!("{}.png", figure.name)));
         let image = Image::decode(&figure.path);
@@ -230,18 +268,101 @@ fn a_run_without_object_has_no_object_figure() {
     }
     let figures = write_figures(&description(ObjectKind::None), &truths, &dir).unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
-    assert_eq!(names, ["forces", "alpha", "energy"]);
+    assert_eq!(names, ["forces", "alpha", "energy", "slip"]);
     assert!(!dir.join("object.png").exists());
     assert!(!dir.join("theta.png").exists());
+}
+
+#[test]
+fn a_run_without_contacts_has_no_contact_figures() {
+    let dir = fresh_dir("no_contacts");
+    let mut truths = run(500, true);
+    for t in &mut truths {
+        t.contacts.clear();
+    }
+    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap();
+    let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
+    assert_eq!(names, ["object", "theta", "energy"]);
+    assert!(!dir.join("slip.png").exists());
+}
+
+/// A pixel of the left tip's shading (its blue at low opacity over the white background or the
+/// light-grey grid): neutral grey plus a little blue, far less than the curve itself.
+fn is_left_shade(p: [u8; 3]) -> bool {
+    let blue_over_red = p[2] as i32 - p[0] as i32;
+    (15..=45).contains(&blue_over_red) && p[2] < 250
+}
+
+#[test]
+fn the_slip_figure_shades_the_slip_intervals_and_draws_the_cone_limit() {
+    let dir = fresh_dir("slip");
+    write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir).unwrap();
+    let path = dir.join("slip.png");
+    let size = std::fs::metadata(&path).unwrap().len();
+    assert!(size > 10_000, "slip.png: {size} bytes");
+    let image = Image::decode(&path);
+    assert_eq!((image.width, image.height), (1000, 40 + 2 * 280), "two panels");
+    image.assert_not_blank("slip");
+    let top = 40..40 + 280;
+    let bottom = 40 + 280..image.height;
+    let pixel = |x: u32, y: u32| image.rgb[(y * image.width + x) as usize];
+
+    // The shading: columns mostly tinted with the left tip's colour, in both panels, over the
+    // 0.7 s of slip of a 3 s run (plot area ≈ 880 px wide: ≈ 205 columns).
+    for (panel, rows) in [("top", top.clone()), ("bottom", bottom.clone())] {
+        let shaded_columns = (0..image.width)
+            .filter(|&x| rows.clone().filter(|&y| is_left_shade(pixel(x, y))).count() > 120)
+            .count();
+        assert!(
+            (170..=240).contains(&shaded_columns),
+            "{panel} panel: {shaded_columns} shaded columns"
+        );
+    }
+    // Both tips' curves (apart in the cone-ratio panel; at 0 m/s the right one covers the left
+    // one outside the slips); the right one has a gap (0.3 s off: ≈ 88 columns).
+    let (left, _) = image.extent_px(SERIES_COLOURS_RGB[0], bottom.clone());
+    let (right, _) = image.extent_px(SERIES_COLOURS_RGB[1], bottom.clone());
+    assert!(left > 800, "left tip spans {left} columns");
+    assert!(
+        right > 600 && right + 60 < left,
+        "right tip spans {right} columns, left {left}"
+    );
+    let (right, _) = image.extent_px(SERIES_COLOURS_RGB[1], top.clone());
+    assert!(
+        right > 600 && right < 820,
+        "right tip's slip velocity spans {right} columns"
+    );
+    // The slip velocity rises to its peak while slipping: the curve fills the top panel's height.
+    let (_, rows) = image.extent_px(SERIES_COLOURS_RGB[0], top);
+    assert!(rows > 100, "slip velocity spans {rows} rows");
+    // The cone limit: a dashed black row in the bottom panel (many 6–10 px black dashes).
+    let dashes_in_row = |y: u32| {
+        let mut dashes = 0;
+        let mut run = 0;
+        for x in 0..=image.width {
+            if x < image.width && pixel(x, y) == [0, 0, 0] {
+                run += 1;
+            } else {
+                if (6..=10).contains(&run) {
+                    dashes += 1;
+                }
+                run = 0;
+            }
+        }
+        dashes
+    };
+    let most = bottom.map(dashes_in_row).max().unwrap();
+    assert!(most >= 40, "the dashed cone limit: at most {most} dashes in a row");
 }
 
 #[test]
 fn non_finite_samples_are_skipped_and_leave_the_axis_ranges_alone() {
     let dir = fresh_dir("non_finite");
     let mut truths = run(3000, true);
-    truths[1500].contacts[0].normal_force_n = f64::INFINITY;
-    truths[1600].contacts[0].normal_force_n = f64::NAN;
-    truths[1700].contacts[0].alpha_rad = f64::NEG_INFINITY;
+    truths[1500].contacts[LEFT_TIP].normal_force_n = f64::INFINITY;
+    truths[1600].contacts[LEFT_TIP].normal_force_n = f64::NAN;
+    truths[1700].contacts[LEFT_TIP].alpha_rad = f64::NEG_INFINITY;
+    truths[1800].contacts[LEFT_TIP].friction_cone_ratio = f64::INFINITY;
     truths[10].object.as_mut().unwrap().position_m[0] = f64::NAN;
     // plotters loops forever on an infinite axis range: a hang here must fail, not stall CI.
     let (done, outcome) = std::sync::mpsc::channel();
@@ -251,7 +372,7 @@ fn non_finite_samples_are_skipped_and_leave_the_axis_ranges_alone() {
         .recv_timeout(Duration::from_secs(60))
         .expect("write_figures hung")
         .unwrap();
-    assert_eq!(figures.len(), 5);
+    assert_eq!(figures.len(), 6);
     // An infinite sample in the range would squash the curve into one row (or fail to draw).
     assert_top_series_fills_its_panel(&Image::decode(&dir.join("forces.png")), 2, "forces");
     assert_top_series_fills_its_panel(&Image::decode(&dir.join("alpha.png")), 1, "alpha");
@@ -298,9 +419,9 @@ fn a_long_run_keeps_a_one_step_spike() {
     let dir = fresh_dir("long");
     let mut truths = run(80_000, true);
     // One step of 80 000, after the transient: decimation by stride would likely drop it.
-    truths[54_333].contacts[0].normal_force_n += 3.0;
+    truths[54_333].contacts[LEFT_TIP].normal_force_n += 3.0;
     let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap();
-    assert_eq!(figures.len(), 5);
+    assert_eq!(figures.len(), 6);
     let forces = Image::decode(&dir.join("forces.png"));
     forces.assert_not_blank("forces");
     // The spike is a vertical stroke in the right half of the top panel (the converged curves

@@ -22,6 +22,20 @@ const FORCE_ARROW_M_PER_N: f64 = 0.01;
 /// The round trip of one step is a spike; the series must keep it (window maximum).
 const SPIKE_STEP: u64 = 20;
 const SPIKE_NS: u64 = 1_000_000;
+/// The right tip slips over these steps (sticks otherwise).
+const RIGHT_SLIP_STEPS: std::ops::Range<u64> = 100..200;
+/// The left tip is off (lost) over these steps.
+const LEFT_OFF_STEPS: std::ops::RangeInclusive<u64> = 330..=345;
+/// Link `LINK` of the left finger touches the disc over these steps: sticking, then slipping.
+const LINK: u32 = 2;
+const LINK_STICK_STEPS: std::ops::Range<u64> = 180..240;
+const LINK_SLIP_STEPS: std::ops::Range<u64> = 240..300;
+/// Expected colours (RGBA) of the contact points.
+const TIP_STICK_RGBA: u32 = 0x2ca0_2cff;
+const TIP_SLIP_RGBA: u32 = 0xff7f_0eff;
+const TIP_OFF_RGBA: u32 = 0xa0a0_a0ff;
+const LINK_STICK_RGBA: u32 = 0x0185_71ff;
+const LINK_SLIP_RGBA: u32 = 0xca00_20ff;
 
 /// A finger of the synthetic hand: a planar chain on `base`, link `j` along `β0 + s·(q_1+…+q_j)`.
 struct Finger {
@@ -86,8 +100,16 @@ fn wave(k: u64, period_steps: f64, phase_rad: f64) -> f64 {
     (2.0 * std::f64::consts::PI * k as f64 / period_steps + phase_rad).sin()
 }
 
+/// The tip's slip velocity while the right tip slips.
+fn right_slip_velocity(k: u64) -> f64 {
+    0.02 + 0.01 * wave(k, 80.0, 0.0)
+}
+
 /// A realistic-looking step: fingers swaying, the disc rolling between them, forces around
 /// paper 000's `f_d = 2.5 N`, controller signals from step 1 on (none for step 0, as on the bus).
+/// Friction: the right tip slips over [`RIGHT_SLIP_STEPS`], the left tip is off over
+/// [`LEFT_OFF_STEPS`]; after both tips come the link contacts (links 1 and 2 of each finger),
+/// off except the left finger's link [`LINK`].
 fn ground_truth(k: u64) -> GroundTruth {
     let object = ObjectTruth {
         position_m: [0.075 + 0.002 * wave(k, 300.0, 0.0), 0.18 + 0.003 * wave(k, 250.0, 0.5)],
@@ -107,6 +129,7 @@ fn ground_truth(k: u64) -> GroundTruth {
             gravity_j: 0.2 + 0.01 * wave(k, 300.0, 0.0),
             elastic_j: 5e-3,
             total_j: 0.21,
+            contact_friction_j: 1e-5 * k.saturating_sub(RIGHT_SLIP_STEPS.start).min(100) as f64,
             ..Default::default()
         },
         residuals: ResidualTruth {
@@ -116,6 +139,7 @@ fn ground_truth(k: u64) -> GroundTruth {
         },
         ..Default::default()
     };
+    let mut link_contacts = Vec::new();
     for finger in &FINGERS {
         let q: Vec<f64> = finger
             .q0_rad
@@ -143,9 +167,46 @@ fn ground_truth(k: u64) -> GroundTruth {
             tip_angle_rad: angle,
             link_clearance_m: 0.01,
         });
+        let slipping = finger.name == "right" && RIGHT_SLIP_STEPS.contains(&k);
+        let off = finger.name == "left" && LEFT_OFF_STEPS.contains(&k);
+        let mode = match (off, slipping) {
+            (true, _) => ContactMode::Off,
+            (false, true) => ContactMode::Slip,
+            (false, false) => ContactMode::Stick,
+        };
+        for link in [1, LINK] {
+            let touching = finger.name == "left" && link == LINK;
+            let mode = match touching {
+                true if LINK_STICK_STEPS.contains(&k) => ContactMode::Stick,
+                true if LINK_SLIP_STEPS.contains(&k) => ContactMode::Slip,
+                _ => ContactMode::Off,
+            };
+            let joints = &gt.tips.last().expect("just pushed").joints_in_world_m;
+            let (a, b) = (joints[link as usize], joints[link as usize + 1]);
+            let point = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+            let d = [object.position_m[0] - point[0], object.position_m[1] - point[1]];
+            let norm = d[0].hypot(d[1]);
+            let in_contact = mode != ContactMode::Off;
+            link_contacts.push(ContactTruth {
+                finger: finger.name.into(),
+                link: Some(link),
+                along_link_m: LINKS_M[link as usize] / 2.0,
+                in_contact,
+                normal_force_n: if in_contact { 0.8 } else { 0.0 },
+                tangential_force_n: if in_contact { 0.2 } else { 0.0 },
+                contact_point_in_world_m: point,
+                normal_in_world: [d[0] / norm, d[1] / norm],
+                friction_cone_ratio: if in_contact { 0.2 / (0.8 * 0.8) } else { 0.0 },
+                slip_velocity_m_per_s: if mode == ContactMode::Slip { 0.005 } else { 0.0 },
+                mode,
+                ..Default::default()
+            });
+        }
         gt.contacts.push(ContactTruth {
             finger: finger.name.into(),
-            in_contact: true,
+            link: None,
+            along_link_m: 0.0,
+            in_contact: !off,
             normal_force_n: f,
             tangential_force_n: lambda,
             deformation_m: TIP_RADIUS_M + DISC_RADIUS_M - distance,
@@ -156,12 +217,13 @@ fn ground_truth(k: u64) -> GroundTruth {
                 object.position_m[1] - DISC_RADIUS_M * n[1],
             ],
             normal_in_world: n,
-            friction_cone_ratio: lambda.abs() / (0.8 * f),
-            slip_velocity_m_per_s: 0.0,
-            mode: ContactMode::Stick,
+            friction_cone_ratio: if slipping { 0.9 } else { lambda.abs() / (0.8 * f) },
+            slip_velocity_m_per_s: if slipping { right_slip_velocity(k) } else { 0.0 },
+            mode,
             friction_work_j: 0.0,
         });
     }
+    gt.contacts.extend(link_contacts);
     if k > 0 {
         let (o1, o2) = (gt.tips[0].tip_center_in_world_m, gt.tips[1].tip_center_in_world_m);
         let theta_hat = ((o1[1] - o2[1]) / (o2[0] - o1[0])).atan();
@@ -191,6 +253,16 @@ fn events() -> Vec<Event> {
             finger: "right".into(),
             time_ns: 130 * CONTROL_PERIOD_NS,
             impact_loss_j: 1e-4,
+        },
+        Event::SlipStarted {
+            finger: "right".into(),
+            time_ns: RIGHT_SLIP_STEPS.start * CONTROL_PERIOD_NS,
+            friction_cone_ratio: 1.0,
+            normal_force_n: 2.5,
+        },
+        Event::SlipStopped {
+            finger: "right".into(),
+            time_ns: RIGHT_SLIP_STEPS.end * CONTROL_PERIOD_NS + 250_000,
         },
         Event::RunFinished {
             k: STEPS - 1,
@@ -354,6 +426,23 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
             "/scene/contacts/right/tangential_force:Arrows2D:vectors",
             "/scene/contacts/left/normal_force:Arrows2D:origins",
             "/events:TextLog:text",
+            "/scene/contacts/left/mode:Points2D:colors",
+            "/scene/contacts/left/mode:Points2D:labels",
+            "/scene/contacts/right/mode:Points2D:colors",
+            "/scene/contacts/right/mode:Points2D:positions",
+            "/scene/contacts/right/normal_force:Arrows2D:colors",
+            "/series/contact_mode/left:Scalars:scalars",
+            "/series/contact_mode/right:Scalars:scalars",
+            "/series/slip_velocity/right:Scalars:scalars",
+            "/series/friction_cone/right:Scalars:scalars",
+            "/series/energy/contact_friction:Scalars:scalars",
+            "/scene/link_contacts/left/2:Points2D:colors",
+            "/scene/link_contacts/left/2:Points2D:labels",
+            "/scene/link_contacts/left/2:Points2D:positions",
+            "/scene/link_contacts/left/2:Clear:is_recursive",
+            "/scene/link_contacts/left/2/normal_force:Arrows2D:vectors",
+            "/series/contact_mode/left/link_2:Scalars:scalars",
+            "/series/slip_velocity/left/link_2:Scalars:scalars",
         ],
     );
     assert_eq!(summary["rerun_version"], "0.36.3");
@@ -378,6 +467,9 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
             format!("/series/tangential/{finger}/lambda"),
             format!("/series/alpha/{finger}"),
             format!("/series/friction_cone/{finger}"),
+            format!("/scene/contacts/{finger}/mode"),
+            format!("/series/contact_mode/{finger}"),
+            format!("/series/slip_velocity/{finger}"),
         ] {
             assert_eq!(rows(&path), n, "{path}");
         }
@@ -398,6 +490,7 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
         "/series/energy/gravity",
         "/series/energy/elastic",
         "/series/energy/total",
+        "/series/energy/contact_friction",
         "/series/residuals/position",
         "/series/residuals/velocity",
         "/series/residuals/no_slip",
@@ -457,6 +550,10 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
         assert_eq!(as_u64s(&arrows["step"]), logged, "{key}");
         for (value, &k) in arrows["values"].as_array().unwrap().iter().zip(&logged) {
             let c = &ground_truth(k).contacts[i];
+            if !c.in_contact {
+                assert_eq!(value.as_array().map(Vec::len), Some(0), "{key} k={k}: off, no arrow");
+                continue;
+            }
             let n = c.normal_in_world;
             let t = [-finger.handedness * n[1], finger.handedness * n[0]];
             let expected = [
@@ -480,8 +577,175 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
 
     // Events at their own steps: `contact_lost` at 123.4 ms is step 123.
     let text = &summary["values"]["/events:TextLog:text"];
-    assert_eq!(as_u64s(&text["step"]), [0, 123, 130, STEPS - 1]);
-    assert!(text["values"][1].to_string().contains("ContactLost"), "{text}");
+    assert_eq!(as_u64s(&text["step"]), [0, 100, 123, 130, 200, STEPS - 1]);
+    assert!(text["values"][1].to_string().contains("SlipStarted"), "{text}");
+    assert!(text["values"][2].to_string().contains("ContactLost"), "{text}");
+    assert!(text["values"][4].to_string().contains("SlipStopped"), "{text}");
+
+    assert_friction_entities(&summary, &logged);
+}
+
+/// The values of one logged column, one entry per row (a row's instances as an array).
+fn column<'s>(summary: &'s Value, key: &str) -> (Vec<u64>, &'s Vec<Value>) {
+    let column = &summary["values"][key];
+    let values = column["values"]
+        .as_array()
+        .unwrap_or_else(|| panic!("{key}: not requested"));
+    (as_u64s(&column["step"]), values)
+}
+
+/// One scalar per row.
+fn scalars(summary: &Value, key: &str) -> (Vec<u64>, Vec<f64>) {
+    let (steps, values) = column(summary, key);
+    (steps, values.iter().flat_map(as_f64s).collect())
+}
+
+/// Stick, slip and off: the contact points coloured by mode, the mode, slip-velocity and
+/// friction series, and the link contact drawn only while it touches (then cleared).
+fn assert_friction_entities(summary: &Value, logged: &[u64]) {
+    let entities = summary["entities"].as_object().unwrap();
+    let mode_value = |c: &ContactTruth| match (c.in_contact, c.mode) {
+        (false, _) | (true, ContactMode::Off) => 0.0,
+        (true, ContactMode::Stick) => 1.0,
+        (true, ContactMode::Slip) => 2.0,
+    };
+    for (i, finger) in ["left", "right"].into_iter().enumerate() {
+        let (steps, modes) = scalars(summary, &format!("/series/contact_mode/{finger}:Scalars:scalars"));
+        assert_eq!(steps, logged, "{finger} mode");
+        let expected: Vec<f64> = logged
+            .iter()
+            .map(|&k| mode_value(&ground_truth(k).contacts[i]))
+            .collect();
+        assert_eq!(modes, expected, "{finger} mode: 0 off, 1 stick, 2 slip");
+    }
+    // The right tip slips at the logged steps 102…187, the left one is off at 340.
+    let (_, right_modes) = scalars(summary, "/series/contact_mode/right:Scalars:scalars");
+    assert_eq!(right_modes.iter().filter(|&&m| m == 2.0).count(), 6, "{right_modes:?}");
+    let (_, left_modes) = scalars(summary, "/series/contact_mode/left:Scalars:scalars");
+    assert_eq!(left_modes.iter().filter(|&&m| m == 0.0).count(), 1, "{left_modes:?}");
+
+    let (steps, slip) = scalars(summary, "/series/slip_velocity/right:Scalars:scalars");
+    assert_eq!(steps, logged);
+    let expected: Vec<f64> = logged
+        .iter()
+        .map(|&k| ground_truth(k).contacts[1].slip_velocity_m_per_s)
+        .collect();
+    assert_close(&slip, &expected, "right slip velocity");
+    assert!(slip.iter().any(|&v| v > 0.01), "{slip:?}");
+    let (_, cone) = scalars(summary, "/series/friction_cone/right:Scalars:scalars");
+    let expected: Vec<f64> = logged
+        .iter()
+        .map(|&k| ground_truth(k).contacts[1].friction_cone_ratio)
+        .collect();
+    assert_close(&cone, &expected, "right friction-cone ratio");
+    let (_, work) = scalars(summary, "/series/energy/contact_friction:Scalars:scalars");
+    let expected: Vec<f64> = logged
+        .iter()
+        .map(|&k| ground_truth(k).energy.contact_friction_j)
+        .collect();
+    assert_close(&work, &expected, "contact friction work");
+
+    // Tip points: green sticking, orange slipping, grey off, labelled by mode.
+    let tip_rgba = |c: &ContactTruth| match mode_value(c) {
+        0.0 => TIP_OFF_RGBA,
+        1.0 => TIP_STICK_RGBA,
+        _ => TIP_SLIP_RGBA,
+    };
+    for (i, finger) in ["left", "right"].into_iter().enumerate() {
+        let (steps, colors) = column(summary, &format!("/scene/contacts/{finger}/mode:Points2D:colors"));
+        assert_eq!(steps, logged);
+        let got: Vec<u64> = colors.iter().map(|c| as_u64s(c)[0]).collect();
+        let expected: Vec<u64> = logged
+            .iter()
+            .map(|&k| tip_rgba(&ground_truth(k).contacts[i]).into())
+            .collect();
+        assert_eq!(got, expected, "{finger} contact point colours");
+    }
+    let (steps, labels) = column(summary, "/scene/contacts/left/mode:Points2D:labels");
+    let at_340 = steps.iter().position(|&k| k == 340).unwrap();
+    assert_eq!(labels[at_340], serde_json::json!(["off"]));
+    assert_eq!(labels[0], serde_json::json!(["stick"]));
+    let (steps, positions) = column(summary, "/scene/contacts/right/mode:Points2D:positions");
+    let at_102 = steps.iter().position(|&k| k == 102).unwrap();
+    let p = ground_truth(102).contacts[1].contact_point_in_world_m;
+    let got = as_f64s(&positions[at_102][0]);
+    assert!(
+        (got[0] - p[0]).abs() < 1e-6 && (got[1] + p[1]).abs() < 1e-6,
+        "{got:?} vs {p:?}"
+    );
+    // The force arrows take the mode's colours too: the right normal force differs slipping.
+    let (steps, colors) = column(summary, "/scene/contacts/right/normal_force:Arrows2D:colors");
+    let color_at = |k: u64| colors[steps.iter().position(|&s| s == k).unwrap()].clone();
+    assert_ne!(color_at(102), color_at(85), "slip vs stick normal-force arrow colour");
+    assert_eq!(color_at(85), color_at(204), "stick, before and after the slip");
+
+    // The touching link: drawn from its first logged step in contact (187) to its last (289),
+    // cleared at 306; its mode series from 187 on, its slip velocity while in contact.
+    let touching: Vec<u64> = logged
+        .iter()
+        .copied()
+        .filter(|k| LINK_STICK_STEPS.contains(k) || LINK_SLIP_STEPS.contains(k))
+        .collect();
+    assert_eq!(touching, [187, 204, 221, 238, 255, 272, 289]);
+    let link = format!("/scene/link_contacts/left/{LINK}");
+    let (steps, labels) = column(summary, &format!("{link}:Points2D:labels"));
+    assert_eq!(steps, touching);
+    assert!(
+        labels.iter().all(|l| *l == serde_json::json!(["left link 2"])),
+        "{labels:?}"
+    );
+    let (_, colors) = column(summary, &format!("{link}:Points2D:colors"));
+    let got: Vec<u32> = colors.iter().map(|c| as_u64s(c)[0] as u32).collect();
+    let expected: Vec<u32> = touching
+        .iter()
+        .map(|k| {
+            if LINK_SLIP_STEPS.contains(k) {
+                LINK_SLIP_RGBA
+            } else {
+                LINK_STICK_RGBA
+            }
+        })
+        .collect();
+    assert_eq!(got, expected, "link contact colours");
+    let (_, positions) = column(summary, &format!("{link}:Points2D:positions"));
+    let c = ground_truth(204)
+        .contacts
+        .into_iter()
+        .find(|c| c.finger == "left" && c.link == Some(LINK))
+        .unwrap();
+    let got = as_f64s(&positions[1][0]);
+    let p = c.contact_point_in_world_m;
+    assert!(
+        (got[0] - p[0]).abs() < 1e-6 && (got[1] + p[1]).abs() < 1e-6,
+        "{got:?} vs {p:?}"
+    );
+    let (steps, _) = column(summary, &format!("{link}:Clear:is_recursive"));
+    assert_eq!(steps, [306], "cleared once, when the link leaves the disc");
+    let (steps, _) = column(summary, &format!("{link}/normal_force:Arrows2D:vectors"));
+    assert_eq!(steps, touching);
+    let (steps, modes) = scalars(
+        summary,
+        &format!("/series/contact_mode/left/link_{LINK}:Scalars:scalars"),
+    );
+    assert_eq!(steps, logged[logged.iter().position(|&k| k == 187).unwrap()..]);
+    assert_eq!(modes[..8], [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 0.0]);
+    assert!(modes[7..].iter().all(|&m| m == 0.0), "{modes:?}");
+    let (steps, slip) = scalars(
+        summary,
+        &format!("/series/slip_velocity/left/link_{LINK}:Scalars:scalars"),
+    );
+    assert_eq!(steps, touching);
+    assert_eq!(slip, [0.0, 0.0, 0.0, 0.0, 0.005, 0.005, 0.005]);
+    assert_eq!(entities[&format!("/series/friction_cone/left/link_{LINK}")]["rows"], 7);
+    // Links never in contact draw nothing and make no series; tip entities get one row a step
+    // (link contacts do not land on them).
+    for path in entities.keys() {
+        assert!(
+            !path.starts_with("/scene/link_contacts/right") && !path.contains("link_1"),
+            "{path}: a link that never touches"
+        );
+        assert!(!path.starts_with("/scene/link_contacts/left/1"), "{path}");
+    }
 }
 
 #[test]

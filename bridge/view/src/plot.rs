@@ -1,11 +1,18 @@
 //! `handsim plot`: PNG figures of a run, laid out like the papers' figures (paper 000 §4,
 //! Figs. 6–14: force errors `f_i − f_d,i` and `λ_i − λ_d,i`, internal angles `α_i`, object
 //! coordinates, `θ` against `θ̂`, `Δθ̄`; paper 001 Fig. 4 for raw `f` and `λ`), from the run's
-//! recorded ground truths. Labels write `θ̂` as `θ_hat` and `Δθ̄` as `Δθ_bar`: plotters' `ab_glyph`
-//! text drops glyph bearings, so combining accents land beside their letter.
+//! recorded ground truths; and the tip contacts' Coulomb friction, `slip.png`: the slip velocity
+//! and the friction-cone ratio `|λ|/(μs·f)` of each tip contact over time, the cone's limit 1
+//! dashed, the intervals where a contact slips shaded in its colour, gaps where it is off.
+//! Labels write `θ̂` as `θ_hat` and `Δθ̄` as `Δθ_bar`: plotters' `ab_glyph` text drops glyph
+//! bearings, so combining accents land beside their letter.
 //!
 //! A figure is a table of panels stacked over one shared time axis; a panel is a list of series,
 //! each one value per ground truth, absent where a step lacks it (no object, no such signal).
+//! A figure whose series are all absent is not written (no object: no `object.png`; no
+//! contacts: no `slip.png`).
+//!
+//! Contacts are the fingertips' (`ContactTruth::link` = `nil`); link contacts are not plotted.
 //!
 //! - **Non-finite samples** (an infinite friction-cone ratio, a NaN signal) are skipped: the line
 //!   joins the finite samples around them, and they never reach the axis ranges. A series with
@@ -14,14 +21,18 @@
 //! - **Long runs** are decimated to at most `2·MAX_BUCKETS` points per series: consecutive
 //!   samples are grouped into `MAX_BUCKETS` buckets and each keeps its minimum and maximum (in
 //!   time order), so spikes (impacts, contact loss) survive where a plain stride could drop them.
+//!   A series with gaps (`slip.png`, where a contact is off) is bucketed alike, run by run.
+//! - **Round-off**: the slip-velocity axis spans at least ±1 mm/s, so that a sticking contact's
+//!   ~1e-13 m/s stays a flat line at 0; ticks finer than 1e-6 are written `1.5e-9`.
 //! - **Text** uses DejaVu Sans embedded from `assets/` (licence beside it) through plotters'
 //!   `ab_glyph` renderer: no system font discovery, so figures render alike on every machine.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
-use handsim_schemas::{ContactTruth, Description, GroundTruth, ObjectTruth, Space};
+use handsim_schemas::{ContactMode, ContactTruth, Description, GroundTruth, ObjectTruth, Space};
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 use thiserror::Error;
@@ -44,11 +55,19 @@ const WIDTH_PX: u32 = 1000;
 const PANEL_HEIGHT_PX: u32 = 280;
 const TITLE_HEIGHT_PX: u32 = 40;
 const MAX_BUCKETS: usize = 2000;
+/// Shaded intervals closer than this fraction of the run's span are merged (about a pixel).
+const MERGE_GAP_FRACTION: f64 = 1.0 / WIDTH_PX as f64;
+/// Opacity of a shaded interval.
+const SHADE_ALPHA: f64 = 0.18;
+/// The slip-velocity axis spans at least ±1 mm/s: a sticking contact's round-off stays flat.
+const SLIP_VELOCITY_MIN_SPAN_M_PER_S: f64 = 2e-3;
+/// Tick steps below `10^-MAX_FIXED_DECIMALS` are labelled in scientific notation.
+const MAX_FIXED_DECIMALS: usize = 6;
 
 /// One written figure.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Figure {
-    /// File stem: `forces`, `alpha`, `object`, `theta` or `energy`.
+    /// File stem: `forces`, `alpha`, `object`, `theta`, `energy` or `slip`.
     pub name: &'static str,
     pub path: PathBuf,
 }
@@ -80,7 +99,7 @@ pub enum PlotError {
 }
 
 /// Writes one PNG per figure whose data exist in `truths` (in step order) into `out_dir`
-/// (created if missing): `forces`, `alpha`, `object`, `theta`, `energy`. Time is `time_ns` in
+/// (created if missing): `forces`, `alpha`, `object`, `theta`, `energy`, `slip`. Time is `time_ns` in
 /// seconds. Every series is checked before the first file is written.
 pub fn write_figures(
     description: &Description,
@@ -96,7 +115,7 @@ pub fn write_figures(
     let specs = figure_specs(description, truths);
     for spec in &specs {
         for panel in &spec.panels {
-            if let Some(series) = panel.series.iter().find(|s| s.points.is_empty()) {
+            if let Some(series) = panel.series.iter().find(|s| s.runs.iter().all(Vec::is_empty)) {
                 return Err(PlotError::NoFiniteSample {
                     figure: spec.name,
                     panel: panel.y_label.clone(),
@@ -122,16 +141,35 @@ pub fn write_figures(
         .collect()
 }
 
-/// A curve: its legend label and its finite `(time_s, value)` points, decimated.
+/// A curve: its legend label and its finite `(time_s, value)` points, decimated, in runs drawn
+/// apart (one run unless the curve has gaps); optionally time intervals shaded in its colour.
 struct Series {
     label: String,
-    points: Vec<(f64, f64)>,
+    runs: Vec<Vec<(f64, f64)>>,
+    /// `(label, [start_s, end_s) intervals)`: shaded behind the curves, in its colour.
+    shaded: Option<(String, Vec<Range<f64>>)>,
+}
+
+impl Series {
+    fn points(&self) -> impl Iterator<Item = &(f64, f64)> {
+        self.runs.iter().flatten()
+    }
+
+    fn with_shading(mut self, label: String, intervals: Vec<Range<f64>>) -> Self {
+        self.shaded = Some((label, intervals));
+        self
+    }
 }
 
 struct Panel {
     caption: String,
     y_label: String,
     series: Vec<Series>,
+    /// A horizontal line (dashed, black) at this value, with its legend label; always in range.
+    reference: Option<(f64, String)>,
+    /// The value axis spans at least this much (0: no floor), so that round-off noise around a
+    /// value (a sticking contact's slip velocity, ~1e-13 m/s) is not blown up to the panel.
+    min_span: f64,
 }
 
 impl Panel {
@@ -141,7 +179,19 @@ impl Panel {
             caption: caption.to_owned(),
             y_label: y_label.to_owned(),
             series: series.into_iter().flatten().collect(),
+            reference: None,
+            min_span: 0.0,
         }
+    }
+
+    fn with_min_span(mut self, min_span: f64) -> Self {
+        self.min_span = min_span;
+        self
+    }
+
+    fn with_reference(mut self, value: f64, label: &str) -> Self {
+        self.reference = Some((value, label.to_owned()));
+        self
     }
 }
 
@@ -219,6 +269,30 @@ fn figure_specs(description: &Description, truths: &[GroundTruth]) -> Vec<Figure
                 ],
             )],
         },
+        FigureSpec {
+            name: "slip",
+            title: "Contact slip",
+            panels: vec![
+                slip_panel(
+                    "slip velocity at the tip contacts (shaded: slipping)",
+                    "v_slip [m/s]",
+                    &fingers,
+                    description,
+                    truths,
+                    |c| c.slip_velocity_m_per_s,
+                )
+                .with_min_span(SLIP_VELOCITY_MIN_SPAN_M_PER_S),
+                slip_panel(
+                    "friction-cone ratio (shaded: slipping)",
+                    "|λ|/(μs·f)",
+                    &fingers,
+                    description,
+                    truths,
+                    |c| c.friction_cone_ratio,
+                )
+                .with_reference(1.0, "cone limit |λ| = μs·f"),
+            ],
+        },
     ];
     specs
         .into_iter()
@@ -284,15 +358,73 @@ fn force_panel(component: &ForceComponent, fingers: &[&str], truths: &[GroundTru
     Panel::new(&caption, &y_label, series)
 }
 
+/// One series per finger of a tip-contact quantity, sampled while the contact is on (a gap
+/// where it is off), the intervals where it slips shaded.
+fn slip_panel(
+    caption: &str,
+    y_label: &str,
+    fingers: &[&str],
+    description: &Description,
+    truths: &[GroundTruth],
+    value: fn(&ContactTruth) -> f64,
+) -> Panel {
+    let series = fingers.iter().map(|&finger| {
+        let on = |t: &GroundTruth| {
+            let c = contact(t, finger)?;
+            (mode(c) != ContactMode::Off).then(|| value(c))
+        };
+        series_with_gaps(finger, truths, on).map(|s| {
+            let slipping = slip_intervals_s(description, truths, finger);
+            s.with_shading(format!("{finger} slipping"), slipping)
+        })
+    });
+    Panel::new(caption, y_label, series)
+}
+
+/// The mode, `Off` whenever the contact is not in contact.
+fn mode(contact: &ContactTruth) -> ContactMode {
+    if contact.in_contact {
+        contact.mode
+    } else {
+        ContactMode::Off
+    }
+}
+
+/// The time intervals (s) where `finger`'s tip contact slips: from a slipping step to the next
+/// step (one control period after the last step); intervals closer than `MERGE_GAP_FRACTION` of
+/// the run merged (they would touch on the figure anyway).
+fn slip_intervals_s(description: &Description, truths: &[GroundTruth], finger: &str) -> Vec<Range<f64>> {
+    let span = time_range_s(description, truths);
+    let merge_gap_s = MERGE_GAP_FRACTION * (span.end - span.start);
+    let period_s = seconds(description.control_period_ns.max(1));
+    let mut intervals: Vec<Range<f64>> = Vec::new();
+    for (i, truth) in truths.iter().enumerate() {
+        if contact(truth, finger).map(mode) != Some(ContactMode::Slip) {
+            continue;
+        }
+        let start_s = seconds(truth.time_ns);
+        let end_s = truths
+            .get(i + 1)
+            .map_or(start_s + period_s, |next| seconds(next.time_ns));
+        match intervals.last_mut() {
+            Some(last) if start_s - last.end <= merge_gap_s => last.end = last.end.max(end_s),
+            _ => intervals.push(start_s..end_s),
+        }
+    }
+    intervals
+}
+
 fn signal(truth: &GroundTruth, name: &str) -> Option<f64> {
     truth.signals.iter().find(|(n, _)| n == name).map(|&(_, v)| v)
 }
 
+/// `finger`'s tip contact (link contacts, `link` ≠ `nil`, are not plotted).
 fn contact<'t>(truth: &'t GroundTruth, finger: &str) -> Option<&'t ContactTruth> {
-    truth.contacts.iter().find(|c| c.finger == finger)
+    truth.contacts.iter().find(|c| c.finger == finger && c.link.is_none())
 }
 
-/// `None` when no step has a value; otherwise the finite samples (possibly none), decimated.
+/// `None` when no step has a value; otherwise the finite samples (possibly none), decimated, in
+/// one run (the line joins across steps without a value).
 fn series(label: &str, truths: &[GroundTruth], value: impl Fn(&GroundTruth) -> Option<f64>) -> Option<Series> {
     let mut present = false;
     let points: Vec<(f64, f64)> = truths
@@ -306,7 +438,40 @@ fn series(label: &str, truths: &[GroundTruth], value: impl Fn(&GroundTruth) -> O
         .collect();
     present.then(|| Series {
         label: label.to_owned(),
-        points: decimate(points),
+        runs: vec![decimate(points)],
+        shaded: None,
+    })
+}
+
+/// As [`series`], but a step without a value ends a run: the line has a gap there (non-finite
+/// samples are still skipped and joined across). Decimated as one series: the buckets are as
+/// long as for [`series`], and never straddle a gap.
+fn series_with_gaps(
+    label: &str,
+    truths: &[GroundTruth],
+    value: impl Fn(&GroundTruth) -> Option<f64>,
+) -> Option<Series> {
+    let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+    let mut present = false;
+    for t in truths {
+        match value(t) {
+            Some(v) => {
+                present = true;
+                if v.is_finite() {
+                    runs.last_mut().expect("never empty").push((seconds(t.time_ns), v));
+                }
+            }
+            None if runs.last().is_some_and(|r| !r.is_empty()) => runs.push(Vec::new()),
+            None => {}
+        }
+    }
+    runs.retain(|r| !r.is_empty());
+    let samples: usize = runs.iter().map(Vec::len).sum();
+    let bucket_len = bucket_len(samples);
+    present.then(|| Series {
+        label: label.to_owned(),
+        runs: runs.into_iter().map(|r| decimate_by(r, bucket_len)).collect(),
+        shaded: None,
     })
 }
 
@@ -316,10 +481,25 @@ fn seconds(time_ns: u64) -> f64 {
 
 /// Min/max per bucket (see the module docs): at most `2·MAX_BUCKETS` points, extremes kept.
 fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    if points.len() <= 2 * MAX_BUCKETS {
+    let bucket_len = bucket_len(points.len());
+    decimate_by(points, bucket_len)
+}
+
+/// Samples per bucket for a series of `samples` samples: 1 (no decimation) up to
+/// `2·MAX_BUCKETS` samples.
+fn bucket_len(samples: usize) -> usize {
+    if samples <= 2 * MAX_BUCKETS {
+        1
+    } else {
+        samples.div_ceil(MAX_BUCKETS)
+    }
+}
+
+/// Min/max per bucket of `bucket_len` samples (all of them for `bucket_len` 1).
+fn decimate_by(points: Vec<(f64, f64)>, bucket_len: usize) -> Vec<(f64, f64)> {
+    if bucket_len <= 1 {
         return points;
     }
-    let bucket_len = points.len().div_ceil(MAX_BUCKETS);
     points
         .chunks(bucket_len)
         .flat_map(|bucket| {
@@ -359,18 +539,36 @@ fn value_range(values: impl Iterator<Item = f64>) -> Range<f64> {
     (min - margin)..(max + margin)
 }
 
+/// `range`, widened about its middle to span at least `min_span`.
+fn at_least(range: Range<f64>, min_span: f64) -> Range<f64> {
+    let missing = min_span - (range.end - range.start);
+    if missing > 0.0 {
+        (range.start - missing / 2.0)..(range.end + missing / 2.0)
+    } else {
+        range
+    }
+}
+
 fn extent(values: impl Iterator<Item = f64>) -> (f64, f64) {
     values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
 
 /// Tick labels with the decimals the tick step needs (plotters' steps are 1, 2 or 5·10^m and at
-/// least a tenth of the range), rounding noise at zero printed as "0", not "-0.0".
+/// least a tenth of the range), rounding noise at zero printed as "0", not "-0.0"; steps finer
+/// than `MAX_FIXED_DECIMALS` decimals in scientific notation (`1.5e-9`).
 fn tick_label(range: &Range<f64>) -> impl Fn(&f64) -> String {
     let step = (range.end - range.start) / 10.0;
-    let decimals = (-step.log10().floor()).clamp(0.0, 12.0) as usize;
+    // Capped: a degenerate step (log10(0) = −∞) must not ask for endless decimals.
+    let decimals = (-step.log10().floor()).clamp(0.0, 17.0) as usize;
     move |&v| {
         let v = if v.abs() < 1e-6 * step { 0.0 } else { v };
-        format!("{v:.decimals$}")
+        if decimals <= MAX_FIXED_DECIMALS {
+            format!("{v:.decimals$}")
+        } else if v == 0.0 {
+            "0".to_owned()
+        } else {
+            format!("{v:.1e}")
+        }
     }
 }
 
@@ -400,15 +598,18 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
     time_range_s: Range<f64>,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let values = panel.series.iter().flat_map(|s| s.points.iter().map(|&(_, v)| v));
-    let value_range = value_range(values);
+    let values = panel.series.iter().flat_map(|s| s.points().map(|&(_, v)| v));
+    let value_range = at_least(
+        value_range(values.chain(panel.reference.as_ref().map(|&(v, _)| v))),
+        panel.min_span,
+    );
     let (time_label, value_label) = (tick_label(&time_range_s), tick_label(&value_range));
     let mut chart = ChartBuilder::on(area)
         .caption(format!("({letter}) {}", panel.caption), (FONT_FAMILY, 18))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(90)
-        .build_cartesian_2d(time_range_s, value_range)?;
+        .build_cartesian_2d(time_range_s.clone(), value_range.clone())?;
     chart
         .configure_mesh()
         .x_desc("t [s]")
@@ -417,20 +618,53 @@ fn draw_panel<DB: DrawingBackend>(
         .y_label_formatter(&value_label)
         .label_style((FONT_FAMILY, 14))
         .draw()?;
-    for (series, &(r, g, b)) in panel.series.iter().zip(SERIES_COLOURS_RGB.iter().cycle()) {
+    let colours = || panel.series.iter().zip(SERIES_COLOURS_RGB.iter().cycle());
+    let mut legend_entries = 0;
+    // Behind everything else: the shaded intervals, then the reference line.
+    for (series, &(r, g, b)) in colours() {
+        let Some((label, intervals)) = series.shaded.as_ref().filter(|(_, i)| !i.is_empty()) else {
+            continue;
+        };
+        let shade = RGBColor(r, g, b).mix(SHADE_ALPHA).filled();
+        let (low, high) = (value_range.start, value_range.end);
+        chart
+            .draw_series(
+                intervals
+                    .iter()
+                    .map(|i| Rectangle::new([(i.start, low), (i.end, high)], shade)),
+            )?
+            .label(label.as_str())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 24, y + 6)], shade));
+        legend_entries += 1;
+    }
+    if let Some((value, label)) = &panel.reference {
+        let style = BLACK.stroke_width(1);
+        let line = [(time_range_s.start, *value), (time_range_s.end, *value)];
+        chart
+            .draw_series([DashedPathElement::new(line, 8, 5, style)])?
+            .label(label.as_str())
+            .legend(move |(x, y)| DashedPathElement::new([(x, y), (x + 24, y)], 5, 3, style));
+        legend_entries += 1;
+    }
+    for (series, &(r, g, b)) in colours() {
         let style = RGBColor(r, g, b).stroke_width(2);
         // Segment by segment: plotters polygonises a wide polyline as a whole, and that polygon
-        // collapses at a one-sample spike (which decimation keeps on purpose).
-        let drawn = match series.points[..] {
-            [point] => chart.draw_series([Circle::new(point, 3, style.filled())])?,
-            _ => chart.draw_series(series.points.windows(2).map(|pair| PathElement::new(pair, style)))?,
-        };
-        drawn
+        // collapses at a one-sample spike (which decimation keeps on purpose). A run of one
+        // point is a dot.
+        let segments = series.runs.iter().flat_map(|run| run.windows(2));
+        chart
+            .draw_series(segments.map(|pair| PathElement::new(pair, style)))?
             .label(series.label.as_str())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
+        let dots = series.runs.iter().filter_map(|run| match run[..] {
+            [point] => Some(Circle::new(point, 3, style.filled())),
+            _ => None,
+        });
+        chart.draw_series(dots)?;
+        legend_entries += 1;
     }
     // A lone series is named by the axis label already.
-    if panel.series.len() > 1 {
+    if legend_entries > 1 {
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -468,5 +702,22 @@ mod tests {
         assert!(kept.contains(&(spike_at as f64, 50.0)));
         assert!(kept.contains(&(7.0, -50.0)));
         assert!(kept.windows(2).all(|w| w[0].0 < w[1].0), "time order lost");
+    }
+
+    #[test]
+    fn round_off_noise_gets_a_floor_on_the_axis_and_readable_ticks() {
+        // A sticking contact's slip velocity: noise around 0.
+        let noise = value_range([-2e-13, 3e-13].into_iter());
+        let floored = at_least(noise.clone(), SLIP_VELOCITY_MIN_SPAN_M_PER_S);
+        assert!((floored.end - floored.start - 2e-3).abs() < 1e-12, "{floored:?}");
+        assert!(floored.start < -9e-4 && floored.end > 9e-4, "{floored:?}");
+        assert_eq!(at_least(0.0..1.0, 2e-3), 0.0..1.0, "wide enough already");
+        // Without the floor, ticks 1e-14 apart: scientific, not a row of zeros.
+        let label = tick_label(&noise);
+        assert_eq!(label(&1.5e-13), "1.5e-13");
+        assert_eq!(label(&0.0), "0");
+        let label = tick_label(&(0.0..0.04));
+        assert_eq!(label(&0.015), "0.015");
+        assert_eq!(label(&0.0), "0.000");
     }
 }

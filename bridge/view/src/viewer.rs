@@ -38,9 +38,17 @@
 //! | `scene/fingers/<name>/tip` | `LineStrips2D` | the hemispherical tip (half circle of radius `tip_radius_m` around the tip centre, facing along the last link, closed by its diameter) |
 //! | `scene/object` | `LineStrips2D` | disc outline and/or flat faces (segments [`FACE_LENGTH_TIP_RADII`] tip radii long, centred on the foot of the face normal) |
 //! | `scene/object/mark` | `LineStrips2D` | orientation mark: object origin → rim (disc) or one face half-length, along the object angle |
-//! | `scene/contacts/<name>/normal_force` | `Arrows2D` | `f·n` at the contact point: force of the tip on the object, `n` from the tip into the object; empty while not in contact |
-//! | `scene/contacts/<name>/tangential_force` | `Arrows2D` | `λ·t`, `t = s·n⊥` (`s`: the finger's handedness, inferred from the link angles, see below); empty while not in contact or while `s` is unknown |
+//! | `scene/contacts/<name>/mode` | `Points2D` | the tip's contact point, coloured and labelled by its tangential mode: green `stick`, orange `slip`, grey `off` |
+//! | `scene/contacts/<name>/normal_force` | `Arrows2D` | `f·n` at the contact point: force of the tip on the object, `n` from the tip into the object; dark green while sticking, dark orange while slipping; empty while not in contact |
+//! | `scene/contacts/<name>/tangential_force` | `Arrows2D` | `λ·t`, `t = s·n⊥` (`s`: the finger's handedness, inferred from the link angles, see below); light green while sticking, light orange while slipping; empty while not in contact or while `s` is unknown |
+//! | `scene/link_contacts/<name>/<j>` | `Points2D` | the contact point of link `j` (0 = proximal) of the finger with the object, labelled `<name> link <j>`: a larger marker, teal while sticking, crimson while slipping |
+//! | `scene/link_contacts/<name>/<j>/normal_force` | `Arrows2D` | that contact's `f·n` (dark teal / dark crimson) |
+//! | `scene/link_contacts/<name>/<j>/tangential_force` | `Arrows2D` | that contact's `λ·t` (light teal / orange-red) |
 //! | `scene/theta_hat` | `LineStrips2D` | paper 000's `θ̂` line: first finger's tip centre → second finger's tip centre (`θ̂ = atan((y1 − y2)/(x2 − x1))` is its clockwise angle) |
+//!
+//! A link contact's entities exist from the first logged step where the link touches the object;
+//! they are cleared (`Clear`, recursive, on `scene/link_contacts/<name>/<j>`) at the first logged
+//! step where it no longer does, so only contacts in contact are drawn.
 //!
 //! Force arrows are `force_arrow_m_per_n` metres per newton ([`ViewerOptions`], default
 //! [`DEFAULT_FORCE_ARROW_M_PER_N`]). The handedness `s` is not in the [`Description`]; it is
@@ -57,11 +65,17 @@
 //! | `series/tangential/<name>/lambda` | contact `tangential_force_n` [N] |
 //! | `series/tangential/<name>/lambda_d` | signal `lambda_d_<name>_n` [N] |
 //! | `series/alpha/<name>` | contact `alpha_rad` [rad] |
-//! | `series/friction_cone/<name>` | contact `friction_cone_ratio` (`|λ|/(μ·f)`) |
+//! | `series/friction_cone/<name>` | contact `friction_cone_ratio` (`|λ|/(μs·f)`) |
+//! | `series/contact_mode/<name>` | the tip contact's mode: 0 off, 1 stick, 2 slip |
+//! | `series/slip_velocity/<name>` | contact `slip_velocity_m_per_s` [m/s] |
+//! | `series/contact_mode/<name>/link_<j>` | link `j`'s contact mode (0, 1, 2), from its first contact on |
+//! | `series/slip_velocity/<name>/link_<j>` | link `j`'s `slip_velocity_m_per_s` [m/s], while in contact |
+//! | `series/friction_cone/<name>/link_<j>` | link `j`'s `friction_cone_ratio`, while in contact |
 //! | `series/object/theta_cw` | `−object.angle_rad` [rad]: the papers' clockwise `θ` |
 //! | `series/object/theta_hat_cw` | signal `theta_hat_rad` [rad] (clockwise by construction) |
 //! | `series/object/delta_theta_bar_cw` | signal `delta_theta_bar_rad` [rad] (`θ̂ − θ_d`, clockwise) |
 //! | `series/energy/{kinetic,gravity,elastic,total}` | `energy.*_j` [J] |
+//! | `series/energy/contact_friction` | `energy.contact_friction_j` [J]: work taken by sliding friction at the contacts |
 //! | `series/residuals/position` | `residuals.position_max_m` [m] |
 //! | `series/residuals/velocity` | `residuals.velocity_max_m_per_s` [m/s] |
 //! | `series/residuals/no_slip` | `residuals.no_slip_max_m_per_s` [m/s] |
@@ -659,11 +673,13 @@ fn event_time_and_level(event: &Event) -> (EventTime, &'static str) {
         Event::ContactLost { time_ns, .. }
         | Event::ContactPulling { time_ns, .. }
         | Event::LinkInsideObject { time_ns, .. }
-        | Event::SlipStarted { time_ns, .. } => (Ns(*time_ns), TextLogLevel::WARN),
+        | Event::SlipStarted { time_ns, .. }
+        | Event::LinkContactStarted { time_ns, .. } => (Ns(*time_ns), TextLogLevel::WARN),
         Event::ContactRegained { time_ns, .. }
         | Event::ContactPushing { time_ns, .. }
         | Event::LinkClear { time_ns, .. }
-        | Event::SlipStopped { time_ns, .. } => (Ns(*time_ns), TextLogLevel::INFO),
+        | Event::SlipStopped { time_ns, .. }
+        | Event::LinkContactEnded { time_ns, .. } => (Ns(*time_ns), TextLogLevel::INFO),
         Event::SwapRefused { k, .. }
         | Event::DeadlineMissed { k, .. }
         | Event::CommandRejected { k, .. }

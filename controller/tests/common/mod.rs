@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use handsim_controller::{build, Controller, ControllerSpec, Observation};
-use handsim_plant::spec::{
+use handsim_plant::spec::{CollisionSpec, 
     ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
 };
 use handsim_plant::{InitialSpec, Model, ModelSpec, Plant, SolverSpec, StepReport};
@@ -16,6 +16,7 @@ pub fn link(length_m: f64, com_m: f64, mass_kg: f64, inertia_kgm2: f64) -> LinkS
         viscous_nms_per_rad: 0.0,
         coulomb_nm: 0.0,
         coulomb_gain_s_per_rad: 100.0,
+        radius_m: None,
     }
 }
 
@@ -46,6 +47,7 @@ pub const PAPER000_RIGHT_BASE_X_M: f64 = 0.152_3;
 /// Paper 000 §4.1–4.2: two Table 1 fingers, disc M = 0.1 kg, I = 2e-3, R = 0.05, k = 10000, r = 0.02.
 pub fn paper000(gravity: f64, rolling: RollingForm) -> (ModelSpec, InitialSpec) {
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: gravity,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.02, table1_links()),
@@ -101,6 +103,7 @@ pub fn paper001_pivot() -> (ModelSpec, InitialSpec) {
         link(0.04, 0.02, 0.015, 2e-6),
     ];
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![finger("finger", [0.0, 0.0], true, 0.010, links)],
         object: ObjectSpec::Pivoted {
@@ -125,6 +128,7 @@ pub fn paper001_pivot() -> (ModelSpec, InitialSpec) {
 pub fn paper001_pinch() -> (ModelSpec, InitialSpec) {
     let links = || vec![link(0.04, 0.02, 0.04, 5.3333e-6), link(0.04, 0.02, 0.04, 5.3333e-6)];
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.010, links()),

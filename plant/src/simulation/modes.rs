@@ -40,7 +40,7 @@ impl Switching {
             start: DVector::zeros(0),
             period_start_ns: 0,
             elapsed_s: 0.0,
-            switches: vec![0; model.contacts().len()],
+            switches: vec![0; model.all_contacts().len()],
         }
     }
 
@@ -88,7 +88,7 @@ impl Plant {
     /// State with evaluated multipliers ⇒ contact `c`'s switching values.
     fn switching_values(&self, c: usize) -> Values {
         let (model, ws, modes) = (&self.model, &self.data.ws, &self.data.modes);
-        let contact = &model.contacts()[c];
+        let contact = &model.all_contacts()[c];
         let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
         let n = model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
@@ -128,7 +128,7 @@ impl Plant {
 
     /// Contacts whose mode no longer holds at the evaluated current state.
     fn broken_modes(&self) -> Vec<usize> {
-        (0..self.model.contacts().len())
+        (0..self.model.all_contacts().len())
             .filter(|&c| self.switching_values(c).min() < -SWITCH_TOLERANCE)
             .collect()
     }
@@ -139,7 +139,7 @@ impl Plant {
         if !self.model.has_coulomb_friction() {
             return Ok(());
         }
-        for _ in 0..=self.model.contacts().len() {
+        for _ in 0..=self.model.all_contacts().len() {
             self.evaluate_here(torques_nm)?;
             let broken = self.broken_modes();
             if broken.is_empty() {
@@ -274,7 +274,7 @@ impl Plant {
             if self.data.switching.switches[c] > MAX_SWITCHES_PER_PERIOD {
                 return Err(self.chattering(c));
             }
-            let contact = self.model.contacts()[c].clone();
+            let contact = self.model.all_contacts()[c].clone();
             let Friction::Coulomb { static_coefficient, .. } = contact.friction else {
                 continue;
             };
@@ -340,8 +340,8 @@ impl Plant {
     /// Evaluated current state ⇒ an error unless every slipping rigid tip's normal force
     /// answers its own row positively for both signs of `f` (`friction.rs`, Painlevé).
     fn check_painleve(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
-        let rigid_slipping: Vec<usize> = (0..self.model.contacts().len())
-            .filter(|&c| matches!(self.model.contacts()[c].law, ContactLaw::Rigid) && self.data.modes[c].is_slip())
+        let rigid_slipping: Vec<usize> = (0..self.model.all_contacts().len())
+            .filter(|&c| matches!(self.model.all_contacts()[c].law, ContactLaw::Rigid) && self.data.modes[c].is_slip())
             .collect();
         for c in rigid_slipping {
             for flip in [false, true] {
@@ -366,7 +366,7 @@ impl Plant {
                     self.evaluate_here(torques_nm)?;
                 }
                 if response <= 0.0 {
-                    let contact = &self.model.contacts()[c];
+                    let contact = &self.model.all_contacts()[c];
                     let kinetic_coefficient = match contact.friction {
                         Friction::Coulomb {
                             kinetic_coefficient, ..
@@ -390,7 +390,7 @@ impl Plant {
     }
 
     fn chattering(&self, c: usize) -> StepError {
-        let contact = &self.model.contacts()[c];
+        let contact = &self.model.all_contacts()[c];
         StepError::FrictionChattering {
             finger: self.model.fingers()[contact.finger].name.clone(),
             time_s: self.data.switching.event_time_s(),

@@ -1,7 +1,7 @@
 //! Models of the papers, built in code for the physics tests.
 #![allow(dead_code)]
 
-use handsim_plant::spec::{ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
 use handsim_plant::{InitialSpec, ModelSpec};
 
 /// Paper 000 Table 1: one 4-link finger.
@@ -19,6 +19,7 @@ pub fn table1_links() -> Vec<LinkSpec> {
             viscous_nms_per_rad: 0.0,
             coulomb_nm: 0.0,
             coulomb_gain_s_per_rad: 100.0,
+            radius_m: None,
         })
         .collect()
 }
@@ -42,6 +43,7 @@ pub const PAPER000_RIGHT_BASE_X_M: f64 = 0.152_3;
 /// k = 10000, r = 0.02.
 pub fn paper000(gravity: f64, rolling: RollingForm) -> (ModelSpec, InitialSpec) {
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: gravity,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.02, table1_links()),
@@ -83,6 +85,7 @@ pub fn single_finger(gravity: f64, viscous: f64) -> (ModelSpec, InitialSpec) {
         l.viscous_nms_per_rad = viscous;
     }
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: gravity,
         fingers: vec![FingerSpec {
             base_angle_rad: -std::f64::consts::FRAC_PI_2,
@@ -111,6 +114,7 @@ fn rods(lengths: &[f64], masses: &[f64]) -> Vec<LinkSpec> {
             viscous_nms_per_rad: 0.0,
             coulomb_nm: 0.0,
             coulomb_gain_s_per_rad: 100.0,
+            radius_m: None,
         })
         .collect()
 }
@@ -131,6 +135,7 @@ fn rigid(finger: &str, surface: Option<&str>) -> ContactSpec {
 /// Paper 001 §2, Tables 1–2: a 3-DoF finger on a pivoted object with a flat face.
 pub fn paper001_pivoted() -> (ModelSpec, InitialSpec) {
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![finger(
             "finger",
@@ -159,6 +164,7 @@ pub fn paper001_pivoted() -> (ModelSpec, InitialSpec) {
 /// Paper 001 §5, Tables 5–6: two 2-DoF fingers pinching a slab of width 0.03 m.
 pub fn paper001_pinching() -> (ModelSpec, InitialSpec) {
     let model = ModelSpec {
+        collisions: CollisionSpec::none(),
         gravity_m_per_s2: 0.0,
         fingers: vec![
             finger("left", [0.0, 0.0], true, 0.010, rods(&[0.04; 2], &[0.04; 2])),

@@ -231,6 +231,8 @@ fn ground_truth() -> GroundTruth {
         }],
         contacts: vec![ContactTruth {
             finger: "left".into(),
+            link: None,
+            along_link_m: 0.0,
             in_contact: true,
             normal_force_n: 2.5,
             tangential_force_n: 0.1,
@@ -538,7 +540,7 @@ fn json_schemas_list_the_required_fields() {
 
     // Nested definitions are in `$defs`, with their required fields too.
     let defs = &schemas["ground_truth"]["$defs"];
-    assert_eq!(required(&defs["ContactTruth"]).len(), 13);
+    assert_eq!(required(&defs["ContactTruth"]).len(), 15);
     assert_eq!(required(&defs["EnergyTruth"]).len(), 9);
     let defs = &schemas["description"]["$defs"];
     assert_eq!(

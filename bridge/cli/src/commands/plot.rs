@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use crate::exit::Exit;
 
 /// Plot a recorded run (run.mcap) as PNG figures in the layout of the papers' figures
-/// (force errors, α_i, object coordinates and θ, Δθ̄, energies).
+/// (force errors, α_i, object coordinates and θ, Δθ̄, energies), and the tip contacts' slip
+/// velocity and friction-cone ratio with their slip intervals (slip.png).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The log.

@@ -1,5 +1,6 @@
 //! The planar plant's trajectory columns: report + torques + signals ⇒ one row.
 
+use handsim_plant::model::ContactKind;
 use handsim_plant::{Model, StepReport};
 
 use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout};
@@ -37,8 +38,8 @@ pub struct Layout {
     columns: Vec<String>,
     /// Joints per finger, model order.
     joints: Vec<usize>,
-    /// The object is a disc: per-finger link clearance columns.
-    disc: bool,
+    /// There is an object: per-finger link clearance columns.
+    clearance: bool,
     has_object: bool,
     contacts: usize,
     controller_signals: Vec<String>,
@@ -93,18 +94,19 @@ pub const RESIDUAL_COLUMNS: [&str; 3] = [
 impl Layout {
     /// Columns: `step`, `t_s`; per finger `<f>.q<j>_rad`…, `<f>.qdot<j>_rad_per_s`…,
     /// `<f>.tau<j>_nm`… (the torque the controller commanded), `<f>.tip_x_m`, `<f>.tip_y_m`,
-    /// `<f>.link_clearance_m` (disc objects only);
-    /// the object (when there is one); per contact [`CONTACT_COLUMNS`]; energies; residuals;
-    /// `controller.<name>` per controller signal.
+    /// `<f>.link_clearance_m` (with an object);
+    /// the object (when there is one); per tip contact `<f>.` + [`CONTACT_COLUMNS`], per link
+    /// contact `<f>.link<j>.` + [`CONTACT_COLUMNS`] (`j` from 0 at the base); energies;
+    /// residuals; `controller.<name>` per controller signal.
     pub fn new(model: &Model, controller_signals: &[String]) -> Self {
         let mut columns = vec!["step".to_string(), "t_s".to_string()];
-        let disc = matches!(model.object(), handsim_plant::model::Object::Disc { .. });
+        let clearance = !matches!(model.object(), handsim_plant::model::Object::None);
         for f in model.fingers() {
             let n = f.dof();
             columns.extend(joint_columns(&f.name, n));
             columns.push(format!("{}.tip_x_m", f.name));
             columns.push(format!("{}.tip_y_m", f.name));
-            if disc {
+            if clearance {
                 columns.push(format!("{}.link_clearance_m", f.name));
             }
         }
@@ -112,9 +114,12 @@ impl Layout {
         if has_object {
             columns.extend(OBJECT_COLUMNS.iter().map(|c| c.to_string()));
         }
-        for c in model.contacts() {
-            let finger = &model.fingers()[c.finger].name;
-            columns.extend(CONTACT_COLUMNS.iter().map(|k| format!("{finger}.{k}")));
+        for c in model.all_contacts() {
+            let prefix = match c.kind {
+                ContactKind::Tip => model.fingers()[c.finger].name.clone(),
+                ContactKind::Link { link, .. } => format!("{}.link{link}", model.fingers()[c.finger].name),
+            };
+            columns.extend(CONTACT_COLUMNS.iter().map(|k| format!("{prefix}.{k}")));
         }
         columns.extend(ENERGY_COLUMNS.iter().map(|c| c.to_string()));
         columns.extend(RESIDUAL_COLUMNS.iter().map(|c| c.to_string()));
@@ -122,9 +127,9 @@ impl Layout {
         Self {
             columns,
             joints: model.fingers().iter().map(|f| f.dof()).collect(),
-            disc,
+            clearance,
             has_object,
-            contacts: model.contacts().len(),
+            contacts: model.all_contacts().len(),
             controller_signals: controller_signals.to_vec(),
         }
     }
@@ -162,7 +167,7 @@ impl RowLayout for Layout {
             let centre = tip.map_or([f64::NAN; 2], |t| t.tip_center_in_world_m);
             put(centre[0]);
             put(centre[1]);
-            if self.disc {
+            if self.clearance {
                 put(tip.map_or(f64::NAN, |t| t.link_clearance_m));
             }
             first += n;

@@ -197,6 +197,22 @@ pub fn event(e: &PlantEvent) -> Event {
             normal_force_n,
         },
         PlantEvent::SlipStopped { finger, time_ns } => Event::SlipStopped { finger, time_ns },
+        PlantEvent::LinkContactStarted {
+            finger,
+            link,
+            time_ns,
+            along_link_m,
+        } => Event::LinkContactStarted {
+            finger,
+            link: link as u32,
+            time_ns,
+            along_link_m,
+        },
+        PlantEvent::LinkContactEnded { finger, link, time_ns } => Event::LinkContactEnded {
+            finger,
+            link: link as u32,
+            time_ns,
+        },
     }
 }
 
@@ -247,6 +263,8 @@ fn tip_truth((t, joints_in_world_m): (&TipReport, Vec<[f64; 2]>)) -> TipTruth {
 fn contact_truth(c: &ContactReport) -> ContactTruth {
     ContactTruth {
         finger: c.finger.clone(),
+        link: c.link.map(|l| l as u32),
+        along_link_m: c.along_link_m,
         in_contact: c.in_contact,
         normal_force_n: c.normal_force_n,
         tangential_force_n: c.tangential_force_n,

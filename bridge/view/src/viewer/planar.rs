@@ -1,20 +1,61 @@
 //! The planar scene: ground truths of a planar plant ⇒ the 2-D scene and the series listed in
-//! the [module doc of the viewer](super) (fingers, tips, object, force arrows, `θ̂`; forces, α,
-//! object angle, energies, residuals).
+//! the [module doc of the viewer](super) (fingers, tips, object, contact points and force arrows
+//! coloured by tangential mode, link contacts, `θ̂`; forces, α, contact modes, slip velocities,
+//! friction-cone ratios, object angle, energies, residuals).
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use handsim_schemas::{ContactTruth, Description, GroundTruth, ObjectGeometry};
+use handsim_schemas::{ContactMode, ContactTruth, Description, GroundTruth, ObjectGeometry};
 use rerun::blueprint::{Blueprint, Spatial2DView};
-use rerun::{Arrows2D, EntityPath, LineStrips2D, Points2D, Radius, RecordingStream};
+use rerun::{Arrows2D, Clear, EntityPath, LineStrips2D, Points2D, Radius, RecordingStream};
 
 use super::{
     layout, log, rgb, Scene, Series, ViewerError, CIRCLE_SEGMENTS, FACE_LENGTH_TIP_RADII, FINGER_COLORS,
     HANDEDNESS_MIN_JOINT_RAD, HANDEDNESS_TOLERANCE_RAD, HEMISPHERE_SEGMENTS, JOINT_RADIUS_UI, LINE_RADIUS_UI,
-    NORMAL_FORCE_COLOR, OBJECT_COLOR, TANGENTIAL_FORCE_COLOR,
+    OBJECT_COLOR,
 };
 
 const THETA_HAT_COLOR: [u8; 3] = [30, 30, 30];
+/// Marker radius of a tip's contact point.
+const TIP_CONTACT_RADIUS_UI: f32 = 4.0;
+/// Marker radius of a link's contact point: larger, so that a link contact stands out.
+const LINK_CONTACT_RADIUS_UI: f32 = 6.0;
+
+/// The colours of a contact's point and force arrows in one tangential mode.
+#[derive(Clone, Copy)]
+struct ModeColors {
+    point: [u8; 3],
+    normal: [u8; 3],
+    tangential: [u8; 3],
+}
+
+/// Tip contacts: greens while sticking, oranges while slipping, grey when off.
+const TIP_STICK: ModeColors = ModeColors {
+    point: [44, 160, 44],
+    normal: [0, 109, 44],
+    tangential: [116, 196, 118],
+};
+const TIP_SLIP: ModeColors = ModeColors {
+    point: [255, 127, 14],
+    normal: [217, 72, 1],
+    tangential: [253, 174, 107],
+};
+const TIP_OFF: ModeColors = ModeColors {
+    point: [160, 160, 160],
+    normal: [160, 160, 160],
+    tangential: [200, 200, 200],
+};
+/// Link contacts: teals while sticking, crimsons while slipping (never drawn off).
+const LINK_STICK: ModeColors = ModeColors {
+    point: [1, 133, 113],
+    normal: [1, 102, 94],
+    tangential: [128, 205, 193],
+};
+const LINK_SLIP: ModeColors = ModeColors {
+    point: [202, 0, 32],
+    normal: [165, 0, 38],
+    tangential: [244, 109, 67],
+};
 
 /// What the planar scene draws, and its series.
 pub(super) struct PlanarScene {
@@ -24,7 +65,7 @@ pub(super) struct PlanarScene {
     theta: Series,
     theta_hat: Series,
     delta_theta_bar: Series,
-    energy: [Series; 4],
+    energy: [Series; 5],
     residuals: [Series; 3],
 }
 
@@ -43,7 +84,7 @@ impl PlanarScene {
                 view
             })
             .collect();
-        let [c0, c1, c2, c3, ..] = FINGER_COLORS;
+        let [c0, c1, c2, c3, c4, ..] = FINGER_COLORS;
         Self {
             fingers,
             object: ObjectOutline::new(
@@ -59,6 +100,7 @@ impl PlanarScene {
                 Series::new("series/energy/gravity", "gravity [J]", c1, 1.5),
                 Series::new("series/energy/elastic", "elastic [J]", c2, 1.5),
                 Series::new("series/energy/total", "total [J]", c3, 2.5),
+                Series::new("series/energy/contact_friction", "contact friction work [J]", c4, 1.5),
             ],
             residuals: [
                 Series::new("series/residuals/position", "max |position constraint| [m]", c0, 1.5),
@@ -95,11 +137,8 @@ impl PlanarScene {
             self.delta_theta_bar.log(rec, v)?;
         }
         let e = &gt.energy;
-        for (series, value) in self
-            .energy
-            .iter_mut()
-            .zip([e.kinetic_j, e.gravity_j, e.elastic_j, e.total_j])
-        {
+        let energies = [e.kinetic_j, e.gravity_j, e.elastic_j, e.total_j, e.contact_friction_j];
+        for (series, value) in self.energy.iter_mut().zip(energies) {
             series.log(rec, value)?;
         }
         let r = &gt.residuals;
@@ -165,34 +204,10 @@ impl PlanarScene {
         let Some(finger) = self.fingers.iter_mut().find(|f| f.name == contact.finger) else {
             return Ok(());
         };
-        let n = contact.normal_in_world;
-        let tangent = finger.handedness.map(|s| scale(s, [-n[1], n[0]]));
-        let origin = view(contact.contact_point_in_world_m);
-        let arrow = |vector: Option<[f64; 2]>, color| {
-            let vector = vector.filter(|_| contact.in_contact);
-            Arrows2D::from_vectors(vector.map(|v| view(scale(force_arrow_m_per_n, v))))
-                .with_origins(vector.map(|_| origin))
-                .with_radii([Radius::new_ui_points(LINE_RADIUS_UI)])
-                .with_colors([rgb(color)])
-        };
-        let normal = arrow(Some(scale(contact.normal_force_n, n)), NORMAL_FORCE_COLOR);
-        let tangential = arrow(
-            tangent.map(|t| scale(contact.tangential_force_n, t)),
-            TANGENTIAL_FORCE_COLOR,
-        );
-        log(rec, &finger.normal_force, &normal)?;
-        log(rec, &finger.tangential_force, &tangential)?;
-        finger.f.log(rec, contact.normal_force_n)?;
-        finger.lambda.log(rec, contact.tangential_force_n)?;
-        finger.alpha.log(rec, contact.alpha_rad)?;
-        finger.friction_cone.log(rec, contact.friction_cone_ratio)?;
-        if let Some(v) = signal(gt, &finger.f_d_signal) {
-            finger.f_d.log(rec, v)?;
+        match contact.link {
+            None => finger.log_tip_contact(rec, contact, gt, force_arrow_m_per_n),
+            Some(link) => finger.log_link_contact(rec, contact, link, force_arrow_m_per_n),
         }
-        if let Some(v) = signal(gt, &finger.lambda_d_signal) {
-            finger.lambda_d.log(rec, v)?;
-        }
-        Ok(())
     }
 }
 
@@ -217,14 +232,20 @@ struct FingerView {
     tip: EntityPath,
     normal_force: EntityPath,
     tangential_force: EntityPath,
+    /// The tip's contact point, coloured by mode.
+    contact_point: EntityPath,
     f: Series,
     f_d: Series,
     lambda: Series,
     lambda_d: Series,
     alpha: Series,
     friction_cone: Series,
+    mode: Series,
+    slip_velocity: Series,
     f_d_signal: String,
     lambda_d_signal: String,
+    /// The link contacts seen in contact so far, by link index.
+    link_contacts: Vec<LinkContactView>,
 }
 
 impl FingerView {
@@ -243,6 +264,7 @@ impl FingerView {
             tip: format!("scene/fingers/{name}/tip").into(),
             normal_force: format!("scene/contacts/{name}/normal_force").into(),
             tangential_force: format!("scene/contacts/{name}/tangential_force").into(),
+            contact_point: format!("scene/contacts/{name}/mode").into(),
             f: Series::new(format!("series/force/{name}/f"), format!("f {name} [N]"), color, 2.0),
             f_d: Series::new(
                 format!("series/force/{name}/f_d"),
@@ -265,14 +287,210 @@ impl FingerView {
             alpha: Series::new(format!("series/alpha/{name}"), format!("α {name} [rad]"), color, 2.0),
             friction_cone: Series::new(
                 format!("series/friction_cone/{name}"),
-                format!("|λ|/(μf) {name}"),
+                format!("|λ|/(μs·f) {name}"),
+                color,
+                2.0,
+            ),
+            mode: Series::new(
+                format!("series/contact_mode/{name}"),
+                format!("mode {name} (0 off, 1 stick, 2 slip)"),
+                color,
+                2.0,
+            ),
+            slip_velocity: Series::new(
+                format!("series/slip_velocity/{name}"),
+                format!("slip velocity {name} [m/s]"),
                 color,
                 2.0,
             ),
             f_d_signal: format!("f_d_{name}_n"),
             lambda_d_signal: format!("lambda_d_{name}_n"),
+            link_contacts: Vec::new(),
         }
     }
+
+    /// The tip's contact: its point (grey while off), its force arrows (empty while off) and its
+    /// series.
+    fn log_tip_contact(
+        &mut self,
+        rec: &RecordingStream,
+        contact: &ContactTruth,
+        gt: &GroundTruth,
+        force_arrow_m_per_n: f64,
+    ) -> Result<(), ViewerError> {
+        let colors = match contact_mode(contact) {
+            ContactMode::Stick => TIP_STICK,
+            ContactMode::Slip => TIP_SLIP,
+            ContactMode::Off => TIP_OFF,
+        };
+        let (normal, tangential) = force_arrows(contact, self.handedness, force_arrow_m_per_n, colors);
+        log(rec, &self.normal_force, &normal)?;
+        log(rec, &self.tangential_force, &tangential)?;
+        let point = Points2D::new([view(contact.contact_point_in_world_m)])
+            .with_radii([Radius::new_ui_points(TIP_CONTACT_RADIUS_UI)])
+            .with_colors([rgb(colors.point)])
+            .with_labels([mode_name(contact_mode(contact))]);
+        log(rec, &self.contact_point, &point)?;
+        self.f.log(rec, contact.normal_force_n)?;
+        self.lambda.log(rec, contact.tangential_force_n)?;
+        self.alpha.log(rec, contact.alpha_rad)?;
+        self.friction_cone.log(rec, contact.friction_cone_ratio)?;
+        self.mode.log(rec, mode_value(contact_mode(contact)))?;
+        self.slip_velocity.log(rec, contact.slip_velocity_m_per_s)?;
+        if let Some(v) = signal(gt, &self.f_d_signal) {
+            self.f_d.log(rec, v)?;
+        }
+        if let Some(v) = signal(gt, &self.lambda_d_signal) {
+            self.lambda_d.log(rec, v)?;
+        }
+        Ok(())
+    }
+
+    /// A link's contact: nothing until the link first touches; then its point and arrows while in
+    /// contact (cleared when it stops), its mode at every step, its slip velocity and cone ratio
+    /// while in contact.
+    fn log_link_contact(
+        &mut self,
+        rec: &RecordingStream,
+        contact: &ContactTruth,
+        link: u32,
+        force_arrow_m_per_n: f64,
+    ) -> Result<(), ViewerError> {
+        let mode = contact_mode(contact);
+        let index = match self.link_contacts.iter().position(|l| l.link == link) {
+            Some(index) => index,
+            None if mode == ContactMode::Off => return Ok(()),
+            None => {
+                self.link_contacts
+                    .push(LinkContactView::new(&self.name, link, lighten(self.color)));
+                self.link_contacts.len() - 1
+            }
+        };
+        let handedness = self.handedness;
+        let link_view = &mut self.link_contacts[index];
+        link_view.mode.log(rec, mode_value(mode))?;
+        let colors = match mode {
+            ContactMode::Off => {
+                if link_view.drawn {
+                    log(rec, &link_view.point, &Clear::recursive())?;
+                    link_view.drawn = false;
+                }
+                return Ok(());
+            }
+            ContactMode::Stick => LINK_STICK,
+            ContactMode::Slip => LINK_SLIP,
+        };
+        let point = Points2D::new([view(contact.contact_point_in_world_m)])
+            .with_radii([Radius::new_ui_points(LINK_CONTACT_RADIUS_UI)])
+            .with_colors([rgb(colors.point)])
+            .with_labels([link_view.label.as_str()]);
+        log(rec, &link_view.point, &point)?;
+        let (normal, tangential) = force_arrows(contact, handedness, force_arrow_m_per_n, colors);
+        log(rec, &link_view.normal_force, &normal)?;
+        log(rec, &link_view.tangential_force, &tangential)?;
+        link_view.drawn = true;
+        link_view.slip_velocity.log(rec, contact.slip_velocity_m_per_s)?;
+        link_view.friction_cone.log(rec, contact.friction_cone_ratio)
+    }
+}
+
+/// One link contact's entity paths and series.
+struct LinkContactView {
+    link: u32,
+    /// `<finger> link <j>`.
+    label: String,
+    /// The contact point; its children are the force arrows.
+    point: EntityPath,
+    normal_force: EntityPath,
+    tangential_force: EntityPath,
+    mode: Series,
+    slip_velocity: Series,
+    friction_cone: Series,
+    /// The scene entities hold the last contact (to be cleared when it ends).
+    drawn: bool,
+}
+
+impl LinkContactView {
+    fn new(finger: &str, link: u32, color: [u8; 3]) -> Self {
+        let label = format!("{finger} link {link}");
+        let point = format!("scene/link_contacts/{finger}/{link}");
+        Self {
+            link,
+            normal_force: format!("{point}/normal_force").into(),
+            tangential_force: format!("{point}/tangential_force").into(),
+            point: point.into(),
+            mode: Series::new(
+                format!("series/contact_mode/{finger}/link_{link}"),
+                format!("mode {label}"),
+                color,
+                1.0,
+            ),
+            slip_velocity: Series::new(
+                format!("series/slip_velocity/{finger}/link_{link}"),
+                format!("slip velocity {label} [m/s]"),
+                color,
+                1.0,
+            ),
+            friction_cone: Series::new(
+                format!("series/friction_cone/{finger}/link_{link}"),
+                format!("|λ|/(μs·f) {label}"),
+                color,
+                1.0,
+            ),
+            label,
+            drawn: false,
+        }
+    }
+}
+
+/// The mode, `Off` whenever the contact is not in contact (whatever the mode field says).
+fn contact_mode(contact: &ContactTruth) -> ContactMode {
+    if contact.in_contact {
+        contact.mode
+    } else {
+        ContactMode::Off
+    }
+}
+
+/// The mode as a series value: 0 off, 1 stick, 2 slip.
+fn mode_value(mode: ContactMode) -> f64 {
+    match mode {
+        ContactMode::Off => 0.0,
+        ContactMode::Stick => 1.0,
+        ContactMode::Slip => 2.0,
+    }
+}
+
+fn mode_name(mode: ContactMode) -> &'static str {
+    match mode {
+        ContactMode::Off => "off",
+        ContactMode::Stick => "stick",
+        ContactMode::Slip => "slip",
+    }
+}
+
+/// `f·n` and `λ·t` (`t = s·n⊥`) at the contact point, in the mode's colours; empty while not
+/// in contact (and the tangential one while the handedness `s` is unknown).
+fn force_arrows(
+    contact: &ContactTruth,
+    handedness: Option<f64>,
+    force_arrow_m_per_n: f64,
+    colors: ModeColors,
+) -> (Arrows2D, Arrows2D) {
+    let n = contact.normal_in_world;
+    let tangent = handedness.map(|s| scale(s, [-n[1], n[0]]));
+    let origin = view(contact.contact_point_in_world_m);
+    let arrow = |vector: Option<[f64; 2]>, color| {
+        let vector = vector.filter(|_| contact.in_contact);
+        Arrows2D::from_vectors(vector.map(|v| view(scale(force_arrow_m_per_n, v))))
+            .with_origins(vector.map(|_| origin))
+            .with_radii([Radius::new_ui_points(LINE_RADIUS_UI)])
+            .with_colors([rgb(color)])
+    };
+    (
+        arrow(Some(scale(contact.normal_force_n, n)), colors.normal),
+        arrow(tangent.map(|t| scale(contact.tangential_force_n, t)), colors.tangential),
+    )
 }
 /// The object's outline in its own frame, and its entity paths.
 struct ObjectOutline {
@@ -344,7 +562,9 @@ pub(super) fn blueprint() -> Blueprint {
             ("Object angle θ, θ̂, Δθ̄ (clockwise) [rad]", "series/object"),
             ("Energy [J]", "series/energy"),
             ("Constraint residuals", "series/residuals"),
-            ("Friction-cone ratio |λ|/(μf)", "series/friction_cone"),
+            ("Friction-cone ratio |λ|/(μs·f)", "series/friction_cone"),
+            ("Contact mode (0 off, 1 stick, 2 slip)", "series/contact_mode"),
+            ("Slip velocity [m/s]", "series/slip_velocity"),
             ("Lockstep round trip [µs]", "series/lockstep"),
         ],
     )

@@ -1,0 +1,127 @@
+//! Contact of a link (a capsule: the segment from its joint to the next, with a radius) with
+//! the object's outline: the same [`ContactKinematics`] as a tip contact, so that the modes,
+//! rows and forces of `dynamics.rs` and `friction.rs` apply unchanged.
+//!
+//! # Formulation
+//!
+//! [`crate::collision`] gives the deepest (or nearest) point `P_l` of the link's axis, the
+//! facing point `P` of the object's boundary, the unit normal `n` from the link into the object
+//! and the gap (negative when pressed in: `δ = −gap`). Both rows are relative velocities of the
+//! object's and the link's rigid velocity fields at the same world point `P`:
+//!
+//! ```text
+//! ṡ   = n·(v_obj(P) − v_link(P)),   v_t = t·(v_obj(P) − v_link(P)),   t = s·n⊥,
+//! v_link(P) = Σ_{m ≤ j} s·(P − p_m)⊥·q̇_m,   v_obj(P) = ṗ + θ̇·(P − p)⊥.
+//! ```
+//!
+//! `ṡ` is the gap's rate (the closest points' own motion does not change a distance to first
+//! order), so the normal force `k·δ²` along it derives from the potential `k·δ³/3` and the
+//! energy balance holds. The tangential row's bias (its rate at zero accelerations, needed
+//! only while the contact sticks) is the central difference of `v_t` along `ν̇` over a
+//! displacement of 1e-6 (m or rad), exact to O(1e-12) relative; the projection onto the
+//! sticking rows removes what drift it leaves.
+
+use nalgebra::Vector2;
+
+use crate::collision::{self, ObjectOutline};
+use crate::contact::{ContactKinematics, ObjectState, Row};
+use crate::kinematics::{perp, FingerKinematics};
+use crate::model::{Finger, Object};
+
+/// Displacement along `ν̇` of the tangential bias's central difference.
+const BIAS_DISPLACEMENT: f64 = 1e-6;
+
+/// Object, link `link` of radius `radius_m`, finger kinematics and object state ⇒ normal,
+/// tangent, contact point, gap and both rows' coefficients; returns the distance along the
+/// link from its joint.
+pub fn evaluate_geometry(
+    object: &Object,
+    link: usize,
+    radius_m: f64,
+    kin: &FingerKinematics,
+    state: &ObjectState,
+    out: &mut ContactKinematics,
+) -> f64 {
+    let outline = ObjectOutline::from_model(object, state).expect("link contacts exist only with an object");
+    let (a, b) = collision::link_segment_in_world(kin, link);
+    let proximity = outline.capsule_proximity(a, b, radius_m);
+    let n = proximity.normal_in_world;
+    let t = kin.sign() * perp(n);
+    let point = proximity.point_on_object_in_world;
+    out.normal_in_world = n;
+    out.tangent_in_world = t;
+    out.contact_point_in_world = point;
+    out.distance_m = proximity.gap_m;
+    out.deformation_m = -proximity.gap_m;
+    point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
+    point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
+    proximity.along_m
+}
+
+/// Relative velocity along `direction` of the object's and link `link`'s velocity fields at
+/// `point` ⇒ its row (`rate = joints·q̇ + object·(ẋ, ẏ, θ̇)`; bias left untouched).
+fn point_row(
+    kin: &FingerKinematics,
+    link: usize,
+    point: Vector2<f64>,
+    object_reference: Vector2<f64>,
+    direction: Vector2<f64>,
+    row: &mut Row,
+) {
+    let s = kin.sign();
+    for (m, g) in row.joints.iter_mut().enumerate() {
+        *g = if m <= link {
+            -direction.dot(&(s * perp(point - kin.joint_in_world[m])))
+        } else {
+            0.0
+        };
+    }
+    row.object = [direction.x, direction.y, direction.dot(&perp(point - object_reference))];
+}
+
+/// The finger's `q, q̇`, the object's state at `ν` and `ν ± ε·ν̇` (`shifted`), geometry from
+/// [`evaluate_geometry`] ⇒ the tangential row's bias and the slip velocity (0 when apart).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_rates(
+    object: &Object,
+    finger: &Finger,
+    link: usize,
+    radius_m: f64,
+    q_rad: &[f64],
+    qdot_rad_per_s: &[f64],
+    object_velocity: [f64; 3],
+    shifted: impl Fn(f64) -> ObjectState,
+    out: &mut ContactKinematics,
+) {
+    let rate = |row: &Row| {
+        let joints: f64 = row.joints.iter().zip(qdot_rad_per_s).map(|(g, v)| g * v).sum();
+        joints + row.object.iter().zip(&object_velocity).map(|(g, v)| g * v).sum::<f64>()
+    };
+    out.slip_velocity_m_per_s = rate(&out.rolling);
+    out.normal.bias = 0.0;
+    if out.deformation_m <= 0.0 {
+        out.rolling.bias = 0.0;
+        return;
+    }
+    let speed = qdot_rad_per_s
+        .iter()
+        .chain(&object_velocity)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    if speed == 0.0 {
+        out.rolling.bias = 0.0;
+        return;
+    }
+    let epsilon_s = BIAS_DISPLACEMENT / speed;
+    let at = |sign: f64| {
+        let q: Vec<f64> = q_rad
+            .iter()
+            .zip(qdot_rad_per_s)
+            .map(|(q, v)| q + sign * epsilon_s * v)
+            .collect();
+        let kin = FingerKinematics::at(finger, &q, qdot_rad_per_s);
+        let mut k = ContactKinematics::new(finger.dof());
+        evaluate_geometry(object, link, radius_m, &kin, &shifted(sign * epsilon_s), &mut k);
+        rate(&k.rolling)
+    };
+    out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);
+}
