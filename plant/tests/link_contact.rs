@@ -1,0 +1,249 @@
+//! Link contacts (`link_contact.rs`) from first principles: the normal row is the gap's
+//! gradient and the tangential row the relative velocity of the two bodies' material points
+//! at the contact point (both by finite differences of the geometry, at random poses of a
+//! disc, a pivoted face and a slab); in a run, a link contact's force is `k·δ²` at the
+//! measured `δ` and the energy balance holds.
+
+use handsim_plant::contact::{ContactKinematics, ObjectState};
+use handsim_plant::kinematics::FingerKinematics;
+use handsim_plant::link_contact;
+use handsim_plant::model::{ContactKind, Object};
+use handsim_plant::report::PlantEvent;
+use handsim_plant::spec::{CollisionSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec};
+use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
+use nalgebra::Vector2;
+
+/// xorshift64*: deterministic poses without a dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let bits = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
+    }
+}
+
+fn link(length_m: f64) -> LinkSpec {
+    LinkSpec {
+        length_m,
+        com_m: length_m / 2.0,
+        mass_kg: 0.05,
+        inertia_kgm2: 0.05 * length_m * length_m / 12.0,
+        viscous_nms_per_rad: 0.0,
+        coulomb_nm: 0.0,
+        coulomb_gain_s_per_rad: 100.0,
+        radius_m: None,
+    }
+}
+
+fn model(object: ObjectSpec, mirrored: bool) -> Model {
+    Model::new(&ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![FingerSpec {
+            name: "finger".into(),
+            base_m: [0.0, 0.0],
+            base_angle_rad: 0.3,
+            mirrored,
+            tip_radius_m: 0.01,
+            links: vec![link(0.08), link(0.06), link(0.04)],
+        }],
+        object,
+        contacts: vec![],
+        collisions: CollisionSpec {
+            link_radius_m: 0.004,
+            ..CollisionSpec::default()
+        },
+    })
+    .expect("model")
+}
+
+fn objects() -> [ObjectSpec; 3] {
+    [
+        ObjectSpec::Disc {
+            mass_kg: 0.1,
+            inertia_kgm2: 1e-4,
+            radius_m: 0.03,
+        },
+        ObjectSpec::Pivoted {
+            pivot_m: [0.05, 0.1],
+            inertia_kgm2: 1e-3,
+            face_distance_m: 0.02,
+            face_normal_angle_rad: -1.2,
+        },
+        ObjectSpec::Slab {
+            mass_kg: 0.1,
+            inertia_kgm2: 1e-4,
+            left_face_distance_m: 0.02,
+            right_face_distance_m: 0.03,
+        },
+    ]
+}
+
+/// Object coordinates (free: x, y, θ; pivoted: θ) ⇒ its state (rates zero).
+fn object_state(object: &Object, coordinates: &[f64]) -> ObjectState {
+    match object {
+        Object::Pivoted { pivot_in_world, .. } => ObjectState {
+            position_in_world: *pivot_in_world,
+            angle_rad: coordinates[0],
+            ..ObjectState::default()
+        },
+        _ => ObjectState {
+            position_in_world: Vector2::new(coordinates[0], coordinates[1]),
+            angle_rad: coordinates[2],
+            ..ObjectState::default()
+        },
+    }
+}
+
+/// Finger joints then object coordinates ⇒ the link contact's kinematics.
+fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
+    let finger = &model.fingers()[0];
+    let kin = FingerKinematics::at(finger, &nu[..3], &[0.0; 3]);
+    let mut out = ContactKinematics::new(3);
+    let radius_m = finger.links[link].radius_m;
+    link_contact::evaluate_geometry(model.object(), link, radius_m, &kin, &object_state(model.object(), &nu[3..]), &mut out);
+    out
+}
+
+/// A row over the finger's joints and the object's coordinates ⇒ its rate along `d`.
+fn row_rate(row: &handsim_plant::contact::Row, object: &Object, d: &[f64]) -> f64 {
+    let joints: f64 = row.joints.iter().zip(&d[..3]).map(|(g, v)| g * v).sum();
+    let object_part = match object {
+        Object::Pivoted { .. } => row.object[2] * d[3],
+        _ => row.object.iter().zip(&d[3..6]).map(|(g, v)| g * v).sum(),
+    };
+    joints + object_part
+}
+
+/// World position, after `ν + ε·d`, of the material point of body `body` (a link, or the
+/// object when `None`) that sits at `point` at `ν`.
+fn carried(model: &Model, body: Option<usize>, nu: &[f64], moved: &[f64], point: Vector2<f64>) -> Vector2<f64> {
+    let rotate = |a: f64, v: Vector2<f64>| Vector2::new(a.cos() * v.x - a.sin() * v.y, a.sin() * v.x + a.cos() * v.y);
+    match body {
+        Some(j) => {
+            let finger = &model.fingers()[0];
+            let before = FingerKinematics::at(finger, &nu[..3], &[0.0; 3]);
+            let after = FingerKinematics::at(finger, &moved[..3], &[0.0; 3]);
+            let turn = after.link_angle_rad[j] - before.link_angle_rad[j];
+            after.joint_in_world[j] + rotate(turn, point - before.joint_in_world[j])
+        }
+        None => {
+            let (b, a) = (object_state(model.object(), &nu[3..]), object_state(model.object(), &moved[3..]));
+            a.position_in_world + rotate(a.angle_rad - b.angle_rad, point - b.position_in_world)
+        }
+    }
+}
+
+#[test]
+fn link_contact_rows_are_the_gap_gradient_and_the_relative_material_velocity() {
+    let mut rng = Rng(0x5eed_1234_abcd_0001);
+    let mut checked = 0;
+    for object in objects() {
+        for mirrored in [false, true] {
+            let model = model(object.clone(), mirrored);
+            let object_dof = model.object().dof();
+            for _ in 0..300 {
+                let mut nu: Vec<f64> = (0..3).map(|_| rng.uniform(-1.2, 1.2)).collect();
+                match object_dof {
+                    1 => nu.push(rng.uniform(-0.5, 0.5)),
+                    _ => nu.extend([rng.uniform(0.0, 0.12), rng.uniform(-0.05, 0.12), rng.uniform(-1.0, 1.0)]),
+                }
+                let d: Vec<f64> = (0..nu.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+                let link = (rng.uniform(0.0, 3.0) as usize).min(2);
+                let k = evaluate(&model, link, &nu);
+                if k.distance_m.abs() > 0.05 {
+                    continue; // far away: the closest point may sit at a switching pose
+                }
+                let eps = 1e-6;
+                let shifted = |s: f64| -> Vec<f64> { nu.iter().zip(&d).map(|(x, v)| x + s * eps * v).collect() };
+                let (plus, minus) = (shifted(1.0), shifted(-1.0));
+                let gap_rate = (evaluate(&model, link, &plus).distance_m - evaluate(&model, link, &minus).distance_m) / (2.0 * eps);
+                let normal = row_rate(&k.normal, model.object(), &d);
+                assert!(
+                    (gap_rate - normal).abs() < 1e-7 * (1.0 + normal.abs()),
+                    "{object:?} link {link}: gap rate {gap_rate}, normal row {normal}"
+                );
+                // The material points of object and link at P, carried along d.
+                let p = k.contact_point_in_world;
+                let rel = |s: &[f64]| carried(&model, None, &nu, s, p) - carried(&model, Some(link), &nu, s, p);
+                let velocity = (rel(&plus) - rel(&minus)) / (2.0 * eps);
+                let tangential = row_rate(&k.rolling, model.object(), &d);
+                let expected = k.tangent_in_world.dot(&velocity);
+                assert!(
+                    (expected - tangential).abs() < 1e-7 * (1.0 + tangential.abs()),
+                    "{object:?} link {link}: relative velocity {expected}, tangential row {tangential}"
+                );
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 500, "{checked}");
+}
+
+/// One finger swept by a constant torque into a free disc: the link contact's force is `k·δ²`.
+#[test]
+fn a_link_contact_pushes_with_k_delta_squared_and_keeps_the_balance() {
+    let stiffness = 1e6;
+    let spec = ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![FingerSpec {
+            name: "finger".into(),
+            base_m: [0.0, 0.0],
+            base_angle_rad: 0.0,
+            mirrored: false,
+            tip_radius_m: 0.01,
+            links: vec![link(0.08), link(0.05)],
+        }],
+        object: ObjectSpec::Disc {
+            mass_kg: 0.05,
+            inertia_kgm2: 5.6e-6,
+            radius_m: 0.015,
+        },
+        contacts: vec![],
+        collisions: CollisionSpec {
+            link_radius_m: 0.004,
+            stiffness_n_per_m2: stiffness,
+            friction: FrictionSpec::Coulomb,
+            friction_coefficient: 0.5,
+            kinetic_friction_coefficient: Some(0.4),
+            ..CollisionSpec::default()
+        },
+    };
+    let model = Model::new(&spec).expect("model");
+    assert_eq!(model.contacts().len(), 0, "no tip contacts");
+    assert!(matches!(model.all_contacts()[0].kind, ContactKind::Link { link: 0, .. }));
+    let solver = SolverSpec {
+        integrator: IntegratorSpec::Adaptive {
+            relative_tolerance: 1e-10,
+            absolute_tolerance: 1e-12,
+        },
+        stabilization: Stabilization::Projection,
+    };
+    let initial = InitialSpec {
+        q_rad: Some(vec![vec![0.0, 0.0]]),
+        object_position_m: Some([0.05, 0.03]),
+        ..InitialSpec::default()
+    };
+    let mut plant = Plant::new(model, solver, &initial).expect("plant");
+    let (mut touching, mut started) = (0, false);
+    for _ in 0..150 {
+        let r = plant.step(1_000_000, &[0.02, 0.0]).expect("step");
+        started |= r
+            .events
+            .iter()
+            .any(|e| matches!(e, PlantEvent::LinkContactStarted { link: 0, .. }));
+        let c = &r.contacts[0];
+        if c.in_contact {
+            touching += 1;
+            let expected = stiffness * c.deformation_m * c.deformation_m;
+            assert!((c.normal_force_n - expected).abs() <= 1e-12 * expected, "{c:?}");
+            assert!(c.along_link_m > 0.0 && c.along_link_m < 0.08, "{c:?}");
+        }
+        assert!(!r.contacts[1].in_contact, "the distal link stays clear");
+        assert!(r.energy.balance_error_j.abs() < 1e-9 * r.energy.input_work_j.abs().max(1e-6), "{:?}", r.energy);
+    }
+    assert!(started && touching > 3, "the link never pushed the disc ({touching} samples)");
+}
