@@ -6,6 +6,7 @@
 use nalgebra::DVector;
 
 use super::{evaluate, failure, Held, Plant};
+use crate::contact;
 use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
 use crate::model::{ContactLaw, Friction, Model};
@@ -304,6 +305,10 @@ impl Plant {
                 ContactMode::Slip { .. } => {
                     // The slip velocity reached zero: stick if the force that takes is inside
                     // the static cone, else slide the way that force cannot stop.
+                    // A holonomic rolling constraint holds from here: its reference is now.
+                    let ws = &self.data.ws;
+                    self.data.references[c] =
+                        contact::rolling_reference(&contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
                     self.data.modes[c] = ContactMode::Stick;
                     self.factor_here()?;
                     self.evaluate_here(torques_nm)?;
