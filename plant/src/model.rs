@@ -53,6 +53,8 @@ pub enum ModelError {
         "{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")"
     )]
     KineticWithIdeal { key: String },
+    #[error("{key} = true: link collisions need the object's extent, and a pivoted body's or a slab's model has only its faces (unbounded lines); use a disc, or set it to false")]
+    LinkCollisionsNeedExtent { key: String },
     #[error("{key} = {radius_m}: a link's capsule radius must be less than the finger's tip radius ({tip_radius_m} m), so that the tip touches first")]
     LinkRadiusAboveTip {
         key: String,
@@ -507,16 +509,22 @@ impl Model {
             collisions.friction_coefficient,
             collisions.kinetic_friction_coefficient,
         )?;
-        if !collisions.link_object || matches!(object, Object::None) {
-            return Ok(Vec::new());
+        let faces_only = matches!(object, Object::Pivoted { .. } | Object::Slab { .. });
+        match (collisions.link_object, object) {
+            (Some(true), _) if faces_only => {
+                return Err(ModelError::LinkCollisionsNeedExtent {
+                    key: format!("{key}.link_object"),
+                })
+            }
+            (Some(false), _) | (None, Object::Pivoted { .. } | Object::Slab { .. }) | (_, Object::None) => {
+                return Ok(Vec::new())
+            }
+            _ => {}
         }
-        // A link contact uses the object's whole outline; `surface` only keeps the type uniform.
-        let surface = match object {
-            Object::Disc { radius_m, .. } => Surface::Disc { radius_m: *radius_m },
-            Object::Pivoted { face, .. } => Surface::Face(*face),
-            Object::Slab { faces, .. } => Surface::Face(faces[0]),
-            Object::None => unreachable!("checked above"),
+        let Object::Disc { radius_m, .. } = *object else {
+            unreachable!("only a disc has link contacts (checked above)")
         };
+        let surface = Surface::Disc { radius_m };
         Ok(fingers
             .iter()
             .enumerate()

@@ -171,6 +171,8 @@ pub enum PlantEvent {
     /// it slides from here.
     SlipStarted {
         finger: String,
+        /// `None` for the tip's contact, else the link's index.
+        link: Option<usize>,
         time_ns: u64,
         /// `|λ|/(μs·|f|)` at the located instant (1 up to the location tolerance; above 1 when
         /// a torque jump pushed it out of the cone at a step start).
@@ -190,5 +192,9 @@ pub enum PlantEvent {
     LinkContactEnded { finger: String, link: usize, time_ns: u64 },
     /// A slipping contact's slip velocity reached zero with the sticking force inside the
     /// static cone: it sticks again.
-    SlipStopped { finger: String, time_ns: u64 },
+    SlipStopped {
+        finger: String,
+        link: Option<usize>,
+        time_ns: u64,
+    },
 }

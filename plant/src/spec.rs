@@ -33,8 +33,11 @@ pub struct ModelSpec {
 #[serde(deny_unknown_fields)]
 pub struct CollisionSpec {
     /// Links collide with the object (the papers' plant has no such contact: `false` there).
-    #[serde(default = "yes")]
-    pub link_object: bool,
+    /// Default: on for a disc; a pivoted body's or a slab's model has its faces only, not
+    /// its extent along them, so link collisions with those are not available (an error if
+    /// asked for).
+    #[serde(default)]
+    pub link_object: Option<bool>,
     /// Capsule radius of every link that does not give its own `radius_m` (0: a segment).
     #[serde(default)]
     pub link_radius_m: f64,
@@ -55,7 +58,7 @@ impl CollisionSpec {
     /// No collisions but the tips' (the papers' idealised plant).
     pub fn none() -> Self {
         Self {
-            link_object: false,
+            link_object: Some(false),
             ..Self::default()
         }
     }
@@ -64,7 +67,7 @@ impl CollisionSpec {
 impl Default for CollisionSpec {
     fn default() -> Self {
         Self {
-            link_object: true,
+            link_object: None,
             link_radius_m: 0.0,
             stiffness_n_per_m2: default_link_stiffness(),
             friction: FrictionSpec::default(),
@@ -72,10 +75,6 @@ impl Default for CollisionSpec {
             kinetic_friction_coefficient: None,
         }
     }
-}
-
-fn yes() -> bool {
-    true
 }
 
 fn default_link_stiffness() -> f64 {

@@ -415,6 +415,7 @@ fn link(length_m: f64) -> Link {
         viscous_nms_per_rad: 0.0,
         coulomb_nm: 0.0,
         coulomb_gain_s_per_rad: 100.0,
+        radius_m: 0.0,
     }
 }
 

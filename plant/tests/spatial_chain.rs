@@ -224,11 +224,13 @@ fn planar_chain_matches_the_planar_plant() {
                         viscous_nms_per_rad: 0.0,
                         coulomb_nm: 0.0,
                         coulomb_gain_s_per_rad: 100.0,
+                        radius_m: None,
                     })
                     .collect(),
             }],
             object: ObjectSpec::None,
             contacts: vec![],
+            collisions: handsim_plant::spec::CollisionSpec::none(),
         };
         let planar = handsim_plant::Model::new(&planar_spec).unwrap();
         let (sign, base_link_angle) = if mirrored {

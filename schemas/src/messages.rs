@@ -208,6 +208,8 @@ pub enum Event {
     /// time): it slides from here.
     SlipStarted {
         finger: String,
+        /// `nil` for the tip's contact, else the link's index.
+        link: Option<u32>,
         time_ns: u64,
         /// `|λ|/(μs·|f|)` at that instant (1 up to the location tolerance; above 1 when a
         /// torque jump at a step start pushed it out of the cone).
@@ -226,7 +228,11 @@ pub enum Event {
     /// That link no longer touches the object.
     LinkContactEnded { finger: String, link: u32, time_ns: u64 },
     /// A slipping contact's slip velocity reached zero with the sticking force inside the cone.
-    SlipStopped { finger: String, time_ns: u64 },
+    SlipStopped {
+        finger: String,
+        link: Option<u32>,
+        time_ns: u64,
+    },
     /// A controller's liveliness token appeared (at plant step `k`).
     ControllerJoined { controller_id: String, k: u64 },
     /// A controller's liveliness token disappeared (it exited, was killed, or its link lease expired).

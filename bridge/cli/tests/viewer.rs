@@ -256,12 +256,14 @@ fn events() -> Vec<Event> {
         },
         Event::SlipStarted {
             finger: "right".into(),
+            link: None,
             time_ns: RIGHT_SLIP_STEPS.start * CONTROL_PERIOD_NS,
             friction_cone_ratio: 1.0,
             normal_force_n: 2.5,
         },
         Event::SlipStopped {
             finger: "right".into(),
+            link: None,
             time_ns: RIGHT_SLIP_STEPS.end * CONTROL_PERIOD_NS + 250_000,
         },
         Event::RunFinished {

@@ -9,7 +9,7 @@ use super::{evaluate, failure, Held, Plant};
 use crate::contact;
 use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
-use crate::model::{ContactLaw, Friction, Model};
+use crate::model::{ContactKind, ContactLaw, Friction, Model};
 use crate::report::PlantEvent;
 use crate::spec::IntegratorSpec;
 use crate::StepError;
@@ -280,6 +280,10 @@ impl Plant {
                 continue;
             };
             let finger = self.model.fingers()[contact.finger].name.clone();
+            let link = match contact.kind {
+                ContactKind::Tip => None,
+                ContactKind::Link { link, .. } => Some(link),
+            };
             let values = self.switching_values(c);
             let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
             match self.data.modes[c] {
@@ -291,6 +295,7 @@ impl Plant {
                     };
                     events.push(PlantEvent::SlipStarted {
                         finger,
+                        link,
                         time_ns,
                         friction_cone_ratio: lambda.abs() / (static_coefficient * f.abs()),
                         normal_force_n: f,
@@ -315,7 +320,7 @@ impl Plant {
                     let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
                     if lambda.abs() <= static_coefficient * f.abs() {
                         self.end_slip_impulse()?;
-                        events.push(PlantEvent::SlipStopped { finger, time_ns });
+                        events.push(PlantEvent::SlipStopped { finger, link, time_ns });
                     } else {
                         self.data.modes[c] = ContactMode::Slip {
                             direction: -friction::sign(lambda),

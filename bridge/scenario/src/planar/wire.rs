@@ -187,16 +187,22 @@ pub fn event(e: &PlantEvent) -> Event {
         PlantEvent::LinkClear { finger, time_ns } => Event::LinkClear { finger, time_ns },
         PlantEvent::SlipStarted {
             finger,
+            link,
             time_ns,
             friction_cone_ratio,
             normal_force_n,
         } => Event::SlipStarted {
             finger,
+            link: link.map(|l| l as u32),
             time_ns,
             friction_cone_ratio,
             normal_force_n,
         },
-        PlantEvent::SlipStopped { finger, time_ns } => Event::SlipStopped { finger, time_ns },
+        PlantEvent::SlipStopped { finger, link, time_ns } => Event::SlipStopped {
+            finger,
+            link: link.map(|l| l as u32),
+            time_ns,
+        },
         PlantEvent::LinkContactStarted {
             finger,
             link,
