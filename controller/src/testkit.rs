@@ -1,7 +1,9 @@
 //! Test support, independent of the laws: the papers' models as specs, tip positions written out
 //! as explicit cos/sin sums, central finite differences, observations.
 
-use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm,
+};
 use handsim_plant::ModelSpec;
 
 use crate::{Controller, ControllerError, Observation};

@@ -11,7 +11,7 @@
 //! motion and the difference is the cost of the Coulomb and collision code alone. This hold
 //! does not squeeze: the contact normals are nearly horizontal, each tip carries about half
 //! the disc's weight (≈ 0.49 N) tangentially on a normal force of ≈ 0.25 N that oscillates
-//! down to ≈ 3e-5 N (at 563 ms), so `|λ|/f` reaches ≈ 2.5e5. With μs = 1 the tips slip at 8 ms
+//! down to ≈ 2e-6 N (near 570 ms), so `|λ|/f` reaches ≈ 2.5e5. With μs = 1 the tips slip at 8 ms
 //! and the disc drops; the tips' static coefficient is therefore [`TIP_STATIC_MU`], far above
 //! that ratio (μk 0.8). While a contact sticks its cost does not depend on μs: the rows, the
 //! switching functions and their location are the same. The links stay clear of the disc

@@ -163,7 +163,8 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
         match contact.kind {
             ContactKind::Tip => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
             ContactKind::Link { link, radius_m } => {
-                out.along_link_m = link_contact::evaluate_geometry(model.object(), link, radius_m, kin, &ws.object, out);
+                out.along_link_m =
+                    link_contact::evaluate_geometry(model.object(), link, radius_m, kin, &ws.object, out);
             }
         }
     }
@@ -177,7 +178,11 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
     }
     ws.object = object_state(model, position, velocity);
     let o = &ws.object;
-    let object_velocity = [o.velocity_in_world.x, o.velocity_in_world.y, o.angular_velocity_rad_per_s];
+    let object_velocity = [
+        o.velocity_in_world.x,
+        o.velocity_in_world.y,
+        o.angular_velocity_rad_per_s,
+    ];
     for (c, contact) in model.all_contacts().iter().enumerate() {
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];

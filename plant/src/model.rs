@@ -7,7 +7,9 @@
 use nalgebra::Vector2;
 use thiserror::Error;
 
-use crate::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ModelSpec, ObjectSpec, RollingForm};
+use crate::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ModelSpec, ObjectSpec, RollingForm,
+};
 
 /// A scenario value the plant cannot simulate. `key` is the path of the offending value in the
 /// scenario (e.g. `model.fingers[1].links[0].mass_kg`).
@@ -102,7 +104,12 @@ impl Finger {
         self.first_dof..self.first_dof + self.links.len()
     }
 
-    fn from_spec(spec: &FingerSpec, key: &str, first_dof: usize, collisions: &CollisionSpec) -> Result<Self, ModelError> {
+    fn from_spec(
+        spec: &FingerSpec,
+        key: &str,
+        first_dof: usize,
+        collisions: &CollisionSpec,
+    ) -> Result<Self, ModelError> {
         finite(&format!("{key}.base_m[0]"), spec.base_m[0])?;
         finite(&format!("{key}.base_m[1]"), spec.base_m[1])?;
         finite(&format!("{key}.base_angle_rad"), spec.base_angle_rad)?;
@@ -483,7 +490,12 @@ impl Model {
                 })
             }
         };
-        let friction = friction_from_spec(key, cs.friction, cs.friction_coefficient, cs.kinetic_friction_coefficient)?;
+        let friction = friction_from_spec(
+            key,
+            cs.friction,
+            cs.friction_coefficient,
+            cs.kinetic_friction_coefficient,
+        )?;
         Ok(Contact {
             kind: ContactKind::Tip,
             finger,

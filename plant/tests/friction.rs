@@ -268,7 +268,6 @@ fn energy_balance_closes_with_friction_over_ten_seconds() {
     for _ in 0..10_000 {
         let r = p.step(PERIOD_NS, &[tau, tau]).expect("step");
         stopped |= r.events.iter().any(|e| matches!(e, PlantEvent::SlipStopped { .. }));
-        if !r.events.is_empty() || r.step % 1000 == 0 {
             eprintln!(
                 "{} {:e} {:?} {:?}",
                 r.step,

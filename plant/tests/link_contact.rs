@@ -104,7 +104,14 @@ fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
     let kin = FingerKinematics::at(finger, &nu[..3], &[0.0; 3]);
     let mut out = ContactKinematics::new(3);
     let radius_m = finger.links[link].radius_m;
-    link_contact::evaluate_geometry(model.object(), link, radius_m, &kin, &object_state(model.object(), &nu[3..]), &mut out);
+    link_contact::evaluate_geometry(
+        model.object(),
+        link,
+        radius_m,
+        &kin,
+        &object_state(model.object(), &nu[3..]),
+        &mut out,
+    );
     out
 }
 
@@ -131,7 +138,10 @@ fn carried(model: &Model, body: Option<usize>, nu: &[f64], moved: &[f64], point:
             after.joint_in_world[j] + rotate(turn, point - before.joint_in_world[j])
         }
         None => {
-            let (b, a) = (object_state(model.object(), &nu[3..]), object_state(model.object(), &moved[3..]));
+            let (b, a) = (
+                object_state(model.object(), &nu[3..]),
+                object_state(model.object(), &moved[3..]),
+            );
             a.position_in_world + rotate(a.angle_rad - b.angle_rad, point - b.position_in_world)
         }
     }
@@ -160,7 +170,8 @@ fn link_contact_rows_are_the_gap_gradient_and_the_relative_material_velocity() {
                 let eps = 1e-6;
                 let shifted = |s: f64| -> Vec<f64> { nu.iter().zip(&d).map(|(x, v)| x + s * eps * v).collect() };
                 let (plus, minus) = (shifted(1.0), shifted(-1.0));
-                let gap_rate = (evaluate(&model, link, &plus).distance_m - evaluate(&model, link, &minus).distance_m) / (2.0 * eps);
+                let gap_rate = (evaluate(&model, link, &plus).distance_m - evaluate(&model, link, &minus).distance_m)
+                    / (2.0 * eps);
                 let normal = row_rate(&k.normal, model.object(), &d);
                 assert!(
                     (gap_rate - normal).abs() < 1e-7 * (1.0 + normal.abs()),
@@ -214,7 +225,10 @@ fn a_link_contact_pushes_with_k_delta_squared_and_keeps_the_balance() {
     };
     let model = Model::new(&spec).expect("model");
     assert_eq!(model.contacts().len(), 0, "no tip contacts");
-    assert!(matches!(model.all_contacts()[0].kind, ContactKind::Link { link: 0, .. }));
+    assert!(matches!(
+        model.all_contacts()[0].kind,
+        ContactKind::Link { link: 0, .. }
+    ));
     let solver = SolverSpec {
         integrator: IntegratorSpec::Adaptive {
             relative_tolerance: 1e-10,
@@ -243,7 +257,14 @@ fn a_link_contact_pushes_with_k_delta_squared_and_keeps_the_balance() {
             assert!(c.along_link_m > 0.0 && c.along_link_m < 0.08, "{c:?}");
         }
         assert!(!r.contacts[1].in_contact, "the distal link stays clear");
-        assert!(r.energy.balance_error_j.abs() < 1e-9 * r.energy.input_work_j.abs().max(1e-6), "{:?}", r.energy);
+        assert!(
+            r.energy.balance_error_j.abs() < 1e-9 * r.energy.input_work_j.abs().max(1e-6),
+            "{:?}",
+            r.energy
+        );
     }
-    assert!(started && touching > 3, "the link never pushed the disc ({touching} samples)");
+    assert!(
+        started && touching > 3,
+        "the link never pushed the disc ({touching} samples)"
+    );
 }

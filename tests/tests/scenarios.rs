@@ -1,11 +1,16 @@
 //! Every scenario in `scenarios/` (planar and 3-D) runs in-process and meets its expectations —
 //! the papers' reported behaviour (and the demos' checks) as a test. The scenarios run on two threads
 //! (this machine has two cores) and every failure is reported, not just the first.
+//!
+//! An entry declared `outcome = "deviates"` (an idealised plant doing something physically
+//! impossible) must fail its bounds (DEVIATES, reported with its `deviation` note); if it meets
+//! them, the declaration is stale: FAIL, and the scenario fails.
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use handsim_run::RunOptions;
+use handsim_scenario::expect::Outcome;
 use handsim_scenario::AnyScenario;
 
 fn scenario_files() -> Vec<PathBuf> {
@@ -36,20 +41,37 @@ fn check(path: &Path) -> (String, bool) {
     ) {
         Ok(result) => {
             let s = &result.summary;
-            let failed: Vec<String> = s
+            let count = |o: Outcome| s.expectations.iter().filter(|e| e.outcome == o).count();
+            let (pass, deviates) = (count(Outcome::Pass), count(Outcome::Deviates));
+            // FAIL: a bound not met, or a declared deviation whose bounds are met (stale).
+            let details: String = s
                 .expectations
                 .iter()
-                .filter(|e| !e.passed)
-                .map(|e| e.message.clone())
+                .filter_map(|e| match e.outcome {
+                    Outcome::Pass => None,
+                    Outcome::Fail => Some(format!("\n    FAIL {}", e.message)),
+                    Outcome::Deviates => Some(format!(
+                        "\n    DEVIATES {} {}: {}",
+                        e.signal,
+                        e.criterion,
+                        e.deviation.as_deref().unwrap_or_default()
+                    )),
+                })
                 .collect();
+            let deviating = if deviates > 0 {
+                format!(", {deviates} deviate as declared")
+            } else {
+                String::new()
+            };
             let line = format!(
-                "{name}: {}/{} expectations, {} steps{}",
-                s.expectations.len() - failed.len(),
+                "{name}: {pass}/{} expectations{deviating}, {} steps{details}",
                 s.expectations.len(),
                 s.steps,
-                failed.iter().map(|m| format!("\n    FAIL {m}")).collect::<String>()
             );
-            (line, s.passed && !s.expectations.is_empty())
+            // Every outcome as declared (PASS or DEVIATES), no run error, at least one check.
+            let ok =
+                s.passed && !s.expectations.is_empty() && s.expectations.iter().all(|e| e.outcome != Outcome::Fail);
+            (line, ok)
         }
         Err(e) => (format!("{name}: ERROR {e}"), false),
     }

@@ -12,6 +12,6 @@ pub mod output;
 pub mod record;
 pub mod run;
 
-pub use output::Summary;
+pub use output::{ExpectationCounts, Summary};
 pub use record::{Recorder, Recording};
 pub use run::{run_any, run_in_process, Progress, RunError, RunOptions, RunResult, StepFailure};

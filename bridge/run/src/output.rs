@@ -11,6 +11,7 @@ use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
 
 use handsim_scenario::any::Header;
+use handsim_scenario::expect::Outcome;
 use handsim_scenario::{ExpectationResult, InitialProjection, ResidualMax};
 
 use crate::record::{EnergySummary, EventRecord, Recording, RowSink};
@@ -102,13 +103,16 @@ pub struct Summary {
     pub max_residuals: ResidualMax,
     pub energy: EnergySummary,
     pub events: Vec<EventRecord>,
+    /// One result per criterion of every `[[expect]]` entry, in file order.
     pub expectations: Vec<ExpectationResult>,
+    /// How many of `expectations` are PASS, DEVIATES (as declared) and FAIL.
+    pub expectation_counts: ExpectationCounts,
     /// How far `initial.inconsistent = "project"` moved the initial state onto the contact
     /// constraints (zero when it was consistent).
     pub initial_projection: InitialProjection,
     /// Why the run stopped early, if it did.
     pub error: Option<String>,
-    /// No error and every expectation passed.
+    /// No error and every expectation's outcome is as declared (PASS or DEVIATES, none FAIL).
     pub passed: bool,
     /// Co-simulation figures (`handsim plant` / `handsim run` only; absent for `handsim sim`).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -116,6 +120,40 @@ pub struct Summary {
     /// What the bus recorder wrote (`handsim plant` / `handsim run` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<BusRecording>,
+}
+
+/// The outcomes of a run's expectations, counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct ExpectationCounts {
+    /// Every result (one per criterion of every `[[expect]]` entry).
+    pub total: usize,
+    /// Declared `pass`, bound met.
+    pub pass: usize,
+    /// Declared `outcome = "deviates"`, and the bounds indeed not met.
+    pub deviates: usize,
+    /// Not as declared (a bound not met, or a stale declared deviation).
+    pub fail: usize,
+}
+
+impl ExpectationCounts {
+    pub fn of(results: &[ExpectationResult]) -> Self {
+        let count = |o: Outcome| results.iter().filter(|r| r.outcome == o).count();
+        Self {
+            total: results.len(),
+            pass: count(Outcome::Pass),
+            deviates: count(Outcome::Deviates),
+            fail: count(Outcome::Fail),
+        }
+    }
+
+    /// `"27/29 expectations passed, 2 deviate as declared"` (the deviations only when there are).
+    pub fn line(&self) -> String {
+        let mut out = format!("{}/{} expectations passed", self.pass, self.total);
+        if self.deviates > 0 {
+            let _ = write!(out, ", {} deviate as declared", self.deviates);
+        }
+        out
+    }
 }
 
 /// The bus recorder's outputs.
@@ -159,7 +197,7 @@ impl Summary {
     pub fn new(scenario: Header<'_>, recording: &Recording, wall: Duration, error: Option<String>) -> Self {
         let simulated_time_s = recording.last_time_ns as f64 / 1e9;
         let wall_time_s = wall.as_secs_f64();
-        let passed = error.is_none() && recording.expectations.iter().all(|e| e.passed);
+        let passed = error.is_none() && recording.expectations.iter().all(|e| e.outcome != Outcome::Fail);
         Self {
             scenario: scenario.name.to_string(),
             path: scenario.path.display().to_string(),
@@ -183,6 +221,7 @@ impl Summary {
             energy: recording.energy,
             events: recording.events.clone(),
             expectations: recording.expectations.clone(),
+            expectation_counts: ExpectationCounts::of(&recording.expectations),
             initial_projection: InitialProjection::default(),
             error,
             passed,
@@ -265,12 +304,18 @@ impl Summary {
         if !self.expectations.is_empty() {
             let _ = writeln!(out, "expectations:");
             for x in &self.expectations {
-                let verdict = if x.passed { "PASS" } else { "FAIL" };
                 let _ = writeln!(
                     out,
-                    "  {verdict}  {} {} {:e}: {}",
-                    x.signal, x.criterion, x.bound, x.message
+                    "  {}  {} {} {:e}: {}",
+                    x.outcome.label(),
+                    x.signal,
+                    x.criterion,
+                    x.bound,
+                    x.message
                 );
+                if let (Outcome::Deviates, Some(deviation)) = (x.outcome, &x.deviation) {
+                    let _ = writeln!(out, "      deviation: {deviation}");
+                }
             }
         }
         if let Some(l) = &self.lockstep {
@@ -285,12 +330,11 @@ impl Summary {
         if let Some(err) = &self.error {
             let _ = writeln!(out, "error: {err}");
         }
-        let passed = self.expectations.iter().filter(|x| x.passed).count();
         let _ = writeln!(
             out,
-            "{}: {passed}/{} expectations passed",
+            "{}: {}",
             if self.passed { "PASSED" } else { "FAILED" },
-            self.expectations.len()
+            self.expectation_counts.line()
         );
         out
     }

@@ -238,7 +238,7 @@ impl<L: RowLayout> Recorder<L> {
             residuals: self.residuals,
             energy: self.energy,
             events: self.events,
-            expectations: self.trackers.iter().map(Tracker::result).collect(),
+            expectations: expect::results(&self.trackers),
         })
     }
 }

@@ -285,3 +285,169 @@ pub fn finish<L: RowLayout>(
         }),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use handsim_scenario::expect::{DeclaredOutcome, Outcome};
+
+    use super::*;
+
+    /// A one-link pendulum swinging down from q1 = 0.75 rad under zero torque, with a check
+    /// that holds (`expect[0]`).
+    const PENDULUM: &str = r#"description = "one-link pendulum"
+
+[model]
+gravity_m_per_s2 = 9.81
+
+[[model.fingers]]
+name = "finger"
+base_m = [0.0, 0.0]
+tip_radius_m = 0.02
+
+[[model.fingers.links]]
+length_m = 0.1
+com_m = 0.045
+mass_kg = 0.5
+inertia_kgm2 = 6.5e-4
+
+[initial]
+q_rad = [[0.75]]
+
+[controller]
+law = "zero"
+
+[timing]
+control_period_s = 0.001
+duration_s = 0.01
+
+[[expect]]
+signal = "energy.input_work_j"
+max_abs = 1e-12
+"#;
+
+    const DEVIATION: &str = "the idealised plant lets the link pass through the object";
+
+    /// The pendulum plus `entries` (TOML `[[expect]]` tables), run in memory.
+    fn run(entries: &str) -> RunResult {
+        let scenario = AnyScenario::from_source(format!("{PENDULUM}\n{entries}"), "pendulum.toml").unwrap();
+        run_any(&scenario, &RunOptions::default(), |_| {}).unwrap()
+    }
+
+    /// q1 starts at 0.75 rad: `max = 0.0` is violated from the first sample.
+    fn violated(outcome: &str) -> String {
+        format!("[[expect]]\nsignal = \"finger.q1_rad\"\nmax = 0.0\n{outcome}\n")
+    }
+
+    fn deviates() -> String {
+        format!("outcome = \"deviates\"\ndeviation = \"{DEVIATION}\"")
+    }
+
+    #[test]
+    fn a_pass_entry_whose_bound_fails_fails_the_scenario() {
+        let r = run(&violated(""));
+        let s = &r.summary;
+        assert!(!r.passed() && !s.passed);
+        let e = &s.expectations[1];
+        assert_eq!(
+            (e.outcome, e.bounds_met, e.passed),
+            (Outcome::Fail, false, false),
+            "{e:?}"
+        );
+        let counts = s.expectation_counts;
+        assert_eq!((counts.total, counts.pass, counts.deviates, counts.fail), (2, 1, 0, 1));
+        let table = s.table();
+        assert!(table.contains("  FAIL  finger.q1_rad max 0e0: "), "{table}");
+        assert!(table.contains("FAILED: 1/2 expectations passed\n"), "{table}");
+    }
+
+    #[test]
+    fn a_declared_deviation_that_holds_passes_the_scenario() {
+        let r = run(&violated(&deviates()));
+        let s = &r.summary;
+        assert!(r.passed() && s.passed, "{}", s.table());
+        let e = &s.expectations[1];
+        assert_eq!(
+            (e.outcome, e.bounds_met, e.passed),
+            (Outcome::Deviates, false, true),
+            "{e:?}"
+        );
+        assert_eq!(
+            (e.declared, e.deviation.as_deref()),
+            (DeclaredOutcome::Deviates, Some(DEVIATION))
+        );
+        let counts = s.expectation_counts;
+        assert_eq!((counts.total, counts.pass, counts.deviates, counts.fail), (2, 1, 1, 0));
+        let table = s.table();
+        assert!(table.contains("  DEVIATES  finger.q1_rad max 0e0: "), "{table}");
+        assert!(table.contains(&format!("\n      deviation: {DEVIATION}\n")), "{table}");
+        assert!(
+            table.contains("PASSED: 1/2 expectations passed, 1 deviate as declared\n"),
+            "{table}"
+        );
+    }
+
+    #[test]
+    fn a_stale_declared_deviation_fails_the_scenario() {
+        let stale = format!(
+            "[[expect]]\nsignal = \"finger.q1_rad\"\nmin = -10.0\nmax = 10.0\n{}\n",
+            deviates()
+        );
+        let r = run(&stale);
+        let s = &r.summary;
+        assert!(!r.passed() && !s.passed, "{}", s.table());
+        for e in &s.expectations[1..] {
+            assert_eq!(
+                (e.outcome, e.bounds_met, e.passed),
+                (Outcome::Fail, true, false),
+                "{e:?}"
+            );
+            assert!(
+                e.message.contains(
+                    "declared to deviate but met its bounds: remove outcome = \"deviates\" or fix the scenario"
+                ),
+                "{}",
+                e.message
+            );
+        }
+        let table = s.table();
+        assert!(table.contains("FAILED: 1/3 expectations passed\n"), "{table}");
+        assert!(!table.contains("DEVIATES"), "{table}");
+    }
+
+    #[test]
+    fn summary_json_reports_outcomes_and_counts() {
+        let dir = std::env::temp_dir().join(format!("handsim-run-deviates-{}", std::process::id()));
+        let scenario = AnyScenario::from_source(format!("{PENDULUM}\n{}", violated(&deviates())), "p.toml").unwrap();
+        let options = RunOptions {
+            out_dir: Some(dir.clone()),
+            record_every: 1,
+        };
+        let r = run_any(&scenario, &options, |_| {}).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(r.summary_path().unwrap()).unwrap()).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(json["passed"], true);
+        assert_eq!(
+            json["expectation_counts"],
+            serde_json::json!({"total": 2, "pass": 1, "deviates": 1, "fail": 0})
+        );
+        let [ok, deviating] = json["expectations"].as_array().unwrap().as_slice() else {
+            panic!("{json}")
+        };
+        assert_eq!(
+            (&ok["outcome"], &ok["declared"], &ok["bounds_met"], &ok["passed"]),
+            (&"pass".into(), &"pass".into(), &true.into(), &true.into())
+        );
+        assert_eq!(ok["deviation"], serde_json::Value::Null);
+        assert_eq!(
+            (
+                &deviating["outcome"],
+                &deviating["declared"],
+                &deviating["bounds_met"],
+                &deviating["passed"]
+            ),
+            (&"deviates".into(), &"deviates".into(), &false.into(), &true.into())
+        );
+        assert_eq!(deviating["deviation"], DEVIATION);
+    }
+}

@@ -51,6 +51,12 @@
 //! max_abs = 1e-9
 //! decay_factor = 100.0
 //! note = "why: e.g. the paper's claim"
+//! outcome = "pass"              # "pass" (default) | "deviates": the bounds must NOT all hold
+//!                               #   (an idealised plant doing something physically impossible,
+//!                               #   e.g. a link passing through the object): DEVIATES if so,
+//!                               #   FAIL (a stale declaration) if they all hold
+//! deviation = "how and why"     # required iff outcome = "deviates": how and why the result
+//!                               #   deviates from the physical expectation
 //!
 //! [controllers.orientation]    # optional extra controllers, by id: each a ControllerSpec
 //! law = "paper000_orientation"  #   (the `[controller]` table is the controller with id

@@ -2,8 +2,9 @@
 #![allow(dead_code)]
 
 use handsim_controller::{build, Controller, ControllerSpec, Observation};
-use handsim_plant::spec::{CollisionSpec, 
-    ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
+use handsim_plant::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec,
+    RollingForm,
 };
 use handsim_plant::{InitialSpec, Model, ModelSpec, Plant, SolverSpec, StepReport};
 

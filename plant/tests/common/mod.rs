@@ -1,7 +1,9 @@
 //! Models of the papers, built in code for the physics tests.
 #![allow(dead_code)]
 
-use handsim_plant::spec::{CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm};
+use handsim_plant::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm,
+};
 use handsim_plant::{InitialSpec, ModelSpec};
 
 /// Paper 000 Table 1: one 4-link finger.

@@ -42,7 +42,13 @@ pub fn out_dir(out: Option<PathBuf>, scenario: &AnyScenario) -> PathBuf {
 pub fn print_result(name: &str, result: &RunResult, out_dir: &Path, quiet: bool) {
     if quiet {
         let verdict = if result.passed() { "PASSED" } else { "FAILED" };
-        println!("{name}: {verdict}");
+        // Declared deviations (`outcome = "deviates"`) count as passed: say how many there are.
+        let deviates = result.summary.expectation_counts.deviates;
+        if deviates > 0 {
+            println!("{name}: {verdict} ({deviates} deviate as declared)");
+        } else {
+            println!("{name}: {verdict}");
+        }
     } else {
         print!("{}", result.summary.table());
         println!("outputs: {}", out_dir.display());
