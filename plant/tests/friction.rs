@@ -4,8 +4,9 @@
 //! balance with friction work, and the Painlevé check of a rigid contact.
 
 use handsim_plant::report::{Mode, PlantEvent};
-use handsim_plant::spec::{CollisionSpec, 
-    ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec, RollingForm,
+use handsim_plant::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, InconsistentInitial, LinkSpec, ObjectSpec,
+    RollingForm,
 };
 use handsim_plant::{
     InitialSpec, IntegratorSpec, Model, ModelError, ModelSpec, Plant, SolverSpec, Stabilization, StepError,
@@ -268,14 +269,6 @@ fn energy_balance_closes_with_friction_over_ten_seconds() {
     for _ in 0..10_000 {
         let r = p.step(PERIOD_NS, &[tau, tau]).expect("step");
         stopped |= r.events.iter().any(|e| matches!(e, PlantEvent::SlipStopped { .. }));
-            eprintln!(
-                "{} {:e} {:?} {:?}",
-                r.step,
-                r.energy.balance_error_j,
-                r.events,
-                r.contacts.iter().map(|c| c.mode).collect::<Vec<_>>()
-            );
-        }
         worst = worst.max(r.energy.balance_error_j.abs());
     }
     let e = &p.report().energy;
