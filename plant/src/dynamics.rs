@@ -12,6 +12,7 @@
 
 use nalgebra::{DMatrix, DVector, Dyn, LU};
 
+use crate::collision::ObjectOutline;
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::friction::{self, ContactMode};
 use crate::kinematics::FingerKinematics;
@@ -157,15 +158,27 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
         kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
-    for (c, contact) in model.all_contacts().iter().enumerate() {
+    update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
+}
+
+/// Finger and object positions in `ws` ⇒ every contact's geometry, link contacts to
+/// `precision` (for a report: the link contacts alone, the rest being exact already).
+pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision, ws: &mut Workspace) {
+    let outline = ObjectOutline::from_model(model.object(), &ws.object);
+    let first = match precision {
+        link_contact::Precision::Dynamics => 0,
+        link_contact::Precision::Report => model.contacts().len(),
+    };
+    for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
-        match contact.kind {
-            ContactKind::Tip => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
-            ContactKind::Link { link, radius_m } => {
-                out.along_link_m =
-                    link_contact::evaluate_geometry(model.object(), link, radius_m, kin, &ws.object, out);
+        match (contact.kind, &outline) {
+            (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
+            (ContactKind::Link { link, radius_m }, Some(outline)) => {
+                let length_m = finger.links[link].length_m;
+                link_contact::evaluate_geometry(outline, link, length_m, radius_m, kin, &ws.object, precision, out);
             }
+            (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
         }
     }
 }

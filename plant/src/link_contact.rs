@@ -20,6 +20,10 @@
 //! only while the contact sticks) is the central difference of `v_t` along `ν̇` over a
 //! displacement of 1e-6 (m or rad), exact to O(1e-12) relative; the projection onto the
 //! sticking rows removes what drift it leaves.
+//!
+//! Most links are far from the object most of the time: [`Precision::Dynamics`] settles those
+//! with squared distances (no square root), marks them apart and skips their rows, since an
+//! apart contact adds no force; [`Precision::Report`] computes every gap exactly.
 
 use nalgebra::Vector2;
 
@@ -31,19 +35,48 @@ use crate::model::{Finger, Object};
 /// Displacement along `ν̇` of the tangential bias's central difference.
 const BIAS_DISPLACEMENT: f64 = 1e-6;
 
-/// Object, link `link` of radius `radius_m`, finger kinematics and object state ⇒ normal,
-/// tangent, contact point, gap and both rows' coefficients; returns the distance along the
-/// link from its joint.
+/// How much of an apart link contact to compute.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Precision {
+    /// What the dynamics needs: whether it touches, and its rows when it does. A link that
+    /// clears a disc is only marked apart (`deformation_m = −∞`, the rest stale).
+    Dynamics,
+    /// Everything, exactly (reports).
+    Report,
+}
+
+/// Object outline, link `link` (length `length_m`, radius `radius_m`), finger kinematics
+/// and object state ⇒ normal, tangent, contact point, gap and, when touching (or for a
+/// report), both rows' coefficients, and the distance along the link from its joint.
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_geometry(
-    object: &Object,
+    outline: &ObjectOutline,
     link: usize,
+    length_m: f64,
     radius_m: f64,
     kin: &FingerKinematics,
     state: &ObjectState,
+    precision: Precision,
     out: &mut ContactKinematics,
-) -> f64 {
-    let outline = ObjectOutline::from_model(object, state).expect("link contacts exist only with an object");
+) {
     let (a, b) = collision::link_segment_in_world(kin, link);
+    if let (
+        Precision::Dynamics,
+        ObjectOutline::Disc {
+            center_in_world,
+            radius_m: disc_m,
+        },
+    ) = (precision, outline)
+    {
+        // Squared distance of the centre from the axis (`|b − a| = length_m`).
+        let (ab, ac) = (b - a, center_in_world - a);
+        let t = (ac.dot(&ab) / (length_m * length_m)).clamp(0.0, 1.0);
+        let reach_m = radius_m + disc_m;
+        if (ac - t * ab).norm_squared() > reach_m * reach_m {
+            out.deformation_m = f64::NEG_INFINITY;
+            return;
+        }
+    }
     let proximity = outline.capsule_proximity(a, b, radius_m);
     let n = proximity.normal_in_world;
     let t = kin.sign() * perp(n);
@@ -53,9 +86,11 @@ pub fn evaluate_geometry(
     out.contact_point_in_world = point;
     out.distance_m = proximity.gap_m;
     out.deformation_m = -proximity.gap_m;
-    point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
-    point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
-    proximity.along_m
+    out.along_link_m = proximity.along_m;
+    if proximity.gap_m < 0.0 || precision == Precision::Report {
+        point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
+        point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
+    }
 }
 
 /// Relative velocity along `direction` of the object's and link `link`'s velocity fields at
@@ -93,16 +128,19 @@ pub fn evaluate_rates(
     shifted: impl Fn(f64) -> ObjectState,
     out: &mut ContactKinematics,
 ) {
+    if out.deformation_m <= 0.0 {
+        // Apart: no force, no slip (and rows possibly stale).
+        out.slip_velocity_m_per_s = 0.0;
+        out.normal.bias = 0.0;
+        out.rolling.bias = 0.0;
+        return;
+    }
     let rate = |row: &Row| {
         let joints: f64 = row.joints.iter().zip(qdot_rad_per_s).map(|(g, v)| g * v).sum();
         joints + row.object.iter().zip(&object_velocity).map(|(g, v)| g * v).sum::<f64>()
     };
     out.slip_velocity_m_per_s = rate(&out.rolling);
     out.normal.bias = 0.0;
-    if out.deformation_m <= 0.0 {
-        out.rolling.bias = 0.0;
-        return;
-    }
     let speed = qdot_rad_per_s
         .iter()
         .chain(&object_velocity)
@@ -120,7 +158,19 @@ pub fn evaluate_rates(
             .collect();
         let kin = FingerKinematics::at(finger, &q, qdot_rad_per_s);
         let mut k = ContactKinematics::new(finger.dof());
-        evaluate_geometry(object, link, radius_m, &kin, &shifted(sign * epsilon_s), &mut k);
+        let state = shifted(sign * epsilon_s);
+        let outline = ObjectOutline::from_model(object, &state).expect("link contacts exist only with an object");
+        let length_m = finger.links[link].length_m;
+        evaluate_geometry(
+            &outline,
+            link,
+            length_m,
+            radius_m,
+            &kin,
+            &state,
+            Precision::Report,
+            &mut k,
+        );
         rate(&k.rolling)
     };
     out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);

@@ -17,6 +17,7 @@ use crate::contact::{self, RollingReference};
 use crate::dynamics::{self, Workspace};
 use crate::friction::{self, ContactMode};
 use crate::integrate;
+use crate::link_contact;
 use crate::model::{ContactKind, ContactLaw, Friction, Model};
 use crate::report::{ContactReport, EnergyReport, ObjectReport, PlantEvent, ResidualReport, StepReport, TipReport};
 
@@ -648,7 +649,6 @@ impl Plant {
         )
         .map_err(singular)?;
         data.held = Held::Evaluation;
-        let ws = &data.ws;
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.
@@ -666,6 +666,12 @@ impl Plant {
                 })
                 .collect();
         }
+        if model.all_contacts().len() > model.contacts().len() {
+            // Apart links were only bounded during the evaluation: the report has exact gaps
+            // (their rows do not enter the dynamics, so the held evaluation stays valid).
+            dynamics::update_contact_geometry(model, link_contact::Precision::Report, &mut data.ws);
+        }
+        let ws = &data.ws;
         let mut residuals = ResidualReport::default();
         for (c, contact) in model.all_contacts().iter().enumerate() {
             let k = &ws.contacts[c];

@@ -4,9 +4,10 @@
 //! disc, a pivoted face and a slab); in a run, a link contact's force is `k·δ²` at the
 //! measured `δ` and the energy balance holds.
 
+use handsim_plant::collision::ObjectOutline;
 use handsim_plant::contact::{ContactKinematics, ObjectState};
 use handsim_plant::kinematics::FingerKinematics;
-use handsim_plant::link_contact;
+use handsim_plant::link_contact::{self, Precision};
 use handsim_plant::model::{ContactKind, Object};
 use handsim_plant::report::PlantEvent;
 use handsim_plant::spec::{CollisionSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec};
@@ -104,12 +105,17 @@ fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
     let kin = FingerKinematics::at(finger, &nu[..3], &[0.0; 3]);
     let mut out = ContactKinematics::new(3);
     let radius_m = finger.links[link].radius_m;
+    let state = object_state(model.object(), &nu[3..]);
+    let outline = ObjectOutline::from_model(model.object(), &state).expect("an object");
+    let length_m = finger.links[link].length_m;
     link_contact::evaluate_geometry(
-        model.object(),
+        &outline,
         link,
+        length_m,
         radius_m,
         &kin,
-        &object_state(model.object(), &nu[3..]),
+        &state,
+        Precision::Report,
         &mut out,
     );
     out

@@ -9,7 +9,7 @@ use super::{evaluate, failure, Held, Plant};
 use crate::contact;
 use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
-use crate::model::{ContactKind, ContactLaw, Friction, Model};
+use crate::model::{Contact, ContactKind, ContactLaw, Friction, Model};
 use crate::report::PlantEvent;
 use crate::spec::IntegratorSpec;
 use crate::StepError;
@@ -90,6 +90,12 @@ impl Plant {
     fn switching_values(&self, c: usize) -> Values {
         let (model, ws, modes) = (&self.model, &self.data.ws, &self.data.modes);
         let contact = &model.all_contacts()[c];
+        if modes[c] == ContactMode::Off || contact.friction == Friction::Ideal {
+            return Values {
+                tangential: None,
+                normal_sign: None,
+            };
+        }
         let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
         let n = model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
@@ -127,11 +133,15 @@ impl Plant {
         Ok(())
     }
 
-    /// Contacts whose mode no longer holds at the evaluated current state.
+    /// Contacts whose mode no longer holds at the evaluated current state (allocates only
+    /// when there are some).
     fn broken_modes(&self) -> Vec<usize> {
-        (0..self.model.all_contacts().len())
-            .filter(|&c| self.switching_values(c).min() < -SWITCH_TOLERANCE)
-            .collect()
+        let broken = |c: &usize| self.switching_values(*c).min() < -SWITCH_TOLERANCE;
+        let contacts = 0..self.model.all_contacts().len();
+        if !contacts.clone().any(|c| broken(&c)) {
+            return Vec::new();
+        }
+        contacts.filter(broken).collect()
     }
 
     /// State, new torques ⇒ modes that hold at this instant (switching at once where a torque
@@ -350,6 +360,16 @@ impl Plant {
     /// Evaluated current state ⇒ an error unless every slipping rigid tip's normal force
     /// answers its own row positively for both signs of `f` (`friction.rs`, Painlevé).
     fn check_painleve(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
+        let rigid = |c: &Contact| matches!(c.law, ContactLaw::Rigid);
+        if !self
+            .model
+            .all_contacts()
+            .iter()
+            .zip(&self.data.modes)
+            .any(|(c, m)| rigid(c) && m.is_slip())
+        {
+            return Ok(());
+        }
         let rigid_slipping: Vec<usize> = (0..self.model.all_contacts().len())
             .filter(|&c| matches!(self.model.all_contacts()[c].law, ContactLaw::Rigid) && self.data.modes[c].is_slip())
             .collect();
