@@ -216,6 +216,12 @@ pub enum Event {
         friction_cone_ratio: f64,
         normal_force_n: f64,
     },
+    /// A slipping contact's slip velocity reached zero with the sticking force inside the cone.
+    SlipStopped {
+        finger: String,
+        link: Option<u32>,
+        time_ns: u64,
+    },
     /// A link of this finger touched the object.
     LinkContactStarted {
         finger: String,
@@ -227,12 +233,6 @@ pub enum Event {
     },
     /// That link no longer touches the object.
     LinkContactEnded { finger: String, link: u32, time_ns: u64 },
-    /// A slipping contact's slip velocity reached zero with the sticking force inside the cone.
-    SlipStopped {
-        finger: String,
-        link: Option<u32>,
-        time_ns: u64,
-    },
     /// A controller's liveliness token appeared (at plant step `k`).
     ControllerJoined { controller_id: String, k: u64 },
     /// A controller's liveliness token disappeared (it exited, was killed, or its link lease expired).
@@ -367,6 +367,7 @@ pub struct TipTruth {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]
+#[schemars(transform = every_property_required)]
 pub struct ContactTruth {
     pub finger: String,
     /// `nil` for the fingertip's contact; for a link contact, the link's index (0 = the

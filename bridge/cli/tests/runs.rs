@@ -412,8 +412,13 @@ fn cli_list_shows_descriptions_and_errors() {
     write(&dir, "notes.txt", "not a scenario");
     let out = handsim().args(["list", dir.to_str().unwrap()]).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let lines: Vec<&str> = stdout.lines().collect();
+    // One line per file, then a blank line and what each plant kind models.
+    let lines: Vec<&str> = stdout.lines().take_while(|l| !l.is_empty()).collect();
     assert_eq!(lines.len(), 2, "{stdout}");
+    assert!(
+        stdout.contains("ideal soft-finger contacts") && stdout.contains("Coulomb stick–slip"),
+        "{stdout}"
+    );
     assert!(lines[0].starts_with("broken") && lines[0].contains("INVALID") && lines[0].contains("controller.law"));
     assert!(
         lines[1].starts_with("good") && lines[1].ends_with("test grasp"),

@@ -283,6 +283,16 @@ impl Summary {
             "energy balance: max |error| {:.3e} J at t = {} s{relative}; initial total {:.6e} J",
             e.max_abs_balance_error_j, e.max_abs_balance_error_at_s, e.initial_total_j
         );
+        if let Some(friction_j) = self.final_values.get("energy.contact_friction_j").filter(|w| *w > 0.0) {
+            let share = self
+                .final_values
+                .get("energy.input_work_j")
+                .filter(|w| *w > 0.0)
+                .map_or(String::new(), |w| {
+                    format!(" ({:.1} % of the input work)", 100.0 * friction_j / w)
+                });
+            let _ = writeln!(out, "contact friction: sliding took {friction_j:.3e} J{share}");
+        }
         let p = self.initial_projection;
         if p.position_change != 0.0 || p.velocity_change != 0.0 {
             let _ = writeln!(

@@ -52,6 +52,13 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     }
     if loaded.is_empty() {
         println!("no scenario files (*.toml) in {}", dir.display());
+    } else {
+        println!(
+            "\nPlanar scenarios: Coulomb stick–slip at the contacts and link–disc collisions, unless a \
+             scenario states the papers' idealisation (friction = \"ideal\", link_object = false).\n\
+             3-D scenarios (paper002-*, demo-spatial-*): ideal soft-finger contacts (no slip, no spin), \
+             no link collisions."
+        );
     }
     if invalid > 0 {
         eprintln!("{invalid} of {} scenarios are invalid", loaded.len());
