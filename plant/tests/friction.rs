@@ -159,7 +159,13 @@ fn the_pinch_holds_above_the_threshold_and_slides_below_it() {
             let mut lost = false;
             for _ in 1..500 {
                 let r = p.step(PERIOD_NS, &torques).expect("step");
-                lost |= r.events.iter().any(|e| matches!(e, PlantEvent::ContactLost { .. }));
+                for e in &r.events {
+                    if let PlantEvent::ContactLost { time_ns, .. } = e {
+                        // Located where δ reaches zero, not at the end of a step.
+                        assert!(time_ns % PERIOD_NS != 0, "contact lost at {time_ns} ns");
+                        lost = true;
+                    }
+                }
                 if !lost {
                     assert!(r.contacts.iter().all(|c| c.mode == Mode::Slip), "{:?}", r.contacts);
                 }

@@ -75,13 +75,21 @@ impl Switching {
 struct Values {
     tangential: Option<f64>,
     normal_sign: Option<f64>,
+    /// A soft contact's touching state: `δ` while it presses, `−δ` while apart (m).
+    touching: Option<f64>,
 }
 
 impl Values {
     fn min(self) -> f64 {
-        self.tangential
-            .unwrap_or(f64::INFINITY)
-            .min(self.normal_sign.unwrap_or(f64::INFINITY))
+        [self.tangential, self.normal_sign, self.touching]
+            .into_iter()
+            .flatten()
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether the friction mode (not the touching state) broke.
+    fn friction_broke(self) -> bool {
+        self.tangential.is_some_and(|v| v < 0.0) || self.normal_sign.is_some_and(|v| v < 0.0)
     }
 }
 
@@ -90,10 +98,19 @@ impl Plant {
     fn switching_values(&self, c: usize) -> Values {
         let (model, ws, modes) = (&self.model, &self.data.ws, &self.data.modes);
         let contact = &model.all_contacts()[c];
+        // Soft contacts of a Coulomb model also locate where they touch and leave (the papers'
+        // ideal models keep detecting it at the substep's end, as they always did).
+        let deformation_m = ws.contacts[c].deformation_m;
+        let touching = matches!(contact.law, ContactLaw::Soft { .. }).then_some(if modes[c] == ContactMode::Off {
+            -deformation_m
+        } else {
+            deformation_m
+        });
         if modes[c] == ContactMode::Off || contact.friction == Friction::Ideal {
             return Values {
                 tangential: None,
                 normal_sign: None,
+                touching,
             };
         }
         let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
@@ -108,6 +125,7 @@ impl Plant {
             } else {
                 None
             },
+            touching,
         }
     }
 
@@ -295,6 +313,9 @@ impl Plant {
                 ContactKind::Link { link, .. } => Some(link),
             };
             let values = self.switching_values(c);
+            if !values.friction_broke() {
+                continue; // touching or leaving: the contact set update that follows switches it
+            }
             let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
             match self.data.modes[c] {
                 ContactMode::Off => {}
