@@ -230,20 +230,6 @@ impl FingerKinematics {
         }
     }
 
-    /// Smallest distance from `point` to the links (segments joint to joint, the last ending at
-    /// the tip centre).
-    pub fn links_distance_to(&self, point: Vector2<f64>) -> f64 {
-        (0..self.dof())
-            .map(|j| {
-                let a = self.joint_in_world[j];
-                let ab = self.next_joint(j) - a;
-                let t = ((point - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-                (a + t * ab - point).norm_squared()
-            })
-            .fold(f64::INFINITY, f64::min)
-            .sqrt()
-    }
-
     /// Gravitational potential `Σ m_j·g·y_{c_j}`.
     pub fn gravity_energy_j(&self, finger: &Finger, gravity_m_per_s2: f64) -> f64 {
         finger

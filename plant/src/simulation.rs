@@ -626,16 +626,12 @@ impl Plant {
         }
     }
 
-    /// Final state and held torques ⇒ the report (forces are those at the end of the period).
-    fn update_report(&mut self, torques_nm: &[f64], mut events: Vec<PlantEvent>) -> Result<(), StepError> {
-        let model = &self.model;
-        let n = model.dof();
-        let time_ns = self.data.time_ns;
-        let data = &mut self.data;
+    /// Current state (factored), torques ⇒ the evaluation held in `ws`.
+    fn evaluate_here(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
+        let n = self.model.dof();
+        let (model, data) = (&self.model, &mut self.data);
         let s = data.state.as_slice();
-        let (pos, vel) = (&s[..n], &s[n..2 * n]);
-        let singular = |_| StepError::SingularConstraints { time_ns };
-        // The projection usually left the factors of this position: only velocity terms change.
+        let time_ns = data.time_ns;
         evaluate(
             model,
             &mut data.ws,
@@ -644,11 +640,24 @@ impl Plant {
             &data.references,
             self.solver.stabilization,
             torques_nm,
-            pos,
-            vel,
+            &s[..n],
+            &s[n..2 * n],
         )
-        .map_err(singular)?;
+        .map_err(|_| failure(time_ns, s, &data.ws))?;
         data.held = Held::Evaluation;
+        Ok(())
+    }
+
+    /// Final state and held torques ⇒ the report (forces are those at the end of the period).
+    fn update_report(&mut self, torques_nm: &[f64], mut events: Vec<PlantEvent>) -> Result<(), StepError> {
+        // The projection usually left the factors of this position: only velocity terms change.
+        self.evaluate_here(torques_nm)?;
+        let model = &self.model;
+        let n = model.dof();
+        let time_ns = self.data.time_ns;
+        let data = &mut self.data;
+        let s = data.state.as_slice();
+        let (pos, vel) = (&s[..n], &s[n..2 * n]);
 
         let report = &mut data.report;
         // Reuse the report's buffers: a step allocates nothing here unless an event occurs.

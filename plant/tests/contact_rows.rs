@@ -254,16 +254,3 @@ fn paper000_initial_geometry() {
     assert!((ck.distance_m - 0.064354).abs() < 1e-6);
     assert!((ck.alpha_rad() - -0.11093).abs() < 1e-5);
 }
-
-/// Link clearance: zero for a point on a link, the distance to the tip centre beyond the end.
-#[test]
-fn link_distance_is_the_distance_to_the_nearest_segment() {
-    let c = case(disc(), None, ContactModelSpec::Soft, RollingForm::Exact);
-    let kin = FingerKinematics::at(c.finger(), &Q, &[0.0; 4]);
-    let (p0, p1) = (kin.joint_in_world[0], kin.joint_in_world[1]);
-    let mid = 0.5 * (p0 + p1);
-    assert!(kin.links_distance_to(mid).abs() < 1e-15);
-    let beyond = kin.tip_center_in_world + 0.5 * (kin.tip_center_in_world - kin.joint_in_world[3]);
-    let want = (beyond - kin.tip_center_in_world).norm();
-    assert!((kin.links_distance_to(beyond) - want).abs() < 1e-12);
-}

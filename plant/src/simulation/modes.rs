@@ -5,7 +5,7 @@
 
 use nalgebra::DVector;
 
-use super::{evaluate, failure, Held, Plant};
+use super::{failure, Held, Plant};
 use crate::contact;
 use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
@@ -127,28 +127,6 @@ impl Plant {
             },
             touching,
         }
-    }
-
-    /// Current state (factored), torques ⇒ the evaluation held in `ws`.
-    fn evaluate_here(&mut self, torques_nm: &[f64]) -> Result<(), StepError> {
-        let n = self.model.dof();
-        let (model, data) = (&self.model, &mut self.data);
-        let s = data.state.as_slice();
-        let time_ns = data.time_ns;
-        evaluate(
-            model,
-            &mut data.ws,
-            data.held,
-            &data.modes,
-            &data.references,
-            self.solver.stabilization,
-            torques_nm,
-            &s[..n],
-            &s[n..2 * n],
-        )
-        .map_err(|_| failure(time_ns, s, &data.ws))?;
-        data.held = Held::Evaluation;
-        Ok(())
     }
 
     /// Contacts whose mode no longer holds at the evaluated current state (allocates only
