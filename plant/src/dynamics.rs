@@ -175,8 +175,7 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
         match (contact.kind, &outline) {
             (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
             (ContactKind::Link { link, radius_m }, Some(outline)) => {
-                let length_m = finger.links[link].length_m;
-                link_contact::evaluate_geometry(outline, link, length_m, radius_m, kin, &ws.object, precision, out);
+                link_contact::evaluate_geometry(outline, link, radius_m, kin, &ws.object, precision, out);
             }
             (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
         }

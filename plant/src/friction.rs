@@ -23,9 +23,9 @@
 //! Rolling goes on during slip: the tip still turns on the surface, only the material points
 //! slide. The switches are located in time: each mode has a switching function that is
 //! positive while the mode holds ([`switching_value`]); the plant finds the instant a function
-//! crosses zero inside a substep (RK4) or an adaptive step and switches there. In a model with
-//! Coulomb contacts, a soft contact's touching and leaving (`δ` through zero) are located the
-//! same way.
+//! crosses zero inside a substep (RK4) or an adaptive step and switches there (where it
+//! reaches `−tolerance`, so that a mode just switched into never counts as broken at once). A
+//! soft Coulomb contact's touching and leaving (`δ` through zero) are located the same way.
 //!
 //! A soft tip's `f` is a known function of the positions, so its slip force is an applied
 //! force. A rigid tip's `f` is a multiplier, so in slip its normal row's force direction

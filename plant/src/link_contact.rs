@@ -21,6 +21,11 @@
 //! displacement of 1e-6 (m or rad), exact to O(1e-12) relative; the projection onto the
 //! sticking rows removes what drift it leaves.
 //!
+//! A point two bodies share presses once: adjacent links meet at a joint and the last link
+//! ends at the tip's centre, so where two bodies' nearest points are that same point, only one
+//! of them (the later link, or the tip) has the contact ([`owns_nearest_point`]); two contacts
+//! at one point would double the force and make the grasp singular.
+//!
 //! Most links are far from the object most of the time: [`Precision::Dynamics`] settles those
 //! with squared distances (no square root), marks them apart and skips their rows, since an
 //! apart contact adds no force; [`Precision::Report`] computes every gap exactly.
@@ -45,14 +50,13 @@ pub enum Precision {
     Report,
 }
 
-/// Object outline, link `link` (length `length_m`, radius `radius_m`), finger kinematics
-/// and object state ⇒ normal, tangent, contact point, gap and, when touching (or for a
-/// report), both rows' coefficients, and the distance along the link from its joint.
+/// Object outline, link `link` (radius `radius_m`), finger kinematics and object state ⇒ normal, tangent, contact point, gap and, when touching (or for a report), both rows'
+/// coefficients, and the distance along the link from its joint. A point the link does not own
+/// ([`owns_nearest_point`]) presses nothing: its deformation is at most 0.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_geometry(
     outline: &ObjectOutline,
     link: usize,
-    length_m: f64,
     radius_m: f64,
     kin: &FingerKinematics,
     state: &ObjectState,
@@ -60,21 +64,28 @@ pub fn evaluate_geometry(
     out: &mut ContactKinematics,
 ) {
     let (a, b) = collision::link_segment_in_world(kin, link);
-    if let (
-        Precision::Dynamics,
-        ObjectOutline::Disc {
-            center_in_world,
-            radius_m: disc_m,
-        },
-    ) = (precision, outline)
-    {
-        // Squared distance of the centre from the axis (`|b − a| = length_m`).
-        let (ab, ac) = (b - a, center_in_world - a);
-        let t = (ac.dot(&ab) / (length_m * length_m)).clamp(0.0, 1.0);
-        let reach_m = radius_m + disc_m;
-        if (ac - t * ab).norm_squared() > reach_m * reach_m {
+    let owned = match *outline {
+        ObjectOutline::Disc { center_in_world, .. } => owns_nearest_point(link, kin, center_in_world),
+        ObjectOutline::Face { .. } | ObjectOutline::Strip { .. } => true,
+    };
+    if precision == Precision::Dynamics {
+        if !owned {
             out.deformation_m = f64::NEG_INFINITY;
             return;
+        }
+        if let ObjectOutline::Disc {
+            center_in_world,
+            radius_m: disc_m,
+        } = *outline
+        {
+            // Squared distance of the centre from the axis.
+            let (ab, ac) = (b - a, center_in_world - a);
+            let t = (ac.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+            let reach_m = radius_m + disc_m;
+            if (ac - t * ab).norm_squared() > reach_m * reach_m {
+                out.deformation_m = f64::NEG_INFINITY;
+                return;
+            }
         }
     }
     let proximity = outline.capsule_proximity(a, b, radius_m);
@@ -85,12 +96,35 @@ pub fn evaluate_geometry(
     out.tangent_in_world = t;
     out.contact_point_in_world = point;
     out.distance_m = proximity.gap_m;
-    out.deformation_m = -proximity.gap_m;
+    out.deformation_m = if owned {
+        -proximity.gap_m
+    } else {
+        (-proximity.gap_m).min(0.0)
+    };
     out.along_link_m = proximity.along_m;
     if proximity.gap_m < 0.0 || precision == Precision::Report {
         point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
         point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
     }
+}
+
+/// Whether link `link` owns the point of its axis nearest the disc centre
+/// `center_in_world`. Two links meet at a joint, and the last link ends at the tip's centre:
+/// where two bodies' nearest points are that shared point, one contact presses there, not two
+/// (their rows would be equal, the grasp singular, the force doubled). An interior point is
+/// the link's; its start (joint `link`) is the link's only when the previous link's nearest
+/// point is that same joint; its far end is the next link's, or the tip's for the last link.
+/// Where the nearest point moves from one link to the next it does so through the shared
+/// point, at the same depth, so the force is continuous; it jumps only where a disc is pressed
+/// far enough in to reach another link's axis side (centimetres, with a stiff contact).
+fn owns_nearest_point(link: usize, kin: &FingerKinematics, center_in_world: Vector2<f64>) -> bool {
+    let parameter = |j: usize| {
+        let (a, b) = collision::link_segment_in_world(kin, j);
+        let ab = b - a;
+        (center_in_world - a).dot(&ab) / ab.norm_squared()
+    };
+    let t = parameter(link);
+    t < 1.0 && (t > 0.0 || link == 0 || parameter(link - 1) >= 1.0)
 }
 
 /// Relative velocity along `direction` of the object's and link `link`'s velocity fields at
@@ -160,17 +194,7 @@ pub fn evaluate_rates(
         let mut k = ContactKinematics::new(finger.dof());
         let state = shifted(sign * epsilon_s);
         let outline = ObjectOutline::from_model(object, &state).expect("link contacts exist only with an object");
-        let length_m = finger.links[link].length_m;
-        evaluate_geometry(
-            &outline,
-            link,
-            length_m,
-            radius_m,
-            &kin,
-            &state,
-            Precision::Report,
-            &mut k,
-        );
+        evaluate_geometry(&outline, link, radius_m, &kin, &state, Precision::Report, &mut k);
         rate(&k.rolling)
     };
     out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);

@@ -99,8 +99,14 @@ pub enum StepError {
         kinetic_coefficient: f64,
         problem: &'static str,
     },
-    #[error("at t = {time_s:.9} s contact {finger:?} switched between stick and slip {switches} times in one control period (Zeno chattering); shorten the control period or soften the contact")]
-    FrictionChattering { finger: String, time_s: f64, switches: u32 },
+    /// `contact` is a finger's name for its tip, `finger.link<j>` for its link `j` (the
+    /// trajectory's column prefix).
+    #[error("at t = {time_s:.9} s contact {contact:?} switched between stick and slip {switches} times in one control period (Zeno chattering); shorten the control period or soften the contact")]
+    FrictionChattering {
+        contact: String,
+        time_s: f64,
+        switches: u32,
+    },
 }
 
 /// How far `initial.inconsistent = "project"` moved the initial state.

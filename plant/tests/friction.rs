@@ -221,6 +221,48 @@ fn stick_to_slip_is_located_where_the_cone_is_reached() {
     }
 }
 
+/// With `μk = μs` (the default) the force is continuous across stick ⇒ slip, so a slip
+/// velocity starts with zero acceleration and round-off decides its first sign. The opening
+/// pinch goes through stick–slip cycles as its normal force swings; every switch is located
+/// where the cone is reached and none chatters (a chattering contact stops the run).
+#[test]
+fn with_equal_coefficients_the_opening_pinch_cycles_through_stick_and_slip_without_chattering() {
+    let weight_n = DISC_MASS_KG * G;
+    let f_n = 1.1 * weight_n / (2.0 * MU_S);
+    let tau = holding_torque_nm(f_n, weight_n / 2.0);
+    let mut spec = pinch_model(f_n, G);
+    for contact in &mut spec.contacts {
+        contact.kinetic_friction_coefficient = None;
+    }
+    for solver in [adaptive(), rk4(4)] {
+        let mut p = plant(&spec, solver, &initial(1.0, 0.0));
+        let mut ratios = Vec::new();
+        for _ in 0..300 {
+            let r = p
+                .step(PERIOD_NS, &[tau, tau])
+                .unwrap_or_else(|e| panic!("{solver:?}: {e}"));
+            ratios.extend(r.events.iter().filter_map(|e| match e {
+                PlantEvent::SlipStarted {
+                    friction_cone_ratio, ..
+                } => Some(*friction_cone_ratio),
+                _ => None,
+            }));
+        }
+        assert!(ratios.len() >= 4, "{solver:?}: {} slips", ratios.len());
+        let located = ratios.iter().filter(|r| (*r - 1.0).abs() < 1e-9).count();
+        // A switch of both tips at one instant is decided one tip after the other: the second
+        // may push the first just past its cone, which then slips again at that instant.
+        assert!(
+            located + 2 >= ratios.len(),
+            "{solver:?}: cone ratios at the slips {ratios:?}"
+        );
+        assert!(
+            p.report().object.unwrap().position_m[1] < -1e-3,
+            "{solver:?}: the disc slides down"
+        );
+    }
+}
+
 #[test]
 fn the_kinetic_force_opposes_the_slip_and_its_work_only_grows() {
     let weight_n = DISC_MASS_KG * G;

@@ -107,17 +107,7 @@ fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
     let radius_m = finger.links[link].radius_m;
     let state = object_state(model.object(), &nu[3..]);
     let outline = ObjectOutline::from_model(model.object(), &state).expect("an object");
-    let length_m = finger.links[link].length_m;
-    link_contact::evaluate_geometry(
-        &outline,
-        link,
-        length_m,
-        radius_m,
-        &kin,
-        &state,
-        Precision::Report,
-        &mut out,
-    );
+    link_contact::evaluate_geometry(&outline, link, radius_m, &kin, &state, Precision::Report, &mut out);
     out
 }
 
@@ -198,6 +188,82 @@ fn link_contact_rows_are_the_gap_gradient_and_the_relative_material_velocity() {
         }
     }
     assert!(checked > 500, "{checked}");
+}
+
+/// The disc swept on a circle around a bent joint, 1 mm deep were the joint its nearest point:
+/// no two pressing links share a contact point (where both links' nearest point is the joint,
+/// one of them presses), and while the disc is no more than 5 mm in, the links' total
+/// deformation changes continuously (the joint passes from one link to the next at one depth).
+#[test]
+fn a_joint_two_links_share_presses_once() {
+    let model = model(objects()[0].clone(), false);
+    let finger = &model.fingers()[0];
+    let q = [0.2, 1.2, 0.0];
+    let joint = FingerKinematics::at(finger, &q, &[0.0; 3]).joint_in_world[1];
+    let distance_m = 0.03 + 0.004 - 0.001;
+    let samples = 20_000;
+    let (mut previous, mut largest_jump, mut at_joint): (Option<f64>, f64, u32) = (None, 0.0, 0);
+    for i in 0..=samples {
+        let angle = std::f64::consts::TAU * i as f64 / samples as f64;
+        let center = joint + distance_m * Vector2::new(angle.cos(), angle.sin());
+        let nu = [q[0], q[1], q[2], center.x, center.y, 0.0];
+        let pressing: Vec<(usize, ContactKinematics)> = (0..3)
+            .map(|link| (link, evaluate(&model, link, &nu)))
+            .filter(|(_, k)| k.deformation_m > 0.0)
+            .collect();
+        for (a, b) in pressing.iter().zip(pressing.iter().skip(1)) {
+            assert!(
+                (a.1.contact_point_in_world - b.1.contact_point_in_world).norm() > 1e-6,
+                "links {} and {} press at one point at angle {angle}",
+                a.0,
+                b.0
+            );
+        }
+        at_joint += pressing
+            .iter()
+            .filter(|(link, k)| *link == 1 && k.along_link_m == 0.0)
+            .count() as u32;
+        let shallow = pressing.iter().all(|(_, k)| k.deformation_m < 0.005);
+        let total: f64 = pressing.iter().map(|(_, k)| k.deformation_m).sum();
+        if let (Some(before), true) = (previous, shallow) {
+            largest_jump = largest_jump.max((total - before).abs());
+        }
+        previous = shallow.then_some(total);
+    }
+    // One sample moves the centre 1e-5 m: a joint pressed by both links would jump by 1e-3 m.
+    assert!(largest_jump < 1e-4, "the total deformation jumps by {largest_jump} m");
+    assert!(
+        at_joint > 100,
+        "the sweep has the joint as the nearest point {at_joint} times"
+    );
+}
+
+/// A disc beyond the end of the last link is the tip's contact: the last link's far end (the
+/// tip's centre) presses nothing.
+#[test]
+fn the_tip_owns_the_end_of_the_last_link() {
+    let model = model(objects()[0].clone(), false);
+    let finger = &model.fingers()[0];
+    let q = [0.2, 0.5, 0.4];
+    let kin = FingerKinematics::at(finger, &q, &[0.0; 3]);
+    let (start, tip) = (kin.joint_in_world[2], kin.tip_center_in_world);
+    let axis = (tip - start).normalize();
+    let side = Vector2::new(-axis.y, axis.x);
+    let center = tip + (0.03 + 0.004 - 0.001) * (0.8 * axis + 0.6 * side);
+    let nu = [q[0], q[1], q[2], center.x, center.y, 0.0];
+    let k = evaluate(&model, 2, &nu);
+    assert!(
+        k.distance_m < 0.0,
+        "the capsule alone would press: gap {}",
+        k.distance_m
+    );
+    assert!(
+        (k.along_link_m - 0.04).abs() < 1e-12,
+        "the nearest point is the far end: {}",
+        k.along_link_m
+    );
+    assert!(k.deformation_m <= 0.0, "the last link presses: {}", k.deformation_m);
+    assert!((center - tip).norm() < 0.03 + 0.01, "the tip presses there");
 }
 
 /// One finger swept by a constant torque into a free disc: the link contact's force is `k·δ²`.

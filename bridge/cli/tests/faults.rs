@@ -32,6 +32,9 @@ const STEPS: u64 = 8000;
 /// The same for the fallback test, which first waits for a second controller to join.
 const LONG_DURATION_S: f64 = 10.0;
 const LONG_STEPS: u64 = 20_000;
+/// How long a plant may publish no step before its test fails: longer than every pause
+/// timeout and deadline the tests set.
+const STALL: Duration = Duration::from_secs(40);
 /// The step at (or after) which the active controller is struck.
 const STRIKE_AT: u64 = 1000;
 
@@ -213,6 +216,27 @@ impl Run {
         }
     }
 
+    /// Waits for the plant to exit; fails only when no new step was published for [`STALL`]
+    /// (a liveness guard: on a loaded machine a long run is slow, not stuck).
+    fn wait_plant(&mut self) -> std::process::ExitStatus {
+        let mut last = (self.seen.load(Ordering::SeqCst), Instant::now());
+        loop {
+            if let Some(status) = self.plant.0.try_wait().expect("wait for the plant") {
+                return status;
+            }
+            let seen = self.seen.load(Ordering::SeqCst);
+            if seen != last.0 {
+                last = (seen, Instant::now());
+            }
+            assert!(
+                last.1.elapsed() < STALL,
+                "the plant published no step for {STALL:?} (last: {})",
+                last.0
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
     /// A blocking publisher of the observer on `key`, once the plant's subscriber matches it
     /// (a put before that may go nowhere).
     fn publisher(&self, key: String) -> zenoh::pubsub::Publisher<'static> {
@@ -318,7 +342,7 @@ fn killed_controller_with_policy_abort_stops_cleanly_with_every_output_written()
     controller.signal("KILL");
     controller.wait(Duration::from_secs(5));
     let killed = Instant::now();
-    let status = run.plant.wait(Duration::from_secs(20));
+    let status = run.wait_plant();
     // The plant then lingers (≤ 2 s) for controllers to leave: none is left.
     assert!(killed.elapsed() < Duration::from_secs(3), "{:?}", killed.elapsed());
     assert_eq!(status.code(), Some(1), "abort exits with status 1");
@@ -367,7 +391,7 @@ fn killed_controller_with_policy_pause_is_taken_over_by_a_new_one_no_step_lost_o
     std::thread::sleep(Duration::from_millis(200));
     let paused_at = run.seen.load(Ordering::SeqCst);
     let mut second = run.controller("second");
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(second.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
@@ -429,7 +453,7 @@ fn killed_controller_with_policy_hold_keeps_stepping_with_the_last_torque() {
     run.wait_for_step(STRIKE_AT);
     controller.signal("KILL");
     controller.wait(Duration::from_secs(5));
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
     assert!(summary["error"].is_null(), "{summary}");
@@ -475,7 +499,7 @@ fn killed_controller_with_policy_fallback_hands_over_to_the_named_standby_at_the
     );
     first.signal("KILL");
     first.wait(Duration::from_secs(5));
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(standby.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
@@ -499,7 +523,7 @@ fn hung_controller_is_detected_by_the_deadline_and_abort_stops_the_run() {
     let controller = run.controller("controller");
     run.wait_for_step(STRIKE_AT);
     controller.signal("STOP");
-    let status = run.plant.wait(Duration::from_secs(20));
+    let status = run.wait_plant();
     drop(controller); // SIGKILL, reaped
     assert_eq!(status.code(), Some(1), "abort exits with status 1");
     let summary = run.summary();
@@ -531,7 +555,7 @@ fn controller_slower_than_the_deadline_misses_it_at_every_step_and_pause_loses_n
     let plant_args = ["--on-fault", "pause", "--deadline-ms", "50", "--pause-timeout-s", "10"];
     let mut run = Run::start("slow", SHORT_DURATION_S, &plant_args);
     let mut controller = run.controller_with("controller", &["--delay-ms", "150"]);
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(controller.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
@@ -572,7 +596,7 @@ fn controller_slower_than_real_time_but_within_the_deadline_only_slows_the_run()
     let plant_args = ["--on-fault", "abort", "--deadline-ms", "1000"];
     let mut run = Run::start("slowok", SHORT_DURATION_S, &plant_args);
     let mut controller = run.controller_with("controller", &["--delay-ms", "30"]);
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(controller.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
@@ -629,7 +653,7 @@ fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_its_exit_goe
     // The impostor dies mid-run: its token merged with the first's, so nothing is seen.
     impostor.signal("KILL");
     impostor.wait(Duration::from_secs(5));
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(first.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
@@ -663,7 +687,7 @@ fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_dead
     let _impostor = start_impostor(&run, 100);
     first.signal("KILL");
     first.wait(Duration::from_secs(5));
-    let status = run.plant.wait(Duration::from_secs(20));
+    let status = run.wait_plant();
     assert_eq!(status.code(), Some(1), "abort exits with status 1");
     let summary = run.summary();
     let error = summary["error"].as_str().unwrap();
@@ -774,9 +798,10 @@ fn run_passes_on_fault_and_deadline_to_its_plant_process() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The joint PD of the test scenario again, as a second controller id.
-const SECOND_CONTROLLER: &str =
-    "[controllers.second]\nlaw = \"joint_pd\"\nkp_nm_per_rad = 5.0\nkd_nms_per_rad = 0.02\n";
+/// The joint PD of the test scenario again, as a second controller id, holding the initial
+/// posture too (by default a joint PD holds the first posture it sees: a swap would move the
+/// target and could shake the grasp loose).
+const SECOND_CONTROLLER: &str = "[controllers.second]\nlaw = \"joint_pd\"\nkp_nm_per_rad = 5.0\nkd_nms_per_rad = 0.02\ntarget_q_rad = [[0.75, 1.0, 0.65, 0.2], [0.85, 0.8, 0.8, 0.2]]\n";
 
 /// 100 swaps scheduled in the scenario: `handsim plant` with two controller processes makes
 /// them at the same step boundaries as `handsim sim`, so the trajectory is the same, byte for
@@ -795,7 +820,7 @@ fn a_storm_of_100_scheduled_swaps_gives_the_trajectory_of_sim() {
     let mut run = Run::start_with("storm", DURATION_S, &[], &extra);
     let _first = run.controller("controller");
     let _second = run.controller("second");
-    let status = run.plant.wait(Duration::from_secs(60));
+    let status = run.wait_plant();
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
     assert!(summary["error"].is_null(), "{summary}");
@@ -852,7 +877,7 @@ fn a_storm_of_100_runtime_swaps_loses_and_doubles_no_step() {
         run.seen.load(Ordering::SeqCst) < LONG_STEPS,
         "the run ended before the storm did: lengthen it"
     );
-    let status = run.plant.wait(Duration::from_secs(60));
+    let status = run.wait_plant();
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let activated = run.activated.lock().unwrap().clone();
     assert_eq!(activated.len(), 101, "{activated:?}");
@@ -934,7 +959,7 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
         run.seen.load(Ordering::SeqCst) < LONG_STEPS,
         "the run ended before the flood did: lengthen it"
     );
-    let status = run.plant.wait(Duration::from_secs(60));
+    let status = run.wait_plant();
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
     assert!(summary["error"].is_null(), "{summary}");
@@ -1044,7 +1069,7 @@ fn a_controller_resumed_by_sigcont_after_a_missed_deadline_injects_no_stale_comm
         run.seen.load(Ordering::SeqCst) < LONG_STEPS / 2,
         "the run went too far: lengthen it"
     );
-    let status = run.plant.wait(Duration::from_secs(30));
+    let status = run.wait_plant();
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
     let summary = run.summary();
     assert!(summary["error"].is_null(), "{summary}");

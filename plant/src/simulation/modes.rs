@@ -98,10 +98,13 @@ impl Plant {
     fn switching_values(&self, c: usize) -> Values {
         let (model, ws, modes) = (&self.model, &self.data.ws, &self.data.modes);
         let contact = &model.all_contacts()[c];
-        // Soft contacts of a Coulomb model also locate where they touch and leave (the papers'
-        // ideal models keep detecting it at the substep's end, as they always did).
+        // Soft Coulomb contacts also locate where they touch and leave. Ideal ones keep
+        // detecting it at the substep's end, as the papers' models always did: an ideal contact
+        // takes any tangential force at zero normal force, so where it grazes, every touch
+        // stops the tangential motion at once and the location would chatter.
         let deformation_m = ws.contacts[c].deformation_m;
-        let touching = matches!(contact.law, ContactLaw::Soft { .. }).then_some(if modes[c] == ContactMode::Off {
+        let soft_coulomb = matches!(contact.law, ContactLaw::Soft { .. }) && contact.friction != Friction::Ideal;
+        let touching = soft_coulomb.then_some(if modes[c] == ContactMode::Off {
             -deformation_m
         } else {
             deformation_m
@@ -174,14 +177,17 @@ impl Plant {
             self.data.switching.elapsed_s += h;
             return Ok(h);
         }
-        // φ(τ) = the smallest switching value of the broken contacts, τ after the start:
-        // φ(0) ≥ −tolerance, φ(h) < −tolerance. Illinois (regula falsi that halves the value
-        // at a kept end) on φ = 0 keeps a bracket and converges superlinearly.
+        // φ(τ) = the smallest switching value of the broken contacts, τ after the start, plus
+        // the tolerance: φ(0) ≥ 0, φ(h) < 0. The switch is where a value reaches −tolerance
+        // (where it counts as broken), so a mode just switched into, whose value starts within
+        // the tolerance of zero, is never found broken at its own start. Illinois (regula falsi
+        // that halves the value at a kept end) keeps a bracket and converges superlinearly.
         let phi = |plant: &Plant| {
             broken
                 .iter()
                 .map(|&c| plant.switching_values(c).min())
                 .fold(f64::INFINITY, f64::min)
+                + SWITCH_TOLERANCE
         };
         let mut hi = (h, phi(self));
         let mut best = self.data.state.clone();
@@ -225,7 +231,7 @@ impl Plant {
         self.data.switching.elapsed_s += hi.0;
         let switching: Vec<usize> = broken
             .into_iter()
-            .filter(|&c| self.switching_values(c).min() < 0.0)
+            .filter(|&c| self.switching_values(c).min() < -SWITCH_TOLERANCE)
             .collect();
         self.switch_modes(&switching, torques_nm, events)?;
         Ok(hi.0)
@@ -318,17 +324,19 @@ impl Plant {
                 }
                 ContactMode::Slip { .. } => {
                     // The slip velocity reached zero: stick if the force that takes is inside
-                    // the static cone, else slide the way that force cannot stop.
+                    // the static cone, else slide the way that force cannot stop. Either way
+                    // `v_t` is set to zero exactly (a tangential impulse of the size of the
+                    // tolerance), so the next mode's value starts at zero, not just below it.
                     // A holonomic rolling constraint holds from here: its reference is now.
                     let ws = &self.data.ws;
                     self.data.references[c] =
                         contact::rolling_reference(&contact, &ws.fingers[contact.finger], &ws.object, &ws.contacts[c]);
                     self.data.modes[c] = ContactMode::Stick;
                     self.factor_here()?;
+                    self.end_slip_impulse()?;
                     self.evaluate_here(torques_nm)?;
                     let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
                     if lambda.abs() <= static_coefficient * f.abs() {
-                        self.end_slip_impulse()?;
                         events.push(PlantEvent::SlipStopped { finger, link, time_ns });
                     } else {
                         self.data.modes[c] = ContactMode::Slip {
@@ -420,8 +428,12 @@ impl Plant {
 
     fn chattering(&self, c: usize) -> StepError {
         let contact = &self.model.all_contacts()[c];
+        let finger = &self.model.fingers()[contact.finger].name;
         StepError::FrictionChattering {
-            finger: self.model.fingers()[contact.finger].name.clone(),
+            contact: match contact.kind {
+                ContactKind::Tip => finger.clone(),
+                ContactKind::Link { link, .. } => format!("{finger}.link{link}"),
+            },
             time_s: self.data.switching.event_time_s(),
             switches: self.data.switching.switches[c],
         }
