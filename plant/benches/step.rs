@@ -117,6 +117,7 @@ fn spec(variant: Variant) -> ModelSpec {
     let collisions = if variant.link_collisions() {
         CollisionSpec {
             link_object: Some(true),
+            finger_finger: Some(true),
             // Less than the tip radius (0.02), so that the tips, not the last links, touch.
             link_radius_m: 0.005,
             stiffness_n_per_m2: 1e6,

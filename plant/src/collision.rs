@@ -74,16 +74,18 @@ pub struct SegmentPair {
     pub crossing: bool,
 }
 
-/// The links of two fingers nearest to each other.
+/// The bodies of two fingers nearest to each other. A finger's bodies are its links' capsules
+/// (body `j` is link `j`) and its tip's sphere (body `dof`, a capsule of zero length at the tip's
+/// centre).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LinkPair {
-    /// Link of the first finger.
-    pub link_a: usize,
-    /// Link of the second finger.
-    pub link_b: usize,
-    /// `segments.distance_m` minus both capsule radii (negative when overlapping).
+pub struct BodyPair {
+    /// Body of the first finger.
+    pub body_a: usize,
+    /// Body of the second finger.
+    pub body_b: usize,
+    /// `segments.distance_m` minus both radii (negative when overlapping).
     pub gap_m: f64,
-    /// Closest points of the two axes (first = link of finger a), normal from a to b.
+    /// Closest points of the two axes (first = body of finger a), normal from a to b.
     pub segments: SegmentPair,
 }
 
@@ -390,45 +392,61 @@ pub fn finger_object(kin: &FingerKinematics, link_radii_m: &[f64], outline: &Obj
     best
 }
 
-/// Two fingers' kinematics and link capsule radii ⇒ the pair of links with the smallest gap
-/// (axis distance minus both radii; the first pair in order on ties).
+/// Finger kinematics, body `j` ⇒ its axis: link `j`'s, or the tip's centre twice for the tip
+/// (body `dof`).
+pub fn body_segment_in_world(kin: &FingerKinematics, body: usize) -> (Vector2<f64>, Vector2<f64>) {
+    if body == kin.joint_in_world.len() {
+        (kin.tip_center_in_world, kin.tip_center_in_world)
+    } else {
+        link_segment_in_world(kin, body)
+    }
+}
+
+/// Two fingers' kinematics and their bodies' radii (one per link, then the tip's) ⇒ the pair
+/// of bodies with the smallest gap (axis distance minus both radii; the first pair in order on
+/// ties). Pairs whose bounding circles are farther apart than the best gap so far are skipped.
 ///
 /// # Panics
-/// If a radii slice does not have one entry per link of its finger.
+/// If a radii slice does not have one entry per link and one for the tip.
 pub fn finger_finger(
     kin_a: &FingerKinematics,
-    link_radii_a_m: &[f64],
+    body_radii_a_m: &[f64],
     kin_b: &FingerKinematics,
-    link_radii_b_m: &[f64],
-) -> LinkPair {
-    assert_eq!(
-        link_radii_a_m.len(),
-        kin_a.joint_in_world.len(),
-        "one capsule radius per link"
-    );
-    assert_eq!(
-        link_radii_b_m.len(),
-        kin_b.joint_in_world.len(),
-        "one capsule radius per link"
-    );
-    let mut best: Option<LinkPair> = None;
-    for (i, &radius_a_m) in link_radii_a_m.iter().enumerate() {
-        let (a1, b1) = link_segment_in_world(kin_a, i);
-        for (j, &radius_b_m) in link_radii_b_m.iter().enumerate() {
-            let (a2, b2) = link_segment_in_world(kin_b, j);
+    body_radii_b_m: &[f64],
+) -> BodyPair {
+    for (radii, kin) in [(body_radii_a_m, kin_a), (body_radii_b_m, kin_b)] {
+        assert_eq!(
+            radii.len(),
+            kin.joint_in_world.len() + 1,
+            "one radius per link and the tip's"
+        );
+    }
+    let mut best: Option<BodyPair> = None;
+    for (i, &radius_a_m) in body_radii_a_m.iter().enumerate() {
+        let (a1, b1) = body_segment_in_world(kin_a, i);
+        for (j, &radius_b_m) in body_radii_b_m.iter().enumerate() {
+            let (a2, b2) = body_segment_in_world(kin_b, j);
+            if let Some(b) = best {
+                // A lower bound of the gap from the segments' bounding circles.
+                let centres_m = (0.5 * (a1 + b1) - 0.5 * (a2 + b2)).norm();
+                let bound_m = centres_m - 0.5 * ((b1 - a1).norm() + (b2 - a2).norm()) - radius_a_m - radius_b_m;
+                if bound_m >= b.gap_m {
+                    continue;
+                }
+            }
             let segments = segment_segment(a1, b1, a2, b2);
             let gap_m = segments.distance_m - radius_a_m - radius_b_m;
             if best.is_none_or(|b| gap_m < b.gap_m) {
-                best = Some(LinkPair {
-                    link_a: i,
-                    link_b: j,
+                best = Some(BodyPair {
+                    body_a: i,
+                    body_b: j,
                     gap_m,
                     segments,
                 });
             }
         }
     }
-    best.expect("a finger has links")
+    best.expect("a finger has bodies")
 }
 
 /// `u, v` ⇒ `u × v = u_x·v_y − u_y·v_x`.

@@ -14,6 +14,7 @@ use nalgebra::{DMatrix, DVector, Dyn, LU};
 
 use crate::collision::ObjectOutline;
 use crate::contact::{self, ContactKinematics, ObjectState};
+use crate::finger_contact;
 use crate::friction::{self, ContactMode};
 use crate::kinematics::FingerKinematics;
 use crate::link_contact;
@@ -79,6 +80,8 @@ pub struct Workspace {
     pub slip_force_n: Vec<f64>,
     /// Per contact: power taken by friction sliding, `−λ·v_t` (≥ 0 while the slip direction holds).
     pub friction_power_w: Vec<f64>,
+    /// One per pair of fingers with finger–finger collisions on (else empty).
+    pub finger_touches: Vec<finger_contact::FingerTouch>,
     coriolis: DVector<f64>,
     gravity: DVector<f64>,
 }
@@ -115,6 +118,7 @@ impl Workspace {
             input_power_w: 0.0,
             slip_force_n: vec![0.0; model.all_contacts().len()],
             friction_power_w: vec![0.0; model.all_contacts().len()],
+            finger_touches: Vec::new(),
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -159,6 +163,7 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
     }
     ws.object = object_state(model, position, velocity);
     update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
+    finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_touches);
 }
 
 /// Finger and object positions in `ws` ⇒ every contact's geometry, link contacts to
@@ -174,8 +179,24 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
         let out = &mut ws.contacts[c];
         match (contact.kind, &outline) {
             (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
-            (ContactKind::Link { link, radius_m }, Some(outline)) => {
-                link_contact::evaluate_geometry(outline, link, radius_m, kin, &ws.object, precision, out);
+            (
+                ContactKind::Link {
+                    link,
+                    radius_m,
+                    far_end_shared,
+                },
+                Some(outline),
+            ) => {
+                link_contact::evaluate_geometry(
+                    outline,
+                    link,
+                    radius_m,
+                    far_end_shared,
+                    kin,
+                    &ws.object,
+                    precision,
+                    out,
+                );
             }
             (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
         }
@@ -200,7 +221,7 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         let out = &mut ws.contacts[c];
         match contact.kind {
             ContactKind::Tip => contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, out),
-            ContactKind::Link { link, radius_m } => {
+            ContactKind::Link { link, radius_m, .. } => {
                 let shifted = |tau_s: f64| ObjectState {
                     position_in_world: o.position_in_world + tau_s * o.velocity_in_world,
                     angle_rad: o.angle_rad + tau_s * o.angular_velocity_rad_per_s,
@@ -469,6 +490,7 @@ pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f
             ws.slip_force_n[c] = 0.0;
         }
     }
+    finger_contact::add_forces(model, &ws.fingers, &ws.finger_touches, force);
     ws.dissipated_power_w = dissipated;
 }
 
@@ -762,17 +784,22 @@ pub fn gravity_energy_j(model: &Model, ws: &Workspace) -> f64 {
     fingers + mass * g * ws.object.position_in_world.y
 }
 
-/// Elastic potential `Σ k·δ³/3` of the soft tip and link contacts (the potential of `f = k·δ²`).
+/// Elastic potential `Σ k·δ³/3` of the soft tip, link and finger–finger contacts (the
+/// potential of `f = k·δ²`).
 pub fn elastic_energy_j(model: &Model, ws: &Workspace) -> f64 {
-    model
-        .all_contacts()
-        .iter()
-        .zip(&ws.contacts)
-        .map(|(c, k)| match c.law {
-            ContactLaw::Soft { stiffness_n_per_m2 } if k.deformation_m > 0.0 => {
-                stiffness_n_per_m2 * k.deformation_m.powi(3) / 3.0
-            }
-            _ => 0.0,
-        })
-        .sum()
+    let fingers = model
+        .finger_finger()
+        .map_or(0.0, |ff| finger_contact::elastic_energy_j(ff, &ws.finger_touches));
+    fingers
+        + model
+            .all_contacts()
+            .iter()
+            .zip(&ws.contacts)
+            .map(|(c, k)| match c.law {
+                ContactLaw::Soft { stiffness_n_per_m2 } if k.deformation_m > 0.0 => {
+                    stiffness_n_per_m2 * k.deformation_m.powi(3) / 3.0
+                }
+                _ => 0.0,
+            })
+            .sum::<f64>()
 }

@@ -10,6 +10,8 @@
 //!
 //! * [`spec`] — what a scenario says (serde); [`model`] — the validated, immutable model;
 //! * [`kinematics`], [`contact`], [`dynamics`] — the stages of one evaluation;
+//! * [`friction`], [`collision`], [`link_contact`], [`finger_contact`] — stick–slip, link and
+//!   finger–finger contacts of the physical plant;
 //! * [`integrate`] — RK4 and Dormand–Prince 5(4);
 //! * [`simulation`] — [`Plant`]: model + data, one control period per [`Plant::step`];
 //! * [`report`] — what every step reports.
@@ -17,6 +19,7 @@
 pub mod collision;
 pub mod contact;
 pub mod dynamics;
+pub mod finger_contact;
 pub mod friction;
 pub mod integrate;
 pub mod kinematics;

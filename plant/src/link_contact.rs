@@ -32,7 +32,7 @@
 
 use nalgebra::Vector2;
 
-use crate::collision::{self, ObjectOutline};
+use crate::collision::{self, ObjectOutline, Proximity};
 use crate::contact::{ContactKinematics, ObjectState, Row};
 use crate::kinematics::{perp, FingerKinematics};
 use crate::model::{Finger, Object};
@@ -50,45 +50,46 @@ pub enum Precision {
     Report,
 }
 
-/// Object outline, link `link` (radius `radius_m`), finger kinematics and object state ⇒ normal, tangent, contact point, gap and, when touching (or for a report), both rows'
-/// coefficients, and the distance along the link from its joint. A point the link does not own
-/// ([`owns_nearest_point`]) presses nothing: its deformation is at most 0.
+/// Object outline, link `link` (radius `radius_m`; `far_end_shared`: another contact owns
+/// its far end), finger kinematics and object state ⇒ normal, tangent, contact point, gap
+/// and, when touching (or for a report), both rows' coefficients, and the distance along the
+/// link from its joint. A point the link does not own ([`owns_nearest_point`]) presses
+/// nothing: its deformation is at most 0.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_geometry(
     outline: &ObjectOutline,
     link: usize,
     radius_m: f64,
+    far_end_shared: bool,
     kin: &FingerKinematics,
     state: &ObjectState,
     precision: Precision,
     out: &mut ContactKinematics,
 ) {
     let (a, b) = collision::link_segment_in_world(kin, link);
-    let owned = match *outline {
-        ObjectOutline::Disc { center_in_world, .. } => owns_nearest_point(link, kin, center_in_world),
-        ObjectOutline::Face { .. } | ObjectOutline::Strip { .. } => true,
-    };
-    if precision == Precision::Dynamics {
-        if !owned {
+    if let (
+        Precision::Dynamics,
+        ObjectOutline::Disc {
+            center_in_world,
+            radius_m: disc_m,
+        },
+    ) = (precision, *outline)
+    {
+        // Squared distance of the centre from the axis.
+        let (ab, ac) = (b - a, center_in_world - a);
+        let t = (ac.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+        let reach_m = radius_m + disc_m;
+        if (ac - t * ab).norm_squared() > reach_m * reach_m {
             out.deformation_m = f64::NEG_INFINITY;
             return;
         }
-        if let ObjectOutline::Disc {
-            center_in_world,
-            radius_m: disc_m,
-        } = *outline
-        {
-            // Squared distance of the centre from the axis.
-            let (ab, ac) = (b - a, center_in_world - a);
-            let t = (ac.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-            let reach_m = radius_m + disc_m;
-            if (ac - t * ab).norm_squared() > reach_m * reach_m {
-                out.deformation_m = f64::NEG_INFINITY;
-                return;
-            }
-        }
     }
     let proximity = outline.capsule_proximity(a, b, radius_m);
+    let owned = owns_nearest_point(outline, kin, link, far_end_shared, &proximity, (b - a).norm());
+    if precision == Precision::Dynamics && !owned {
+        out.deformation_m = f64::NEG_INFINITY;
+        return;
+    }
     let n = proximity.normal_in_world;
     let t = kin.sign() * perp(n);
     let point = proximity.point_on_object_in_world;
@@ -108,23 +109,34 @@ pub fn evaluate_geometry(
     }
 }
 
-/// Whether link `link` owns the point of its axis nearest the disc centre
-/// `center_in_world`. Two links meet at a joint, and the last link ends at the tip's centre:
-/// where two bodies' nearest points are that shared point, one contact presses there, not two
-/// (their rows would be equal, the grasp singular, the force doubled). An interior point is
-/// the link's; its start (joint `link`) is the link's only when the previous link's nearest
-/// point is that same joint; its far end is the next link's, or the tip's for the last link.
-/// Where the nearest point moves from one link to the next it does so through the shared
-/// point, at the same depth, so the force is continuous; it jumps only where a disc is pressed
-/// far enough in to reach another link's axis side (centimetres, with a stiff contact).
-fn owns_nearest_point(link: usize, kin: &FingerKinematics, center_in_world: Vector2<f64>) -> bool {
-    let parameter = |j: usize| {
-        let (a, b) = collision::link_segment_in_world(kin, j);
-        let ab = b - a;
-        (center_in_world - a).dot(&ab) / ab.norm_squared()
-    };
-    let t = parameter(link);
-    t < 1.0 && (t > 0.0 || link == 0 || parameter(link - 1) >= 1.0)
+/// Whether link `link` (of length `length_m`, nearest point `proximity`) owns that point. Two
+/// links meet at a joint, and the last link ends at the tip's centre: where two bodies'
+/// nearest points are that shared point, one contact presses there, not two (their rows would
+/// be equal, the grasp singular, the force doubled). An interior point is the link's; its
+/// start (joint `link`) is the link's only when the previous link's nearest point is that same
+/// joint; its far end is the next link's, or the tip contact's for the last link
+/// (`far_end_shared`; without a tip contact the last link owns it: the tip's centre entering
+/// the object is a link contact). Where the nearest point moves from one link to the next it
+/// does so through the shared point, at the same depth, so the force is continuous; against a
+/// disc it jumps only where the disc is pressed far enough in to reach another link's axis
+/// side (centimetres, with a stiff contact).
+fn owns_nearest_point(
+    outline: &ObjectOutline,
+    kin: &FingerKinematics,
+    link: usize,
+    far_end_shared: bool,
+    proximity: &Proximity,
+    length_m: f64,
+) -> bool {
+    if proximity.along_m >= length_m {
+        return !far_end_shared;
+    }
+    if proximity.along_m > 0.0 || link == 0 {
+        return true;
+    }
+    // The nearest point does not depend on the capsule's radius.
+    let (a, b) = collision::link_segment_in_world(kin, link - 1);
+    outline.capsule_proximity(a, b, 0.0).along_m >= (b - a).norm()
 }
 
 /// Relative velocity along `direction` of the object's and link `link`'s velocity fields at
@@ -194,7 +206,8 @@ pub fn evaluate_rates(
         let mut k = ContactKinematics::new(finger.dof());
         let state = shifted(sign * epsilon_s);
         let outline = ObjectOutline::from_model(object, &state).expect("link contacts exist only with an object");
-        evaluate_geometry(&outline, link, radius_m, &kin, &state, Precision::Report, &mut k);
+        // Ownership changes the deformation, never the rows.
+        evaluate_geometry(&outline, link, radius_m, false, &kin, &state, Precision::Report, &mut k);
         rate(&k.rolling)
     };
     out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);

@@ -55,8 +55,6 @@ pub enum ModelError {
         "{key}: a kinetic coefficient applies only to friction = \"coulomb\" (this contact's friction is \"ideal\")"
     )]
     KineticWithIdeal { key: String },
-    #[error("{key} = true: link collisions need the object's extent, and a pivoted body's or a slab's model has only its faces (unbounded lines); use a disc, or set it to false")]
-    LinkCollisionsNeedExtent { key: String },
     #[error("{key} = {radius_m}: a link's capsule radius must be less than the finger's tip radius ({tip_radius_m} m), so that the tip touches first")]
     LinkRadiusAboveTip {
         key: String,
@@ -342,8 +340,13 @@ pub enum ContactKind {
     /// The fingertip's hemisphere (one per `[[model.contacts]]` entry).
     Tip,
     /// Link `link` of the finger, a capsule of `radius_m`, on the object's outline
-    /// (`[model.collisions] link_object`).
-    Link { link: usize, radius_m: f64 },
+    /// (`[model.collisions] link_object`). `far_end_shared`: the link's far end belongs to
+    /// another contact (the next link's, or the last link's to the finger's tip contact).
+    Link {
+        link: usize,
+        radius_m: f64,
+        far_end_shared: bool,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -365,6 +368,15 @@ impl Contact {
     }
 }
 
+/// Finger–finger collisions (`finger_contact.rs`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FingerFinger {
+    /// `k` of the normal force `k·δ²`.
+    pub stiffness_n_per_m2: f64,
+    /// Per finger, its bodies' radii: each link's capsule, then the tip's sphere.
+    pub body_radii_m: Vec<Vec<f64>>,
+}
+
 /// The validated model. Immutable once built.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Model {
@@ -381,6 +393,8 @@ pub struct Model {
     dof: usize,
     /// Some contact has Coulomb friction.
     coulomb: bool,
+    /// Finger–finger collisions, when on.
+    finger_finger: Option<FingerFinger>,
     /// The spec this model was built from (kept for reports and controllers' defaults).
     spec: ModelSpec,
 }
@@ -419,11 +433,24 @@ impl Model {
             contacts.push(contact);
         }
         let tip_contacts = contacts.len();
-        contacts.extend(Self::link_contacts_from_spec(&spec.collisions, &fingers, &object)?);
+        let links = Self::link_contacts_from_spec(&spec.collisions, &fingers, &object, &contacts)?;
+        contacts.extend(links);
         let dof = first_dof + object.dof();
         let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
+        let finger_finger = spec
+            .collisions
+            .finger_finger
+            .unwrap_or(fingers.len() > 1)
+            .then(|| FingerFinger {
+                stiffness_n_per_m2: spec.collisions.stiffness_n_per_m2,
+                body_radii_m: fingers
+                    .iter()
+                    .map(|f| f.links.iter().map(|l| l.radius_m).chain([f.tip_radius_m]).collect())
+                    .collect(),
+            });
         Ok(Self {
             coulomb,
+            finger_finger,
             tip_contacts,
             gravity_m_per_s2: spec.gravity_m_per_s2,
             fingers,
@@ -507,11 +534,13 @@ impl Model {
         })
     }
 
-    /// `[model.collisions]` ⇒ one potential contact per link and object (none without object).
+    /// `[model.collisions]`, the tip contacts ⇒ one potential contact per link and object
+    /// (none without object).
     fn link_contacts_from_spec(
         collisions: &CollisionSpec,
         fingers: &[Finger],
         object: &Object,
+        tip_contacts: &[Contact],
     ) -> Result<Vec<Contact>, ModelError> {
         let key = "model.collisions";
         positive(&format!("{key}.stiffness_n_per_m2"), collisions.stiffness_n_per_m2)?;
@@ -521,30 +550,28 @@ impl Model {
             collisions.friction_coefficient,
             collisions.kinetic_friction_coefficient,
         )?;
-        let faces_only = matches!(object, Object::Pivoted { .. } | Object::Slab { .. });
-        match (collisions.link_object, object) {
-            (Some(true), _) if faces_only => {
-                return Err(ModelError::LinkCollisionsNeedExtent {
-                    key: format!("{key}.link_object"),
-                })
-            }
-            (Some(false), _) | (None, Object::Pivoted { .. } | Object::Slab { .. }) | (_, Object::None) => {
+        // On by default against a disc; a pivoted body's or a slab's faces are unbounded
+        // lines, which a link far along them would cross where the real body has ended, so
+        // there the scenario asks for them.
+        let surface = match (collisions.link_object, object) {
+            (Some(false), _) | (_, Object::None) | (None, Object::Pivoted { .. } | Object::Slab { .. }) => {
                 return Ok(Vec::new())
             }
-            _ => {}
-        }
-        let Object::Disc { radius_m, .. } = *object else {
-            unreachable!("only a disc has link contacts (checked above)")
+            (_, Object::Disc { radius_m, .. }) => Surface::Disc { radius_m: *radius_m },
+            (_, Object::Pivoted { face, .. }) => Surface::Face(*face),
+            (_, Object::Slab { faces, .. }) => Surface::Face(faces[0]),
         };
-        let surface = Surface::Disc { radius_m };
         Ok(fingers
             .iter()
             .enumerate()
             .flat_map(|(f, finger)| {
+                let tipped = tip_contacts.iter().any(|c| c.finger == f);
+                let last = finger.links.len() - 1;
                 finger.links.iter().enumerate().map(move |(link, l)| Contact {
                     kind: ContactKind::Link {
                         link,
                         radius_m: l.radius_m,
+                        far_end_shared: link < last || tipped,
                     },
                     finger: f,
                     surface,
@@ -572,6 +599,11 @@ impl Model {
     /// The object (`Object::None` without one).
     pub fn object(&self) -> &Object {
         &self.object
+    }
+
+    /// Finger–finger collisions, when on.
+    pub fn finger_finger(&self) -> Option<&FingerFinger> {
+        self.finger_finger.as_ref()
     }
 
     /// The fingertip contacts, in model order.

@@ -41,6 +41,11 @@ pub struct TipReport {
     /// a link passes through the disc — the plant has no link–object contact, only the tip's,
     /// so such a state is not physically realisable). Infinite for other objects.
     pub link_clearance_m: f64,
+    /// With finger–finger collisions: the smallest gap between this finger's bodies (links,
+    /// tip) and another finger's (negative: pressed into it); infinite without them.
+    pub finger_clearance_m: f64,
+    /// The force other fingers press on this one with (`k·δ²`, summed), N.
+    pub finger_force_n: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]

@@ -788,11 +788,20 @@ impl Plant {
                 .fold(f64::INFINITY, f64::min),
             None => f64::INFINITY,
         };
-        report.tips.extend(ws.fingers.iter().map(|k| TipReport {
-            tip_center_in_world_m: k.tip_center_in_world.into(),
-            tip_angle_rad: k.tip_angle_rad(),
-            link_clearance_m: clearance(k),
-        }));
+        let touching = |f: usize| {
+            ws.finger_touches
+                .iter()
+                .filter(move |t| t.finger_a == f || t.finger_b == f)
+        };
+        report
+            .tips
+            .extend(ws.fingers.iter().enumerate().map(|(f, k)| TipReport {
+                tip_center_in_world_m: k.tip_center_in_world.into(),
+                tip_angle_rad: k.tip_angle_rad(),
+                link_clearance_m: clearance(k),
+                finger_clearance_m: touching(f).map(|t| t.pair.gap_m).fold(f64::INFINITY, f64::min),
+                finger_force_n: touching(f).map(|t| t.normal_force_n).sum(),
+            }));
         for (f, tip) in report.tips.iter().enumerate() {
             let inside = tip.link_clearance_m < 0.0;
             if inside != data.link_inside[f] {

@@ -26,22 +26,29 @@ pub struct ModelSpec {
 }
 
 /// `[model.collisions]`: contacts of the links, each a capsule (a segment from joint to joint
-/// with a radius), with the object. They are soft (`f = k·δ²` on the penetration `δ`),
-/// unilateral, appear anywhere along a link and have stick–slip Coulomb friction like the
-/// tips' (`friction.rs`).
+/// with a radius), with the object, and of the fingers with each other. Link–object contacts
+/// are soft (`f = k·δ²` on the penetration `δ`), unilateral, appear anywhere along a link and
+/// have stick–slip Coulomb friction like the tips' (`friction.rs`); finger–finger contacts are
+/// soft and frictionless (`finger_contact.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CollisionSpec {
     /// Links collide with the object (the papers' plant has no such contact: `false` there).
-    /// Default: on for a disc; a pivoted body's or a slab's model has its faces only, not
-    /// its extent along them, so link collisions with those are not available (an error if
-    /// asked for).
+    /// Default: on for a disc, off for a pivoted body or a slab: their models have their
+    /// faces only, unbounded lines that a link far along them would cross where the real
+    /// body has ended, so a scenario turns them on (`true`) where its links stay near the
+    /// faces.
     #[serde(default)]
     pub link_object: Option<bool>,
+    /// Fingers collide with each other: every link's capsule and tip's sphere against the other
+    /// fingers' (planar fingers share one plane; the papers' plant has no such contact: `false`
+    /// there). Default: on when there are two fingers or more.
+    #[serde(default)]
+    pub finger_finger: Option<bool>,
     /// Capsule radius of every link that does not give its own `radius_m` (0: a segment).
     #[serde(default)]
     pub link_radius_m: f64,
-    /// `k` of the link contacts' normal force `k·δ²`.
+    /// `k` of the link–object and finger–finger contacts' normal force `k·δ²`.
     #[serde(default = "default_link_stiffness")]
     pub stiffness_n_per_m2: f64,
     #[serde(default)]
@@ -59,6 +66,7 @@ impl CollisionSpec {
     pub fn none() -> Self {
         Self {
             link_object: Some(false),
+            finger_finger: Some(false),
             ..Self::default()
         }
     }
@@ -68,6 +76,7 @@ impl Default for CollisionSpec {
     fn default() -> Self {
         Self {
             link_object: None,
+            finger_finger: None,
             link_radius_m: 0.0,
             stiffness_n_per_m2: default_link_stiffness(),
             friction: FrictionSpec::default(),

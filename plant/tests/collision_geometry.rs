@@ -531,21 +531,28 @@ fn finger_object_picks_the_link_with_the_smallest_reference_gap() {
 }
 
 #[test]
-fn finger_finger_picks_the_closest_link_pair() {
+fn finger_finger_picks_the_closest_body_pair() {
     let mut rng = Rng::new(0x0f16_e2f1_06e2);
     for case in 0..300 {
         let (kin_a, axes_a) = random_finger(&mut rng);
         let (kin_b, axes_b) = random_finger(&mut rng);
-        let radii_a: Vec<f64> = axes_a.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
-        let radii_b: Vec<f64> = axes_b.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
+        // Links' capsules, then the tip's sphere (a point axis at the tip's centre).
+        let with_tip = |kin: &FingerKinematics, axes: &[(V, V)]| {
+            let mut bodies = axes.to_vec();
+            bodies.push((kin.tip_center_in_world, kin.tip_center_in_world));
+            bodies
+        };
+        let (bodies_a, bodies_b) = (with_tip(&kin_a, &axes_a), with_tip(&kin_b, &axes_b));
+        let radii_a: Vec<f64> = bodies_a.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
+        let radii_b: Vec<f64> = bodies_b.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
         let pair = finger_finger(&kin_a, &radii_a, &kin_b, &radii_b);
         let mut smallest = f64::INFINITY;
         let mut gap_of_reported = f64::NAN;
-        for (i, (&(a1, b1), ra)) in axes_a.iter().zip(&radii_a).enumerate() {
-            for (j, (&(a2, b2), rb)) in axes_b.iter().zip(&radii_b).enumerate() {
+        for (i, (&(a1, b1), ra)) in bodies_a.iter().zip(&radii_a).enumerate() {
+            for (j, (&(a2, b2), rb)) in bodies_b.iter().zip(&radii_b).enumerate() {
                 let gap = reference_segment_distance(a1, b1, a2, b2).1 - ra - rb;
                 smallest = smallest.min(gap);
-                if (i, j) == (pair.link_a, pair.link_b) {
+                if (i, j) == (pair.body_a, pair.body_b) {
                     gap_of_reported = gap;
                 }
             }
@@ -559,9 +566,10 @@ fn finger_finger_picks_the_closest_link_pair() {
             (gap_of_reported - smallest).abs() <= 1e-10,
             "case {case}: not the closest pair"
         );
-        let (a1, b1) = axes_a[pair.link_a];
+        let (a1, b1) = bodies_a[pair.body_a];
         let on_first = pair.segments.point_on_first_in_world;
-        assert!((a1 + pair.segments.along_first_m * (b1 - a1).normalize() - on_first).norm() <= 1e-12);
+        let along = if a1 == b1 { V::zeros() } else { (b1 - a1).normalize() };
+        assert!((a1 + pair.segments.along_first_m * along - on_first).norm() <= 1e-12);
     }
 }
 
@@ -593,7 +601,9 @@ fn whole_finger_queries_allocate_nothing() {
     let mut rng = Rng::new(7);
     let (kin_a, axes_a) = random_finger(&mut rng);
     let (kin_b, axes_b) = random_finger(&mut rng);
-    let (radii_a, radii_b) = (vec![0.01; axes_a.len()], vec![0.005; axes_b.len()]);
+    let radii_a = vec![0.01; axes_a.len()];
+    // Links, then the tip.
+    let (bodies_a, bodies_b) = (vec![0.01; axes_a.len() + 1], vec![0.005; axes_b.len() + 1]);
     let outlines = [
         ObjectOutline::Disc {
             center_in_world: rng.point(0.1),
@@ -616,7 +626,7 @@ fn whole_finger_queries_allocate_nothing() {
     for outline in &outlines {
         sink += finger_object(&kin_a, &radii_a, outline).1.gap_m;
     }
-    sink += finger_finger(&kin_a, &radii_a, &kin_b, &radii_b).gap_m;
+    sink += finger_finger(&kin_a, &bodies_a, &kin_b, &bodies_b).gap_m;
     let after = ALLOCATIONS.with(Cell::get);
     assert!(sink.is_finite());
     assert_eq!(after - before, 0, "collision queries allocated");

@@ -10,7 +10,9 @@ use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::link_contact::{self, Precision};
 use handsim_plant::model::{ContactKind, Object};
 use handsim_plant::report::PlantEvent;
-use handsim_plant::spec::{CollisionSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec};
+use handsim_plant::spec::{
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm,
+};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 use nalgebra::Vector2;
 
@@ -41,6 +43,11 @@ fn link(length_m: f64) -> LinkSpec {
 }
 
 fn model(object: ObjectSpec, mirrored: bool) -> Model {
+    model_with_tips(object, mirrored, vec![])
+}
+
+/// [`model`] with these tip contacts.
+fn model_with_tips(object: ObjectSpec, mirrored: bool, contacts: Vec<ContactSpec>) -> Model {
     Model::new(&ModelSpec {
         gravity_m_per_s2: 0.0,
         fingers: vec![FingerSpec {
@@ -52,7 +59,7 @@ fn model(object: ObjectSpec, mirrored: bool) -> Model {
             links: vec![link(0.08), link(0.06), link(0.04)],
         }],
         object,
-        contacts: vec![],
+        contacts,
         collisions: CollisionSpec {
             link_radius_m: 0.004,
             ..CollisionSpec::default()
@@ -107,7 +114,29 @@ fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
     let radius_m = finger.links[link].radius_m;
     let state = object_state(model.object(), &nu[3..]);
     let outline = ObjectOutline::from_model(model.object(), &state).expect("an object");
-    link_contact::evaluate_geometry(&outline, link, radius_m, &kin, &state, Precision::Report, &mut out);
+    // The model's own flag; without link contacts (faces), an inner link's far end is shared.
+    let far_end_shared = model
+        .all_contacts()
+        .iter()
+        .find_map(|c| match c.kind {
+            ContactKind::Link {
+                link: l,
+                far_end_shared,
+                ..
+            } if l == link => Some(far_end_shared),
+            _ => None,
+        })
+        .unwrap_or(link + 1 < finger.links.len());
+    link_contact::evaluate_geometry(
+        &outline,
+        link,
+        radius_m,
+        far_end_shared,
+        &kin,
+        &state,
+        Precision::Report,
+        &mut out,
+    );
     out
 }
 
@@ -238,32 +267,51 @@ fn a_joint_two_links_share_presses_once() {
     );
 }
 
-/// A disc beyond the end of the last link is the tip's contact: the last link's far end (the
-/// tip's centre) presses nothing.
+/// A disc beyond the end of the last link: with a tip contact, the tip's centre is the tip's
+/// and the last link presses nothing there; without one, the last link's far end presses (the
+/// tip's centre entering the object is a link contact).
 #[test]
-fn the_tip_owns_the_end_of_the_last_link() {
-    let model = model(objects()[0].clone(), false);
-    let finger = &model.fingers()[0];
+fn the_tip_owns_the_end_of_the_last_link_when_it_has_a_contact() {
+    let tip = ContactSpec {
+        finger: "finger".into(),
+        surface: None,
+        model: ContactModelSpec::Soft,
+        stiffness_n_per_m2: Some(1e4),
+        rolling: RollingForm::Exact,
+        friction: FrictionSpec::Coulomb,
+        friction_coefficient: 0.5,
+        kinetic_friction_coefficient: None,
+    };
     let q = [0.2, 0.5, 0.4];
-    let kin = FingerKinematics::at(finger, &q, &[0.0; 3]);
-    let (start, tip) = (kin.joint_in_world[2], kin.tip_center_in_world);
-    let axis = (tip - start).normalize();
-    let side = Vector2::new(-axis.y, axis.x);
-    let center = tip + (0.03 + 0.004 - 0.001) * (0.8 * axis + 0.6 * side);
-    let nu = [q[0], q[1], q[2], center.x, center.y, 0.0];
-    let k = evaluate(&model, 2, &nu);
-    assert!(
-        k.distance_m < 0.0,
-        "the capsule alone would press: gap {}",
-        k.distance_m
-    );
-    assert!(
-        (k.along_link_m - 0.04).abs() < 1e-12,
-        "the nearest point is the far end: {}",
-        k.along_link_m
-    );
-    assert!(k.deformation_m <= 0.0, "the last link presses: {}", k.deformation_m);
-    assert!((center - tip).norm() < 0.03 + 0.01, "the tip presses there");
+    for (contacts, tip_owns) in [(vec![tip], true), (vec![], false)] {
+        let model = model_with_tips(objects()[0].clone(), false, contacts);
+        let finger = &model.fingers()[0];
+        let kin = FingerKinematics::at(finger, &q, &[0.0; 3]);
+        let (start, tip_center) = (kin.joint_in_world[2], kin.tip_center_in_world);
+        let axis = (tip_center - start).normalize();
+        let side = Vector2::new(-axis.y, axis.x);
+        let center = tip_center + (0.03 + 0.004 - 0.001) * (0.8 * axis + 0.6 * side);
+        let nu = [q[0], q[1], q[2], center.x, center.y, 0.0];
+        let k = evaluate(&model, 2, &nu);
+        assert!(
+            k.distance_m < 0.0,
+            "the capsule alone would press: gap {}",
+            k.distance_m
+        );
+        assert!(
+            (k.along_link_m - 0.04).abs() < 1e-12,
+            "the nearest point is the far end: {}",
+            k.along_link_m
+        );
+        if tip_owns {
+            assert!(k.deformation_m <= 0.0, "the last link presses: {}", k.deformation_m);
+        } else {
+            assert!(
+                (k.deformation_m + k.distance_m).abs() < 1e-15,
+                "without a tip contact the link presses"
+            );
+        }
+    }
 }
 
 /// One finger swept by a constant torque into a free disc: the link contact's force is `k·δ²`.
@@ -339,4 +387,78 @@ fn a_link_contact_pushes_with_k_delta_squared_and_keeps_the_balance() {
         started && touching > 3,
         "the link never pushed the disc ({touching} samples)"
     );
+}
+
+/// A finger swung up by a torque at its first joint into the face of a pivoted body
+/// (`link_object = true`; no tip contact): the joint between its links (the distal link lags
+/// behind) strikes the face as one link contact with force `k·δ²`, the body turns, and the
+/// energy balance holds.
+#[test]
+fn a_finger_swung_onto_a_pivoted_face_turns_it_through_a_link_contact() {
+    let stiffness = 1e6;
+    let spec = ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![FingerSpec {
+            name: "finger".into(),
+            base_m: [0.0, 0.0],
+            base_angle_rad: 0.0,
+            mirrored: false,
+            tip_radius_m: 0.01,
+            links: vec![link(0.08), link(0.05)],
+        }],
+        // The face is the line y = 0.02 (outward normal −y), the body above it.
+        object: ObjectSpec::Pivoted {
+            pivot_m: [0.05, 0.05],
+            inertia_kgm2: 1e-4,
+            face_distance_m: 0.03,
+            face_normal_angle_rad: -std::f64::consts::FRAC_PI_2,
+        },
+        contacts: vec![],
+        collisions: CollisionSpec {
+            link_object: Some(true),
+            link_radius_m: 0.004,
+            stiffness_n_per_m2: stiffness,
+            friction: FrictionSpec::Coulomb,
+            friction_coefficient: 0.5,
+            kinetic_friction_coefficient: Some(0.4),
+            ..CollisionSpec::default()
+        },
+    };
+    let model = Model::new(&spec).expect("model");
+    assert_eq!(model.all_contacts().len(), 2, "one contact per link");
+    let solver = SolverSpec {
+        integrator: IntegratorSpec::Adaptive {
+            relative_tolerance: 1e-10,
+            absolute_tolerance: 1e-12,
+        },
+        stabilization: Stabilization::Projection,
+    };
+    let initial = InitialSpec {
+        q_rad: Some(vec![vec![0.0, 0.0]]),
+        object_angle_rad: Some(0.0),
+        ..InitialSpec::default()
+    };
+    let mut plant = Plant::new(model, solver, &initial).expect("plant");
+    let (mut touching, mut deepest_m) = (0, 0.0f64);
+    for _ in 0..300 {
+        let r = plant.step(1_000_000, &[0.02, 0.0]).expect("step");
+        let pressing: Vec<_> = r.contacts.iter().filter(|c| c.in_contact).collect();
+        assert!(pressing.len() <= 1, "one contact at a time: {pressing:?}");
+        for c in pressing {
+            touching += 1;
+            deepest_m = deepest_m.max(c.deformation_m);
+            let expected = stiffness * c.deformation_m * c.deformation_m;
+            assert!((c.normal_force_n - expected).abs() <= 1e-12 * expected, "{c:?}");
+        }
+        assert!(
+            r.energy.balance_error_j.abs() < 1e-9 * r.energy.input_work_j.abs().max(1e-6),
+            "{:?}",
+            r.energy
+        );
+    }
+    let turned_rad = plant.report().object.unwrap().angle_rad;
+    assert!(touching > 10, "the finger never pushed the face ({touching} samples)");
+    assert!(turned_rad > 0.01, "the face turned by {turned_rad} rad");
+    // Statically this torque presses 0.5 mm in; the strike overshoots that.
+    assert!(deepest_m < 5e-3, "the link went {deepest_m} m into the face");
 }

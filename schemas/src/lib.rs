@@ -42,8 +42,9 @@ pub use messages::*;
 
 /// Version of the message schemas; bumped on any incompatible change (2: fields renamed to
 /// carry their units — `tip_center_in_world_m`, `contact_point_in_world_m`, `eta_rad`,
-/// `velocity_max_m_or_rad_per_s`).
-pub const SCHEMA_VERSION: u32 = 3;
+/// `velocity_max_m_or_rad_per_s`; 3: contact modes, friction work, link contacts; 4: a tip's
+/// `finger_clearance_m` and `finger_force_n`).
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Zenoh encoding of every payload.
 pub const ENCODING: &str = "application/msgpack";

@@ -364,6 +364,11 @@ pub struct TipTruth {
     /// Disc object: smallest distance from the disc's surface to this finger's links
     /// (negative: a link passes through the disc). Infinite for other objects.
     pub link_clearance_m: f64,
+    /// With finger–finger collisions: the smallest gap between this finger's bodies (links,
+    /// tip) and another finger's (negative: pressed into it); infinite without them.
+    pub finger_clearance_m: f64,
+    /// The force other fingers press on this one with, N.
+    pub finger_force_n: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema, Default)]

@@ -166,6 +166,8 @@ fn ground_truth(k: u64) -> GroundTruth {
             tip_center_in_world_m: tip,
             tip_angle_rad: angle,
             link_clearance_m: 0.01,
+            finger_clearance_m: 0.02,
+            finger_force_n: 0.0,
         });
         let slipping = finger.name == "right" && RIGHT_SLIP_STEPS.contains(&k);
         let off = finger.name == "left" && LEFT_OFF_STEPS.contains(&k);

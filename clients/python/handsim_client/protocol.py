@@ -12,7 +12,7 @@ from numbers import Real
 import msgpack
 
 #: Version of the message schemas this client speaks (``handsim_schemas::SCHEMA_VERSION``).
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 #: Zenoh encoding of every payload.
 ENCODING = "application/msgpack"
 

@@ -228,6 +228,8 @@ fn ground_truth() -> GroundTruth {
             tip_center_in_world_m: [0.011041, 0.202876],
             tip_angle_rad: 2.0,
             link_clearance_m: f64::INFINITY,
+            finger_clearance_m: -2e-4,
+            finger_force_n: 0.04,
         }],
         contacts: vec![ContactTruth {
             finger: "left".into(),

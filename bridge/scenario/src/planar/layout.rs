@@ -40,6 +40,8 @@ pub struct Layout {
     joints: Vec<usize>,
     /// There is an object: per-finger link clearance columns.
     clearance: bool,
+    /// Finger–finger collisions are on: per-finger clearance and force columns.
+    fingers_touch: bool,
     has_object: bool,
     contacts: usize,
     controller_signals: Vec<String>,
@@ -94,13 +96,15 @@ pub const RESIDUAL_COLUMNS: [&str; 3] = [
 impl Layout {
     /// Columns: `step`, `t_s`; per finger `<f>.q<j>_rad`…, `<f>.qdot<j>_rad_per_s`…,
     /// `<f>.tau<j>_nm`… (the torque the controller commanded), `<f>.tip_x_m`, `<f>.tip_y_m`,
-    /// `<f>.link_clearance_m` (with an object);
+    /// `<f>.link_clearance_m` (with an object), `<f>.finger_clearance_m` and
+    /// `<f>.finger_force_n` (with finger–finger collisions);
     /// the object (when there is one); per tip contact `<f>.` + [`CONTACT_COLUMNS`], per link
     /// contact `<f>.link<j>.` + [`CONTACT_COLUMNS`] (`j` from 0 at the base); energies;
     /// residuals; `controller.<name>` per controller signal.
     pub fn new(model: &Model, controller_signals: &[String]) -> Self {
         let mut columns = vec!["step".to_string(), "t_s".to_string()];
         let clearance = !matches!(model.object(), handsim_plant::model::Object::None);
+        let fingers_touch = model.finger_finger().is_some();
         for f in model.fingers() {
             let n = f.dof();
             columns.extend(joint_columns(&f.name, n));
@@ -108,6 +112,10 @@ impl Layout {
             columns.push(format!("{}.tip_y_m", f.name));
             if clearance {
                 columns.push(format!("{}.link_clearance_m", f.name));
+            }
+            if fingers_touch {
+                columns.push(format!("{}.finger_clearance_m", f.name));
+                columns.push(format!("{}.finger_force_n", f.name));
             }
         }
         let has_object = model.object().dof() > 0;
@@ -128,6 +136,7 @@ impl Layout {
             columns,
             joints: model.fingers().iter().map(|f| f.dof()).collect(),
             clearance,
+            fingers_touch,
             has_object,
             contacts: model.all_contacts().len(),
             controller_signals: controller_signals.to_vec(),
@@ -169,6 +178,10 @@ impl RowLayout for Layout {
             put(centre[1]);
             if self.clearance {
                 put(tip.map_or(f64::NAN, |t| t.link_clearance_m));
+            }
+            if self.fingers_touch {
+                put(tip.map_or(f64::NAN, |t| t.finger_clearance_m));
+                put(tip.map_or(f64::NAN, |t| t.finger_force_n));
             }
             first += n;
         }
@@ -264,7 +277,7 @@ mod tests {
         let l = layout(&["gain_x"]);
         let cols: Vec<&str> = l.columns().iter().map(String::as_str).collect();
         assert_eq!(
-            &cols[..16],
+            &cols[..20],
             [
                 "step",
                 "t_s",
@@ -276,11 +289,15 @@ mod tests {
                 "a.tau2_nm",
                 "a.tip_x_m",
                 "a.tip_y_m",
+                "a.finger_clearance_m",
+                "a.finger_force_n",
                 "b.q1_rad",
                 "b.qdot1_rad_per_s",
                 "b.tau1_nm",
                 "b.tip_x_m",
                 "b.tip_y_m",
+                "b.finger_clearance_m",
+                "b.finger_force_n",
                 "energy.kinetic_j",
             ]
         );
@@ -288,7 +305,7 @@ mod tests {
         assert!(l.index("object.x_m").is_none());
         assert!(l.index("a.in_contact").is_none());
         assert_eq!(cols.last(), Some(&"controller.gain_x"));
-        assert_eq!(cols.len(), 15 + ENERGY_COLUMNS.len() + RESIDUAL_COLUMNS.len() + 1);
+        assert_eq!(cols.len(), 19 + ENERGY_COLUMNS.len() + RESIDUAL_COLUMNS.len() + 1);
     }
 
     #[test]

@@ -263,6 +263,8 @@ fn tip_truth((t, joints_in_world_m): (&TipReport, Vec<[f64; 2]>)) -> TipTruth {
         tip_center_in_world_m: t.tip_center_in_world_m,
         tip_angle_rad: t.tip_angle_rad,
         link_clearance_m: t.link_clearance_m,
+        finger_clearance_m: t.finger_clearance_m,
+        finger_force_n: t.finger_force_n,
     }
 }
 
@@ -404,7 +406,8 @@ mod tests {
         let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
         assert_eq!(keys(&report_json), keys(&truth_json));
         let mut tip_keys = keys(&serde_json::to_value(report().tips[0]).unwrap());
-        tip_keys.insert(0, "joints_in_world_m".into());
+        tip_keys.push("joints_in_world_m".into());
+        tip_keys.sort();
         assert_eq!(tip_keys, keys(&serde_json::to_value(&gt.tips[0]).unwrap()));
         let e = |v: serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
         assert_eq!(
