@@ -82,6 +82,8 @@ pub enum StepError {
     NonFiniteTorque { index: usize, value: f64 },
     #[error("control period must be longer than 0 ns")]
     ZeroPeriod,
+    #[error("at t = {time_ns} ns a period of {dt_ns} ns would end past the largest time in nanoseconds (u64)")]
+    TimeOverflow { time_ns: u64, dt_ns: u64 },
     #[error("at t = {time_ns} ns the contact constraints became dependent (singular grasp)")]
     SingularConstraints { time_ns: u64 },
     #[error("at t = {time_ns} ns the state became non-finite (the simulation diverged)")]
@@ -230,14 +232,12 @@ impl Plant {
     /// Advances one control period of `dt_ns` with `torques_nm` held ⇒ the new report.
     pub fn step(&mut self, dt_ns: u64, torques_nm: &[f64]) -> Result<&StepReport, StepError> {
         self.check_torques(torques_nm)?;
-        if dt_ns == 0 {
-            return Err(StepError::ZeroPeriod);
-        }
+        let end_ns = period_end_ns(self.data.time_ns, dt_ns)?;
         let mut events = Vec::new();
         self.data.switching.period_start(self.data.time_ns);
         self.settle_modes(torques_nm, &mut events)?;
         self.integrate_period(dt_ns as f64 * 1e-9, torques_nm, &mut events)?;
-        self.data.time_ns += dt_ns;
+        self.data.time_ns = end_ns;
         self.data.step += 1;
         self.update_report(torques_nm, events)?;
         Ok(&self.data.report)
@@ -1033,4 +1033,14 @@ fn write_joint_lists(
         }
     }
     Ok(())
+}
+
+/// The end of a control period of `dt_ns` from `time_ns`, or why there is none.
+pub(crate) fn period_end_ns(time_ns: u64, dt_ns: u64) -> Result<u64, StepError> {
+    if dt_ns == 0 {
+        return Err(StepError::ZeroPeriod);
+    }
+    time_ns
+        .checked_add(dt_ns)
+        .ok_or(StepError::TimeOverflow { time_ns, dt_ns })
 }

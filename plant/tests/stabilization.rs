@@ -82,4 +82,15 @@ fn bad_torques_are_rejected_and_leave_the_state_untouched() {
     assert_eq!(plant.step(0, &[0.0; 8]).err(), Some(StepError::ZeroPeriod));
     assert_eq!(plant.data().state, before);
     assert_eq!(plant.data().step, 0);
+    // A period whose end is past u64 nanoseconds is refused before anything moves.
+    plant.step(1_000_000, &[0.0; 8]).unwrap();
+    let (state, time_ns) = (plant.data().state.clone(), plant.data().time_ns);
+    assert_eq!(
+        plant.step(u64::MAX, &[0.0; 8]).err(),
+        Some(StepError::TimeOverflow {
+            time_ns: 1_000_000,
+            dt_ns: u64::MAX
+        })
+    );
+    assert_eq!((&plant.data().state, plant.data().time_ns), (&state, time_ns));
 }

@@ -15,6 +15,27 @@ pub const DEFAULT_PORT: u16 = 7447;
 /// the same in a headless build).
 pub const DEFAULT_SCENE_RATE_HZ: f64 = 60.0;
 
+/// The longest wait a seconds option takes (about 31 years: for a run, "for ever").
+pub const MAX_WAIT_S: f64 = 1e9;
+
+/// A seconds option (`--start-timeout-s`, `--pause-timeout-s`, `--idle-timeout-s`,
+/// `--sample-s`): a number from 0 (do not wait) to [`MAX_WAIT_S`]; clap names the option
+/// in the error.
+pub fn wait_seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if (0.0..=MAX_WAIT_S).contains(&s) => Ok(s),
+        _ => Err(format!("must be a number of seconds from 0 to {MAX_WAIT_S:e}")),
+    }
+}
+
+/// A rate option (`--view-rate-hz`): a finite number of hertz greater than 0.
+pub fn rate_hz(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(hz) if hz.is_finite() && hz > 0.0 => Ok(hz),
+        _ => Err("must be a finite number of hertz greater than 0".into()),
+    }
+}
+
 /// What a plant run records and shows besides trajectory.csv and summary.json.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ObserveArgs {
@@ -30,11 +51,11 @@ pub struct ObserveArgs {
     pub connect: Option<String>,
     /// Scene and time-series rate of the Rerun view, in simulated-time Hz (the MCAP log has
     /// every message).
-    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ)]
+    #[arg(long, allow_negative_numbers = true, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ, value_parser = rate_hz)]
     pub view_rate_hz: f64,
     /// Write every N-th step to trajectory.csv (and always the last); expectations, the
     /// summary and run.mcap still see every step.
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub record_every: u64,
 }
 
@@ -76,7 +97,8 @@ pub struct BusArgs {
     #[arg(long, value_name = "S", default_value = handsim_schemas::keys::DEFAULT_SESSION)]
     pub session: String,
     /// Loopback port: the plant listens on tcp/127.0.0.1:P, controllers connect to it.
-    #[arg(long, value_name = "P", default_value_t = DEFAULT_PORT, conflicts_with = "zenoh_config")]
+    #[arg(long, allow_negative_numbers = true, value_name = "P", default_value_t = DEFAULT_PORT,
+          conflicts_with = "zenoh_config", value_parser = clap::value_parser!(u16).range(1..))]
     pub port: u16,
     /// A Zenoh config file (JSON5) used verbatim instead of the loopback defaults (routers,
     /// TLS, access control…).
@@ -124,40 +146,39 @@ pub struct LockstepArgs {
     /// The controller of `--on-fault fallback`.
     #[arg(long, value_name = "ID")]
     pub fallback: Option<String>,
-    /// Wall-clock time (ms) the active controller has to answer a state: the bound on
-    /// detecting a hung controller.
-    #[arg(long, value_name = "N", default_value_t = 1000)]
+    /// Wall-clock time (ms, 1 or more) the active controller has to answer a state: the
+    /// bound on detecting a hung controller.
+    #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pub deadline_ms: u64,
-    /// Abort a pause that lasts longer than this (seconds) [default: `plant` waits for ever,
-    /// `run` 20 s].
-    #[arg(long, value_name = "S")]
+    /// Abort a pause that lasts longer than this (seconds; 0: abort at once) [default:
+    /// `plant` waits for ever, `run` 20 s].
+    #[arg(long, allow_negative_numbers = true, value_name = "S", value_parser = wait_seconds)]
     pub pause_timeout_s: Option<f64>,
 }
 
 impl LockstepArgs {
-    /// The fault policy of `--on-fault` and `--fallback` (exits with a usage error when they
-    /// disagree).
-    pub fn policy(&self) -> FaultPolicy {
+    /// The fault policy of `--on-fault` and `--fallback`, or why they disagree.
+    pub fn policy(&self) -> anyhow::Result<FaultPolicy> {
         self.on_fault
             .clone()
             .policy(self.fallback.clone())
-            .unwrap_or_else(|e| clap::Error::raw(clap::error::ErrorKind::ArgumentConflict, format!("{e}\n")).exit())
+            .map_err(anyhow::Error::msg)
     }
 
     /// The same options as `handsim plant` arguments.
-    pub fn plant_args(&self, default_pause_timeout_s: f64) -> Vec<String> {
+    pub fn plant_args(&self, default_pause_timeout_s: f64) -> anyhow::Result<Vec<String>> {
         let pause_timeout_s = self.pause_timeout_s.unwrap_or(default_pause_timeout_s);
-        [
+        Ok([
             "--wait".into(),
             self.wait.name().into(),
             "--on-fault".into(),
-            self.policy().to_string(),
+            self.policy()?.to_string(),
             "--deadline-ms".into(),
             self.deadline_ms.to_string(),
             "--pause-timeout-s".into(),
             pause_timeout_s.to_string(),
         ]
-        .into()
+        .into())
     }
 }
 

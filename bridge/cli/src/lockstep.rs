@@ -32,7 +32,7 @@ const SCENARIO_PERIOD_S: f64 = 0.0005;
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
     pub steps: u64,
-    pub pings: usize,
+    pub pings: u64,
     pub waits: Vec<WaitStrategy>,
     pub low_latency: bool,
     /// Lockstep runs per wait strategy: without (`false`) and/or with (`true`) the bus

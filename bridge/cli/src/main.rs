@@ -48,7 +48,20 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let outcome = match Cli::parse().command {
+    // A usage error is bad input (status 1, as every other); clap's own status 2 would read
+    // as "an expectation failed".
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() {
+                exit::Exit::Error.into()
+            } else {
+                exit::Exit::Success.into()
+            };
+        }
+    };
+    let outcome = match cli.command {
         Command::Sim(a) => sim::run(a),
         Command::Plant(a) => plant::run(a),
         Command::Controller(a) => controller::run(a),

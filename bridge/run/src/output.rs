@@ -12,6 +12,7 @@ use serde::{Serialize, Serializer};
 
 use handsim_scenario::any::Header;
 use handsim_scenario::expect::Outcome;
+use handsim_scenario::kind::is_absent;
 use handsim_scenario::{ExpectationResult, InitialProjection, ResidualMax};
 
 use crate::record::{EnergySummary, EventRecord, Recording, RowSink};
@@ -23,7 +24,8 @@ pub const MCAP_FILE: &str = "run.mcap";
 /// The Rerun recording (`handsim plant` / `handsim run`).
 pub const RRD_FILE: &str = "run.rrd";
 
-/// Rows to a CSV file. Floats are written with Rust's `{}` (shortest round-trip decimal).
+/// Rows to a CSV file. Floats are written with Rust's `{}` (shortest round-trip decimal; `NaN`,
+/// `inf`, `-inf` spelled out), an [`ABSENT`](handsim_scenario::kind::ABSENT) value as an empty cell.
 pub struct CsvSink {
     writer: csv::Writer<BufWriter<File>>,
     field: String,
@@ -46,10 +48,12 @@ impl RowSink for CsvSink {
     }
 
     fn write_row(&mut self, row: &[f64]) -> io::Result<()> {
-        for v in row {
+        for &v in row {
             self.field.clear();
-            // Writing to a String cannot fail.
-            let _ = write!(self.field, "{v}");
+            if !is_absent(v) {
+                // Writing to a String cannot fail.
+                let _ = write!(self.field, "{v}");
+            }
             self.writer.write_field(&self.field)?;
         }
         self.writer.write_record(None::<&[u8]>)?;
@@ -363,4 +367,29 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<PathBuf> {
     io::Write::write_all(&mut w, b"\n")?;
     io::Write::flush(&mut w)?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handsim_scenario::kind::ABSENT;
+
+    #[test]
+    fn an_absent_value_is_an_empty_cell_and_non_finite_values_are_spelled_out() {
+        let path = std::env::temp_dir().join(format!("handsim-csv-{}.csv", std::process::id()));
+        let mut sink = CsvSink::create(&path).unwrap();
+        sink.write_header(&["a", "b", "c", "d", "e"].map(String::from)).unwrap();
+        sink.write_row(&[ABSENT, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.1])
+            .unwrap();
+        sink.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(text, "a,b,c,d,e\n,NaN,inf,-inf,0.1\n");
+        // What a CSV reader makes of them: Rust's own parser reads every spelled-out value.
+        let cells: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+        assert!(cells[0].parse::<f64>().is_err());
+        assert!(cells[1].parse::<f64>().unwrap().is_nan());
+        assert_eq!(cells[2].parse::<f64>().unwrap(), f64::INFINITY);
+        assert_eq!(cells[3].parse::<f64>().unwrap(), f64::NEG_INFINITY);
+    }
 }

@@ -152,7 +152,7 @@ pub fn run_in_process<K: PlantKind, F: FnMut(&Progress)>(
         let state = plant.state(scenario.sensors, &ids[active]);
         let answered = laws[active].answer(&state, &mut torques, &mut signals);
         if answered.is_err() {
-            torques.fill(f64::NAN);
+            torques.fill(handsim_scenario::kind::ABSENT);
             signals.clear();
         }
         recorder

@@ -54,6 +54,7 @@ impl AnyScenario {
     /// Validates scenario text of any kind; `path` names it in errors.
     pub fn from_source(source: String, path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref();
+        check_source_size(&source, path)?;
         let plant = plant_key(&source);
         match plant.as_ref().map(|v| v.as_str()) {
             None => Planar::load(source, path).map(Self::Planar),
@@ -127,13 +128,40 @@ pub(crate) fn plant_key(source: &str) -> Option<toml::Value> {
         .and_then(|t| t.get("plant").cloned())
 }
 
-/// The file's text, or an error naming it.
+/// The file's text (at most [`MAX_SCENARIO_BYTES`]), or an error naming it.
 pub(crate) fn read_source(path: &Path) -> Result<String, ScenarioError> {
-    std::fs::read_to_string(path).map_err(|e| ScenarioError {
+    use std::io::Read;
+    // Read one byte past the limit rather than trust the file's length (a pipe has none).
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_SCENARIO_BYTES as u64 + 1).read_to_string(&mut text))
+        .map_err(|e| ScenarioError {
+            file: path.to_path_buf(),
+            line: None,
+            key: None,
+            line_text: None,
+            problem: Box::new(Problem::Read(e)),
+        })?;
+    check_source_size(&text, path)?;
+    Ok(text)
+}
+
+/// The largest scenario text accepted: the papers' scenarios are ~12 kB; a parser fed
+/// hundreds of megabytes would take minutes and gigabytes before its first error.
+pub const MAX_SCENARIO_BYTES: usize = 1 << 20;
+
+/// Scenario text ⇒ an error naming `path` past [`MAX_SCENARIO_BYTES`].
+pub(crate) fn check_source_size(source: &str, path: &Path) -> Result<(), ScenarioError> {
+    if source.len() <= MAX_SCENARIO_BYTES {
+        return Ok(());
+    }
+    Err(ScenarioError {
         file: path.to_path_buf(),
         line: None,
         key: None,
         line_text: None,
-        problem: Box::new(Problem::Read(e)),
+        problem: Box::new(Problem::TooLarge {
+            limit_bytes: MAX_SCENARIO_BYTES,
+        }),
     })
 }

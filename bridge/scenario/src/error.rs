@@ -37,6 +37,18 @@ pub enum SpecError {
     NoSteps { duration_s: f64, period_s: f64 },
     #[error("timing.substeps = 0: must be 1 or more")]
     ZeroSubsteps,
+    #[error("{key} = {value}: gives {count} {what}, more than {limit} (set timing.long_run = true to lift the limit)")]
+    TooLong {
+        key: &'static str,
+        value: f64,
+        count: f64,
+        what: &'static str,
+        limit: u64,
+    },
+    #[error("timing.duration_s = {duration_s}: the run would end past the largest time in nanoseconds (u64)")]
+    EndOverflows { duration_s: f64 },
+    #[error("the initial state is not finite ({column} = {value}): a magnitude of the model or the initial state is out of range")]
+    NonFiniteStart { column: String, value: f64 },
     #[error("{key}: applies only with {applies}, and this scenario has {chosen}")]
     NotApplicable {
         key: String,
@@ -78,6 +90,9 @@ impl SpecError {
             SpecError::PeriodNotWholeNs { .. } | SpecError::PeriodBelowNs { .. } => "timing.control_period_s".into(),
             SpecError::NoSteps { .. } => "timing.duration_s".into(),
             SpecError::ZeroSubsteps => "timing.substeps".into(),
+            SpecError::TooLong { key, .. } => (*key).into(),
+            SpecError::EndOverflows { .. } => "timing.duration_s".into(),
+            SpecError::NonFiniteStart { .. } => "model".into(),
             SpecError::ControllerJoints { .. } => "controller_model".into(),
             SpecError::NotPositive { key, .. }
             | SpecError::Negative { key, .. }
@@ -99,6 +114,8 @@ impl SpecError {
 pub enum Problem {
     #[error("cannot read the file: {0}")]
     Read(std::io::Error),
+    #[error("larger than {limit_bytes} bytes: not a scenario")]
+    TooLarge { limit_bytes: usize },
     /// Syntax, type or unknown-key errors (from the TOML parser and serde).
     #[error("{0}")]
     Toml(String),

@@ -20,7 +20,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 use thiserror::Error;
 
-use crate::{Scenario, ScenarioError};
+use crate::{Scenario, ScenarioError, SpecError};
 
 /// A plant kind: its scenario sections, its plant, its laws, its trajectory columns and its
 /// bus messages. Adding a kind is one implementation of this trait (and a scene in the viewer).
@@ -119,8 +119,46 @@ pub trait RowLayout: Send {
     type Report: RecordedReport;
     fn columns(&self) -> &[String];
     /// A report, the torques that answered it and the controller's signals ⇒ `row`
-    /// (`row.len() == columns().len()`); missing values are NaN.
+    /// (`row.len() == columns().len()`); missing values are [`ABSENT`].
     fn fill_row<S: AsRef<str>>(&self, report: &Self::Report, torques: &[f64], signals: &[(S, f64)], row: &mut [f64]);
+}
+
+/// The initial state, as its first row would record it (zero torques, every signal 0) ⇒ an
+/// error naming the first value that is not a number, or an energy or residual that is not
+/// finite: a magnitude that overflows (a tip radius of 1e300) is refused before any row is
+/// written. (Some columns are infinite by meaning — the deformation of a link far from the
+/// object, the clearance to nothing — so infinities are checked only where none is meant.)
+pub fn check_finite_start<L: RowLayout>(layout: &L, report: &L::Report, joint_count: usize) -> Result<(), SpecError> {
+    let columns = layout.columns();
+    // Every signal column is `controller.<name>`: give each of them a value.
+    let signals: Vec<(&str, f64)> = columns
+        .iter()
+        .filter_map(|c| c.strip_prefix("controller."))
+        .map(|name| (name, 0.0))
+        .collect();
+    let mut row = vec![0.0; columns.len()];
+    layout.fill_row(report, &vec![0.0; joint_count], &signals, &mut row);
+    let residuals = report.residuals();
+    let named = [
+        ("energy.total_j", report.total_energy_j()),
+        ("energy.balance_error_j", report.energy_balance_error_j()),
+        ("residual.position_max_m", residuals.position_max_m),
+        ("residual.velocity_max_m_per_s", residuals.velocity_max_m_per_s),
+        ("residual.no_slip_max_m_per_s", residuals.no_slip_max_m_per_s),
+    ];
+    let first = columns
+        .iter()
+        .zip(&row)
+        .find(|(_, v)| v.is_nan())
+        .map(|(c, v)| (c.as_str(), *v))
+        .or_else(|| named.into_iter().find(|(_, v)| !v.is_finite()));
+    match first {
+        Some((column, value)) => Err(SpecError::NonFiniteStart {
+            column: column.into(),
+            value,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Largest residuals: of one report, or over a run (every recorded step, including step 0).
@@ -155,6 +193,16 @@ pub fn event_json(event: &impl Serialize) -> serde_json::Value {
     serde_json::to_value(event).unwrap_or(serde_json::Value::Null)
 }
 
+/// A row value that is absent (a controller signal not sent at this step, torques of a law
+/// that gave none, a list too short): a NaN of a bit pattern of its own, so that
+/// `trajectory.csv` writes an empty cell for it and `NaN` for a NaN that was computed.
+pub const ABSENT: f64 = f64::from_bits(0x7ff8_0000_0000_a0b5);
+
+/// `value` is [`ABSENT`] (not merely a NaN).
+pub fn is_absent(value: f64) -> bool {
+    value.to_bits() == ABSENT.to_bits()
+}
+
 /// A finger's joint columns: `<f>.q<j>_rad`…, `<f>.qdot<j>_rad_per_s`…, `<f>.tau<j>_nm`… (`j`
 /// from 1) — the same in every kind's layout.
 pub fn joint_columns(finger: &str, joints: usize) -> impl Iterator<Item = String> + '_ {
@@ -165,17 +213,17 @@ pub fn joint_columns(finger: &str, joints: usize) -> impl Iterator<Item = String
         .map(move |c| format!("{finger}.{c}"))
 }
 
-/// Joints `joints` of `q`, `q̇` and the torques, in [`joint_columns`]' order, to `put` (NaN where
-/// a list is short).
+/// Joints `joints` of `q`, `q̇` and the torques, in [`joint_columns`]' order, to `put`
+/// ([`ABSENT`] where a list is short).
 pub fn put_joints(joints: std::ops::Range<usize>, [q, qdot, torques]: [&[f64]; 3], put: &mut impl FnMut(f64)) {
     for list in [q, qdot, torques] {
         for j in joints.clone() {
-            put(list.get(j).copied().unwrap_or(f64::NAN));
+            put(list.get(j).copied().unwrap_or(ABSENT));
         }
     }
 }
 
-/// The values of `names` among `signals` (NaN when absent), in `names`' order, to `put`.
+/// The values of `names` among `signals` ([`ABSENT`] when not sent), in `names`' order, to `put`.
 pub fn put_signals<S: AsRef<str>>(names: &[String], signals: &[(S, f64)], mut put: impl FnMut(f64)) {
     // Signals usually come in the same order every step: try the same position first.
     for (n, name) in names.iter().enumerate() {
@@ -184,7 +232,7 @@ pub fn put_signals<S: AsRef<str>>(names: &[String], signals: &[(S, f64)], mut pu
             _ => signals
                 .iter()
                 .find(|(s, _)| s.as_ref() == name)
-                .map_or(f64::NAN, |(_, v)| *v),
+                .map_or(ABSENT, |(_, v)| *v),
         };
         put(value);
     }

@@ -151,7 +151,9 @@ impl<K: PlantKind> Scenario<K> {
 
     /// Validates scenario text of kind `K`; `path` names it in errors.
     pub fn from_source(source: impl Into<String>, path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
-        K::load(source.into(), path.as_ref())
+        let source = source.into();
+        any::check_source_size(&source, path.as_ref())?;
+        K::load(source, path.as_ref())
     }
 
     /// A fresh plant at step 0.

@@ -16,6 +16,7 @@ use handsim_schemas::{Description, Sensors, Space, State};
 use serde::Deserialize;
 
 use crate::expect::{validate_expectations, ExpectFile};
+use crate::kind::check_finite_start;
 use crate::locate::SourceMap;
 use crate::timing::{validate_timing, TimingFile};
 use crate::{
@@ -213,7 +214,9 @@ impl PlantKind for Planar {
             }
         }
 
-        let columns = Self::layout(&scenario, &plant).columns().to_vec();
+        let layout = Self::layout(&scenario, &plant);
+        check_finite_start(&layout, plant.report(), plant.model().joint_count()).map_err(spec_err)?;
+        let columns = layout.columns().to_vec();
         scenario.expectations = validate_expectations(&file.expect, &timing, &columns).map_err(spec_err)?;
         scenario.source = source;
         Ok(scenario)

@@ -27,6 +27,7 @@ use handsim_schemas::{Description, Sensors, Space, State};
 use serde::Deserialize;
 
 use crate::expect::{validate_expectations, ExpectFile};
+use crate::kind::check_finite_start;
 use crate::locate::SourceMap;
 use crate::timing::{validate_timing, TimingFile};
 use crate::{
@@ -146,6 +147,7 @@ impl PlantKind for Spatial {
         })?;
         scenario.controller_signals = signals.into_iter().map(|(n, _)| n).collect();
         let layout = Self::layout(&scenario, &plant);
+        check_finite_start(&layout, plant.report(), plant.model().joint_count()).map_err(spec_err)?;
         scenario.expectations = validate_expectations(&file.expect, &timing, layout.columns()).map_err(spec_err)?;
         scenario.source = source;
         Ok(scenario)

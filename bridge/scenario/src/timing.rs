@@ -42,7 +42,16 @@ pub struct TimingFile {
     baumgarte_alpha_per_s: Option<f64>,
     #[serde(default)]
     baumgarte_beta_per_s: Option<f64>,
+    /// Lifts [`MAX_STEPS`] and [`MAX_SUBSTEPS`] (a run of hours, or an expensive integration, on purpose).
+    #[serde(default)]
+    long_run: bool,
 }
+
+/// The most control steps a scenario may ask for without `long_run = true` (10⁷: 2.8 h at 1 ms,
+/// a trajectory of gigabytes): beyond it a typo in `duration_s` would run for days.
+pub const MAX_STEPS: u64 = 10_000_000;
+/// The most RK4 substeps per control period without `long_run = true`.
+pub const MAX_SUBSTEPS: u32 = 1_000;
 
 /// Default relative tolerance of the adaptive integrator.
 pub const DEFAULT_RELATIVE_TOLERANCE: f64 = 1e-9;
@@ -104,6 +113,20 @@ pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
     if steps < 1.0 {
         return Err(SpecError::NoSteps { duration_s, period_s });
     }
+    if !t.long_run && steps > MAX_STEPS as f64 {
+        return Err(SpecError::TooLong {
+            key: "timing.duration_s",
+            value: duration_s,
+            count: steps,
+            what: "control steps",
+            limit: MAX_STEPS,
+        });
+    }
+    // Simulation time is counted in u64 nanoseconds: the end of the run must be one.
+    let steps = steps as u64; // saturates: an f64 past u64::MAX fails the check below
+    if steps.checked_mul(control_period_ns).is_none() || steps == u64::MAX {
+        return Err(SpecError::EndOverflows { duration_s });
+    }
 
     let not_applicable = |key: &str, applies, chosen| SpecError::NotApplicable {
         key: format!("timing.{key}"),
@@ -123,6 +146,15 @@ pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
             let substeps = t.substeps.unwrap_or(1);
             if substeps == 0 {
                 return Err(SpecError::ZeroSubsteps);
+            }
+            if !t.long_run && substeps > MAX_SUBSTEPS {
+                return Err(SpecError::TooLong {
+                    key: "timing.substeps",
+                    value: substeps.into(),
+                    count: substeps.into(),
+                    what: "substeps per control period",
+                    limit: MAX_SUBSTEPS.into(),
+                });
             }
             IntegratorSpec::Rk4 { substeps }
         }
@@ -183,7 +215,7 @@ pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
     Ok(Timing {
         control_period_ns,
         duration_s,
-        steps: steps as u64,
+        steps,
         solver: SolverSpec {
             integrator,
             stabilization,
@@ -221,6 +253,48 @@ mod tests {
                 beta_per_s: 7.0
             }
         );
+    }
+
+    #[test]
+    fn runs_past_the_limits_need_long_run_and_an_end_that_fits_in_nanoseconds() {
+        let too_long = |e: Result<Timing, SpecError>, key: &str| {
+            assert!(
+                matches!(&e, Err(SpecError::TooLong { key: k, .. }) if *k == key),
+                "{e:?}"
+            );
+            let message = e.unwrap_err().to_string();
+            assert!(message.contains("long_run = true"), "{message}");
+        };
+        let src =
+            |duration_s: &str, extra: &str| format!("control_period_s = 0.001\nduration_s = {duration_s}\n{extra}");
+        let parse = |src: String| validate_timing(&toml::from_str(&src).unwrap());
+        // 10⁷ steps pass, one more does not.
+        assert_eq!(parse(src("1e4", "")).unwrap().steps, MAX_STEPS);
+        too_long(parse(src("10000.001", "")), "timing.duration_s");
+        too_long(parse(src("1e12", "")), "timing.duration_s");
+        too_long(timing("substeps = 1000000000"), "timing.substeps");
+        assert_eq!(
+            timing("substeps = 1000").unwrap().solver.integrator,
+            IntegratorSpec::Rk4 { substeps: 1000 }
+        );
+        // Lifted: a day at 1 ms and 10⁹ substeps are accepted as asked.
+        assert_eq!(parse(src("86400", "long_run = true")).unwrap().steps, 86_400_000);
+        assert_eq!(
+            timing("substeps = 1000000000\nlong_run = true")
+                .unwrap()
+                .solver
+                .integrator,
+            IntegratorSpec::Rk4 {
+                substeps: 1_000_000_000
+            }
+        );
+        // Never past u64 nanoseconds (1.8e19 ns ≈ 585 years), lifted or not.
+        for d in ["1e12", "1e300"] {
+            assert!(
+                matches!(parse(src(d, "long_run = true")), Err(SpecError::EndOverflows { .. })),
+                "duration_s = {d}"
+            );
+        }
     }
 
     #[test]

@@ -8,8 +8,9 @@ a build cache would test the wrong plant), e.g.
     HANDSIM_BIN="${CARGO_TARGET_DIR:-target}/debug/handsim" \
         python3 -m unittest discover -s clients/python/tests -t clients/python -p 'test_end_to_end.py' -v
 
-Skipped (with the reason) without it. Every process has a bounded timeout and is killed on
-failure; ports are free loopback ports.
+Skipped (with the reason) without it, except under `CI=true`, where a missing binary is a
+failure: CI must not pass what it did not run. Every process has a bounded timeout and is
+killed on failure; ports are free loopback ports.
 """
 
 import json
@@ -36,7 +37,10 @@ def free_port():
 def find_handsim():
     c = os.environ.get("HANDSIM_BIN")
     if not c:
-        return None, "set HANDSIM_BIN to a handsim binary of this checkout to run the end-to-end tests"
+        why = "set HANDSIM_BIN to a handsim binary of this checkout to run the end-to-end tests"
+        if os.environ.get("CI") == "true":
+            raise RuntimeError(f"CI=true: {why}")
+        return None, why
     c = os.path.abspath(c)
     try:
         r = subprocess.run([c, "plant", "--help"], capture_output=True, timeout=30)

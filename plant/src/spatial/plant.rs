@@ -135,11 +135,9 @@ impl Plant {
     /// Advances one control period of `dt_ns` with `torques_nm` held ⇒ the new report.
     pub fn step(&mut self, dt_ns: u64, torques_nm: &[f64]) -> Result<&StepReport, StepError> {
         self.check_torques(torques_nm)?;
-        if dt_ns == 0 {
-            return Err(StepError::ZeroPeriod);
-        }
+        let end_ns = crate::simulation::period_end_ns(self.data.time_ns, dt_ns)?;
         self.integrate_period(dt_ns as f64 * 1e-9, torques_nm)?;
-        self.data.time_ns += dt_ns;
+        self.data.time_ns = end_ns;
         self.data.step += 1;
         let time_ns = self.data.time_ns;
         self.update_report(torques_nm)

@@ -9,6 +9,20 @@ use handsim_bus::{ping, BusConfig, WaitStrategy};
 use crate::exit::Exit;
 use crate::{lockstep, soak};
 
+/// The most steps (and round trips) a bench takes: the scenario limit of `timing`.
+const MAX_BENCH_STEPS: u64 = handsim_scenario::timing::MAX_STEPS;
+
+/// `--sample-s`: a wait of more than 0 s.
+fn sample_seconds(text: &str) -> Result<f64, String> {
+    crate::args::wait_seconds(text).and_then(|s| {
+        if s > 0.0 {
+            Ok(s)
+        } else {
+            Err("must be more than 0".into())
+        }
+    })
+}
+
 /// Benchmarks (`handsim bench lockstep`, `handsim bench soak`).
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -29,11 +43,11 @@ pub enum BenchCommand {
     /// release build (`cargo run --release -- bench lockstep`) for meaningful figures.
     Lockstep {
         /// Lockstep steps per wait strategy.
-        #[arg(long, value_name = "N", default_value_t = 20_000)]
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=MAX_BENCH_STEPS))]
         steps: u64,
         /// Raw round trips per wait strategy (after a tenth as many warm-up ones).
-        #[arg(long, value_name = "N", default_value_t = 20_000)]
-        pings: usize,
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 20_000, value_parser = clap::value_parser!(u64).range(1..=MAX_BENCH_STEPS))]
+        pings: u64,
         /// Only this wait strategy [default: block and spin].
         #[arg(long, value_name = "block|spin")]
         wait: Option<WaitStrategy>,
@@ -49,13 +63,13 @@ pub enum BenchCommand {
     /// missed steps, memory growth after warm-up, messages per topic. Use a release build.
     Soak {
         /// Lockstep steps.
-        #[arg(long, value_name = "N", default_value_t = 1_000_000)]
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..=MAX_BENCH_STEPS))]
         steps: u64,
-        /// Seconds between memory samples.
-        #[arg(long, value_name = "S", default_value_t = 1.0)]
+        /// Seconds between memory samples (more than 0).
+        #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 1.0, value_parser = sample_seconds)]
         sample_s: f64,
         /// The plant's --record-every (trajectory.csv rows; the log keeps every message).
-        #[arg(long, value_name = "N", default_value_t = 100)]
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]
         record_every: u64,
         /// Keep the run's files in DIR (default: a temporary directory, removed).
         #[arg(long, value_name = "DIR")]
@@ -64,21 +78,21 @@ pub enum BenchCommand {
     /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
     #[command(hide = true)]
     Ping {
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         port: u16,
         #[arg(long, default_value = "block")]
         wait: WaitStrategy,
         #[arg(long)]
         low_latency: bool,
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 200)]
         size: usize,
-        #[arg(long, default_value_t = 20_000)]
+        #[arg(long, allow_negative_numbers = true, default_value_t = 20_000)]
         count: usize,
     },
     /// (internal) The echoing end of the raw ping-pong: connects.
     #[command(hide = true)]
     Pong {
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         port: u16,
         #[arg(long, default_value = "block")]
         wait: WaitStrategy,
@@ -128,7 +142,6 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             record_every,
             keep,
         } => {
-            anyhow::ensure!(sample_s > 0.0 && sample_s.is_finite(), "--sample-s must be > 0");
             let exe = std::env::current_exe().context("locating the handsim executable")?;
             let work = keep
                 .clone()

@@ -41,7 +41,7 @@ pub struct Args {
     pub wait: WaitStrategy,
     /// Testing aid: wait N ms before answering each state, i.e. a slow law, to try the
     /// plant's --deadline-ms and --on-fault policies.
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 0)]
     pub delay_ms: u64,
 }
 

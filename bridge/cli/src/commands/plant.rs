@@ -10,7 +10,7 @@ use handsim_run::RunResult;
 use handsim_scenario::{KindVisitor, PlantKind, Scenario};
 
 use super::{load, out_dir, print_result};
-use crate::args::{BusArgs, LockstepArgs, ObserveArgs};
+use crate::args::{wait_seconds, BusArgs, LockstepArgs, ObserveArgs};
 use crate::exit::Exit;
 use crate::recording::Plan;
 
@@ -29,8 +29,8 @@ pub struct Args {
     pub bus: BusArgs,
     #[command(flatten)]
     pub lockstep: LockstepArgs,
-    /// How long to wait for the controllers at start (seconds).
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    /// How long to wait for the controllers at start (seconds; 0: they must be there).
+    #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 30.0, value_parser = wait_seconds)]
     pub start_timeout_s: f64,
     /// Output directory [default: out/NAME, with NAME the scenario's name].
     #[arg(long, value_name = "DIR")]
@@ -42,25 +42,15 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// `seconds` as a duration, or an error naming the option.
-pub fn seconds(option: &str, seconds: f64) -> anyhow::Result<Duration> {
-    Duration::try_from_secs_f64(seconds)
-        .map_err(|_| anyhow::anyhow!("{option} {seconds}: must be a finite number of seconds, 0 or more"))
-}
-
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     let options = PlantRunOptions {
         bus: args.bus.config(),
         session: args.bus.session.clone(),
         wait: args.lockstep.wait,
-        on_fault: args.lockstep.policy(),
+        on_fault: args.lockstep.policy()?,
         deadline: Duration::from_millis(args.lockstep.deadline_ms),
-        pause_timeout: args
-            .lockstep
-            .pause_timeout_s
-            .map(|s| seconds("--pause-timeout-s", s))
-            .transpose()?,
-        start_timeout: seconds("--start-timeout-s", args.start_timeout_s)?,
+        pause_timeout: args.lockstep.pause_timeout_s.map(Duration::from_secs_f64),
+        start_timeout: Duration::from_secs_f64(args.start_timeout_s),
         out_dir: None,
         record_every: args.observe.record_every,
     };

@@ -43,7 +43,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     // Before anything starts: exits on a bad --on-fault / --fallback pair.
-    let lockstep_args = args.lockstep.plant_args(RUN_PAUSE_TIMEOUT_S);
+    let lockstep_args = args.lockstep.plant_args(RUN_PAUSE_TIMEOUT_S)?;
     let scenario = match load(&args.scenario) {
         Ok(s) => s,
         Err(exit) => return Ok(exit),

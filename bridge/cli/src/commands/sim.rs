@@ -27,7 +27,7 @@ pub struct Args {
     pub out: Option<PathBuf>,
     /// Write every N-th step to trajectory.csv (and always the last); expectations and the
     /// summary still see every step.
-    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub record_every: u64,
     /// No progress bar and no summary table: print only the verdict line and errors.
     #[arg(long, short)]

@@ -1,11 +1,11 @@
 //! `handsim view`: a Rerun view attached to a running plant.
 
 use std::path::PathBuf;
+use std::time::Duration;
 
 use handsim_bus::attach::Attachment;
 
-use super::plant::seconds;
-use crate::args::{BusArgs, DEFAULT_SCENE_RATE_HZ};
+use crate::args::{rate_hz, wait_seconds, BusArgs, DEFAULT_SCENE_RATE_HZ};
 use crate::exit::Exit;
 use crate::recording::Plan;
 
@@ -25,15 +25,16 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub rrd: Option<PathBuf>,
     /// Scene and time-series rate of the view, in simulated-time Hz.
-    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ)]
+    #[arg(long, allow_negative_numbers = true, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ, value_parser = rate_hz)]
     pub view_rate_hz: f64,
-    /// Stop after this long without a message from the plant (seconds).
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    /// Stop after this long without a message from the plant (seconds; 0: stop at the first
+    /// pause in the stream).
+    #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 30.0, value_parser = wait_seconds)]
     pub idle_timeout_s: f64,
 }
 
 pub fn run(args: Args) -> anyhow::Result<Exit> {
-    let idle_timeout = seconds("--idle-timeout-s", args.idle_timeout_s)?;
+    let idle_timeout = Duration::from_secs_f64(args.idle_timeout_s);
     let plan = Plan {
         rrd: args.rrd,
         spawn_viewer: args.connect.is_none(),

@@ -3,7 +3,7 @@
 use handsim_plant::model::ContactKind;
 use handsim_plant::{Model, StepReport};
 
-use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout};
+use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout, ABSENT};
 
 impl RecordedReport for StepReport {
     fn step(&self) -> u64 {
@@ -173,15 +173,15 @@ impl RowLayout for Layout {
                 &mut put,
             );
             let tip = report.tips.get(f);
-            let centre = tip.map_or([f64::NAN; 2], |t| t.tip_center_in_world_m);
+            let centre = tip.map_or([ABSENT; 2], |t| t.tip_center_in_world_m);
             put(centre[0]);
             put(centre[1]);
             if self.clearance {
-                put(tip.map_or(f64::NAN, |t| t.link_clearance_m));
+                put(tip.map_or(ABSENT, |t| t.link_clearance_m));
             }
             if self.fingers_touch {
-                put(tip.map_or(f64::NAN, |t| t.finger_clearance_m));
-                put(tip.map_or(f64::NAN, |t| t.finger_force_n));
+                put(tip.map_or(ABSENT, |t| t.finger_clearance_m));
+                put(tip.map_or(ABSENT, |t| t.finger_force_n));
             }
             first += n;
         }
@@ -199,7 +199,7 @@ impl RowLayout for Layout {
                         put(v);
                     }
                 }
-                None => (0..OBJECT_COLUMNS.len()).for_each(|_| put(f64::NAN)),
+                None => (0..OBJECT_COLUMNS.len()).for_each(|_| put(ABSENT)),
             }
         }
         for c in 0..self.contacts {
@@ -222,7 +222,7 @@ impl RowLayout for Layout {
                         put(v);
                     }
                 }
-                None => (0..CONTACT_COLUMNS.len()).for_each(|_| put(f64::NAN)),
+                None => (0..CONTACT_COLUMNS.len()).for_each(|_| put(ABSENT)),
             }
         }
         let e = &report.energy;

@@ -2,7 +2,7 @@
 
 use handsim_plant::spatial::{Model, StepReport};
 
-use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout};
+use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout, ABSENT};
 
 /// Per-contact columns of a 3-D plant, in order (prefixed by `<finger>.`): forces in the
 /// tip's contact frame, the cone ratio, Montana's `η = (u_f, v_f, u_o, v_o, ψ)`, the normal
@@ -112,7 +112,7 @@ impl RowLayout for SpatialLayout {
                 [&report.q_rad, &report.qdot_rad_per_s, torques],
                 &mut put,
             );
-            let tip = report.tip_center_in_world_m.get(f).copied().unwrap_or([f64::NAN; 3]);
+            let tip = report.tip_center_in_world_m.get(f).copied().unwrap_or([ABSENT; 3]);
             tip.into_iter().for_each(&mut put);
             first += n;
         }
@@ -137,7 +137,7 @@ impl RowLayout for SpatialLayout {
                 .chain([k.penetration_m])
                 .chain(k.contact_point_in_world_m)
                 .for_each(&mut put),
-                None => (0..SPATIAL_CONTACT_COLUMNS.len()).for_each(|_| put(f64::NAN)),
+                None => (0..SPATIAL_CONTACT_COLUMNS.len()).for_each(|_| put(ABSENT)),
             }
         }
         let (e, r) = (&report.energy, &report.residuals);
