@@ -10,8 +10,15 @@ pub enum Exit {
     /// An error: bad input, a run stopped on an error, a failed service (the message is on
     /// stderr; outputs up to the error are written).
     Error = 1,
-    /// The run finished but an expectation failed, or `replay --verify` found a divergence.
+    /// The run finished but an expectation failed, or `replay --verify` found a divergence
+    /// (a message that differs from the re-simulation, or one the run published missing).
     Failed = 2,
+    /// `replay --verify`: the log ends early (no `run_finished`: a killed plant or recorder);
+    /// the steps it holds verified.
+    EndsEarly = 3,
+    /// `replay --verify`: unreadable records (a chunk failing its CRC) hide steps; the steps
+    /// before them verified.
+    Partial = 4,
 }
 
 impl Exit {

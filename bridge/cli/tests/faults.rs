@@ -1046,6 +1046,23 @@ fn a_killed_plant_is_noticed_by_its_controller_and_recorder_and_its_log_loses_at
         "{states} states readable, {published_a_second_before} were published more than 1 s before the kill"
     );
     println!("states readable: {states} (≥ {published_a_second_before} published ≥ 1 s before the kill)");
+    // `replay --verify` re-simulates that prefix and says the log ends early (status 3).
+    let verify = Process::new(HANDSIM)
+        .args(["replay", "--verify"])
+        .arg(run.out.join("run.mcap"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&verify.stdout);
+    assert_eq!(verify.status.code(), Some(3), "{text}");
+    let verified: u64 = text
+        .split_once("verified steps 0..")
+        .and_then(|(_, rest)| rest.split_once(';'))
+        .and_then(|(k, rest)| rest.starts_with(" the log ends early").then(|| k.parse().ok())?)
+        .unwrap_or_else(|| panic!("no verified prefix in {text}"));
+    assert!(
+        verified + 2 >= published_a_second_before,
+        "steps 0..{verified} verified, {published_a_second_before} states published more than 1 s before the kill"
+    );
 }
 
 /// SIGSTOP the active controller under `--on-fault hold`: the deadline fires within its time

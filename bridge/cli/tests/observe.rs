@@ -361,9 +361,15 @@ fn a_plant_killed_mid_run_leaves_a_log_whose_complete_chunks_read() {
     let read = mcap_log::read(&log).unwrap();
     assert_eq!(read.messages.len() as u64, messages);
     assert!(read.truncated.is_some());
-    // And what it holds re-simulates bit for bit.
+    // What it holds re-simulates bit for bit, and verification says the log ends early (the
+    // run has no `run_finished`), with a status of its own.
     let out = tool(HANDSIM, &["replay", "--verify", log.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", text(&out));
+    let t = text(&out);
+    assert_eq!(out.status.code(), Some(3), "{t}");
+    assert!(
+        t.contains(": verified steps 0..") && t.contains("; the log ends early ("),
+        "{t}"
+    );
 }
 
 /// `(name, (scheduling policy, nice))` of every thread of process `pid` (Linux `/proc`, `stat`

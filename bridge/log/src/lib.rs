@@ -3,9 +3,9 @@
 //! The MCAP log of the bus and what reads it back; the only crate that knows MCAP.
 //!
 //! * [`mcap_log`] — the log format: [`LogWriter`] (a [`handsim_wire::MessageSink`] of the bus
-//!   recorder) and [`read`], which tolerates a truncated tail;
+//!   recorder) and [`read`], which tolerates a truncated tail and skips corrupt chunks;
 //! * [`replay`] — [`replay::verify`]: a log re-simulated from its attached scenario and checked
-//!   bit for bit, for every plant kind;
+//!   bit for bit and for completeness, for every plant kind;
 //! * [`export`] — a log as CSV per topic, or as JSON for Foxglove.
 
 pub mod export;

@@ -13,8 +13,9 @@
 //! * zstd chunks closed at least every [`FLUSH_PERIOD`] (a crash loses the open chunk and the
 //!   recorder's short backlog: less than the last second), and the summary written by [`LogWriter::finish`] on every clean stop.
 //!
-//! [`read`] reads a log back, tolerating a truncated tail (a killed recorder): it returns what
-//! the complete chunks hold and says where it stopped.
+//! [`read`] reads a log back, tolerating a truncated tail (a killed recorder) and corrupt
+//! chunks: it returns what the complete, intact chunks hold, and says where it stopped and
+//! which records (at which byte offsets) it skipped.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -22,7 +23,6 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use enumset::EnumSet;
 use handsim_scenario::any::Header;
 use handsim_schemas::{keys, SCHEMA_VERSION};
 use handsim_wire::{codec, message_of_key, unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport, Stamp};
@@ -176,7 +176,10 @@ impl LogWriter {
         let sequence = channel.next_sequence;
         channel.next_sequence = channel.next_sequence.wrapping_add(1);
         if let Ok(stamp) = codec::decode::<Stamp>(payload) {
-            if let Some(t) = stamp.time_ns.or(stamp.k.map(|k| k * self.control_period_ns)) {
+            if let Some(t) = stamp
+                .time_ns
+                .or(stamp.k.map(|k| k.saturating_mul(self.control_period_ns)))
+            {
                 self.last_time_ns = t;
             }
         }
@@ -291,9 +294,29 @@ pub struct LoggedMessage {
     /// The Zenoh key (MCAP topic).
     pub topic: String,
     pub message_encoding: String,
+    /// Its channel's schema name and encoding (empty for a schemaless channel).
+    pub schema_name: String,
+    pub schema_encoding: String,
     pub log_time_ns: u64,
     pub publish_time_ns: u64,
     pub data: Vec<u8>,
+}
+
+/// A record of the file that could not be read (a chunk failing its CRC or decompression, a
+/// damaged record header), skipped: the records after it are read on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CorruptRecord {
+    /// Byte offset of the record in the file.
+    pub offset: u64,
+    /// Where its messages would be in [`Log::messages`] (the index of the first message after it).
+    pub at_message: usize,
+    pub detail: String,
+}
+
+impl std::fmt::Display for CorruptRecord {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "the record at byte {}: {}", self.offset, self.detail)
+    }
 }
 
 /// A log read back.
@@ -306,6 +329,8 @@ pub struct Log {
     pub messages: Vec<LoggedMessage>,
     /// Why reading stopped before the end (a truncated file), if it did.
     pub truncated: Option<String>,
+    /// Records skipped as unreadable, in file order.
+    pub corrupt: Vec<CorruptRecord>,
 }
 
 impl Log {
@@ -315,36 +340,37 @@ impl Log {
     }
 }
 
-/// Reads a handsim log, checking chunk CRCs; a truncated tail ends the messages (and is noted
-/// in [`Log::truncated`]), a missing metadata record or scenario attachment is an error.
+/// Reads a handsim log, checking chunk CRCs. A truncated tail ends the messages (noted in
+/// [`Log::truncated`]); a corrupt chunk is skipped and the chunks after it are read on (noted in
+/// [`Log::corrupt`]); a missing metadata record or scenario attachment is an error.
 pub fn read(path: &Path) -> Result<Log, LogError> {
     let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let not_handsim = |detail: String| LogError::NotHandsim {
-        path: path.to_path_buf(),
-        detail,
-    };
-    let options = EnumSet::from(mcap::read::Options::IgnoreEndMagic);
-    let mut metadata = None;
-    let mut attachment = None;
-    let records = mcap::read::LinearReader::new_with_options(&bytes, options).map_err(mcap_error(path))?;
-    for (i, record) in records.enumerate() {
-        match record {
-            Ok(mcap::records::Record::Metadata(m)) if m.name == METADATA_NAME => metadata = Some(m.metadata),
-            Ok(mcap::records::Record::Attachment { header, data, .. }) if header.media_type == SCENARIO_MEDIA_TYPE => {
-                attachment = Some((header.name, String::from_utf8_lossy(&data).into_owned()))
-            }
-            Ok(_) => {}
-            // Not even a header: not an MCAP file. Later: a truncated tail, read on.
-            Err(e) if i == 0 => return Err(mcap_error(path)(e)),
-            Err(_) => break,
-        }
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(mcap_error(path)(mcap::McapError::BadMagic));
     }
-    let metadata = metadata.ok_or_else(|| not_handsim(format!("no {METADATA_NAME:?} metadata record")))?;
-    let (scenario_file, scenario_source) =
-        attachment.ok_or_else(|| not_handsim("no scenario attachment".to_string()))?;
+    let mut records = Records::default();
+    records.walk(&bytes);
+    let not_handsim = |detail: String| {
+        let why = match records.corrupt.first() {
+            Some(c) => format!("{detail} ({c})"),
+            None => detail,
+        };
+        LogError::NotHandsim {
+            path: path.to_path_buf(),
+            detail: why,
+        }
+    };
+    let metadata = records
+        .metadata
+        .take()
+        .ok_or_else(|| not_handsim(format!("no {METADATA_NAME:?} metadata record")))?;
+    let (scenario_file, scenario_source) = records
+        .attachment
+        .take()
+        .ok_or_else(|| not_handsim("no scenario attachment".to_string()))?;
     let field = |name: &str| {
         metadata
             .get(name)
@@ -361,31 +387,170 @@ pub fn read(path: &Path) -> Result<Log, LogError> {
         scenario_source,
         control_period_ns,
     };
-    let mut messages = Vec::new();
-    let mut truncated = None;
-    let stream = mcap::MessageStream::new_with_options(&bytes, options | mcap::read::Options::ValidateChunkCrcs)
-        .map_err(mcap_error(path))?;
-    for message in stream {
-        match message {
-            Ok(m) => messages.push(LoggedMessage {
-                topic: m.channel.topic.clone(),
-                message_encoding: m.channel.message_encoding.clone(),
-                log_time_ns: m.log_time,
-                publish_time_ns: m.publish_time,
-                data: m.data.into_owned(),
-            }),
-            Err(e) => {
-                truncated = Some(e.to_string());
-                break;
-            }
-        }
-    }
     Ok(Log {
         header,
         metadata,
-        messages,
-        truncated,
+        messages: records.messages,
+        truncated: records.truncated,
+        corrupt: records.corrupt,
     })
+}
+
+/// A channel as its messages need it.
+struct ChannelInfo {
+    topic: String,
+    message_encoding: String,
+    schema_name: String,
+    schema_encoding: String,
+}
+
+/// The records of a file, walked one by one by their own framing (opcode, length) so that a
+/// bad chunk is skipped rather than ending the read.
+#[derive(Default)]
+struct Records {
+    metadata: Option<BTreeMap<String, String>>,
+    attachment: Option<(String, String)>,
+    schemas: HashMap<u16, (String, String)>,
+    channels: HashMap<u16, ChannelInfo>,
+    messages: Vec<LoggedMessage>,
+    truncated: Option<String>,
+    corrupt: Vec<CorruptRecord>,
+}
+
+/// Opcode (1 byte) and length (8 bytes) before every record's body.
+const RECORD_HEADER_LEN: usize = 9;
+
+impl Records {
+    fn walk(&mut self, bytes: &[u8]) {
+        // The summary, when the file has one, lists every chunk: after a damaged record header
+        // the walk goes on at the next chunk.
+        let chunk_starts: Vec<u64> = mcap::Summary::read(bytes)
+            .ok()
+            .flatten()
+            .map(|s| s.chunk_indexes.iter().map(|c| c.chunk_start_offset).collect())
+            .unwrap_or_default();
+        let mut offset = mcap::MAGIC.len();
+        loop {
+            let Some(head) = bytes.get(offset..offset + RECORD_HEADER_LEN) else {
+                self.truncated = Some(format!("the file ends at byte {} without a footer", bytes.len()));
+                return;
+            };
+            let opcode = head[0];
+            let length = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+            let body_start = offset + RECORD_HEADER_LEN;
+            let body = usize::try_from(length)
+                .ok()
+                .and_then(|l| body_start.checked_add(l))
+                .and_then(|end| bytes.get(body_start..end));
+            let known = (mcap::records::op::HEADER..=mcap::records::op::DATA_END).contains(&opcode);
+            let (Some(body), true) = (body, known) else {
+                // A cut tail, or a damaged record header: the next chunk, if the summary knows one.
+                let detail = if known {
+                    format!("its length ({length} bytes) runs past the end of the file")
+                } else {
+                    format!("unknown opcode {opcode:#04x}")
+                };
+                match chunk_starts.iter().find(|&&s| s > offset as u64) {
+                    Some(&next) => {
+                        self.skip(offset, detail);
+                        offset = next as usize;
+                        continue;
+                    }
+                    None => {
+                        self.truncated = Some(format!("the record at byte {offset} is cut: {detail}"));
+                        return;
+                    }
+                }
+            };
+            if opcode == mcap::records::op::FOOTER {
+                return;
+            }
+            if let Err(detail) = self.record(opcode, body) {
+                self.skip(offset, detail);
+            }
+            offset = body_start + body.len();
+        }
+    }
+
+    fn skip(&mut self, offset: usize, detail: String) {
+        self.corrupt.push(CorruptRecord {
+            offset: offset as u64,
+            at_message: self.messages.len(),
+            detail,
+        });
+    }
+
+    /// One top-level record; `Err`: why it is unreadable (nothing of it is kept).
+    fn record(&mut self, opcode: u8, body: &[u8]) -> Result<(), String> {
+        use mcap::records::Record;
+        match mcap::parse_record(opcode, body).map_err(|e| e.to_string())? {
+            Record::Metadata(m) if m.name == METADATA_NAME => self.metadata = Some(m.metadata),
+            Record::Attachment { header, data, .. } if header.media_type == SCENARIO_MEDIA_TYPE => {
+                self.attachment = Some((header.name, String::from_utf8_lossy(&data).into_owned()))
+            }
+            Record::Chunk { header, data } => {
+                // All of a chunk or nothing: its CRC is checked at its end.
+                let inner = mcap::read::ChunkReader::new(header, &data)
+                    .and_then(|records| records.collect::<Result<Vec<_>, _>>())
+                    .map_err(|e| format!("chunk: {e}"))?;
+                let mut chunk = Vec::new();
+                for record in inner {
+                    self.inner(record, &mut chunk)?;
+                }
+                self.messages.append(&mut chunk);
+            }
+            other => {
+                let mut message = Vec::new();
+                self.inner(other, &mut message)?;
+                self.messages.append(&mut message);
+            }
+        }
+        Ok(())
+    }
+
+    /// A schema, channel or message record (in a chunk or not) ⇒ `messages`.
+    fn inner(&mut self, record: mcap::records::Record<'_>, messages: &mut Vec<LoggedMessage>) -> Result<(), String> {
+        use mcap::records::Record;
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, (header.name, header.encoding));
+            }
+            Record::Channel(c) => {
+                let (schema_name, schema_encoding) = match c.schema_id {
+                    0 => Default::default(),
+                    id => self
+                        .schemas
+                        .get(&id)
+                        .cloned()
+                        .ok_or_else(|| format!("channel {} names an unknown schema {id}", c.topic))?,
+                };
+                let info = ChannelInfo {
+                    topic: c.topic,
+                    message_encoding: c.message_encoding,
+                    schema_name,
+                    schema_encoding,
+                };
+                self.channels.insert(c.id, info);
+            }
+            Record::Message { header, data } => {
+                let c = self
+                    .channels
+                    .get(&header.channel_id)
+                    .ok_or_else(|| format!("a message on unknown channel {}", header.channel_id))?;
+                messages.push(LoggedMessage {
+                    topic: c.topic.clone(),
+                    message_encoding: c.message_encoding.clone(),
+                    schema_name: c.schema_name.clone(),
+                    schema_encoding: c.schema_encoding.clone(),
+                    log_time_ns: header.log_time,
+                    publish_time_ns: header.publish_time,
+                    data: data.into_owned(),
+                });
+            }
+            _ => {}
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

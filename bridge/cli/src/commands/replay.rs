@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use handsim_log::replay::Outcome;
 use handsim_log::{mcap_log, replay, Log};
 
 use crate::args::DEFAULT_SCENE_RATE_HZ;
@@ -10,9 +11,13 @@ use crate::exit::Exit;
 
 /// Stream a recorded run (run.mcap) into Rerun, or re-simulate it and check it bit for bit.
 ///
-/// --verify rebuilds the plant from the scenario attached to the log, applies the
-/// recorded commands and compares every recorded state and ground truth byte for byte;
-/// it prints the first divergence (message, step, field) and exits 2 if there is one.
+/// --verify rebuilds the plant from the scenario attached to the log, applies the recorded
+/// commands and compares every state, ground truth, plant event and description byte for
+/// byte, for every step up to the run's `run_finished` (bus events — joins, deadlines, pauses
+/// — are checked for order and consistency). Exit status: 0 verified (a complete log that
+/// matches); 2 a divergence or a missing message (the first one is printed: message, step,
+/// field); 3 the log ends early (no `run_finished`), its steps verified; 4 unreadable records
+/// (a chunk failing its CRC) hide steps; 1 an error (a malformed message, an unreadable file).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The log (run.mcap of `handsim run` / `handsim plant`).
@@ -46,24 +51,17 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     if !args.verify {
         return view(&args, &log);
     }
-    let v = replay::verify(&log)?;
-    let path = args.log.display();
-    match &v.divergence {
-        None => {
-            println!(
-                "{path}: verified bit for bit: {} states, {} ground truths, {} steps re-simulated",
-                v.states_checked, v.ground_truths_checked, v.steps_simulated
-            );
-            Ok(Exit::Success)
-        }
-        Some(d) => {
-            println!(
-                "{path}: DIVERGES at {d} (after {} states and {} ground truths matched)",
-                v.states_checked, v.ground_truths_checked
-            );
-            Ok(Exit::Failed)
-        }
+    for corrupt in &log.corrupt {
+        eprintln!("warning: {}: corrupt: {corrupt}; skipped", args.log.display());
     }
+    let v = replay::verify(&log)?;
+    println!("{}: {v}", args.log.display());
+    Ok(match v.outcome {
+        Outcome::Verified => Exit::Success,
+        Outcome::Diverged(_) => Exit::Failed,
+        Outcome::EndsEarly { .. } => Exit::EndsEarly,
+        Outcome::Partial { .. } => Exit::Partial,
+    })
 }
 
 /// The log's description, ground truths and events ⇒ Rerun.
