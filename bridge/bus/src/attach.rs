@@ -5,11 +5,11 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use handsim_schemas::{keys, Event};
-use handsim_wire::codec::decode;
-use handsim_wire::SinkReport;
+use handsim_wire::codec::{decode, encode};
+use handsim_wire::{unix_time_ns, BusMessage, SinkReport};
 use zenoh::Wait;
 
 use crate::controller_service;
@@ -94,8 +94,26 @@ impl Attachment {
             })
             .wait()
             .map_err(BusError::zenoh)?;
-        let sinks = sinks(&description).map_err(ServiceError::Sink)?;
-        let tap = BusTap::start(&session, session_name, sinks.sinks)?;
+        let mut sinks = sinks(&description).map_err(ServiceError::Sink)?.sinks;
+        // The plant published its description before it could be fetched, so before this
+        // recorder listened: log the fetched one first, or the log would lack it.
+        let key = keys::description(session_name);
+        let payload = encode(&description).map_err(BusError::from)?;
+        let fetched = BusMessage {
+            suffix: key
+                .strip_prefix(&format!("{}/{session_name}/", keys::ROOT))
+                .map(str::to_string),
+            key,
+            encoding: handsim_schemas::ENCODING.into(),
+            payload_len: payload.len(),
+            payload,
+            received: Instant::now(),
+            received_unix_ns: unix_time_ns(),
+        };
+        for sink in &mut sinks {
+            sink.message(&fetched).map_err(ServiceError::Sink)?;
+        }
+        let tap = BusTap::start(&session, session_name, sinks)?;
         Ok(Self {
             session,
             session_name: session_name.into(),

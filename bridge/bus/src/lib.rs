@@ -15,11 +15,13 @@
 //! * [`attach`] — a recorder attached to a running plant from another process or host;
 //! * [`ping`] — the raw Zenoh ping-pong that `handsim bench lockstep` measures the lockstep
 //!   against;
+//! * [`flood`] — bad commands at a steady rate, for the soak under a flood;
 //! * [`stats`] — round-trip percentiles.
 
 pub mod attach;
 pub mod config;
 pub mod controller_service;
+pub mod flood;
 pub mod inbox;
 pub mod ping;
 pub mod plant_service;

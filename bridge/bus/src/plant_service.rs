@@ -56,6 +56,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
+use handsim_run::digest::{kind_of, EventDigest};
 use handsim_scenario::{RecordedReport, SimPlant};
 use handsim_wire::codec::{decode, encode, ENCODING};
 
@@ -177,8 +178,9 @@ pub struct RunSummary {
     pub round_trips: LatencyRecord,
     /// Wall time of the lockstep loop (first State to last GroundTruth).
     pub lockstep_wall: Duration,
-    /// Every event published (plant and bus), in order.
-    pub events: Vec<Event>,
+    /// The bus events published (joins, activations, pauses, rejections…): counted by kind,
+    /// the first and last of each kept — a flood of bad commands cannot grow it.
+    pub bus_events: EventDigest<Event>,
 }
 
 impl RunSummary {
@@ -343,7 +345,7 @@ impl PlantService {
                 deadline_misses: 0,
                 round_trips: LatencyRecord::default(),
                 lockstep_wall: Duration::ZERO,
-                events: Vec::new(),
+                bus_events: EventDigest::default(),
             },
         })
     }
@@ -477,7 +479,10 @@ impl PlantService {
 
     fn publish_event(&mut self, event: Event) -> Result<(), BusError> {
         self.put(&self.event_pub, &event)?;
-        self.summary.events.push(event);
+        if event.is_bus_event() {
+            let kind = kind_of(&serde_json::to_value(&event).unwrap_or_default());
+            self.summary.bus_events.push(&kind, event);
+        }
         Ok(())
     }
 

@@ -19,7 +19,7 @@ use handsim_run::output::{self, BusRecording, Lockstep, Summary};
 use handsim_run::run::{start_recorder, RecorderStartError};
 use handsim_run::{RunOptions, RunResult};
 use handsim_scenario::{Law, PlantKind, Scenario, ScenarioError, SimPlant, PRIMARY_CONTROLLER};
-use handsim_schemas::{keys, ActivateRequest, Description, Event, FinishReason};
+use handsim_schemas::{keys, ActivateRequest, Description, FinishReason};
 use handsim_wire::codec::{encode, ENCODING};
 use handsim_wire::{MessageSink, SinkError};
 use thiserror::Error;
@@ -195,7 +195,8 @@ pub fn run_plant<K: PlantKind>(
         round_trip_us: bus_summary.round_trips.percentiles(),
         rejected: bus_summary.rejected.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         deadline_misses: bus_summary.deadline_misses,
-        bus_events: bus_summary.events.into_iter().filter(Event::is_bus_event).collect(),
+        bus_events: bus_summary.bus_events.examples(),
+        bus_event_counts: bus_summary.bus_events.counts(),
     });
     if let Some(dir) = &run_options.out_dir {
         output::write_summary(dir, &summary).map_err(|source| ServiceError::Output {

@@ -23,7 +23,9 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use handsim_schemas::keys;
-use handsim_wire::{unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport};
+use handsim_wire::{
+    unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport, MAX_RECORDED_PAYLOAD_BYTES, OVERSIZE_HEAD_BYTES,
+};
 use thiserror::Error;
 use zenoh::Wait;
 
@@ -71,11 +73,23 @@ impl BusTap {
             .declare_subscriber(keys::everything(session_name))
             .callback(move |sample| {
                 let key = sample.key_expr().as_str();
+                let payload = sample.payload();
+                let payload_len = payload.len();
+                // An oversized payload is queued as its head only (the log records its size),
+                // copied without making the whole of it contiguous first.
+                let kept = if payload_len > MAX_RECORDED_PAYLOAD_BYTES {
+                    let mut head = vec![0; OVERSIZE_HEAD_BYTES];
+                    let _ = std::io::Read::read_exact(&mut payload.reader(), &mut head);
+                    head
+                } else {
+                    payload.to_bytes().into_owned()
+                };
                 let message = BusMessage {
                     key: key.to_string(),
                     suffix: key.strip_prefix(&session_prefix).map(str::to_string),
                     encoding: sample.encoding().to_string(),
-                    payload: sample.payload().to_bytes().into_owned(),
+                    payload: kept,
+                    payload_len,
                     received: Instant::now(),
                     received_unix_ns: unix_time_ns(),
                 };

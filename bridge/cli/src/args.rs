@@ -42,6 +42,9 @@ pub struct ObserveArgs {
     /// Don't write run.mcap (every bus message) and run.rrd (the Rerun view).
     #[arg(long)]
     pub no_record: bool,
+    /// Write run.mcap but not run.rrd.
+    #[arg(long)]
+    pub no_rrd: bool,
     /// Spawn a Rerun viewer (the `rerun` binary of `pip install rerun-sdk==0.36.3`) and
     /// stream the run to it.
     #[arg(long, conflicts_with = "connect")]
@@ -70,6 +73,9 @@ impl ObserveArgs {
         ];
         if self.no_record {
             args.push("--no-record".into());
+        }
+        if self.no_rrd {
+            args.push("--no-rrd".into());
         }
         if self.viewer {
             args.push("--viewer".into());

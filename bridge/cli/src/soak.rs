@@ -7,8 +7,11 @@
 //! the plant's summary (steps, deadline misses, rejected commands) and the MCAP log's
 //! statistics (messages per channel, from its summary section).
 //!
-//! Memory growth is measured from the sample at a tenth of the run (after start-up: Zenoh's
-//! buffers, allocator arenas, the viewer's first batches) to the largest sample after it.
+//! Memory growth is measured from the sample at a tenth of the run and at least
+//! [`WARM_UP_S`] into it (after start-up: Zenoh's buffers, allocator arenas, the viewer's first
+//! batches) to the largest sample after it; the
+//! plant's may be at most [`PLANT_GROWTH_LIMIT_KIB`], with or without a flood of bad commands
+//! from a third process (`--flood-per-s`).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -26,7 +29,19 @@ pub struct SoakOptions {
     pub sample_period: Duration,
     /// The plant's `--record-every` (trajectory.csv rows; the log has every message).
     pub record_every: u64,
+    /// Bad commands a second from a flooding process (`handsim bench flood`); 0: none.
+    pub flood_per_s: u64,
+    /// The plant writes run.mcap only: the .rrd's footer manifest grows with the wall time
+    /// (by design, up to [`crate::recording::RRD_FOOTER_MAX_STEPS`]), which a short soak would
+    /// count as growth.
+    pub no_rrd: bool,
 }
+
+/// The most the plant's resident memory may grow after the warm-up sample (KiB): a run whose
+/// memory grows with its length (events kept one by one) fails the soak.
+pub const PLANT_GROWTH_LIMIT_KIB: i64 = 5 * 1024;
+/// No sample before this is a warm-up sample (s): the processes start, load and join first.
+pub const WARM_UP_S: f64 = 2.0;
 
 /// Resident memory of both processes at one instant.
 #[derive(Debug, Clone, Copy)]
@@ -46,18 +61,27 @@ pub struct SoakReport {
     pub deadline_misses: u64,
     pub rejected: u64,
     pub samples: Vec<MemorySample>,
+    /// Bad commands a second that flooded the plant (0: none).
+    pub flood_per_s: u64,
     /// MCAP messages per topic, from the log's statistics.
     pub logged: BTreeMap<String, u64>,
     pub mcap_bytes: u64,
 }
 
 impl SoakReport {
-    /// Largest growth (KiB) after the warm-up sample: (plant, controller).
+    /// The warm-up sample: the first at a tenth of the run and at least [`WARM_UP_S`] into it.
+    fn warm_sample(&self) -> Option<usize> {
+        let tenth = self.samples.len() / 10;
+        (tenth..self.samples.len()).find(|&i| self.samples[i].wall_s >= WARM_UP_S)
+    }
+
+    /// Largest growth (KiB) after the warm-up sample: (plant, controller); zero for a run too
+    /// short to have one.
     pub fn growth_kib(&self) -> (i64, i64) {
-        let warm = self.samples.len() / 10;
-        let Some(base) = self.samples.get(warm) else {
+        let Some(warm) = self.warm_sample() else {
             return (0, 0);
         };
+        let base = &self.samples[warm];
         let rest = &self.samples[warm..];
         let max_plant = rest.iter().map(|s| s.plant_kib).max().unwrap_or(base.plant_kib);
         let max_controller = rest
@@ -71,16 +95,24 @@ impl SoakReport {
         )
     }
 
-    /// Topics whose message count is not one per state (steps + 1).
+    /// The plant's memory grew at most [`PLANT_GROWTH_LIMIT_KIB`] after the warm-up sample.
+    pub fn plant_memory_flat(&self) -> bool {
+        self.growth_kib().0 <= PLANT_GROWTH_LIMIT_KIB
+    }
+
+    /// Topics whose message count is not one per step (steps + 1): states and ground truths
+    /// exactly; commands at least (a flood adds its own to the command topic).
     pub fn incomplete_topics(&self) -> Vec<(String, u64)> {
+        let expected = self.steps + 1;
         self.logged
             .iter()
-            .filter(|(topic, _)| {
-                ["/state", "/command", "/ground_truth"]
-                    .iter()
-                    .any(|s| topic.ends_with(s))
+            .filter(|(topic, &n)| {
+                if topic.ends_with("/command") {
+                    n < expected
+                } else {
+                    (topic.ends_with("/state") || topic.ends_with("/ground_truth")) && n != expected
+                }
             })
-            .filter(|(_, &n)| n != self.steps + 1)
             .map(|(t, &n)| (t.clone(), n))
             .collect()
     }
@@ -90,8 +122,18 @@ impl SoakReport {
         let first = self.samples.first();
         let last = self.samples.last();
         let mut out = format!(
-            "steps {} of {} in {:.1} s ({:.0} steps/s); deadline misses {}; rejected commands {}\n",
-            self.steps, self.planned_steps, self.wall_s, self.steps_per_s, self.deadline_misses, self.rejected
+            "steps {} of {} in {:.1} s ({:.0} steps/s); deadline misses {}; rejected commands {}{}\n",
+            self.steps,
+            self.planned_steps,
+            self.wall_s,
+            self.steps_per_s,
+            self.deadline_misses,
+            self.rejected,
+            if self.flood_per_s > 0 {
+                format!(" (a flood of {} bad commands/s)", self.flood_per_s)
+            } else {
+                String::new()
+            }
         );
         if let (Some(f), Some(l)) = (first, last) {
             out += &format!(
@@ -103,6 +145,13 @@ impl SoakReport {
                 self.samples.len(),
                 l.wall_s - f.wall_s
             );
+            out += &if self.warm_sample().is_none() {
+                format!("memory growth not judged: the run is shorter than its {WARM_UP_S} s warm-up\n")
+            } else if self.plant_memory_flat() {
+                format!("plant memory flat: growth {plant:+} KiB ≤ {PLANT_GROWTH_LIMIT_KIB} KiB\n")
+            } else {
+                format!("PLANT MEMORY GREW: {plant:+} KiB > {PLANT_GROWTH_LIMIT_KIB} KiB after warm-up\n")
+            };
         }
         out += &format!("run.mcap: {} bytes, messages per topic:\n", self.mcap_bytes);
         for (topic, n) in &self.logged {
@@ -146,10 +195,21 @@ pub fn soak(exe: &Path, work: &Path, options: &SoakOptions) -> anyhow::Result<So
         "--out".into(),
         out.display().to_string(),
     ]);
+    if options.no_rrd {
+        args.push("--no-rrd".into());
+    }
     let mut plant = Process::start("plant", exe, &args, WaitStrategy::Block)?;
     let mut args = vec!["controller".to_string(), "--scenario".into(), scenario];
-    args.extend(bus);
+    args.extend(bus.clone());
     let controller = Process::start("controller", exe, &args, WaitStrategy::Block)?;
+    let flood = if options.flood_per_s > 0 {
+        let mut args = ["bench", "flood", "--per-s"].map(String::from).to_vec();
+        args.push(options.flood_per_s.to_string());
+        args.extend(bus);
+        Some(Process::start("flood", exe, &args, WaitStrategy::Block)?)
+    } else {
+        None
+    };
     let (plant_pid, controller_pid) = (plant.id(), controller.id());
     let started = Instant::now();
     let mut samples = Vec::new();
@@ -166,7 +226,7 @@ pub fn soak(exe: &Path, work: &Path, options: &SoakOptions) -> anyhow::Result<So
         }
         std::thread::sleep(options.sample_period);
     };
-    drop(controller);
+    drop((controller, flood));
     anyhow::ensure!(
         matches!(status.status.code(), Some(0 | 2)),
         "handsim plant failed: {}\n{}",
@@ -187,6 +247,7 @@ pub fn soak(exe: &Path, work: &Path, options: &SoakOptions) -> anyhow::Result<So
             .as_object()
             .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
         samples,
+        flood_per_s: options.flood_per_s,
         logged,
         mcap_bytes,
     })

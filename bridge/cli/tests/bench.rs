@@ -73,24 +73,13 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
     }
 }
 
-/// Smoke test of `handsim bench soak` on a short run: memory is sampled, and the log's
-/// statistics count one state, command and ground truth per step.
-#[test]
-fn bench_soak_samples_memory_and_checks_the_log() {
-    let dir = std::env::temp_dir().join(format!("handsim-soak-test-{}", std::process::id()));
+/// `handsim bench soak ARGS --keep DIR`, which must succeed ⇒ its report.
+fn soak(args: &[&str], dir: &std::path::Path) -> String {
     let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
-        .args([
-            "bench",
-            "soak",
-            "--steps",
-            "3000",
-            "--sample-s",
-            "0.05",
-            "--record-every",
-            "10",
-            "--keep",
-        ])
-        .arg(&dir)
+        .args(["bench", "soak"])
+        .args(args)
+        .arg("--keep")
+        .arg(dir)
         .output()
         .expect("run handsim bench soak");
     let text = String::from_utf8_lossy(&out.stdout).to_string();
@@ -100,6 +89,15 @@ fn bench_soak_samples_memory_and_checks_the_log() {
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
+    text
+}
+
+/// Smoke test of `handsim bench soak` on a short run: memory is sampled, and the log's
+/// statistics count one state, command and ground truth per step.
+#[test]
+fn bench_soak_samples_memory_and_checks_the_log() {
+    let dir = std::env::temp_dir().join(format!("handsim-soak-test-{}", std::process::id()));
+    let text = soak(&["--steps", "3000", "--sample-s", "0.05", "--record-every", "10"], &dir);
     assert!(text.starts_with("steps 3000 of 3000"), "{text}");
     assert!(text.contains("deadline misses 0"), "{text}");
     assert!(text.contains("resident memory (KiB): plant "), "{text}");
@@ -118,5 +116,69 @@ fn bench_soak_samples_memory_and_checks_the_log() {
         .lines()
         .count();
     assert_eq!(rows, 302);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `handsim bench soak` under a flood of bad commands from a third process: every one is
+/// rejected and counted, the plant's resident memory stays flat (the summary keeps counts and
+/// a few examples, not one entry per rejection), the log keeps only the size and first bytes
+/// of each megabyte of garbage, and the run loses no step. Without run.rrd, whose footer
+/// manifest grows with wall time by design (bounded: runs over 200 000 steps write none), a
+/// growth that a run this short would count.
+#[test]
+fn bench_soak_under_a_command_flood_keeps_the_plant_memory_flat() {
+    let dir = std::env::temp_dir().join(format!("handsim-soak-flood-test-{}", std::process::id()));
+    let text = soak(
+        &[
+            "--steps",
+            "20000",
+            "--sample-s",
+            "0.1",
+            "--record-every",
+            "100",
+            "--flood-per-s",
+            "2000",
+            "--no-rrd",
+        ],
+        &dir,
+    );
+    assert!(text.contains("plant memory flat"), "{text}");
+    assert!(
+        text.contains("log complete: one state, command and ground truth per step 0 … 20000"),
+        "{text}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out/summary.json")).unwrap()).unwrap();
+    let rejected: u64 = summary["lockstep"]["rejected"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert!(rejected > 5_000, "the flood reached the plant: {rejected} rejected");
+    let counts = &summary["lockstep"]["bus_event_counts"];
+    assert_eq!(
+        counts["by_kind"]["command_rejected.undecodable"],
+        summary["lockstep"]["rejected"]["undecodable"]
+    );
+    assert!(
+        summary["lockstep"]["bus_events"].as_array().unwrap().len() < 1000,
+        "{counts}"
+    );
+    // The megabytes of garbage (one flood message in a hundred, hundreds of them) are in the
+    // log as records of their size, not as themselves.
+    let oversize = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("handsim/") && l.contains("/command/oversize:"))
+        .unwrap_or_else(|| panic!("no oversize records: {text}"));
+    let records: u64 = oversize.rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(records >= 30, "{oversize}");
+    let mcap = std::fs::metadata(dir.join("out/run.mcap")).unwrap().len();
+    // The run's own messages and the flood's small ones take ≈ 22 MB; whole, the garbage
+    // alone would take `records` MB.
+    assert!(
+        mcap < (records << 20) / 2,
+        "run.mcap is {mcap} bytes for {records} megabytes of garbage"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

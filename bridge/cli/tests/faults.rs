@@ -972,6 +972,18 @@ fn a_garbage_flood_on_the_command_key_changes_nothing_and_every_message_is_count
     assert_eq!(rejected, sent, "rejected by the plant vs sent");
     assert_eq!(sent.values().sum::<u64>(), 3000);
     assert!(sent.len() == 3, "all three reasons exercised: {sent:?}");
+    // The summary counts every rejection by reason but keeps only the first and last few
+    // of each (it must not grow with a flood).
+    let counts = &summary["lockstep"]["bus_event_counts"]["by_kind"];
+    for (reason, n) in &sent {
+        assert_eq!(
+            counts[format!("command_rejected.{reason}")].as_u64(),
+            Some(*n),
+            "{counts}"
+        );
+    }
+    let kept = summary["lockstep"]["bus_events"].as_array().unwrap().len();
+    assert!(kept <= 3 * 2 * 64 + 10, "{kept} bus events kept in summary.json");
     run.assert_same_as_sim();
 }
 

@@ -3,7 +3,7 @@
 //! accepted with its documented meaning — and none makes `handsim` panic.
 //!
 //! An accepted value is shown accepted by the command going on to its next check: every
-//! case names a file that does not exist (a scenario, or `view`'s Zenoh config), so an
+//! case names a file that does not exist (a scenario, a log, or `view`'s Zenoh config), so an
 //! accepted option ends in the error that names that file (the options are converted
 //! before the file is read).
 
@@ -65,6 +65,7 @@ fn cases() -> Vec<(Vec<&'static str>, &'static str, [Outcome; 5])> {
             seconds,
         ),
         (vec!["view", "--zenoh-config", "missing.toml"], "--view-rate-hz", rate),
+        (vec!["replay", "missing.mcap", "--verify"], "--view-rate-hz", rate),
         (vec!["bench", "lockstep"], "--steps", positive_integer),
         (vec!["bench", "lockstep"], "--pings", positive_integer),
         (vec!["bench", "soak"], "--steps", positive_integer),
@@ -91,7 +92,7 @@ fn every_numeric_option_refuses_or_accepts_each_extreme_value_as_documented_and_
                 Err("a panic")
             } else if out.status.code() == Some(1) && refused {
                 Ok(Refused)
-            } else if out.status.code() == Some(1) && !stderr.contains("Usage:") && stderr.contains("missing.toml") {
+            } else if out.status.code() == Some(1) && !stderr.contains("Usage:") && stderr.contains("missing.") {
                 Ok(Accepted)
             } else {
                 Err("neither a usage error naming the option nor the missing scenario")

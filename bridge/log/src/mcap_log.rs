@@ -5,6 +5,9 @@
 //!   [`MESSAGE_ENCODING`] (`msgpack`: the bus bytes, untouched), schema encoding
 //!   [`SCHEMA_ENCODING`] (`jsonschema`, from [`handsim_schemas::all_schemas`]); a key handsim
 //!   does not know is logged too, schemaless, with its Zenoh encoding as message encoding;
+//! * a payload over [`MAX_RECORDED_PAYLOAD_BYTES`] (never one of handsim's: 20 × 10 MB of
+//!   garbage once took a log from 24 to 234 MB) as its size and first bytes only, an
+//!   [`Oversize`] record on `<key>/oversize`;
 //! * log time = simulation time in ns (`time_ns`, else `k · control_period_ns`, else the last
 //!   one seen), publish time = wall-clock receipt time (ns since the Unix epoch);
 //! * a metadata record [`METADATA_NAME`] (scenario name, session, handsim version, git commit,
@@ -25,7 +28,10 @@ use std::time::{Duration, Instant};
 
 use handsim_scenario::any::Header;
 use handsim_schemas::{keys, SCHEMA_VERSION};
-use handsim_wire::{codec, message_of_key, unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport, Stamp};
+use handsim_wire::{
+    codec, message_of_key, unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport, Stamp,
+    MAX_RECORDED_PAYLOAD_BYTES, OVERSIZE_HEAD_BYTES,
+};
 use thiserror::Error;
 
 /// Message encoding of every handsim channel (registered in the MCAP spec).
@@ -163,7 +169,9 @@ impl LogWriter {
         })
     }
 
-    /// One bus message (its key, Zenoh encoding and exact payload) ⇒ the log.
+    /// One bus message (its key, Zenoh encoding and exact payload) ⇒ the log. A payload
+    /// over [`MAX_LOGGED_PAYLOAD_BYTES`] is logged as an [`Oversize`] record on the channel
+    /// `<key>/oversize` instead.
     pub fn write(
         &mut self,
         key: &str,
@@ -171,6 +179,9 @@ impl LogWriter {
         payload: &[u8],
         publish_time_ns: u64,
     ) -> Result<(), LogError> {
+        if payload.len() > MAX_RECORDED_PAYLOAD_BYTES {
+            return self.write_oversize(key, zenoh_encoding, payload.len(), payload, publish_time_ns);
+        }
         let channel_id = self.channel(key, zenoh_encoding)?;
         let channel = self.channels.get_mut(key).expect("just added");
         let sequence = channel.next_sequence;
@@ -194,6 +205,26 @@ impl LogWriter {
             .map_err(mcap_error(&self.path))?;
         self.messages += 1;
         self.flush_if_due()
+    }
+
+    /// A payload of `size_bytes` over [`MAX_RECORDED_PAYLOAD_BYTES`], of which `head` holds the
+    /// first bytes (at least [`OVERSIZE_HEAD_BYTES`]) ⇒ its [`Oversize`] record.
+    fn write_oversize(
+        &mut self,
+        key: &str,
+        zenoh_encoding: &str,
+        size_bytes: usize,
+        head: &[u8],
+        publish_time_ns: u64,
+    ) -> Result<(), LogError> {
+        let record = Oversize {
+            size_bytes: size_bytes as u64,
+            zenoh_encoding: zenoh_encoding.to_string(),
+            head: head[..OVERSIZE_HEAD_BYTES.min(head.len())].to_vec(),
+        };
+        let bytes = codec::encode(&record).expect("an Oversize record encodes");
+        let key = format!("{key}/{OVERSIZE_SUFFIX}");
+        self.write(&key, MESSAGE_ZENOH_ENCODING, &bytes, publish_time_ns)
     }
 
     /// Closes the current chunk if the last one is [`FLUSH_PERIOD`] old.
@@ -230,9 +261,27 @@ impl LogWriter {
     }
 }
 
+/// The channel of a key's oversized payloads is `<key>/oversize` (no handsim message's key).
+pub const OVERSIZE_SUFFIX: &str = "oversize";
+/// The Zenoh encoding of handsim's messages (and of [`Oversize`] records).
+const MESSAGE_ZENOH_ENCODING: &str = handsim_schemas::ENCODING;
+
+/// What the log keeps of a payload over [`MAX_RECORDED_PAYLOAD_BYTES`] (MessagePack, on
+/// `<key>/oversize`): its size, its encoding and its first [`OVERSIZE_HEAD_BYTES`] bytes.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Oversize {
+    pub size_bytes: u64,
+    pub zenoh_encoding: String,
+    pub head: Vec<u8>,
+}
+
 /// The log as a sink of the bus recorder: every message, in arrival order.
 impl MessageSink for LogWriter {
     fn message(&mut self, m: &BusMessage) -> Result<(), SinkError> {
+        if m.payload_len > m.payload.len() {
+            // The recorder kept the head only.
+            return Ok(self.write_oversize(&m.key, &m.encoding, m.payload_len, &m.payload, m.received_unix_ns)?);
+        }
         Ok(self.write(&m.key, &m.encoding, &m.payload, m.received_unix_ns)?)
     }
     fn idle(&mut self) -> Result<(), SinkError> {
@@ -572,6 +621,43 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("handsim-mcap-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir.join("run.mcap")
+    }
+
+    #[test]
+    fn an_oversized_payload_is_logged_as_its_size_and_first_bytes() {
+        let path = temp("oversize");
+        let mut log = LogWriter::create(&path, &header()).unwrap();
+        let garbage: Vec<u8> = (0..10_000_000u32).map(|i| (i % 251) as u8).collect();
+        for _ in 0..20 {
+            log.write("handsim/s1/command", "application/octet-stream", &garbage, 1)
+                .unwrap();
+        }
+        let command = codec::encode(&Command::default()).unwrap();
+        log.write("handsim/s1/command", "application/msgpack", &command, 2)
+            .unwrap();
+        assert_eq!(log.finish().unwrap(), 21);
+        assert!(
+            std::fs::metadata(&path).unwrap().len() < 1_000_000,
+            "200 MB of garbage is not logged"
+        );
+        let back = read(&path).unwrap();
+        let oversize: Vec<&LoggedMessage> = back
+            .messages
+            .iter()
+            .filter(|m| m.topic == "handsim/s1/command/oversize")
+            .collect();
+        assert_eq!(oversize.len(), 20);
+        let record: Oversize = codec::decode(&oversize[0].data).unwrap();
+        assert_eq!(record.size_bytes, 10_000_000);
+        assert_eq!(record.zenoh_encoding, "application/octet-stream");
+        assert_eq!(record.head, garbage[..OVERSIZE_HEAD_BYTES]);
+        // The valid command is logged as it is, on its own channel.
+        let commands: Vec<&LoggedMessage> = back
+            .messages
+            .iter()
+            .filter(|m| m.topic == "handsim/s1/command")
+            .collect();
+        assert_eq!((commands.len(), commands[0].data.as_slice()), (1, command.as_slice()));
     }
 
     #[test]

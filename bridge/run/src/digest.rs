@@ -15,13 +15,13 @@ use serde::Serialize;
 pub const KEPT_PER_KIND: usize = 64;
 
 /// Events counted by kind, with the first and last examples of each.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EventDigest<T> {
     kinds: BTreeMap<String, Kind<T>>,
     next_seq: u64,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 struct Kind<T> {
     count: u64,
     first: Vec<(u64, T)>,
@@ -80,7 +80,11 @@ impl<T: Clone> EventDigest<T> {
 
     /// The examples, in the order they happened.
     pub fn examples(&self) -> Vec<T> {
-        let mut kept: Vec<&(u64, T)> = self.kinds.values().flat_map(|k| k.first.iter().chain(&k.last)).collect();
+        let mut kept: Vec<&(u64, T)> = self
+            .kinds
+            .values()
+            .flat_map(|k| k.first.iter().chain(&k.last))
+            .collect();
         kept.sort_unstable_by_key(|(seq, _)| *seq);
         kept.into_iter().map(|(_, e)| e.clone()).collect()
     }
@@ -118,7 +122,10 @@ mod tests {
         assert_eq!(d.examples(), vec![0, 1, 2, 3, 4]);
         let counts = d.counts();
         assert_eq!((counts.total, counts.omitted), (5, 0));
-        assert_eq!(counts.by_kind, BTreeMap::from([("a".into(), 2), ("b".into(), 2), ("c".into(), 1)]));
+        assert_eq!(
+            counts.by_kind,
+            BTreeMap::from([("a".into(), 2), ("b".into(), 2), ("c".into(), 1)])
+        );
     }
 
     #[test]
@@ -132,7 +139,10 @@ mod tests {
         let examples = d.examples();
         assert_eq!(examples.len(), 2 + 2 * KEPT_PER_KIND);
         assert_eq!(examples[0], 0);
-        assert_eq!(examples[1..=KEPT_PER_KIND], (1..=KEPT_PER_KIND as u64).collect::<Vec<_>>()[..]);
+        assert_eq!(
+            examples[1..=KEPT_PER_KIND],
+            (1..=KEPT_PER_KIND as u64).collect::<Vec<_>>()[..]
+        );
         let tail: Vec<u64> = (1_000_001 - KEPT_PER_KIND as u64..1_000_001).collect();
         assert_eq!(examples[1 + KEPT_PER_KIND..examples.len() - 1], tail[..]);
         assert_eq!(*examples.last().unwrap(), 1_000_001);

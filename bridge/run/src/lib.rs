@@ -6,8 +6,10 @@
 //!   recorder start and the run's finish that the bus plant service shares;
 //! * [`record`] — reports ⇒ rows of named signals, run statistics and expectation trackers
 //!   (fed by the in-process loop here, by the plant service on the bus);
-//! * [`output`] — `trajectory.csv`, `summary.json` and the text summary.
+//! * [`output`] — `trajectory.csv`, `summary.json` and the text summary;
+//! * [`digest`] — events in bounded memory: counted by kind, the first and last of each kept.
 
+pub mod digest;
 pub mod output;
 pub mod record;
 pub mod run;

@@ -15,6 +15,7 @@ use handsim_scenario::expect::Outcome;
 use handsim_scenario::kind::is_absent;
 use handsim_scenario::{ExpectationResult, InitialProjection, ResidualMax};
 
+use crate::digest::EventCounts;
 use crate::record::{EnergySummary, EventRecord, Recording, RowSink};
 
 pub const TRAJECTORY_FILE: &str = "trajectory.csv";
@@ -106,7 +107,11 @@ pub struct Summary {
     pub final_values: OrderedValues,
     pub max_residuals: ResidualMax,
     pub energy: EnergySummary,
+    /// The plant's events in order: every one in a short run; in a long one the first and
+    /// last [`KEPT_PER_KIND`](crate::digest::KEPT_PER_KIND) of each kind (`event_counts` has
+    /// them all).
     pub events: Vec<EventRecord>,
+    pub event_counts: EventCounts,
     /// One result per criterion of every `[[expect]]` entry, in file order.
     pub expectations: Vec<ExpectationResult>,
     /// How many of `expectations` are PASS, DEVIATES (as declared) and FAIL.
@@ -182,8 +187,10 @@ pub struct Lockstep {
     /// `undecodable`, `duplicate_id`).
     pub rejected: std::collections::BTreeMap<String, u64>,
     pub deadline_misses: u64,
-    /// Bus events (controllers joined/left/activated, swaps, pauses, rejections), in order.
+    /// Bus events (controllers joined/left/activated, swaps, pauses, rejections) in order,
+    /// kept as `events` are (`bus_event_counts` has them all, rejections by reason).
     pub bus_events: Vec<handsim_schemas::Event>,
+    pub bus_event_counts: EventCounts,
 }
 
 /// Latency figures (nearest-rank percentiles, in µs; NaN, i.e. `null`, without samples).
@@ -223,7 +230,8 @@ impl Summary {
             ),
             max_residuals: recording.residuals,
             energy: recording.energy,
-            events: recording.events.clone(),
+            events: recording.events.examples(),
+            event_counts: recording.events.counts(),
             expectations: recording.expectations.clone(),
             expectation_counts: ExpectationCounts::of(&recording.expectations),
             initial_projection: InitialProjection::default(),
@@ -306,13 +314,17 @@ impl Summary {
             );
         }
         if !self.events.is_empty() {
-            let _ = writeln!(out, "events: {}", self.events.len());
+            let _ = writeln!(out, "events: {}", self.event_counts.total);
             for ev in self.events.iter().take(10) {
                 let text = serde_json::to_string(&ev.event).unwrap_or_default();
                 let _ = writeln!(out, "  t = {} s  {text}", ev.t_s);
             }
-            if self.events.len() > 10 {
-                let _ = writeln!(out, "  … {} more in summary.json", self.events.len() - 10);
+            if self.event_counts.total > 10 {
+                let _ = writeln!(
+                    out,
+                    "  … {} more (summary.json: counts by kind, the first and last of each)",
+                    self.event_counts.total - 10
+                );
             }
         }
         if !self.expectations.is_empty() {

@@ -14,6 +14,8 @@ use handsim_scenario::expect::{self, ExpectationResult, Tracker, UnknownSignal};
 use handsim_scenario::{Expectation, RecordedReport, ResidualMax, RowLayout};
 use serde::Serialize;
 
+use crate::digest::{kind_of, EventDigest};
+
 /// Where rows go (the CSV file, memory, …).
 pub trait RowSink: Send {
     fn write_header(&mut self, columns: &[String]) -> io::Result<()>;
@@ -81,7 +83,8 @@ pub struct Recording {
     pub last_time_ns: u64,
     pub residuals: ResidualMax,
     pub energy: EnergySummary,
-    pub events: Vec<EventRecord>,
+    /// The plant's events: counted by kind, the first and last of each kept.
+    pub events: EventDigest<EventRecord>,
     pub expectations: Vec<ExpectationResult>,
 }
 
@@ -112,7 +115,7 @@ pub struct Recorder<L: RowLayout> {
     trackers: Vec<Tracker>,
     residuals: ResidualMax,
     energy: EnergySummary,
-    events: Vec<EventRecord>,
+    events: EventDigest<EventRecord>,
 }
 
 /// A recorder could not start.
@@ -149,7 +152,7 @@ impl<L: RowLayout> Recorder<L> {
             trackers,
             residuals: ResidualMax::default(),
             energy: EnergySummary::default(),
-            events: Vec::new(),
+            events: EventDigest::default(),
         })
     }
 
@@ -192,12 +195,9 @@ impl<L: RowLayout> Recorder<L> {
             self.energy.max_abs_balance_error_j = balance;
             self.energy.max_abs_balance_error_at_s = t_s;
         }
-        self.events.extend(
-            report
-                .events_json()
-                .into_iter()
-                .map(|event| EventRecord { step, t_s, event }),
-        );
+        for event in report.events_json() {
+            self.events.push(&kind_of(&event), EventRecord { step, t_s, event });
+        }
         self.samples += 1;
         self.last_step = step;
         self.last_time_ns = time_ns;

@@ -84,7 +84,8 @@
 //! Non-finite values (e.g. an infinite friction-cone ratio) are not logged.
 //!
 //! Events: `events` (`TextLog`, one row per event, level `WARN` for faults, `ERROR` for an
-//! abnormal end). [`RunViewer::log_ground_truth`] does not log [`GroundTruth::events`]: plant
+//! abnormal end; rejected commands at most one row per reason and view frame, with the count
+//! of those left out). [`RunViewer::log_ground_truth`] does not log [`GroundTruth::events`]: plant
 //! events are also published on the event topic, and are logged once, by
 //! [`RunViewer::log_event`].
 //!
@@ -98,12 +99,13 @@
 mod planar;
 pub mod spatial;
 
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
-use handsim_schemas::{keys, Description, Event, FinishReason, GroundTruth, Space, SpatialGroundTruth};
+use handsim_schemas::{keys, Description, Event, FinishReason, GroundTruth, RejectReason, Space, SpatialGroundTruth};
 use handsim_wire::codec::decode;
 use handsim_wire::Stamp;
 use rerun::blueprint::{Blueprint, ContainerLike, Grid, Horizontal, TextLogView, TimePanel, TimeSeriesView, Vertical};
@@ -272,6 +274,9 @@ pub struct RunViewer {
     scene: Box<dyn Scene>,
     /// The key suffix of the plant's ground truth.
     ground_truth_suffix: &'static str,
+    /// Per rejection reason: the view frame (`k / stride_steps`) of its last row, and the
+    /// rejections of that reason not logged since.
+    rejections: HashMap<std::mem::Discriminant<RejectReason>, (u64, u64)>,
 }
 
 impl RunViewer {
@@ -351,6 +356,7 @@ impl RunViewer {
             round_trip_window_ns: None,
             scene,
             ground_truth_suffix: keys::ground_truth_suffix(description.space),
+            rejections: HashMap::new(),
         })
     }
 
@@ -396,19 +402,37 @@ impl RunViewer {
         self.log_ground_truth_bytes(&encode_truth(gt)?).map(drop)
     }
 
-    /// One event as a `TextLog` row at its own step/time.
+    /// One event as a `TextLog` row at its own step/time. Rejected commands are logged at
+    /// most once per reason and view frame, with the count of those left out since: a flood
+    /// of bad commands must not grow the view (Rerun keeps an index of every row until the end).
     pub fn log_event(&mut self, event: &Event) -> Result<(), ViewerError> {
         let (at, level) = event_time_and_level(event);
         let (k, time_ns) = match at {
             EventTime::Ns(time_ns) => (time_ns / self.control_period_ns, time_ns),
             EventTime::Step(k) => (k, k.saturating_mul(self.control_period_ns)),
         };
+        let mut text = format!("{event:?}");
+        if let Event::CommandRejected { reason, .. } = event {
+            let frame = k / self.stride_steps;
+            let reason = std::mem::discriminant(reason);
+            match self.rejections.get_mut(&reason) {
+                Some((last_frame, left_out)) if *last_frame == frame => {
+                    *left_out += 1;
+                    return Ok(());
+                }
+                Some((last_frame, left_out)) => {
+                    if *left_out > 0 {
+                        text += &format!(" (and {left_out} more rejections of this reason before it)");
+                    }
+                    (*last_frame, *left_out) = (frame, 0);
+                }
+                None => {
+                    self.rejections.insert(reason, (frame, 0));
+                }
+            }
+        }
         self.set_time(k, time_ns);
-        log(
-            &self.rec,
-            &self.events,
-            &TextLog::new(format!("{event:?}")).with_level(level),
-        )
+        log(&self.rec, &self.events, &TextLog::new(text).with_level(level))
     }
 
     /// The lockstep round trip of step `k`. Logged at [wanted](Self::wants) steps as the largest

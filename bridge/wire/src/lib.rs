@@ -41,6 +41,12 @@ pub struct Stamp {
     pub time_ns: Option<u64>,
 }
 
+/// The largest payload a recorder keeps whole: handsim's own messages are a few kB, and a
+/// stranger's megabytes of garbage must neither fill the disk nor the recorder's queue.
+pub const MAX_RECORDED_PAYLOAD_BYTES: usize = 256 * 1024;
+/// The bytes a recorder keeps of a payload over [`MAX_RECORDED_PAYLOAD_BYTES`].
+pub const OVERSIZE_HEAD_BYTES: usize = 1024;
+
 /// One bus message as a recorder received it.
 #[derive(Debug, Clone)]
 pub struct BusMessage {
@@ -50,7 +56,11 @@ pub struct BusMessage {
     pub suffix: Option<String>,
     /// Zenoh's encoding of the payload (`application/msgpack` for handsim's messages).
     pub encoding: String,
+    /// The payload, or of one over [`MAX_RECORDED_PAYLOAD_BYTES`] its first
+    /// [`OVERSIZE_HEAD_BYTES`] only (a sink sees `payload_len` > `payload.len()`).
     pub payload: Vec<u8>,
+    /// The payload's length as published.
+    pub payload_len: usize,
     /// When the recorder's subscriber received it (for round trips).
     pub received: Instant,
     /// The same, in ns since the Unix epoch (the MCAP publish time).

@@ -4,8 +4,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use handsim_bus::{ping, BusConfig, WaitStrategy};
+use handsim_bus::{flood, ping, BusConfig, WaitStrategy};
 
+use crate::args::MAX_WAIT_S;
 use crate::exit::Exit;
 use crate::{lockstep, soak};
 
@@ -74,6 +75,23 @@ pub enum BenchCommand {
         /// Keep the run's files in DIR (default: a temporary directory, removed).
         #[arg(long, value_name = "DIR")]
         keep: Option<PathBuf>,
+        /// Flood the plant with N bad commands a second from a third process (wrong id, NaN
+        /// torques, undecodable bytes, a megabyte of garbage in a hundred) during the run: its
+        /// memory must stay flat, its log small, its trajectory unchanged [default: no flood].
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 0)]
+        flood_per_s: u64,
+        /// The plant writes run.mcap but not run.rrd (whose footer manifest, kept in memory
+        /// up to 200 000 steps, grows with the run's wall time).
+        #[arg(long)]
+        no_rrd: bool,
+    },
+    /// (internal) The flooding process of `bench soak --flood-per-s`: connects, floods.
+    #[command(hide = true)]
+    Flood {
+        #[command(flatten)]
+        bus: crate::args::BusArgs,
+        #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(u64).range(1..))]
+        per_s: u64,
     },
     /// (internal) The measuring end of the raw ping-pong: listens, prints one JSON line.
     #[command(hide = true)]
@@ -141,6 +159,8 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             sample_s,
             record_every,
             keep,
+            flood_per_s,
+            no_rrd,
         } => {
             let exe = std::env::current_exe().context("locating the handsim executable")?;
             let work = keep
@@ -150,6 +170,8 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
                 steps,
                 sample_period: Duration::from_secs_f64(sample_s),
                 record_every,
+                flood_per_s,
+                no_rrd,
             };
             let report = soak::soak(&exe, &work, &options);
             if keep.is_none() {
@@ -158,7 +180,15 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             let report = report?;
             print!("{}", report.text());
             let complete = report.incomplete_topics().is_empty() && report.steps == steps;
-            Ok(Exit::passed(complete && report.deadline_misses == 0))
+            Ok(Exit::passed(
+                complete && report.deadline_misses == 0 && report.plant_memory_flat(),
+            ))
+        }
+        BenchCommand::Flood { bus, per_s } => {
+            // Until the soak that started it kills it.
+            let sent = flood::flood(&bus.config(), &bus.session, per_s, Duration::from_secs_f64(MAX_WAIT_S))?;
+            eprintln!("flood: {sent} bad commands sent");
+            Ok(Exit::Success)
         }
         BenchCommand::Ping {
             port,

@@ -69,6 +69,9 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         LogHeader::of(scenario.header(), &options.session),
         scenario.timing().steps,
     );
+    if args.observe.no_rrd {
+        plan.rrd = None;
+    }
     plan.connect_url = args.observe.connect.clone();
     plan.spawn_viewer = args.observe.viewer;
     plan.view_rate_hz = args.observe.view_rate_hz;

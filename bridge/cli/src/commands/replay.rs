@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use handsim_log::replay::Outcome;
 use handsim_log::{mcap_log, replay, Log};
 
-use crate::args::DEFAULT_SCENE_RATE_HZ;
+use crate::args::{rate_hz, DEFAULT_SCENE_RATE_HZ};
 use crate::exit::Exit;
 
 /// Stream a recorded run (run.mcap) into Rerun, or re-simulate it and check it bit for bit.
@@ -35,7 +35,7 @@ pub struct Args {
     #[arg(long, value_name = "FILE", required_unless_present_any = ["verify", "viewer", "connect"])]
     pub rrd: Option<PathBuf>,
     /// Scene and time-series rate of the view, in simulated-time Hz.
-    #[arg(long, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ)]
+    #[arg(long, allow_negative_numbers = true, value_name = "HZ", default_value_t = DEFAULT_SCENE_RATE_HZ, value_parser = rate_hz)]
     pub view_rate_hz: f64,
 }
 
