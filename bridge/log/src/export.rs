@@ -1,8 +1,9 @@
 //! Exports of a log: one CSV per topic, and a JSON copy that Foxglove opens.
 //!
-//! Both decode the MessagePack payloads into JSON values first. JSON has no infinities or
-//! NaN: such numbers (e.g. a friction-cone ratio with no normal force) become empty CSV cells
-//! and `null` in the Foxglove copy.
+//! The CSV export decodes the MessagePack payloads keeping every float as it is: a NaN or an
+//! infinity (e.g. a friction-cone ratio with no normal force) is written `NaN`, `inf`, `-inf`,
+//! an absent value (nil) as an empty cell. The Foxglove copy is JSON, which has no infinities
+//! or NaN: there they are `null`.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -51,9 +52,94 @@ fn csv_name(session: &str, topic: &str) -> String {
     format!("{stem}.csv")
 }
 
-/// Flattens `value` into `(column, cell)` pairs: `a.b`, `q_rad.0`, … (scalars as JSON text,
-/// strings bare).
-fn flatten(prefix: &str, value: &Value, out: &mut Vec<(String, String)>) {
+/// A decoded payload as the CSV export sees it: JSON's shape, but floats kept as they are, so
+/// that a NaN or an infinity is a cell of its own (`NaN`, `inf`) and not the empty cell of an
+/// absent value.
+#[derive(Debug, Clone, PartialEq)]
+enum Tree {
+    Map(Vec<(String, Tree)>),
+    Seq(Vec<Tree>),
+    /// A number, a boolean or a string, as its cell's text.
+    Cell(String),
+    Null,
+}
+
+impl<'de> serde::Deserialize<'de> for Tree {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = Tree;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("any value")
+            }
+            fn visit_bool<E>(self, v: bool) -> Result<Tree, E> {
+                Ok(Tree::Cell(v.to_string()))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<Tree, E> {
+                Ok(Tree::Cell(v.to_string()))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<Tree, E> {
+                Ok(Tree::Cell(v.to_string()))
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<Tree, E> {
+                // Rust's shortest round-trip text, as trajectory.csv writes it.
+                Ok(Tree::Cell(v.to_string()))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<Tree, E> {
+                Ok(Tree::Cell(v.to_string()))
+            }
+            fn visit_bytes<E>(self, v: &[u8]) -> Result<Tree, E> {
+                Ok(Tree::Cell(String::from_utf8_lossy(v).into_owned()))
+            }
+            fn visit_unit<E>(self) -> Result<Tree, E> {
+                Ok(Tree::Null)
+            }
+            fn visit_none<E>(self) -> Result<Tree, E> {
+                Ok(Tree::Null)
+            }
+            fn visit_some<D: serde::Deserializer<'de>>(self, d: D) -> Result<Tree, D::Error> {
+                <Tree as serde::Deserialize>::deserialize(d)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<Tree, A::Error> {
+                let mut items = Vec::new();
+                while let Some(item) = seq.next_element()? {
+                    items.push(item);
+                }
+                Ok(Tree::Seq(items))
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Tree, A::Error> {
+                let mut entries = Vec::new();
+                while let Some((key, value)) = map.next_entry::<Tree, Tree>()? {
+                    let key = match key {
+                        Tree::Cell(k) => k,
+                        other => format!("{other:?}"),
+                    };
+                    entries.push((key, value));
+                }
+                Ok(Tree::Map(entries))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// A message's payload for the CSV export (msgpack decoded; other encodings as a string if
+/// UTF-8).
+fn to_tree(index: usize, message: &LoggedMessage) -> Result<Tree, ExportError> {
+    if message.message_encoding == MESSAGE_ENCODING {
+        handsim_wire::codec::decode(&message.data).map_err(|detail| ExportError::Undecodable {
+            index,
+            topic: message.topic.clone(),
+            detail,
+        })
+    } else {
+        Ok(Tree::Cell(String::from_utf8_lossy(&message.data).into_owned()))
+    }
+}
+
+/// Flattens `value` into `(column, cell)` pairs: `a.b`, `q_rad.0`, …; an absent value (nil)
+/// is an empty cell.
+fn flatten(prefix: &str, value: &Tree, out: &mut Vec<(String, String)>) {
     let join = |key: &str| {
         if prefix.is_empty() {
             key.to_string()
@@ -62,14 +148,13 @@ fn flatten(prefix: &str, value: &Value, out: &mut Vec<(String, String)>) {
         }
     };
     match value {
-        Value::Object(map) => map.iter().for_each(|(k, v)| flatten(&join(k), v, out)),
-        Value::Array(items) => items
+        Tree::Map(entries) => entries.iter().for_each(|(k, v)| flatten(&join(k), v, out)),
+        Tree::Seq(items) => items
             .iter()
             .enumerate()
             .for_each(|(i, v)| flatten(&join(&i.to_string()), v, out)),
-        Value::String(s) => out.push((prefix.to_string(), s.clone())),
-        Value::Null => out.push((prefix.to_string(), String::new())),
-        other => out.push((prefix.to_string(), other.to_string())),
+        Tree::Cell(text) => out.push((prefix.to_string(), text.clone())),
+        Tree::Null => out.push((prefix.to_string(), String::new())),
     }
 }
 
@@ -93,7 +178,7 @@ pub fn csv(log: &Log, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
     let mut tables: BTreeMap<&str, Table> = BTreeMap::new();
     for (index, message) in log.messages.iter().enumerate() {
         let mut cells = vec![("log_time_ns".to_string(), message.log_time_ns.to_string())];
-        flatten("", &to_json(index, message)?, &mut cells);
+        flatten("", &to_tree(index, message)?, &mut cells);
         let Table { columns, by_name, rows } = tables.entry(&message.topic).or_default();
         let row = cells
             .into_iter()
@@ -215,29 +300,48 @@ pub fn foxglove(log: &Log, out: &Path) -> Result<u64, ExportError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use serde_json::json;
 
     #[test]
-    fn nested_values_flatten_to_dotted_columns() {
+    fn nested_values_flatten_to_dotted_columns_and_a_nan_is_not_an_absent_value() {
+        #[derive(serde::Serialize)]
+        struct Object {
+            position_m: [u32; 2],
+        }
+        #[derive(serde::Serialize)]
+        struct Message {
+            k: u64,
+            q_rad: Vec<f64>,
+            object: Object,
+            id: &'static str,
+            x: Option<f64>,
+            ratio: f64,
+            force_n: f64,
+        }
+        let bytes = handsim_wire::codec::encode(&Message {
+            k: 3,
+            q_rad: vec![0.5, -1.0],
+            object: Object { position_m: [1, 2] },
+            id: "pd",
+            x: None,
+            ratio: f64::NAN,
+            force_n: f64::NEG_INFINITY,
+        })
+        .unwrap();
         let mut out = Vec::new();
-        flatten(
-            "",
-            &json!({"k": 3, "q_rad": [0.5, -1.0], "object": {"position_m": [1, 2]}, "id": "pd", "x": null}),
-            &mut out,
-        );
-        // (Key order is serde_json's map order: compare as sets.)
-        let mut got: Vec<(&str, &str)> = out.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
-        got.sort();
+        flatten("", &handsim_wire::codec::decode::<Tree>(&bytes).unwrap(), &mut out);
+        let got: Vec<(&str, &str)> = out.iter().map(|(a, b)| (a.as_str(), b.as_str())).collect();
         assert_eq!(
             got,
             [
-                ("id", "pd"),
                 ("k", "3"),
+                ("q_rad.0", "0.5"),
+                ("q_rad.1", "-1"),
                 ("object.position_m.0", "1"),
                 ("object.position_m.1", "2"),
-                ("q_rad.0", "0.5"),
-                ("q_rad.1", "-1.0"),
+                ("id", "pd"),
                 ("x", ""),
+                ("ratio", "NaN"),
+                ("force_n", "-inf"),
             ]
         );
     }
