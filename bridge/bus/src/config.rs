@@ -1,21 +1,41 @@
 //! Zenoh session configuration for handsim.
 //!
-//! Defaults (no user file): peer mode, multicast scouting off, the plant *listens* on one
+//! Defaults (no user file): peer mode, multicast scouting and gossip off (a session connects
+//! to the endpoint it is given and to nothing it hears about), the plant *listens* on one
 //! explicit loopback endpoint and controllers *connect* to it (nothing to install or start
 //! beside handsim). A user Zenoh config file (`--zenoh-config FILE`, JSON5) replaces all of
 //! this verbatim, so a deployment can use routers, TLS, access control: handsim then sets
 //! nothing itself.
 //!
+//! The loopback bus is closed by Zenoh's user/password authentication
+//! (`transport/auth/usrpwd`): it authenticates the side that *connects*, so the plant, the
+//! listener, holds the dictionary and every other session presents the user and password of
+//! a [`Credentials`] file (mode 0600). The plant creates that file if it is absent; the others
+//! wait for it. Without `--credentials` the file is this user's file of the port
+//! ([`port_credentials_path`]), so that `handsim plant` and `handsim controller` on the same
+//! port find each other with no option.
+//!
 //! Latency knobs (DESIGN-NOTES §3): `transport/unicast/lowlatency = true` needs
 //! `transport/unicast/qos/enabled = false` (the session fails to open otherwise), and both
 //! peers must agree on them. [`BusConfig::low_latency`] sets both.
 
+use std::fs;
+use std::io::Write;
+use std::os::unix::fs::{DirBuilderExt, MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use crate::BusError;
 
 /// Default loopback endpoint of the plant.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Default loopback port of the plant (that of [`DEFAULT_ENDPOINT`]).
+pub const DEFAULT_PORT: u16 = 7447;
+
+/// How long a connecting session waits for the plant: for its credentials file, then (Zenoh's
+/// `connect/timeout_ms`) for its endpoint.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Which side of the lockstep a session is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,10 +46,32 @@ pub enum Role {
     Controller,
 }
 
+/// Which credentials file a loopback session uses.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CredentialsFile {
+    /// This user's file of the port: [`port_credentials_path`].
+    PortDefault(u16),
+    /// A file named by the user (`--credentials FILE`).
+    Path(PathBuf),
+}
+
+impl CredentialsFile {
+    /// The file's path (for [`CredentialsFile::PortDefault`], the private directory is created
+    /// or checked).
+    pub fn path(&self) -> Result<PathBuf, BusError> {
+        match self {
+            CredentialsFile::PortDefault(port) => port_credentials_path(*port),
+            CredentialsFile::Path(path) => Ok(path.clone()),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct BusConfig {
     /// `tcp/127.0.0.1:PORT`: the plant listens there, controllers connect there.
     pub endpoint: String,
+    /// The user and password of the loopback bus.
+    pub credentials: CredentialsFile,
     /// `transport/unicast/lowlatency = true` + `qos/enabled = false` (both sides must agree).
     pub low_latency: bool,
     /// Link lease (`transport/link/tx/lease`): how long a hung (not killed) peer takes to be
@@ -41,48 +83,76 @@ pub struct BusConfig {
 
 impl Default for BusConfig {
     fn default() -> Self {
+        Self::loopback(DEFAULT_PORT)
+    }
+}
+
+impl BusConfig {
+    /// Loopback endpoint on `port`, with this user's credentials file of the port.
+    pub fn loopback(port: u16) -> Self {
         Self {
-            endpoint: DEFAULT_ENDPOINT.into(),
+            endpoint: format!("tcp/127.0.0.1:{port}"),
+            credentials: CredentialsFile::PortDefault(port),
             low_latency: false,
             link_lease_ms: None,
             user_file: None,
         }
     }
-}
 
-impl BusConfig {
-    /// Loopback endpoint on `port`.
-    pub fn loopback(port: u16) -> Self {
-        Self {
-            endpoint: format!("tcp/127.0.0.1:{port}"),
-            ..Self::default()
+    /// Opens a `role` session (blocking). On the loopback defaults, the plant reads (or
+    /// creates) the credentials file and admits only its user; other roles wait for the file
+    /// and present its user and password.
+    pub fn open(&self, role: Role) -> Result<zenoh::Session, BusError> {
+        use zenoh::Wait;
+        if let Some(path) = &self.user_file {
+            return zenoh::open(user_config(path)?).wait().map_err(BusError::zenoh);
+        }
+        let path = self.credentials.path()?;
+        match role {
+            Role::Plant => {
+                let credentials = Credentials::load_or_create(&path)?;
+                let dictionary = Dictionary::write(&credentials)?;
+                let config = self.loopback_config(Auth::Dictionary(&dictionary.path))?;
+                // Zenoh reads the dictionary while opening: the file is removed when this returns.
+                zenoh::open(config).wait().map_err(BusError::zenoh)
+            }
+            Role::Controller => {
+                let credentials = Credentials::wait_for(&path, CONNECT_TIMEOUT)?;
+                zenoh::open(self.loopback_config(Auth::User(&credentials))?)
+                    .wait()
+                    .map_err(BusError::zenoh)
+            }
         }
     }
 
-    /// The Zenoh config of a `role` session.
-    pub fn zenoh_config(&self, role: Role) -> Result<zenoh::Config, BusError> {
-        if let Some(path) = &self.user_file {
-            return zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())));
-        }
+    /// The Zenoh config of a loopback session: a plant's with `Auth::Dictionary`, a
+    /// connecting session's with `Auth::User`.
+    fn loopback_config(&self, auth: Auth) -> Result<zenoh::Config, BusError> {
         let mut c = zenoh::Config::default();
-        let endpoint = serde_json::to_string(&self.endpoint).expect("a string serialises");
+        let endpoint = json(&self.endpoint);
         let mut set = |key: &str, value: &str| {
             c.insert_json5(key, value)
                 .map_err(|e| BusError::Config(format!("{key} = {value}: {e}")))
         };
         set("mode", "\"peer\"")?;
         set("scouting/multicast/enabled", "false")?;
-        match role {
-            Role::Plant => {
+        // Gossip would make a controller connect to any listener a peer tells of: a stranger's.
+        set("scouting/gossip/enabled", "false")?;
+        match auth {
+            Auth::Dictionary(dictionary) => {
                 set("listen/endpoints", &format!("[{endpoint}]"))?;
                 set("connect/endpoints", "[]")?;
+                set(
+                    "transport/auth/usrpwd/dictionary_file",
+                    &json(&dictionary.display().to_string()),
+                )?;
             }
-            Role::Controller => {
+            Auth::User(credentials) => {
                 set("listen/endpoints", "[]")?;
                 set("connect/endpoints", &format!("[{endpoint}]"))?;
                 // Wait up to 10 s for the plant at open, retrying quickly (Zenoh's first retry
                 // is after 1 s by default), and fail rather than run alone.
-                set("connect/timeout_ms", "10000")?;
+                set("connect/timeout_ms", &CONNECT_TIMEOUT.as_millis().to_string())?;
                 set("connect/exit_on_failure", "true")?;
                 // (`connect/retry` is an optional section: set it whole, its sub-keys alone
                 // are "unknown keys".)
@@ -90,6 +160,8 @@ impl BusConfig {
                     "connect/retry",
                     "{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }",
                 )?;
+                set("transport/auth/usrpwd/user", &json(&credentials.user))?;
+                set("transport/auth/usrpwd/password", &json(&credentials.password))?;
             }
         }
         if self.low_latency {
@@ -101,12 +173,230 @@ impl BusConfig {
         }
         Ok(c)
     }
+}
 
-    /// Opens a `role` session (blocking).
-    pub fn open(&self, role: Role) -> Result<zenoh::Session, BusError> {
-        use zenoh::Wait;
-        zenoh::open(self.zenoh_config(role)?).wait().map_err(BusError::zenoh)
+/// A user's Zenoh config file, verbatim.
+fn user_config(path: &Path) -> Result<zenoh::Config, BusError> {
+    zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())))
+}
+
+/// A string as a JSON5 value.
+fn json(s: &str) -> String {
+    serde_json::to_string(s).expect("a string serialises")
+}
+
+/// What a loopback session authenticates with.
+#[derive(Clone, Copy)]
+enum Auth<'a> {
+    /// The listening plant: the Zenoh dictionary file (`user:password` lines).
+    Dictionary(&'a Path),
+    /// A connecting session.
+    User(&'a Credentials),
+}
+
+/// The user and password of a loopback bus, as its credentials file holds them (TOML, mode
+/// 0600, readable and writable by its owner only):
+///
+/// ```toml
+/// user = "handsim-…"
+/// password = "…"
+/// ```
+///
+/// The user is 1 to 64 of `A-Z a-z 0-9 - _ .`; the password 1 to 256 printable ASCII
+/// characters (no space).
+#[derive(Clone, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Credentials {
+    pub user: String,
+    pub password: String,
+}
+
+impl std::fmt::Debug for Credentials {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Credentials")
+            .field("user", &self.user)
+            .field("password", &"…")
+            .finish()
     }
+}
+
+impl Credentials {
+    /// New random credentials (128-bit user suffix, 256-bit password, from the OS).
+    pub fn generate() -> Result<Self, BusError> {
+        let hex = |n: usize| -> Result<String, BusError> {
+            let mut bytes = vec![0u8; n];
+            getrandom::getrandom(&mut bytes)
+                .map_err(|e| BusError::Config(format!("no random bytes for the bus credentials: {e}")))?;
+            Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+        };
+        Ok(Self {
+            user: format!("handsim-{}", hex(16)?),
+            password: hex(32)?,
+        })
+    }
+
+    /// Reads a credentials file, refusing one that others may read or write.
+    pub fn load(path: &Path) -> Result<Self, BusError> {
+        let problem = |problem: String| BusError::Credentials {
+            path: path.to_path_buf(),
+            problem,
+        };
+        let meta = fs::metadata(path).map_err(|e| problem(e.to_string()))?;
+        let mode = meta.mode() & 0o777;
+        if mode & 0o077 != 0 {
+            return Err(problem(format!(
+                "mode {mode:03o} lets other users read or write it (chmod 600 it)"
+            )));
+        }
+        let text = fs::read_to_string(path).map_err(|e| problem(e.to_string()))?;
+        let credentials: Credentials = toml::from_str(&text).map_err(|e| problem(e.to_string()))?;
+        credentials.check().map_err(problem)?;
+        Ok(credentials)
+    }
+
+    /// Reads the file, or creates it with new credentials if there is none.
+    pub fn load_or_create(path: &Path) -> Result<Self, BusError> {
+        if path.exists() {
+            return Self::load(path);
+        }
+        let credentials = Self::generate()?;
+        credentials.write(path)?;
+        Ok(credentials)
+    }
+
+    /// Reads the file once it exists (the plant may be creating it), waiting up to `timeout`.
+    pub fn wait_for(path: &Path, timeout: Duration) -> Result<Self, BusError> {
+        let give_up = Instant::now() + timeout;
+        while !path.exists() {
+            if Instant::now() >= give_up {
+                return Err(BusError::Credentials {
+                    path: path.to_path_buf(),
+                    problem: format!(
+                        "no such file after {timeout:?} (the plant creates it: is it running? else pass \
+                         the plant's file with --credentials)"
+                    ),
+                });
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        Self::load(path)
+    }
+
+    /// Writes the file, mode 0600, replacing any: whole or not at all (a reader waiting for it
+    /// never sees half a file).
+    pub fn write(&self, path: &Path) -> Result<(), BusError> {
+        let text = format!(
+            "# handsim loopback bus credentials: keep this file private (mode 0600).\n{}",
+            toml::to_string(self).expect("two strings serialise")
+        );
+        let name = path.file_name().map(|n| n.to_string_lossy()).unwrap_or_default();
+        let partial = path.with_file_name(format!(".{name}.{}.partial", std::process::id()));
+        write_private(&partial, &text)
+            .and_then(|()| fs::rename(&partial, path))
+            .map_err(|e| {
+                let _ = fs::remove_file(&partial);
+                BusError::Credentials {
+                    path: path.to_path_buf(),
+                    problem: format!("cannot write it: {e}"),
+                }
+            })
+    }
+
+    /// Why these credentials cannot be used (Zenoh's dictionary is `user:password` lines).
+    fn check(&self) -> Result<(), String> {
+        let user_ok = |c: char| c.is_ascii_alphanumeric() || "-_.".contains(c);
+        if self.user.is_empty() || self.user.len() > 64 || !self.user.chars().all(user_ok) {
+            return Err(format!("user {:?} is not 1 to 64 of A-Z a-z 0-9 - _ .", self.user));
+        }
+        if self.password.is_empty() || self.password.len() > 256 || !self.password.chars().all(|c| c.is_ascii_graphic())
+        {
+            return Err("the password is not 1 to 256 printable ASCII characters without spaces".into());
+        }
+        Ok(())
+    }
+}
+
+/// Creates `path` (it must not exist) with mode 0600 and writes `text`.
+fn write_private(path: &Path, text: &str) -> std::io::Result<()> {
+    let _ = fs::remove_file(path);
+    let mut file = fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(path)?;
+    file.write_all(text.as_bytes())?;
+    file.sync_all()
+}
+
+/// The plant's Zenoh dictionary file (`user:password`, mode 0600, in [`private_dir`]),
+/// removed when dropped.
+struct Dictionary {
+    path: PathBuf,
+}
+
+impl Dictionary {
+    fn write(credentials: &Credentials) -> Result<Self, BusError> {
+        static COUNT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let path = private_dir()?.join(format!("dictionary-{}-{n}", std::process::id()));
+        write_private(&path, &format!("{}:{}\n", credentials.user, credentials.password)).map_err(|e| {
+            BusError::Credentials {
+                path: path.clone(),
+                problem: format!("cannot write the Zenoh dictionary: {e}"),
+            }
+        })?;
+        Ok(Self { path })
+    }
+}
+
+impl Drop for Dictionary {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}
+
+/// This user's private directory of bus credentials: `$XDG_RUNTIME_DIR/handsim`, else
+/// `$TMPDIR/handsim-UID` (`/tmp/handsim-UID`); created mode 0700, and refused if it is a
+/// symbolic link, another user's, or open to others.
+pub fn private_dir() -> Result<PathBuf, BusError> {
+    // SAFETY: getuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    let dir = match std::env::var_os("XDG_RUNTIME_DIR").filter(|d| !d.is_empty()) {
+        Some(runtime) => PathBuf::from(runtime).join("handsim"),
+        None => std::env::temp_dir().join(format!("handsim-{uid}")),
+    };
+    let problem = |problem: String| BusError::Credentials {
+        path: dir.clone(),
+        problem,
+    };
+    match fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(problem(format!("cannot create the credentials directory: {e}"))),
+    }
+    let meta = fs::symlink_metadata(&dir).map_err(|e| problem(e.to_string()))?;
+    if !meta.is_dir() {
+        return Err(problem("is not a directory".into()));
+    }
+    if meta.uid() != uid {
+        return Err(problem(format!(
+            "belongs to user {}, not to this user ({uid})",
+            meta.uid()
+        )));
+    }
+    if meta.mode() & 0o077 != 0 {
+        return Err(problem(format!(
+            "mode {:03o} lets other users in (chmod 700 it)",
+            meta.mode() & 0o777
+        )));
+    }
+    Ok(dir)
+}
+
+/// This user's credentials file of the loopback `port`: `private_dir()/port-PORT.toml`. The
+/// first plant on the port creates it; later plants on the port reuse it.
+pub fn port_credentials_path(port: u16) -> Result<PathBuf, BusError> {
+    Ok(private_dir()?.join(format!("port-{port}.toml")))
 }
 
 /// Where the Zenoh config of a router (`handsim router`) comes from.
@@ -171,43 +461,111 @@ pub fn open_router(config: RouterConfig) -> Result<zenoh::Session, BusError> {
 mod tests {
     use super::*;
 
+    fn temp_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("bus-config-{name}-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
     #[test]
-    fn default_and_low_latency_configs_are_accepted() {
+    fn loopback_configs_authenticate_and_do_not_gossip() {
+        let credentials = Credentials::generate().unwrap();
         for low_latency in [false, true] {
             let cfg = BusConfig {
                 low_latency,
                 link_lease_ms: Some(1000),
                 ..BusConfig::loopback(17447)
             };
-            for role in [Role::Plant, Role::Controller] {
-                let z = cfg.zenoh_config(role).unwrap();
-                let json = format!("{z}");
-                assert!(json.contains("17447"), "{json}");
+            let dictionary = Path::new("/run/dictionary");
+            for auth in [Auth::Dictionary(dictionary), Auth::User(&credentials)] {
+                let z = cfg.loopback_config(auth).unwrap();
+                assert_eq!(z.get_json("scouting/gossip/enabled").unwrap(), "false");
+                assert_eq!(z.get_json("scouting/multicast/enabled").unwrap(), "false");
+                assert!(format!("{z}").contains("17447"));
+                let usrpwd = |key: &str| z.get_json(&format!("transport/auth/usrpwd/{key}")).unwrap();
+                match auth {
+                    Auth::Dictionary(_) => {
+                        assert_eq!(usrpwd("dictionary_file"), r#""/run/dictionary""#);
+                        assert_eq!(usrpwd("user"), "null");
+                    }
+                    Auth::User(c) => {
+                        assert_eq!(usrpwd("user"), json(&c.user));
+                        assert_eq!(usrpwd("password"), json(&c.password));
+                        assert_eq!(usrpwd("dictionary_file"), "null");
+                    }
+                }
             }
         }
     }
 
     #[test]
+    fn credentials_files_are_private_and_checked() {
+        let dir = temp_dir("credentials");
+        let path = dir.join("bus.toml");
+        let _ = fs::remove_file(&path);
+        let created = Credentials::load_or_create(&path).unwrap();
+        assert_eq!(fs::metadata(&path).unwrap().mode() & 0o777, 0o600);
+        // Created once, then reused; two generations differ.
+        assert_eq!(Credentials::load_or_create(&path).unwrap(), created);
+        assert_ne!(Credentials::generate().unwrap(), created);
+        assert!(!format!("{created:?}").contains(&created.password));
+
+        let refused = |text: &str, mode: u32, said: &str| {
+            fs::write(&path, text).unwrap();
+            fs::set_permissions(&path, std::os::unix::fs::PermissionsExt::from_mode(mode)).unwrap();
+            let error = Credentials::load(&path).unwrap_err().to_string();
+            assert!(
+                error.contains(&path.display().to_string()) && error.contains(said),
+                "{error}"
+            );
+        };
+        refused("user = \"u\"\npassword = \"p\"\n", 0o644, "mode 644");
+        refused("user = \"u:x\"\npassword = \"p\"\n", 0o600, "user \"u:x\"");
+        refused("user = \"u\"\npassword = \"a b\"\n", 0o600, "password");
+        refused("user = \"u\"\n", 0o600, "password");
+        refused("user = \"u\"\npassword = \"p\"\nrole = \"x\"\n", 0o600, "role");
+        fs::write(&path, "user = \"u\"\npassword = \"p:q\"\n").unwrap();
+        assert_eq!(Credentials::load(&path).unwrap().password, "p:q");
+
+        let missing = dir.join("missing.toml");
+        let error = Credentials::wait_for(&missing, Duration::from_millis(50))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("missing.toml") && error.contains("is it running?"),
+            "{error}"
+        );
+    }
+
+    #[test]
+    fn the_private_dir_is_this_users_only() {
+        let dir = private_dir().unwrap();
+        let meta = fs::symlink_metadata(&dir).unwrap();
+        assert!(meta.is_dir() && meta.mode() & 0o077 == 0, "{}", dir.display());
+        let port = port_credentials_path(17447).unwrap();
+        assert_eq!(port, dir.join("port-17447.toml"));
+    }
+
+    #[test]
     fn a_user_file_is_used_verbatim() {
-        let dir = std::env::temp_dir().join(format!("bus-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("z.json5");
-        std::fs::write(
+        let path = temp_dir("user").join("z.json5");
+        fs::write(
             &path,
             r#"{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:9999"] } }"#,
         )
         .unwrap();
+        let json = format!("{}", user_config(&path).unwrap());
+        // Nothing of ours was added: mode stays client, scouting and authentication untouched.
+        assert!(json.contains("9999") && json.contains(r#""mode":"client""#), "{json}");
+        let z = user_config(&path).unwrap();
+        assert_eq!(z.get_json("scouting/gossip/enabled").unwrap(), "null");
+        assert_eq!(z.get_json("transport/auth/usrpwd/user").unwrap(), "null");
+        fs::write(&path, "{ not json5").unwrap();
         let cfg = BusConfig {
             user_file: Some(path.clone()),
             ..BusConfig::default()
         };
-        let json = format!("{}", cfg.zenoh_config(Role::Plant).unwrap());
-        // Nothing of ours was added: mode stays client, multicast scouting untouched.
-        assert!(json.contains("9999") && json.contains(r#""mode":"client""#), "{json}");
-        assert!(!json
-            .contains(r#""multicast":{"address":null,"autoconnect":null,"autoconnect_strategy":null,"enabled":false"#));
-        std::fs::write(&path, "{ not json5").unwrap();
-        assert!(matches!(cfg.zenoh_config(Role::Plant), Err(BusError::Config(_))));
+        assert!(matches!(cfg.open(Role::Plant), Err(BusError::Config(_))));
     }
 
     #[test]

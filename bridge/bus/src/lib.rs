@@ -3,8 +3,8 @@
 //! handsim over Zenoh: the only crate that knows Zenoh. Everything here is written against
 //! [`handsim_scenario::PlantKind`], so every plant kind runs on the bus the same way.
 //!
-//! * [`config`] — Zenoh session configuration (peer mode, loopback endpoints, latency knobs, a
-//!   user file verbatim) and the router;
+//! * [`config`] — Zenoh session configuration (peer mode, loopback endpoints closed by
+//!   user/password authentication, no gossip, latency knobs, a user file verbatim) and the router;
 //! * [`inbox`] — what Zenoh callbacks deliver, and the blocking / busy-polling wait on it;
 //! * [`plant_service`] — publishes description and states, runs the lockstep loop, faults;
 //! * [`controller_service`] — answers states with a [`handsim_scenario::Law`];
@@ -17,6 +17,8 @@
 //!   against;
 //! * [`stats`] — round-trip percentiles.
 
+use std::path::PathBuf;
+
 pub mod attach;
 pub mod config;
 pub mod controller_service;
@@ -27,7 +29,7 @@ pub mod services;
 pub mod stats;
 pub mod tap;
 
-pub use config::{open_router, BusConfig, Role, RouterConfig};
+pub use config::{open_router, BusConfig, Credentials, CredentialsFile, Role, RouterConfig};
 pub use inbox::WaitStrategy;
 /// Zenoh itself, for tools and tests that speak to the bus as a raw peer (impostors, observers):
 /// so that this crate stays the only one that depends on it.
@@ -40,6 +42,9 @@ pub enum BusError {
     Zenoh(String),
     #[error("zenoh config: {0}")]
     Config(String),
+    /// A loopback bus credentials file (or its directory) that cannot be used, and why.
+    #[error("bus credentials {}: {problem}", path.display())]
+    Credentials { path: PathBuf, problem: String },
     #[error("encode: {0}")]
     Encode(#[from] handsim_wire::codec::EncodeError),
     #[error("{0}")]

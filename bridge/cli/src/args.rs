@@ -4,12 +4,12 @@
 use std::path::PathBuf;
 
 use handsim_bus::plant_service::FaultPolicy;
-use handsim_bus::{BusConfig, WaitStrategy};
+use handsim_bus::{BusConfig, CredentialsFile, WaitStrategy};
 #[cfg(feature = "view")]
 use handsim_view::ViewerOptions;
 
 /// Default loopback port of the plant (Zenoh's usual one).
-pub const DEFAULT_PORT: u16 = 7447;
+pub const DEFAULT_PORT: u16 = handsim_bus::config::DEFAULT_PORT;
 
 /// The default scene rate of the Rerun view (also without the view, so that the option parses
 /// the same in a headless build).
@@ -104,6 +104,12 @@ pub struct BusArgs {
     /// TLS, access control…).
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
+    /// The loopback bus credentials file (TOML `user = "…"`, `password = "…"`, mode 0600):
+    /// the plant admits only sessions that present them. The plant creates the file if it is
+    /// absent, the others wait for it. [default: this user's file of the port,
+    /// $XDG_RUNTIME_DIR/handsim/port-P.toml or /tmp/handsim-UID/port-P.toml]
+    #[arg(long, value_name = "FILE", conflicts_with = "zenoh_config")]
+    pub credentials: Option<PathBuf>,
     /// Zenoh transport knobs for latency: `transport/unicast/lowlatency = true` and
     /// `transport/unicast/qos/enabled = false` (plant and controllers must agree).
     #[arg(long, conflicts_with = "zenoh_config")]
@@ -112,9 +118,14 @@ pub struct BusArgs {
 
 impl BusArgs {
     pub fn config(&self) -> BusConfig {
+        let credentials = match &self.credentials {
+            Some(path) => CredentialsFile::Path(path.clone()),
+            None => CredentialsFile::PortDefault(self.port),
+        };
         BusConfig {
             user_file: self.zenoh_config.clone(),
             low_latency: self.low_latency,
+            credentials,
             ..BusConfig::loopback(self.port)
         }
     }

@@ -272,6 +272,7 @@ def main(argv=None):
                          "come from [controllers.<id>] when the scenario has it)")
     ap.add_argument("--session", default="default")
     ap.add_argument("--zenoh-config", help="a Zenoh JSON5 config file used verbatim")
+    ap.add_argument("--credentials", help="the plant's bus credentials file [default: this user's file of the port, which the plant creates]")
     ap.add_argument("--start-timeout-s", type=float, default=30.0)
     ap.add_argument("--idle-timeout-s", type=float, default=None,
                     help="give up when no state arrives for this long (default: wait for ever)")
@@ -286,6 +287,7 @@ def main(argv=None):
         start_timeout_s=a.start_timeout_s,
         idle_timeout_s=a.idle_timeout_s,
         zenoh_config_file=a.zenoh_config,
+        credentials=a.credentials,
     )
     out = summary.as_dict()
     out["last_signals"] = law.signals()

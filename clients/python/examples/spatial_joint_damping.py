@@ -41,6 +41,7 @@ def main():
     ap.add_argument("--endpoint", help="a full Zenoh endpoint instead of --port")
     ap.add_argument("--id", default="controller", help="controller id (the plant waits for \"controller\")")
     ap.add_argument("--session", default="default")
+    ap.add_argument("--credentials", help="the plant's bus credentials file [default: this user's file of the port, which the plant creates]")
     ap.add_argument("--damping", type=float, default=0.02, help="joint damping d [N·m·s/rad]")
     ap.add_argument("--start-timeout-s", type=float, default=30.0)
     ap.add_argument("--idle-timeout-s", type=float, default=None)
@@ -48,7 +49,8 @@ def main():
     law = JointDamping(a.damping)
     endpoint = a.endpoint or f"tcp/127.0.0.1:{a.port}"
     summary = handsim_client.run(law, endpoint=endpoint, controller_id=a.id, session=a.session, space="spatial",
-                                 start_timeout_s=a.start_timeout_s, idle_timeout_s=a.idle_timeout_s)
+                                 start_timeout_s=a.start_timeout_s, idle_timeout_s=a.idle_timeout_s,
+                                 credentials=a.credentials)
     report = summary.as_dict()
     report["largest_quaternion_norm_error"] = law.largest_quaternion_error
     print(json.dumps(report))

@@ -20,10 +20,12 @@ def main():
     ap.add_argument("--endpoint", help="a full Zenoh endpoint instead of --port")
     ap.add_argument("--id", default="controller", help="controller id (liveliness token handsim/<s>/controllers/<id>; the plant waits for \"controller\")")
     ap.add_argument("--session", default="default")
+    ap.add_argument("--credentials", help="the plant's bus credentials file [default: this user's file of the port, which the plant creates]")
     ap.add_argument("--wait", choices=["block", "spin"], default="block")
     a = ap.parse_args()
     endpoint = a.endpoint or f"tcp/127.0.0.1:{a.port}"
-    summary = handsim_client.run(step, endpoint=endpoint, controller_id=a.id, session=a.session, wait=a.wait)
+    summary = handsim_client.run(step, endpoint=endpoint, controller_id=a.id, session=a.session, wait=a.wait,
+                                 credentials=a.credentials)
     print(json.dumps(summary.as_dict()))
     return 0 if summary.completed else 1
 

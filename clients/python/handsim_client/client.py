@@ -1,7 +1,8 @@
 """The lockstep loop over Zenoh (the Python twin of the Rust controller service).
 
 ```
-open a peer session (multicast scouting off) that connects to the plant's endpoint
+open a peer session (multicast scouting and gossip off, the bus credentials) that connects
+  to the plant's endpoint
 fetch the Description (query on handsim/<s>/description, retried) and check it
 declare: state subscriber, event subscriber, command publisher (congestion control Block)
 declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so that
@@ -21,6 +22,7 @@ from typing import Optional
 
 import zenoh
 
+from . import credentials as bus_credentials
 from .protocol import (
     ENCODING,
     SCHEMA_VERSION,
@@ -101,23 +103,36 @@ class Summary:
         }
 
 
-def zenoh_config(endpoint=DEFAULT_ENDPOINT, low_latency=False, link_lease_ms=None, config_file=None):
+def zenoh_config(endpoint=DEFAULT_ENDPOINT, low_latency=False, link_lease_ms=None, config_file=None,
+                 credentials=None):
     """The Zenoh config of a controller session, as ``bus::config`` builds it for
-    ``Role::Controller``: peer mode, multicast scouting off, listen nowhere, connect to
-    ``endpoint`` (retrying quickly for up to 10 s, then fail). ``low_latency`` must match the
-    plant's. A ``config_file`` (JSON5) is used verbatim instead of all of this."""
+    ``Role::Controller``: peer mode, multicast scouting and gossip off, listen nowhere, connect
+    to ``endpoint`` (retrying quickly for up to 10 s, then fail) with the user and password of
+    the ``credentials`` file (default: this user's file of a loopback endpoint's port; see
+    :mod:`handsim_client.credentials`). ``low_latency`` must match the plant's. A
+    ``config_file`` (JSON5) is used verbatim instead of all of this."""
     if config_file is not None:
         return zenoh.Config.from_file(str(config_file))
     c = zenoh.Config()
     settings = [
         ("mode", '"peer"'),
         ("scouting/multicast/enabled", "false"),
+        # Gossip would connect this session to any listener a peer tells of: a stranger's.
+        ("scouting/gossip/enabled", "false"),
         ("listen/endpoints", "[]"),
         ("connect/endpoints", json.dumps([endpoint])),
         ("connect/timeout_ms", "10000"),
         ("connect/exit_on_failure", "true"),
         ("connect/retry", "{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }"),
     ]
+    path = credentials if credentials is not None else bus_credentials.default_path(endpoint)
+    if path is not None:
+        try:
+            user, password = bus_credentials.load(path)
+        except bus_credentials.CredentialsError as e:
+            raise HandsimError(str(e)) from None
+        settings += [("transport/auth/usrpwd/user", json.dumps(user)),
+                     ("transport/auth/usrpwd/password", json.dumps(password))]
     if low_latency:
         settings += [("transport/unicast/lowlatency", "true"), ("transport/unicast/qos/enabled", "false")]
     if link_lease_ms is not None:
@@ -184,6 +199,7 @@ def run(
     low_latency=False,
     link_lease_ms=None,
     zenoh_config_file=None,
+    credentials=None,
     express=True,
     signals=None,
 ):
@@ -204,6 +220,10 @@ def run(
     ``joint_count`` and ``space`` (``"planar"`` or ``"spatial"``), when given, are checked
     against the plant's description before anything starts.
 
+    ``credentials``: the plant's bus credentials file (``handsim plant --credentials FILE``, or
+    the path it prints); default: this user's file of the endpoint's loopback port, which the
+    plant creates (see :mod:`handsim_client.credentials`).
+
     An exception from ``step`` (or Ctrl-C) ends the run: the liveliness token is withdrawn,
     the session closed (the plant sees ``controller_left``) and the exception propagates.
     """
@@ -218,7 +238,7 @@ def run(
     if signals is None and callable(getattr(step, "signals", None)):
         signals = step.signals
 
-    conf = zenoh_config(endpoint, low_latency, link_lease_ms, zenoh_config_file)
+    conf = zenoh_config(endpoint, low_latency, link_lease_ms, zenoh_config_file, credentials)
     try:
         z = zenoh.open(conf)
     except Exception as e:

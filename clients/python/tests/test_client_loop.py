@@ -27,17 +27,26 @@ def free_port():
 
 
 class FakePlant:
-    """Listens on tcp/127.0.0.1:PORT; answers description queries; publishes states; collects commands."""
+    """Listens on tcp/127.0.0.1:PORT; answers description queries; publishes states; collects commands.
+    Admits the user of the port's default credentials file, which it writes as the Rust plant does."""
 
     def __init__(self, joint_count=2):
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.credentials = handsim_client.credentials.port_credentials_path(self.port)
+        self.credentials.parent.mkdir(mode=0o700, exist_ok=True)
+        dictionary = self.credentials.with_suffix(".dictionary")
+        for path, text in [(self.credentials, 'user = "fake"\npassword = "secret"\n'), (dictionary, "fake:secret\n")]:
+            with open(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600), "w") as f:
+                f.write(text)
         c = zenoh.Config()
         c.insert_json5("mode", '"peer"')
         c.insert_json5("scouting/multicast/enabled", "false")
         c.insert_json5("listen/endpoints", f'["{self.endpoint}"]')
         c.insert_json5("connect/endpoints", "[]")
+        c.insert_json5("transport/auth/usrpwd/dictionary_file", f'"{dictionary}"')
         self.z = zenoh.open(c)
+        dictionary.unlink()
         self.n = joint_count
         self.description = msgpack.packb({
             "schema_version": handsim_client.protocol.SCHEMA_VERSION, "session": S, "scenario": "fake", "control_period_ns": 1000000,
@@ -73,6 +82,7 @@ class FakePlant:
 
     def close(self):
         self.z.close()
+        self.credentials.unlink()
 
 
 class ClientThread(threading.Thread):

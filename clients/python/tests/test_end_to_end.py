@@ -98,12 +98,19 @@ class RustPlantPythonController(unittest.TestCase):
         self.procs.close()
         self.tmp.cleanup()
 
+    def credentials(self, port):
+        """The bus credentials file of the plant on ``port``: the plant creates it, every
+        controller is handed its path."""
+        return os.path.join(self.tmp.name, f"bus-{port}.toml")
+
     def plant(self, scenario, port, out):
         return self.procs.start([HANDSIM, "plant", scenario, "--port", str(port), "--out", out, "--quiet",
-                                 "--start-timeout-s", "60", "--on-fault", "abort"])
+                                 "--start-timeout-s", "60", "--on-fault", "abort",
+                                 "--credentials", self.credentials(port)])
 
     def python(self, scenario, port, cid):
         return self.procs.start([sys.executable, EXAMPLE, scenario, "--port", str(port), "--id", cid,
+                                 "--credentials", self.credentials(port),
                                  "--start-timeout-s", "60", "--idle-timeout-s", "60"], env=python_env())
 
     def check_python(self, p):
@@ -151,7 +158,7 @@ class RustPlantPythonController(unittest.TestCase):
         out = os.path.join(self.tmp.name, "swap")
         plant = self.plant(scenario, port, out)
         rust = self.procs.start([HANDSIM, "controller", "--scenario", scenario, "--id", "controller",
-                                 "--port", str(port)])
+                                 "--port", str(port), "--credentials", self.credentials(port)])
         py = self.python(scenario, port, "orientation")
         s = self.check_python(py)
         summary = self.check_plant(plant, out)
@@ -170,9 +177,25 @@ class RustPlantPythonController(unittest.TestCase):
         with open(os.path.join(out, "trajectory.csv"), "rb") as a, open(os.path.join(ref, "trajectory.csv"), "rb") as b:
             self.assertTrue(a.read() == b.read(), "co-simulated trajectory differs from handsim sim")
 
+    def test_a_python_controller_with_wrong_credentials_is_refused(self):
+        scenario = "scenarios/paper000-fig08-09-orientation-paper-rolling.toml"
+        port = free_port()
+        plant = self.plant(scenario, port, os.path.join(self.tmp.name, "refused"))
+        wrong = os.path.join(self.tmp.name, "wrong.toml")
+        with open(os.open(wrong, os.O_WRONLY | os.O_CREAT, 0o600), "w", encoding="utf-8") as f:
+            f.write('user = "handsim-guess"\npassword = "guess"\n')
+        py = self.procs.start([sys.executable, EXAMPLE, scenario, "--port", str(port), "--credentials", wrong,
+                               "--start-timeout-s", "5"], env=python_env())
+        code, out, err = self.procs.finish(py)
+        self.assertNotEqual(code, 0, f"a controller with wrong credentials ran:\n{out}")
+        self.assertIn("cannot open a Zenoh session", err)
+        # The plant is still waiting for its controller, untouched.
+        self.assertIsNone(plant.poll())
+
     def spatial_python(self, port, damping):
         example = os.path.join(CLIENT, "examples", "spatial_joint_damping.py")
         return self.procs.start([sys.executable, example, "--port", str(port), "--damping", str(damping),
+                                 "--credentials", self.credentials(port),
                                  "--start-timeout-s", "60", "--idle-timeout-s", "60"], env=python_env())
 
     def test_a_python_controller_drives_the_3d_plant(self):

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use handsim_bus::services::{self, PlantRunOptions};
+use handsim_bus::Credentials;
 use handsim_log::LogHeader;
 use handsim_run::RunResult;
 use handsim_scenario::{KindVisitor, PlantKind, Scenario};
@@ -59,6 +60,18 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         Err(exit) => return Ok(exit),
     };
     let out_dir = out_dir(args.out, &scenario);
+    if args.bus.zenoh_config.is_none() && args.bus.credentials.is_none() {
+        // This user's file of the port: created now if absent, so that its path can be handed
+        // to controllers that do not find it by the port (another user's, a container's).
+        let path = options.bus.credentials.path()?;
+        Credentials::load_or_create(&path)?;
+        if !args.quiet {
+            eprintln!(
+                "bus credentials: {} (pass it with --credentials to controllers)",
+                path.display()
+            );
+        }
+    }
     let options = PlantRunOptions {
         out_dir: Some(out_dir.clone()),
         ..options

@@ -1,10 +1,12 @@
 //! `handsim run`: the plant and one controller per scenario controller as separate processes
 //! of this executable, on a free loopback port.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
+
+use handsim_bus::Credentials;
 
 use super::{load, out_dir};
 use crate::args::{LockstepArgs, ObserveArgs};
@@ -21,7 +23,9 @@ const RUN_PAUSE_TIMEOUT_S: f64 = 20.0;
 /// Same outputs, summary and exit status as `sim`, plus the lockstep figures; the
 /// trajectory is the one of `sim`, bit for bit. The lockstep options are passed to the
 /// plant process (--wait also to the controllers); the pause timeout defaults to 20 s here,
-/// so a crashed controller ends the run. Children are killed if anything fails.
+/// so a crashed controller ends the run. Children are killed if anything fails. The bus
+/// admits only the run's processes: new random credentials in DIR/bus-credentials.toml (mode
+/// 0600), passed to the children as that file's path: never on a command line.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scenario file (TOML).
@@ -49,12 +53,21 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         Err(exit) => return Ok(exit),
     };
     let out_dir = out_dir(args.out, &scenario);
+    let credentials = write_credentials(&out_dir)?;
     let exe = std::env::current_exe().context("locating the handsim executable")?;
     let port = free_port()?.to_string();
     let session = format!("run{}", std::process::id());
     let wait = args.lockstep.wait;
     let path = args.scenario.display().to_string();
-    let bus = ["--session", &session, "--port", &port].map(String::from);
+    let bus = [
+        "--session",
+        &session,
+        "--port",
+        &port,
+        "--credentials",
+        &credentials.display().to_string(),
+    ]
+    .map(String::from);
     let latency: Vec<String> = args
         .low_latency
         .then(|| "--low-latency".to_string())
@@ -111,4 +124,12 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             Exit::Error
         }
     })
+}
+
+/// New random credentials for this run's bus in `out_dir/bus-credentials.toml` (mode 0600) ⇒ its path.
+fn write_credentials(out_dir: &Path) -> anyhow::Result<PathBuf> {
+    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    let path = out_dir.join("bus-credentials.toml");
+    Credentials::generate()?.write(&path)?;
+    Ok(path)
 }
