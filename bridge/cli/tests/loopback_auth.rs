@@ -35,7 +35,7 @@ const JOINTS: usize = 8;
 
 /// A raw peer session config: connect to `connect` (without waiting for it), listen on
 /// `listen`, gossip and multicast scouting as Zenoh has them by default (on), and `usrpwd`
-/// if given.
+/// if given (which the listener then also admits).
 fn stranger_config(connect: u16, listen: Option<u16>, usrpwd: Option<(&str, &str)>) -> zenoh::Config {
     let mut c = zenoh::Config::default();
     let mut set = |key: &str, value: String| c.insert_json5(key, &value).unwrap();
@@ -51,6 +51,16 @@ fn stranger_config(connect: u16, listen: Option<u16>, usrpwd: Option<(&str, &str
     if let Some((user, password)) = usrpwd {
         set("transport/auth/usrpwd/user", format!("{user:?}"));
         set("transport/auth/usrpwd/password", format!("{password:?}"));
+        // Zenoh reads the dictionary while opening: a file per config, left in cargo's test dir.
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let n = N.fetch_add(1, Ordering::Relaxed);
+        let dictionary =
+            PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("auth-dictionary-{}-{n}", std::process::id()));
+        std::fs::write(&dictionary, format!("{user}:{password}\n")).unwrap();
+        set(
+            "transport/auth/usrpwd/dictionary_file",
+            format!("{:?}", dictionary.display().to_string()),
+        );
     }
     set("connect/timeout_ms", "1000".into());
     c
@@ -188,7 +198,9 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
         .wait()
         .unwrap();
     // A process of this user that read the credentials: admitted by the plant, it tells of its
-    // own listener by gossip, which the controller would follow if the plant relayed it.
+    // own listener (which admits the same user) by gossip, which the controller would follow
+    // if the plant relayed it. (The stranger's listener would be refused anyway: a session
+    // with credentials does not complete a handshake with a listener that asks none.)
     let insider = zenoh::open(stranger_config(
         port,
         Some(free_port()),
