@@ -10,6 +10,7 @@
 //! | `handsim/<s>/control/active` | anyone (swap requests) | [`ActivateRequest`](crate::ActivateRequest) |
 //! | `handsim/<s>/controllers/<id>` | controllers (liveliness tokens) | none |
 //! | `handsim/<s>/plant` | the plant (liveliness token: its disappearance tells controllers and recorders the plant is gone) | none |
+//! | `handsim/<s>/intrusion/state` | nobody: where the plant's recorder logs what it heard on the state key that is not a state of the plant's instance | any bytes |
 //!
 //! Session names and controller ids are single key chunks: see [`is_valid_name`].
 
@@ -27,6 +28,7 @@ pub const GROUND_TRUTH_SPATIAL: &str = "ground_truth_spatial";
 pub const CONTROL_ACTIVE: &str = "control/active";
 pub const CONTROLLERS: &str = "controllers";
 pub const PLANT: &str = "plant";
+pub const INTRUSION: &str = "intrusion";
 
 fn key(session: &str, suffix: &str) -> String {
     format!("{ROOT}/{session}/{suffix}")
@@ -83,6 +85,15 @@ pub fn controller_tokens(session: &str) -> String {
 pub fn plant_token(session: &str) -> String {
     key(session, PLANT)
 }
+/// `intrusion/<suffix>`: the suffix under which a recorder logs apart what another peer published
+/// on the plant's key `suffix`.
+pub fn intrusion_suffix(suffix: &str) -> String {
+    format!("{INTRUSION}/{suffix}")
+}
+/// `handsim/<s>/intrusion/<suffix>` (see [`intrusion_suffix`]).
+pub fn intrusion(session: &str, suffix: &str) -> String {
+    key(session, &intrusion_suffix(suffix))
+}
 /// `handsim/<s>/**`: everything of a session (recorders).
 pub fn everything(session: &str) -> String {
     key(session, "**")
@@ -126,6 +137,7 @@ mod tests {
         assert_eq!(controller_token("s1", "pd"), "handsim/s1/controllers/pd");
         assert_eq!(controller_tokens("s1"), "handsim/s1/controllers/*");
         assert_eq!(everything("s1"), "handsim/s1/**");
+        assert_eq!(intrusion("s1", STATE), "handsim/s1/intrusion/state");
     }
 
     #[test]

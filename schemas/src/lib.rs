@@ -29,6 +29,14 @@
 //! A controller fills [`Command::instance`] with an id of its process, so that the plant can
 //! reject a second process that claims the same controller id ([`RejectReason::DuplicateId`]).
 //!
+//! Identities: the plant chooses a random [`Description::instance`] per run and stamps it on
+//! every [`State`]; a controller answers only states of the instance of the description it
+//! fetched, each `k` at most once and in increasing order (other states on the key are
+//! ignored and counted). A controller that sees [`Event::CommandRejected`] for its own
+//! `controller_id` and `instance` with reason `duplicate_id` (another process drives its id),
+//! `wrong_length` or `non_finite` (its answers can never be applied) stops with an error;
+//! `wrong_step` and `not_active` (a late answer after a fault policy moved on) are counted.
+//!
 //! Topology: in the default peer configuration the plant listens and every controller or
 //! tool connects to it; peers do not forward each other's declarations, so a tool sees the
 //! plant's messages (state, events, ground truth) but not the controllers' liveliness
@@ -43,8 +51,9 @@ pub use messages::*;
 /// Version of the message schemas; bumped on any incompatible change (2: fields renamed to
 /// carry their units — `tip_center_in_world_m`, `contact_point_in_world_m`, `eta_rad`,
 /// `velocity_max_m_or_rad_per_s`; 3: contact modes, friction work, link contacts; 4: a tip's
-/// `finger_clearance_m` and `finger_force_n`).
-pub const SCHEMA_VERSION: u32 = 4;
+/// `finger_clearance_m` and `finger_force_n`; 5: the plant's `instance` in the description and every
+/// state, the rejected command's `instance` in `command_rejected`).
+pub const SCHEMA_VERSION: u32 = 5;
 
 /// Zenoh encoding of every payload.
 pub const ENCODING: &str = "application/msgpack";

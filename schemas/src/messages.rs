@@ -30,6 +30,10 @@ pub struct Description {
     /// planar-only plants without this field read `planar`.
     #[serde(default)]
     pub space: Space,
+    /// An id the plant chooses at random for each run, carried by every [`State`] it
+    /// publishes: a controller acts only on states of the instance of the description it
+    /// fetched, so that states another peer publishes on the key are ignored.
+    pub instance: String,
 }
 
 /// The space a plant lives in: it says which object fields [`State`] fills and which
@@ -125,6 +129,8 @@ pub struct State {
     /// (and missing in what older planar plants publish).
     #[serde(default)]
     pub object_3d: Option<ObjectState3d>,
+    /// [`Description::instance`] of the plant that published this state.
+    pub instance: String,
 }
 
 /// The motion of a 3-D object in the world frame; a part is `nil` without its sensor.
@@ -251,10 +257,13 @@ pub enum Event {
         k: u64,
         waited_ns: u64,
     },
-    /// A command was dropped; `k` is the step the plant was waiting on. `controller_id` is
-    /// `nil` when the payload could not be decoded.
+    /// A command was dropped; `k` is the step the plant was waiting on. `controller_id` and
+    /// `instance` are the command's (`nil` when the payload could not be decoded, or the
+    /// command had no instance): a controller recognises the rejection of its own commands by
+    /// both.
     CommandRejected {
         controller_id: Option<String>,
+        instance: Option<String>,
         k: u64,
         reason: RejectReason,
     },
@@ -302,6 +311,20 @@ pub enum RejectReason {
     NotActive { active: String },
     /// Another process (another `Command::instance`) claims the active controller's id.
     DuplicateId,
+}
+
+impl RejectReason {
+    /// Its tag on the wire (`duplicate_id`, …): how summaries count and messages name it.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            RejectReason::Undecodable { .. } => "undecodable",
+            RejectReason::WrongStep { .. } => "wrong_step",
+            RejectReason::WrongLength { .. } => "wrong_length",
+            RejectReason::NonFinite { .. } => "non_finite",
+            RejectReason::NotActive { .. } => "not_active",
+            RejectReason::DuplicateId => "duplicate_id",
+        }
+    }
 }
 
 /// Why a run ended.

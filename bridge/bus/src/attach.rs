@@ -55,7 +55,9 @@ impl Attachment {
         scenario: Option<&str>,
         sinks: SinkFactory<'_>,
     ) -> Result<Self, ServiceError> {
-        let description = controller_service::fetch_description(&session, session_name, Duration::from_secs(10))?;
+        let fits = controller_service::check_schema_version;
+        let description =
+            controller_service::fetch_description(&session, session_name, Duration::from_secs(10), &fits)?.description;
         if let Some(name) = scenario.filter(|name| *name != description.scenario) {
             return Err(ServiceError::Spec(format!(
                 "the plant of session {session_name:?} runs scenario {:?}, not {name:?}",
@@ -95,7 +97,7 @@ impl Attachment {
             .wait()
             .map_err(BusError::zenoh)?;
         let sinks = sinks(&description).map_err(ServiceError::Sink)?;
-        let tap = BusTap::start(&session, session_name, sinks.sinks)?;
+        let tap = BusTap::start(&session, session_name, Some(description.instance.clone()), sinks.sinks)?;
         Ok(Self {
             session,
             session_name: session_name.into(),

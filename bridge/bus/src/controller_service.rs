@@ -1,24 +1,40 @@
 //! The controller service: answers the plant's states with a [`Law`] of any plant kind.
 //!
 //! ```text
-//! fetch the Description (query on handsim/<s>/description, retried) and check it
+//! fetch the Description (query on handsim/<s>/description, every reply read, retried):
+//!   the first that decodes, names this session, has an instance and fits the law is the plant's
 //! declare: state subscriber, event subscriber, command publisher (Block)
 //! declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so
 //!   that the plant, which waits for the token, never publishes a state nobody receives)
-//! for each State: if state.active_controller == id → (reset on takeover) → step → Command k
+//! for each State of the plant's instance, in k order:
+//!   if state.active_controller == id → (reset on takeover) → step → Command k
 //! on Event::RunFinished: undeclare the token and return
+//! on Event::CommandRejected of its own id and instance: fatal reasons end the run (below)
 //! on the plant's liveliness token disappearing (handsim/<s>/plant): BusError::PlantGone
 //! ```
 //! States addressed to another controller are only counted (standby): this controller is
 //! ready to take over at a step boundary (swap, or a pause resumed by a swap request).
+//!
+//! What it ignores (and counts in [`ControllerSummary`]): states of another instance than the
+//! description's (another peer publishing on the state key), and states whose `k` is below
+//! the highest it saw or one it already answered (replayed or reordered). The plant never
+//! publishes those: its `k` only grows, and a state is re-published at the same `k` only to
+//! hand it to another controller.
+//!
+//! Rejections of its own commands (`command_rejected` with its id and its instance):
+//! `duplicate_id` (another process has bound its id: none of its commands will be applied),
+//! `wrong_length` and `non_finite` (its law's answers cannot be applied) end the run with
+//! [`BusError::Rejected`]; `wrong_step` and `not_active` (a late answer after a fault policy
+//! moved on) are counted, and it stays on standby.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use handsim_scenario::Law;
-use handsim_schemas::{keys, Command, Description, Event, FinishReason, Space, State, SCHEMA_VERSION};
+use handsim_schemas::{keys, Command, Description, Event, FinishReason, RejectReason, Space, State, SCHEMA_VERSION};
 use handsim_wire::codec::{decode, encode, ENCODING};
 use zenoh::qos::CongestionControl;
+use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::{Session, Wait};
 
 use crate::inbox::{Inbox, WaitStrategy};
@@ -67,52 +83,147 @@ pub struct ControllerSummary {
     /// States addressed to another controller.
     pub standby_states: u64,
     pub undecodable_states: u64,
+    /// States of another instance than the plant's (ignored).
+    pub foreign_states: u64,
+    /// States of the plant's instance with a `k` already answered or below the highest seen
+    /// (ignored).
+    pub stale_states: u64,
+    /// Rejections of its own commands that did not end the run (`wrong_step`, `not_active`).
+    pub rejected: u64,
+    /// Description replies skipped before the plant's, each named with why.
+    pub skipped_descriptions: Vec<String>,
     /// How the run ended, when the plant said so.
     pub finished: Option<FinishReason>,
+}
+
+impl ControllerSummary {
+    /// What was ignored, for a report line (empty when nothing was).
+    pub fn ignored(&self) -> String {
+        let counts = [
+            (self.foreign_states, "states of another instance"),
+            (self.stale_states, "stale or reordered states"),
+            (self.undecodable_states, "undecodable states"),
+            (self.rejected, "rejected late answers"),
+        ];
+        counts
+            .iter()
+            .filter(|(n, _)| *n > 0)
+            .map(|(n, what)| format!("{n} {what}"))
+            .chain(
+                self.skipped_descriptions
+                    .iter()
+                    .map(|s| format!("skipped description reply: {s}")),
+            )
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
 }
 
 enum Input {
     /// Boxed: a state is large beside the other inputs.
     State(Result<Box<State>, String>),
     Finished(FinishReason),
+    /// One of its own commands was rejected (the step the plant waited on, why).
+    Rejected(u64, RejectReason),
     /// The plant's liveliness token disappeared.
     PlantGone,
 }
 
-/// Queries the plant's description, retrying until `timeout`.
-pub fn fetch_description(session: &Session, session_name: &str, timeout: Duration) -> Result<Description, BusError> {
+/// Whether the rejection of its own command ends a controller's run: its commands will never
+/// be applied (another process drives its id, or its law's answers are malformed).
+pub fn is_fatal(reason: &RejectReason) -> bool {
+    matches!(
+        reason,
+        RejectReason::DuplicateId | RejectReason::WrongLength { .. } | RejectReason::NonFinite { .. }
+    )
+}
+
+/// The plant's description and the replies skipped before it.
+#[derive(Debug, Clone)]
+pub struct FetchedDescription {
+    pub description: Description,
+    /// Each skipped reply, named with why (undecodable, another session, no instance, does not
+    /// fit).
+    pub skipped: Vec<String>,
+}
+
+/// Queries the plant's description, retrying until `timeout`. Every reply is read: one that
+/// does not decode, names another session, has no instance or does not pass `fits` is skipped
+/// (another peer may answer on the key too), and the first valid one is the plant's. Without
+/// one by `timeout`, the error names what was received.
+pub fn fetch_description(
+    session: &Session,
+    session_name: &str,
+    timeout: Duration,
+    fits: &dyn Fn(&Description) -> Result<(), BusError>,
+) -> Result<FetchedDescription, BusError> {
     let give_up = Instant::now() + timeout;
     let key = keys::description(session_name);
+    let mut skipped = Vec::new();
     loop {
+        // Every queryable, every reply: by default Zenoh asks only the best-matching one and
+        // keeps one reply per key, which may be another peer's rather than the plant's.
         let replies = session
             .get(&key)
+            .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
             .timeout(Duration::from_millis(500))
             .wait()
             .map_err(BusError::zenoh)?;
         while let Ok(reply) = replies.recv() {
-            if let Ok(sample) = reply.result() {
-                let description: Description = decode(&sample.payload().to_bytes())
-                    .map_err(|e| BusError::Protocol(format!("undecodable description: {e}")))?;
-                return Ok(description);
+            let Ok(sample) = reply.result() else {
+                skipped.push("an error reply".to_string());
+                continue;
+            };
+            match judge_description(&sample.payload().to_bytes(), session_name, fits) {
+                Ok(description) => return Ok(FetchedDescription { description, skipped }),
+                Err(why) => skipped.push(why),
             }
         }
         if Instant::now() >= give_up {
+            let received = match skipped.len() {
+                0 => "no reply".to_string(),
+                n => format!("{n} invalid replies: {}", skipped.join("; ")),
+            };
             return Err(BusError::Timeout(format!(
-                "no plant answered on {key} within {timeout:?}"
+                "no valid plant description on {key} within {timeout:?} ({received})"
             )));
         }
         std::thread::sleep(Duration::from_millis(20));
     }
 }
 
-/// Checks a description against what this controller was built for.
-pub fn check_description(description: &Description, space: Space, joint_count: usize) -> Result<(), BusError> {
+/// A description reply ⇒ the plant's description, or why it is not.
+fn judge_description(
+    bytes: &[u8],
+    session_name: &str,
+    fits: &dyn Fn(&Description) -> Result<(), BusError>,
+) -> Result<Description, String> {
+    let description: Description = decode(bytes).map_err(|e| format!("undecodable ({} bytes: {e})", bytes.len()))?;
+    if description.session != session_name {
+        return Err(format!("of session {:?}, not {session_name:?}", description.session));
+    }
+    if description.instance.is_empty() {
+        return Err(format!("scenario {:?} without an instance", description.scenario));
+    }
+    fits(&description).map_err(|e| format!("instance {:?} does not fit: {e}", description.instance))?;
+    Ok(description)
+}
+
+/// The schema version a client speaks.
+pub fn check_schema_version(description: &Description) -> Result<(), BusError> {
     if description.schema_version != SCHEMA_VERSION {
         return Err(BusError::Protocol(format!(
-            "plant speaks schema version {}, this controller {}",
+            "plant speaks schema version {}, this client {}",
             description.schema_version, SCHEMA_VERSION
         )));
     }
+    Ok(())
+}
+
+/// Checks a description against what this controller was built for.
+pub fn check_description(description: &Description, space: Space, joint_count: usize) -> Result<(), BusError> {
+    check_schema_version(description)?;
     if description.space != space {
         return Err(BusError::Protocol(format!(
             "the plant is {:?}, this controller is built for a {space:?} plant",
@@ -142,8 +253,10 @@ pub fn run(
         )));
     }
     let s = &options.session;
-    let description = fetch_description(session, s, options.start_timeout)?;
-    check_description(&description, law.space(), joint_count)?;
+    let space = law.space();
+    let fits = move |d: &Description| check_description(d, space, joint_count);
+    let FetchedDescription { description, skipped } = fetch_description(session, s, options.start_timeout, &fits)?;
+    let instance = session.zid().to_string();
 
     let inbox = Arc::new(Inbox::new(options.wait));
     let _state_sub = {
@@ -156,12 +269,18 @@ pub fn run(
     };
     let _event_sub = {
         let inbox = inbox.clone();
+        let (id, instance) = (options.id.clone(), instance.clone());
         session
             .declare_subscriber(keys::event(s))
-            .callback(move |sample| {
-                if let Ok(Event::RunFinished { reason, .. }) = decode::<Event>(&sample.payload().to_bytes()) {
-                    inbox.push(Input::Finished(reason));
-                }
+            .callback(move |sample| match decode::<Event>(&sample.payload().to_bytes()) {
+                Ok(Event::RunFinished { reason, .. }) => inbox.push(Input::Finished(reason)),
+                Ok(Event::CommandRejected {
+                    controller_id: Some(c),
+                    instance: Some(i),
+                    k,
+                    reason,
+                }) if c == id && i == instance => inbox.push(Input::Rejected(k, reason)),
+                _ => {}
             })
             .wait()
             .map_err(BusError::zenoh)?
@@ -193,13 +312,17 @@ pub fn run(
         .wait()
         .map_err(BusError::zenoh)?;
 
-    let mut summary = ControllerSummary::default();
+    let mut summary = ControllerSummary {
+        skipped_descriptions: skipped,
+        ..ControllerSummary::default()
+    };
     let mut was_active = false;
+    let mut order = StateOrder::default();
     let mut command = Command {
         k: 0,
         controller_id: options.id.clone(),
         torques_nm: vec![0.0; joint_count],
-        instance: Some(session.zid().to_string()),
+        instance: Some(instance),
         signals: Vec::new(),
     };
     let result = loop {
@@ -220,12 +343,36 @@ pub fn run(
                     "the plant of session {s:?} left without finishing the run ({last}): its process exited or was killed"
                 )));
             }
+            Input::Rejected(k, reason) if is_fatal(&reason) => {
+                let why = match &reason {
+                    RejectReason::DuplicateId => "another process has bound this controller id".to_string(),
+                    other => format!("{other:?}: this law's answers cannot be applied"),
+                };
+                break Err(BusError::Rejected(format!(
+                    "the plant rejected command {k} of controller {:?} (instance {}) as {} ({why})",
+                    options.id,
+                    command.instance.as_deref().unwrap_or_default(),
+                    reason.kind()
+                )));
+            }
+            Input::Rejected(..) => {
+                summary.rejected += 1;
+                continue;
+            }
             Input::State(Err(_)) => {
                 summary.undecodable_states += 1;
                 continue;
             }
             Input::State(Ok(state)) => state,
         };
+        if state.instance != description.instance {
+            summary.foreign_states += 1;
+            continue;
+        }
+        if !order.admit(state.k) {
+            summary.stale_states += 1;
+            continue;
+        }
         if state.active_controller != options.id {
             was_active = false;
             summary.standby_states += 1;
@@ -241,6 +388,7 @@ pub fn run(
             break Err(BusError::Law(e));
         }
         command.k = state.k;
+        order.answered(state.k);
         command_pub.put(encode(&command)?).wait().map_err(BusError::zenoh)?;
         summary.answered += 1;
         summary.first_k.get_or_insert(state.k);
@@ -248,6 +396,29 @@ pub fn run(
     };
     token.undeclare().wait().map_err(BusError::zenoh)?;
     result.map(|()| summary)
+}
+
+/// Which states of the plant's instance a controller acts on: `k` never below the highest seen
+/// and never one it already answered.
+#[derive(Debug, Default)]
+struct StateOrder {
+    highest_seen: Option<u64>,
+    last_answered: Option<u64>,
+}
+
+impl StateOrder {
+    /// Whether state `k` is in order (and, if so, notes it as seen).
+    fn admit(&mut self, k: u64) -> bool {
+        let stale = self.highest_seen.is_some_and(|h| k < h) || self.last_answered.is_some_and(|a| k <= a);
+        if !stale {
+            self.highest_seen = Some(k);
+        }
+        !stale
+    }
+
+    fn answered(&mut self, k: u64) {
+        self.last_answered = Some(k);
+    }
 }
 
 #[cfg(test)]
@@ -267,5 +438,86 @@ mod tests {
         let e = check_description(&d, Space::Planar, 7).unwrap_err();
         assert!(e.to_string().contains("the plant is Spatial"), "{e}");
         assert!(check_description(&d, Space::Spatial, 6).is_err());
+    }
+
+    fn planar_description() -> Description {
+        let mut d =
+            handsim_scenario::kind::describe_fingers([("f", 2, 0.01)].into_iter(), "s", "x", 1, Default::default());
+        d.instance = crate::plant_service::new_instance();
+        d
+    }
+
+    #[test]
+    fn description_replies_are_judged_and_the_skipped_ones_named() {
+        let fits = |d: &Description| check_description(d, Space::Planar, 2);
+        let good = planar_description();
+        assert_eq!(judge_description(&encode(&good).unwrap(), "s", &fits), Ok(good.clone()));
+        let garbage = judge_description(b"\xc1 garbage", "s", &fits).unwrap_err();
+        assert!(garbage.starts_with("undecodable (9 bytes"), "{garbage}");
+        let other = judge_description(&encode(&good).unwrap(), "t", &fits).unwrap_err();
+        assert_eq!(other, r#"of session "s", not "t""#);
+        let anonymous = Description {
+            instance: String::new(),
+            ..good.clone()
+        };
+        let why = judge_description(&encode(&anonymous).unwrap(), "s", &fits).unwrap_err();
+        assert_eq!(why, r#"scenario "x" without an instance"#);
+        let bigger = Description {
+            joint_count: 3,
+            ..good.clone()
+        };
+        let why = judge_description(&encode(&bigger).unwrap(), "s", &fits).unwrap_err();
+        assert!(why.contains("does not fit: plant has 3 joints"), "{why}");
+        assert!(why.contains(&good.instance), "{why}");
+    }
+
+    #[test]
+    fn plant_instances_are_fresh_and_hexadecimal() {
+        let (a, b) = (
+            crate::plant_service::new_instance(),
+            crate::plant_service::new_instance(),
+        );
+        assert_ne!(a, b);
+        assert!(a.len() == 32 && a.bytes().all(|c| c.is_ascii_hexdigit()), "{a}");
+    }
+
+    #[test]
+    fn states_are_taken_in_k_order_each_answered_once() {
+        let mut order = StateOrder::default();
+        assert!(order.admit(0));
+        order.answered(0);
+        assert!(!order.admit(0), "already answered");
+        assert!(order.admit(5));
+        assert!(order.admit(5), "seen, not answered: a takeover at the same k");
+        assert!(!order.admit(4), "below the highest seen");
+        order.answered(5);
+        assert!(!order.admit(5));
+        assert!(order.admit(6));
+    }
+
+    #[test]
+    fn only_rejections_that_never_clear_are_fatal() {
+        assert!(is_fatal(&RejectReason::DuplicateId));
+        assert!(is_fatal(&RejectReason::WrongLength { expected: 8, got: 7 }));
+        assert!(is_fatal(&RejectReason::NonFinite { index: 0 }));
+        assert!(!is_fatal(&RejectReason::WrongStep { expected: 5, got: 4 }));
+        assert!(!is_fatal(&RejectReason::NotActive { active: "b".into() }));
+        assert!(!is_fatal(&RejectReason::Undecodable { detail: "x".into() }));
+    }
+
+    #[test]
+    fn what_was_ignored_is_named_in_one_line() {
+        let summary = ControllerSummary {
+            foreign_states: 3,
+            stale_states: 1,
+            skipped_descriptions: vec!["undecodable (2 bytes: eof)".into()],
+            ..ControllerSummary::default()
+        };
+        assert_eq!(
+            summary.ignored(),
+            "3 states of another instance; 1 stale or reordered states; \
+             skipped description reply: undecodable (2 bytes: eof)"
+        );
+        assert_eq!(ControllerSummary::default().ignored(), "");
     }
 }

@@ -48,6 +48,10 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Law(#[from] handsim_scenario::LawError),
+    /// The plant rejected this controller's own commands for a reason that never clears
+    /// (`duplicate_id`, `wrong_length`, `non_finite`).
+    #[error("rejected: {0}")]
+    Rejected(String),
     /// The plant's liveliness token disappeared (its process exited or was killed).
     #[error("the plant is gone: {0}")]
     PlantGone(String),

@@ -31,6 +31,11 @@
 //! (`run_resumed`); `Fallback(id)` activates `id` at the same `k` if it is live (and, should
 //! it fail too, falls back to `Pause`), else behaves as `Pause`.
 //!
+//! Identity: every state carries `Description::instance`, random per run ([`new_instance`]),
+//! so that controllers tell the plant's states from those another peer publishes on the key;
+//! every `command_rejected` event names the rejected command's `controller_id` and
+//! `instance`, so that its sender recognises its own rejection.
+//!
 //! Two processes with one id: liveliness merges equal tokens (one `controller_joined`; a
 //! `controller_left` only when the last of them is gone), so the plant tells them apart by
 //! `Command::instance`: after each activation the first valid command binds its instance, and
@@ -62,6 +67,22 @@ use handsim_wire::codec::{decode, encode, ENCODING};
 use crate::inbox::{Inbox, WaitStrategy};
 use crate::stats::LatencyRecord;
 use crate::BusError;
+
+/// A fresh plant instance id (32 hex digits) for one run's [`Description::instance`]: std's
+/// hasher keys are random per process and per `RandomState`, which gives 128 random bits
+/// without a dependency; the clock is mixed in so that runs differ even if they did not.
+pub fn new_instance() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    let now_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let word = || {
+        let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+        hasher.write_u128(now_ns);
+        hasher.finish()
+    };
+    format!("{:016x}{:016x}", word(), word())
+}
 
 /// What to do when the active controller disappears or misses the deadline.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]
@@ -236,12 +257,19 @@ pub struct PlantService {
 }
 
 impl PlantService {
-    /// Declares everything on `session`. Nothing is published yet.
+    /// Declares everything on `session`. Nothing is published yet. `description.instance` is
+    /// this run's (see [`new_instance`]); every state is stamped with it.
     pub fn new(session: &Session, description: Description, options: PlantOptions) -> Result<Self, BusError> {
         if !keys::is_valid_name(&options.session) {
             return Err(BusError::Protocol(format!(
                 "invalid session name {:?}",
                 options.session
+            )));
+        }
+        if description.instance.is_empty() {
+            return Err(BusError::Protocol(format!(
+                "the description of scenario {:?} has no instance (see plant_service::new_instance)",
+                description.scenario
             )));
         }
         let s = &options.session;
@@ -466,9 +494,12 @@ impl PlantService {
         Ok(())
     }
 
-    /// Publishes State k of `plant`, addressed to `active_controller`.
+    /// Publishes State k of `plant`, addressed to `active_controller`, stamped with this run's
+    /// instance.
     fn put_state(&self, plant: &impl SimPlant, active_controller: &str) -> Result<(), BusError> {
-        self.put(&self.state_pub, &plant.state(self.options.sensors, active_controller))
+        let mut state = plant.state(self.options.sensors, active_controller);
+        state.instance.clone_from(&self.description.instance);
+        self.put(&self.state_pub, &state)
     }
 
     fn put<T: serde::Serialize>(&self, publisher: &Publisher<'static>, message: &T) -> Result<(), BusError> {
@@ -488,18 +519,14 @@ impl PlantService {
         self.publish_event(Event::ControllerActivated { controller_id: id, k })
     }
 
-    fn reject(&mut self, controller_id: Option<String>, k: u64, reason: RejectReason) -> Result<(), BusError> {
-        let kind = match &reason {
-            RejectReason::Undecodable { .. } => "undecodable",
-            RejectReason::WrongStep { .. } => "wrong_step",
-            RejectReason::WrongLength { .. } => "wrong_length",
-            RejectReason::NonFinite { .. } => "non_finite",
-            RejectReason::NotActive { .. } => "not_active",
-            RejectReason::DuplicateId => "duplicate_id",
-        };
-        *self.summary.rejected.entry(kind).or_default() += 1;
+    /// Rejects `command` (`None`: undecodable), naming its id and instance so that its sender
+    /// recognises its own rejection.
+    fn reject(&mut self, command: Option<Command>, k: u64, reason: RejectReason) -> Result<(), BusError> {
+        *self.summary.rejected.entry(reason.kind()).or_default() += 1;
+        let (controller_id, instance) = command.map_or((None, None), |c| (Some(c.controller_id), c.instance));
         self.publish_event(Event::CommandRejected {
             controller_id,
+            instance,
             k,
             reason,
         })
@@ -589,7 +616,7 @@ impl PlantService {
                         self.active_instance.get_or_insert_with(|| command.instance.clone());
                         return Ok(Ok(command));
                     }
-                    Some(reason) => self.reject(Some(command.controller_id), k, reason)?,
+                    Some(reason) => self.reject(Some(command), k, reason)?,
                 },
                 Input::Command(Err(detail)) => self.reject(None, k, RejectReason::Undecodable { detail })?,
                 other => {
@@ -630,7 +657,7 @@ impl PlantService {
             candidate = match input {
                 Input::Command(Ok(command)) => {
                     let reason = RejectReason::NotActive { active: String::new() };
-                    self.reject(Some(command.controller_id), k, reason)?;
+                    self.reject(Some(command), k, reason)?;
                     None
                 }
                 Input::Command(Err(detail)) => {
@@ -736,13 +763,13 @@ impl PlantService {
                         return Ok(Some(command));
                     }
                     Some(reason) => {
-                        self.reject(Some(command.controller_id), k, reason)?;
+                        self.reject(Some(command), k, reason)?;
                         None
                     }
                 },
                 Input::Command(Ok(command)) => {
                     let reason = RejectReason::NotActive { active: String::new() };
-                    self.reject(Some(command.controller_id), k, reason)?;
+                    self.reject(Some(command), k, reason)?;
                     None
                 }
                 Input::Command(Err(detail)) => {
@@ -810,11 +837,9 @@ impl PlantService {
             }
             if let Some(input) = self.inbox.pop(Some(next_description.min(give_up))) {
                 match input {
-                    Input::Command(Ok(command)) => self.reject(
-                        Some(command.controller_id),
-                        k,
-                        RejectReason::NotActive { active: String::new() },
-                    )?,
+                    Input::Command(Ok(command)) => {
+                        self.reject(Some(command), k, RejectReason::NotActive { active: String::new() })?
+                    }
                     Input::Command(Err(detail)) => self.reject(None, k, RejectReason::Undecodable { detail })?,
                     other => {
                         self.handle_membership(other, k)?;

@@ -110,7 +110,10 @@ pub fn run_plant<K: PlantKind>(
     sinks: SinkFactory<'_>,
 ) -> Result<RunResult, ServiceError> {
     let mut plant = scenario.build_plant()?;
-    let description = K::description(scenario, &plant, &options.session);
+    let mut description = K::description(scenario, &plant, &options.session);
+    // This run's identity, stamped on its states (chosen before the recorder starts, which
+    // logs apart the states of any other instance).
+    description.instance = crate::plant_service::new_instance();
     let scheduled: Vec<String> = scenario.schedule.iter().map(|e| e.controller.clone()).collect();
     let plant_options = PlantOptions {
         session: options.session.clone(),
@@ -142,7 +145,12 @@ pub fn run_plant<K: PlantKind>(
     // The recorder subscribes before the service declares anything, so it sees every message.
     let files = (!sinks.sinks.is_empty()).then(|| (sinks.mcap.clone(), sinks.rrd.clone()));
     let tap = match files {
-        Some(_) => Some(BusTap::start(&session, &options.session, sinks.sinks)?),
+        Some(_) => Some(BusTap::start(
+            &session,
+            &options.session,
+            Some(description.instance.clone()),
+            sinks.sinks,
+        )?),
         None => None,
     };
     let service = PlantService::new(&session, description, plant_options)?;

@@ -17,13 +17,19 @@
 //!   still drained, so a failing disk does not stall the run.
 //! * In the plant process (as `handsim plant` and `handsim run` use it) the subscriber sees the
 //!   plant's own publications and every controller's commands, external ones included.
+//! * Given the plant's instance, a message on the state key that is not a state of that instance
+//!   (another peer's, or garbage) is logged apart, under [`keys::intrusion`] of the state key,
+//!   with its exact bytes: the log's `state` channel holds the plant's states only, and what
+//!   intruded is kept for inspection.
 
 use std::sync::mpsc::{self, Receiver, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use handsim_schemas::keys;
+use handsim_wire::codec::decode;
 use handsim_wire::{unix_time_ns, BusMessage, MessageSink, SinkError, SinkReport};
+use serde::Deserialize;
 use thiserror::Error;
 use zenoh::Wait;
 
@@ -53,17 +59,20 @@ pub struct BusTap {
 
 impl BusTap {
     /// Subscribes to everything of `session_name` and starts the recorder thread feeding `sinks`.
+    /// With `plant_instance`, states of another instance are logged apart ([`Intrusions`]).
     pub fn start(
         session: &zenoh::Session,
         session_name: &str,
+        plant_instance: Option<String>,
         sinks: Vec<Box<dyn MessageSink>>,
     ) -> Result<Self, TapError> {
         let (tx, rx) = mpsc::sync_channel::<BusMessage>(TAP_QUEUE);
+        let intrusions = plant_instance.map(|instance| Intrusions::new(session_name, instance));
         let thread = std::thread::Builder::new()
             .name("handsim-recorder".into())
             .spawn(move || {
                 move_this_thread_to_the_batch_class(RECORDER_NICE);
-                record(rx, sinks)
+                record(rx, intrusions, sinks)
             })
             .map_err(|e| TapError::Zenoh(format!("cannot start the recorder thread: {e}")))?;
         let session_prefix = format!("{}/{session_name}/", keys::ROOT);
@@ -98,8 +107,54 @@ impl BusTap {
     }
 }
 
-/// The recorder thread: queue ⇒ every sink.
-fn record(rx: Receiver<BusMessage>, mut sinks: Vec<Box<dyn MessageSink>>) -> Result<SinkReport, TapError> {
+/// What marks a message on the state key as one of the plant's.
+#[derive(Deserialize)]
+struct StateInstance {
+    instance: String,
+}
+
+/// Moves what another peer publishes on the state key to a key of its own.
+struct Intrusions {
+    /// `handsim/<s>/state`.
+    state_key: String,
+    /// `handsim/<s>/intrusion/state` and its suffix.
+    intrusion_key: String,
+    intrusion_suffix: String,
+    /// The plant's instance.
+    instance: String,
+}
+
+impl Intrusions {
+    fn new(session_name: &str, instance: String) -> Self {
+        Self {
+            state_key: keys::state(session_name),
+            intrusion_key: keys::intrusion(session_name, keys::STATE),
+            intrusion_suffix: keys::intrusion_suffix(keys::STATE),
+            instance,
+        }
+    }
+
+    /// `message`, re-keyed under [`keys::intrusion`] if it is on the state key but not a state
+    /// of the plant's instance (decoded in the recorder thread: off the lockstep's path).
+    fn sort(&self, mut message: BusMessage) -> BusMessage {
+        if message.key != self.state_key {
+            return message;
+        }
+        let of_plant = decode::<StateInstance>(&message.payload).is_ok_and(|s| s.instance == self.instance);
+        if !of_plant {
+            message.key.clone_from(&self.intrusion_key);
+            message.suffix = Some(self.intrusion_suffix.clone());
+        }
+        message
+    }
+}
+
+/// The recorder thread: queue ⇒ (intrusions apart) ⇒ every sink.
+fn record(
+    rx: Receiver<BusMessage>,
+    intrusions: Option<Intrusions>,
+    mut sinks: Vec<Box<dyn MessageSink>>,
+) -> Result<SinkReport, TapError> {
     let mut first_error = None;
     // A sink that fails is dropped; the queue is drained in any case (a stuck queue would
     // stall the run).
@@ -114,7 +169,13 @@ fn record(rx: Receiver<BusMessage>, mut sinks: Vec<Box<dyn MessageSink>>) -> Res
         // Polled, not woken per message: a wake-up per sample would cost the lockstep's own
         // thread wake-ups on two cores (the queue holds seconds of samples).
         match rx.try_recv() {
-            Ok(message) => sinks.retain_mut(|sink| keep(sink.message(&message), &mut first_error)),
+            Ok(message) => {
+                let message = match &intrusions {
+                    Some(intrusions) => intrusions.sort(message),
+                    None => message,
+                };
+                sinks.retain_mut(|sink| keep(sink.message(&message), &mut first_error))
+            }
             Err(TryRecvError::Empty) => {
                 // Also while a paused run sends nothing: a log closes the chunk when it is due.
                 sinks.retain_mut(|sink| keep(sink.idle(), &mut first_error));

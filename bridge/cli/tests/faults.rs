@@ -633,12 +633,12 @@ fn rejections(summary: &serde_json::Value) -> Vec<(String, String)> {
 }
 
 /// Starts a second process with the active id once the first is bound, and waits until the
-/// plant has rejected `at_least` of its commands.
-fn start_impostor(run: &Run, at_least: u64) -> Guard {
+/// plant has rejected one of its commands.
+fn start_impostor(run: &Run) -> Guard {
     run.wait_for_step(STRIKE_AT);
     let impostor = run.controller("controller");
     let give_up = Instant::now() + Duration::from_secs(20);
-    while run.duplicates.load(Ordering::SeqCst) < at_least {
+    while run.duplicates.load(Ordering::SeqCst) < 1 {
         assert!(Instant::now() < give_up, "the impostor's commands never arrived");
         std::thread::sleep(Duration::from_millis(1));
     }
@@ -646,13 +646,16 @@ fn start_impostor(run: &Run, at_least: u64) -> Guard {
 }
 
 #[test]
-fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_its_exit_goes_unnoticed() {
+fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_told_so_and_its_exit_goes_unnoticed() {
     let mut run = Run::start("dupid", DURATION_S, &["--on-fault", "abort"]);
     let mut first = run.controller("controller");
-    let mut impostor = start_impostor(&run, 100);
-    // The impostor dies mid-run: its token merged with the first's, so nothing is seen.
-    impostor.signal("KILL");
-    impostor.wait(Duration::from_secs(5));
+    let mut impostor = start_impostor(&run);
+    // The impostor sees its own command rejected as duplicate_id and exits non-zero; its token
+    // merged with the first's, so the plant sees nothing of it.
+    assert!(
+        !impostor.wait(Duration::from_secs(10)).success(),
+        "the impostor must fail"
+    );
     let status = run.wait_plant();
     assert!(first.wait(Duration::from_secs(10)).success());
     assert!(status.code() == Some(0) || status.code() == Some(2), "{status:?}");
@@ -661,7 +664,7 @@ fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_its_exit_goe
     let rejected = summary["lockstep"]["rejected"].as_object().unwrap();
     assert_eq!(rejected.keys().collect::<Vec<_>>(), ["duplicate_id"], "{rejected:?}");
     let duplicates = rejected["duplicate_id"].as_u64().unwrap();
-    assert!(duplicates >= 100, "{duplicates}");
+    assert!(duplicates >= 1, "{duplicates}");
     let rejections = rejections(&summary);
     assert_eq!(rejections.len() as u64, duplicates);
     assert!(rejections
@@ -684,7 +687,29 @@ fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_its_exit_goe
 fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_deadline() {
     let mut run = Run::start("dupkill", DURATION_S, &["--on-fault", "abort", "--deadline-ms", "300"]);
     let mut first = run.controller("controller");
-    let _impostor = start_impostor(&run, 100);
+    run.wait_for_step(STRIKE_AT);
+    // A raw impostor (a real controller would exit on its first rejection): the id's token,
+    // and commands for it under another instance.
+    let _impostor_token = run
+        ._observer
+        .liveliness()
+        .declare_token(keys::controller_token(&run.session, "controller"))
+        .wait()
+        .unwrap();
+    let publisher = run.publisher(keys::command(&run.session));
+    let give_up = Instant::now() + Duration::from_secs(20);
+    while run.duplicates.load(Ordering::SeqCst) < 100 {
+        assert!(Instant::now() < give_up, "the impostor's commands were not rejected");
+        let command = handsim_schemas::Command {
+            k: run.seen.load(Ordering::SeqCst),
+            controller_id: "controller".into(),
+            torques_nm: vec![0.0; 8],
+            instance: Some("impostor".into()),
+            signals: Vec::new(),
+        };
+        publisher.put(encode(&command).unwrap()).wait().unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+    }
     first.signal("KILL");
     first.wait(Duration::from_secs(5));
     let status = run.wait_plant();
@@ -692,8 +717,8 @@ fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_dead
     let summary = run.summary();
     let error = summary["error"].as_str().unwrap();
     assert!(error.contains("controller controller missed the deadline"), "{error}");
-    // The impostor's token keeps the id live (no controller_left), and its answers to the
-    // last state are still rejected: the plant never switches instances by itself.
+    // The impostor's token keeps the id live (no controller_left): the plant never switches
+    // instances by itself.
     let events = events(&summary);
     assert!(!events.iter().any(|e| e.0 == "controller_left"), "{events:?}");
     let missed = events

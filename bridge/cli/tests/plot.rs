@@ -44,6 +44,7 @@ fn description(object: ObjectKind) -> Description {
         },
         sensors: Sensors::default(),
         space: handsim_schemas::Space::Planar,
+        instance: "test".into(),
     }
 }
 

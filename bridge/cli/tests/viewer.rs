@@ -93,6 +93,7 @@ fn description() -> Description {
             object_angle: false,
         },
         space: handsim_schemas::Space::Planar,
+        instance: "test".into(),
     }
 }
 

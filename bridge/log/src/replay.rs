@@ -5,7 +5,11 @@
 //! initial state; then the run is walked step by step, `k = 0, 1, …` up to the `k` of the
 //! log's `run_finished` event (the run's own account of its length, not the scenario's
 //! duration):
-//! * every `description` must equal, byte for byte, the one re-derived from the scenario;
+//! * every `description` must equal, byte for byte, the one re-derived from the scenario (with
+//!   the run's `instance`, which the plant draws at random: the first description's);
+//! * states of another `instance` than the description's, and what the plant's recorder
+//!   logged apart under `intrusion/state`, are another peer's: counted
+//!   ([`Verification::intruding_states`]), not checked;
 //! * `ground_truth` `k` (one per step) must equal the re-simulated one byte for byte (every
 //!   position, velocity, force, energy, residual, event and the command's signals), and the
 //!   plant events on `event` must be the re-simulated plant's events of each step, in order;
@@ -114,6 +118,9 @@ pub struct Verification {
     /// Plant events re-simulated and bus events checked.
     pub events_checked: u64,
     pub descriptions_checked: u64,
+    /// Messages on the state key that are not the plant's (another instance; or logged apart
+    /// by the plant's recorder), ignored.
+    pub intruding_states: u64,
     /// Steps `0..=n` matched in every message (`None`: not even step 0).
     pub verified_through: Option<u64>,
     /// The last step, as the log's `run_finished` says (`None`: it has none).
@@ -129,7 +136,7 @@ fn steps(through: Option<u64>) -> String {
 impl std::fmt::Display for Verification {
     /// The verdict in one line.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let counts = format!(
+        let mut counts = format!(
             "{} states, {} ground truths, {} steps re-simulated, {} commands, {} events, {} descriptions",
             self.states_checked,
             self.ground_truths_checked,
@@ -138,6 +145,9 @@ impl std::fmt::Display for Verification {
             self.events_checked,
             self.descriptions_checked
         );
+        if self.intruding_states > 0 {
+            counts += &format!(" ({} intruding states ignored)", self.intruding_states);
+        }
         match &self.outcome {
             Outcome::Verified => write!(f, "verified bit for bit: {counts}"),
             Outcome::Diverged(d) => write!(
@@ -227,7 +237,7 @@ impl From<ReplayError> for Stop {
 }
 
 fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>) -> Result<Verification, ReplayError> {
-    let description = K::description(scenario, &plant, &log.header.session);
+    let mut description = K::description(scenario, &plant, &log.header.session);
     let gt_suffix = keys::ground_truth_suffix(<K::Plant as SimPlant>::SPACE);
     let index = match Index::of(log, gt_suffix) {
         Ok(index) => index,
@@ -240,14 +250,17 @@ fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>)
                 commands_checked: 0,
                 events_checked: 0,
                 descriptions_checked: 0,
+                intruding_states: 0,
                 verified_through: None,
                 finished_at: None,
                 outcome: Outcome::Diverged(d),
             })
         }
     };
+    description.instance.clone_from(&index.instance);
     let mut walk = Walk {
         log,
+        instance: index.instance.clone(),
         torques: vec![0.0; plant.joint_count()],
         plant,
         sensors: scenario.sensors,
@@ -265,6 +278,7 @@ fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>)
             commands_checked: 0,
             events_checked: 0,
             descriptions_checked: 0,
+            intruding_states: index.intruding_states,
             verified_through: None,
             finished_at: index.finished.as_ref().map(|f| f.1),
             outcome: Outcome::Verified,
@@ -284,6 +298,10 @@ fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>)
 /// A log's messages by kind and step, with their indices in the log.
 struct Index {
     descriptions: Vec<usize>,
+    /// The plant's instance: the first description's.
+    instance: String,
+    /// Messages on the state key of another instance, and on `intrusion/state`.
+    intruding_states: u64,
     states: BTreeMap<u64, Vec<usize>>,
     ground_truths: BTreeMap<u64, Vec<(usize, AppliedTruth)>>,
     /// Decodable commands answering each step, in arrival order (an undecodable one was
@@ -301,6 +319,7 @@ impl Index {
     /// Ground truths on the topic of `ground_truth_suffix`. Undecodable plant messages are
     /// errors; a wrong channel encoding, or a plant message after `run_finished`, a divergence.
     fn of(log: &Log, ground_truth_suffix: &str) -> Result<Self, Stop> {
+        let intrusion_topic = log.topic(&keys::intrusion_suffix(keys::STATE));
         let (description_topic, state_topic, command_topic, event_topic, gt_topic) = (
             log.topic(keys::DESCRIPTION),
             log.topic(keys::STATE),
@@ -310,6 +329,8 @@ impl Index {
         );
         let mut index = Self {
             descriptions: Vec::new(),
+            instance: String::new(),
+            intruding_states: 0,
             states: BTreeMap::new(),
             commands: BTreeMap::new(),
             ground_truths: BTreeMap::new(),
@@ -319,11 +340,21 @@ impl Index {
         };
         let prefix = log.topic("");
         for (i, message) in log.messages.iter().enumerate() {
+            if message.topic == intrusion_topic {
+                index.intruding_states += 1;
+                continue;
+            }
             let Some(name) = message.topic.strip_prefix(&prefix).and_then(message_of_key) else {
                 continue;
             };
             check_channel(i, message, name)?;
             let topic = &message.topic;
+            // Another peer's state (a recorder elsewhere logs all it hears); one of the plant's
+            // instance is the plant's, checked (and malformed, an error) below.
+            if *topic == state_topic && !index.of_plant_instance(&message.data) {
+                index.intruding_states += 1;
+                continue;
+            }
             let of_plant = [&description_topic, &state_topic, &event_topic, &gt_topic].contains(&topic);
             if let (true, Some((_, k, _))) = (of_plant, &index.finished) {
                 return Err(Stop::Diverged(Divergence {
@@ -334,7 +365,10 @@ impl Index {
                 }));
             }
             if *topic == description_topic {
-                decode_at::<Description>(message, i)?;
+                let description = decode_at::<Description>(message, i)?;
+                if index.descriptions.is_empty() {
+                    index.instance = description.instance;
+                }
                 index.descriptions.push(i);
             } else if *topic == state_topic {
                 let state: State = decode_at(message, i)?;
@@ -357,6 +391,19 @@ impl Index {
             }
         }
         Ok(index)
+    }
+}
+
+/// What tells the plant's states from another peer's.
+#[derive(serde::Deserialize)]
+struct StateInstance {
+    instance: String,
+}
+
+impl Index {
+    /// Whether the state payload `data` carries the plant's instance.
+    fn of_plant_instance(&self, data: &[u8]) -> bool {
+        decode::<StateInstance>(data).is_ok_and(|s| s.instance == self.instance)
     }
 }
 
@@ -418,6 +465,8 @@ impl StepPlan {
 /// The walk through the run, step by step.
 struct Walk<'a, P: SimPlant> {
     log: &'a Log,
+    /// The plant's instance, stamped on every state it published.
+    instance: String,
     index: Index,
     plant: P,
     sensors: handsim_schemas::Sensors,
@@ -649,7 +698,8 @@ impl<P: SimPlant> Walk<'_, P> {
                 );
                 return Err(self.missing(keys::STATE, k, detail));
             };
-            let expected = self.plant.state(self.sensors, addressed);
+            let mut expected = self.plant.state(self.sensors, addressed);
+            expected.instance.clone_from(&self.instance);
             self.expect("state", &expected, index, k)?;
             self.result.states_checked += 1;
         }

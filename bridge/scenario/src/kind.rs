@@ -271,5 +271,7 @@ pub fn describe_fingers<'a>(
         object_geometry: ObjectGeometry::default(),
         sensors,
         space: Space::Planar,
+        // Chosen per run by the plant service (the in-process run and replays need none).
+        instance: String::new(),
     }
 }

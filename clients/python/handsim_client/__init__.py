@@ -32,7 +32,7 @@ from .protocol import (
     validate_signals,
     validate_torques,
 )
-from .client import DEFAULT_ENDPOINT, HandsimError, PlantGone, RunTimeout, Summary, run, zenoh_config
+from .client import DEFAULT_ENDPOINT, HandsimError, PlantGone, Rejected, RunTimeout, Summary, run, zenoh_config
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -44,6 +44,7 @@ __all__ = [
     "Summary",
     "RunTimeout",
     "PlantGone",
+    "Rejected",
     "DEFAULT_ENDPOINT",
     "decode_description",
     "decode_event",

@@ -2,15 +2,22 @@
 
 ```
 open a peer session (multicast scouting off) that connects to the plant's endpoint
-fetch the Description (query on handsim/<s>/description, retried) and check it
+fetch the Description (query on handsim/<s>/description, every reply read, retried): the
+  first that decodes, names this session, has an instance and fits is the plant's
 declare: state subscriber, event subscriber, command publisher (congestion control Block)
 declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so that
   the plant, which waits for the token, never publishes a state nobody receives)
-for each State: if state.active_controller == id → (reset on takeover) → step → Command k
+for each State of the plant's instance, in k order:
+  if state.active_controller == id → (reset on takeover) → step → Command k
+on command_rejected of its own id and instance: duplicate_id, wrong_length, non_finite raise
+  Rejected; wrong_step, not_active are counted
 on run_finished: undeclare the token, close the session, return a Summary
 ```
 States addressed to another controller are only counted (standby): this controller is ready
-to take over at a step boundary.
+to take over at a step boundary. States of another instance (another peer publishing on the
+state key) and states with a ``k`` below the highest seen or already answered are ignored and
+counted. Without the description (``fetch_description_first=False``) the plant's instance is
+the one of the first state.
 """
 
 import json
@@ -24,13 +31,16 @@ import zenoh
 from .protocol import (
     ENCODING,
     SCHEMA_VERSION,
+    FATAL_REJECTIONS,
     ProtocolError,
+    StateOrder,
     decode_description,
     decode_event,
     decode_state,
     encode_command,
     is_valid_name,
     keys,
+    rejection_of,
     validate_signals,
     validate_torques,
 )
@@ -45,6 +55,11 @@ class HandsimError(Exception):
 
 class RunTimeout(HandsimError):
     """No plant answered, or no state arrived, within the given time."""
+
+
+class Rejected(HandsimError):
+    """The plant rejected this controller's own command for a reason that never clears
+    (``duplicate_id``: another process drives its id; ``wrong_length``, ``non_finite``)."""
 
 
 class PlantGone(HandsimError):
@@ -66,6 +81,15 @@ class Summary:
     #: States addressed to another controller.
     standby_states: int = 0
     undecodable_states: int = 0
+    #: States of another instance than the plant's (ignored).
+    foreign_states: int = 0
+    #: States of the plant's instance with a ``k`` already answered or below the highest seen
+    #: (ignored).
+    stale_states: int = 0
+    #: Rejections of its own commands that did not end the run (``wrong_step``, ``not_active``).
+    rejected: int = 0
+    #: Description replies skipped before the plant's, each named with why.
+    skipped_descriptions: list = field(default_factory=list)
     #: The ``run_finished`` event's ``reason`` (e.g. ``{"kind": "completed"}``), or ``None``.
     finished: Optional[dict] = None
     #: The ``k`` of the ``run_finished`` event.
@@ -95,6 +119,10 @@ class Summary:
             "takeovers": self.takeovers,
             "standby_states": self.standby_states,
             "undecodable_states": self.undecodable_states,
+            "foreign_states": self.foreign_states,
+            "stale_states": self.stale_states,
+            "rejected": self.rejected,
+            "skipped_descriptions": list(self.skipped_descriptions),
             "finished": self.finished,
             "finished_k": self.finished_k,
             "steps_per_s": round(self.steps_per_s, 1),
@@ -130,16 +158,43 @@ def zenoh_config(endpoint=DEFAULT_ENDPOINT, low_latency=False, link_lease_ms=Non
     return c
 
 
-def fetch_description(session, session_name, timeout_s):
-    """Queries ``handsim/<s>/description`` until a plant answers (or ``timeout_s`` passes)."""
+def fetch_description(session, session_name, timeout_s, fits=None):
+    """Queries ``handsim/<s>/description`` until the plant answers (or ``timeout_s`` passes) ⇒
+    ``(description, skipped)``. Every reply is read: one that does not decode, names another
+    session, has no instance or fails ``fits(description)`` (which raises) is skipped and named
+    in ``skipped`` (another peer may answer on the key too); the first valid one is the plant's.
+    Without one, :class:`RunTimeout` names what was received."""
     key = keys.description(session_name)
     give_up = time.monotonic() + timeout_s
+    skipped = []
     while True:
-        for reply in session.get(key, timeout=0.5):
-            if reply.ok is not None:
-                return decode_description(reply.ok.payload.to_bytes())
+        # Every queryable, every reply (by default Zenoh keeps one reply per key, which may be
+        # another peer's rather than the plant's).
+        for reply in session.get(key, target=zenoh.QueryTarget.ALL, consolidation=zenoh.ConsolidationMode.NONE,
+                                 timeout=0.5):
+            if reply.ok is None:
+                skipped.append("an error reply")
+                continue
+            payload = reply.ok.payload.to_bytes()
+            try:
+                d = decode_description(payload)
+            except ProtocolError as e:
+                skipped.append(f"undecodable ({len(payload)} bytes: {e})")
+                continue
+            if d["session"] != session_name:
+                skipped.append(f"of session {d['session']!r}, not {session_name!r}")
+            elif not d["instance"]:
+                skipped.append(f"scenario {d['scenario']!r} without an instance")
+            else:
+                try:
+                    if fits is not None:
+                        fits(d)
+                    return d, skipped
+                except ProtocolError as e:
+                    skipped.append(f"instance {d['instance']!r} does not fit: {e}")
         if time.monotonic() >= give_up:
-            raise RunTimeout(f"no plant answered on {key} within {timeout_s} s")
+            received = f"{len(skipped)} invalid replies: {'; '.join(skipped)}" if skipped else "no reply"
+            raise RunTimeout(f"no valid plant description on {key} within {timeout_s} s ({received})")
         time.sleep(0.02)
 
 
@@ -227,12 +282,14 @@ def run(
     declared = []
     try:
         description = None
+        skipped = []
         if fetch_description_first:
-            description = fetch_description(z, session, start_timeout_s)
-            check_description(description, joint_count, space)
+            description, skipped = fetch_description(
+                z, session, start_timeout_s, lambda d: check_description(d, joint_count, space))
             n = description["joint_count"]
         else:
             n = joint_count
+        plant_instance = description["instance"] if description is not None else None
 
         inbox = queue.SimpleQueue()
         put = inbox.put
@@ -260,7 +317,8 @@ def run(
         token = z.liveliness().declare_token(keys.controller_token(session, controller_id))
         instance = str(z.zid())
 
-        summary = Summary(controller_id=controller_id, description=description)
+        summary = Summary(controller_id=controller_id, description=description, skipped_descriptions=skipped)
+        order = StateOrder()
         was_active = False
         first_t = last_t = None
         get = inbox.get
@@ -296,6 +354,14 @@ def run(
                     summary.finished = ev.get("reason")
                     summary.finished_k = ev.get("k")
                     break
+                reason = rejection_of(ev, controller_id, instance)
+                if reason in FATAL_REJECTIONS:
+                    why = ("another process has bound this controller id" if reason == "duplicate_id"
+                           else "this controller's answers cannot be applied")
+                    raise Rejected(f"the plant rejected command {ev.get('k')} of controller {controller_id!r} "
+                                   f"(instance {instance}) as {reason} ({why}: {ev.get('reason')})")
+                if reason is not None:
+                    summary.rejected += 1
                 continue
             if idle_timeout_s is not None:
                 waited_since = time.monotonic()
@@ -303,6 +369,14 @@ def run(
                 obs = decode_state(payload, description)
             except ProtocolError:
                 summary.undecodable_states += 1
+                continue
+            if plant_instance is None:
+                plant_instance = obs.instance
+            if obs.instance != plant_instance:
+                summary.foreign_states += 1
+                continue
+            if not order.admit(obs.k):
+                summary.stale_states += 1
                 continue
             if obs.active_controller != controller_id:
                 was_active = False
@@ -319,6 +393,7 @@ def run(
             torques = validate_torques(torques, n)
             if signals is not None:
                 sig = signals()
+            order.answered(obs.k)
             pub.put(encode_command(obs.k, controller_id, torques, instance, validate_signals(sig) if sig else None))
             last_t = time.perf_counter()
             if first_t is None:

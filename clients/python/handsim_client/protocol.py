@@ -12,7 +12,7 @@ from numbers import Real
 import msgpack
 
 #: Version of the message schemas this client speaks (``handsim_schemas::SCHEMA_VERSION``).
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 #: Zenoh encoding of every payload.
 ENCODING = "application/msgpack"
 
@@ -127,9 +127,10 @@ OBJECT_3D_FIELDS = (
 def decode_description(payload):
     """``Description`` payload ⇒ dict (fields of ``schemas``: schema_version, session, scenario,
     control_period_ns, fingers [{name, joints, dof, tip_radius_m}], joint_count, object,
-    object_geometry, sensors, space). Checks what a controller needs; the geometry is for
-    viewers. ``space`` is ``"planar"`` or ``"spatial"`` (a 3-D plant, whose states carry
-    ``object_3d``); a plant that predates it is planar."""
+    object_geometry, sensors, space, instance). Checks what a controller needs; the geometry is
+    for viewers. ``space`` is ``"planar"`` or ``"spatial"`` (a 3-D plant, whose states carry
+    ``object_3d``); a plant that predates it is planar. ``instance`` is the plant's id for this
+    run, carried by each of its states."""
     what = "description"
     d = _unpack(payload, what)
     d.setdefault("space", "planar")
@@ -142,6 +143,7 @@ def decode_description(payload):
     fingers = _field(d, "fingers", (list, tuple), what)
     _field(d, "joint_count", int, what)
     _field(d, "object", str, what)
+    _field(d, "instance", str, what)
     sensors = _field(d, "sensors", dict, what)
     for f in fingers:
         if not isinstance(f, dict):
@@ -164,8 +166,8 @@ class Observation:
     ``object_angular_velocity_rad_per_s`` (counter-clockwise, or ``None``), ``object_3d`` (a 3-D
     plant's object: a dict of ``position_in_world_m``, ``velocity_in_world_m_per_s``,
     ``orientation_wxyz``, ``angular_velocity_in_world_rad_per_s``, each a list or ``None``
-    without its sensor; ``None`` for planar plants), ``description`` (dict, or ``None`` when not
-    fetched), ``joint_count``.
+    without its sensor; ``None`` for planar plants), ``instance`` (the plant instance that
+    published it), ``description`` (dict, or ``None`` when not fetched), ``joint_count``.
     """
 
     __slots__ = (
@@ -178,12 +180,13 @@ class Observation:
         "object_angle_rad",
         "object_angular_velocity_rad_per_s",
         "object_3d",
+        "instance",
         "description",
     )
 
     def __init__(self, k, time_ns, active_controller, q_rad, qdot_rad_per_s,
                  object_position_m=None, object_angle_rad=None,
-                 object_angular_velocity_rad_per_s=None, description=None, object_3d=None):
+                 object_angular_velocity_rad_per_s=None, description=None, object_3d=None, instance=None):
         self.k = k
         self.time_ns = time_ns
         self.active_controller = active_controller
@@ -193,6 +196,7 @@ class Observation:
         self.object_angle_rad = object_angle_rad
         self.object_angular_velocity_rad_per_s = object_angular_velocity_rad_per_s
         self.object_3d = object_3d
+        self.instance = instance
         self.description = description
 
     @property
@@ -224,6 +228,7 @@ def decode_state(payload, description=None):
     k = _field(m, "k", int, what)
     time_ns = _field(m, "time_ns", int, what)
     active = _field(m, "active_controller", str, what)
+    instance = _field(m, "instance", str, what)
     q = _floats(m, "q_rad", what)
     qd = _floats(m, "qdot_rad_per_s", what, length=len(q))
     p = _floats(m, "object_position_m", what, length=2, nullable=True)
@@ -237,7 +242,7 @@ def decode_state(payload, description=None):
         o = {name: _floats(o, name, what + ".object_3d", length=n, nullable=True) for name, n in OBJECT_3D_FIELDS}
     if k < 0 or time_ns < 0:
         raise ProtocolError(f"{what}: negative k or time_ns")
-    return Observation(k, time_ns, active, q, qd, p, angle, rate, description, o)
+    return Observation(k, time_ns, active, q, qd, p, angle, rate, description, o, instance)
 
 
 def decode_event(payload):
@@ -247,6 +252,47 @@ def decode_event(payload):
     e = _unpack(payload, what)
     _field(e, "event", str, what)
     return e
+
+
+#: Reasons of ``command_rejected`` that end a controller's run when its own command is rejected
+#: (same id and instance): another process drives its id, or its answers can never be applied.
+#: ``wrong_step`` and ``not_active`` (a late answer after a fault policy moved on) are counted.
+FATAL_REJECTIONS = frozenset(("duplicate_id", "wrong_length", "non_finite"))
+
+
+def rejection_of(event, controller_id, instance):
+    """The reason ``kind`` if ``event`` is a ``command_rejected`` of this controller's own command
+    (its ``controller_id`` and ``instance``), else ``None``."""
+    if event.get("event") != "command_rejected":
+        return None
+    if event.get("controller_id") != controller_id or event.get("instance") != instance:
+        return None
+    reason = event.get("reason")
+    kind = reason.get("kind") if isinstance(reason, dict) else None
+    return kind if isinstance(kind, str) else "unknown"
+
+
+class StateOrder:
+    """Which states of the plant's instance a controller acts on: ``k`` never below the highest
+    seen, and never one it already answered (the plant's ``k`` only grows; it re-publishes a
+    state at the same ``k`` only to hand it to another controller)."""
+
+    __slots__ = ("highest_seen", "last_answered")
+
+    def __init__(self):
+        self.highest_seen = None
+        self.last_answered = None
+
+    def admit(self, k):
+        """Whether state ``k`` is in order (and, if so, notes it as seen)."""
+        stale = (self.highest_seen is not None and k < self.highest_seen) or (
+            self.last_answered is not None and k <= self.last_answered)
+        if not stale:
+            self.highest_seen = k
+        return not stale
+
+    def answered(self, k):
+        self.last_answered = k
 
 
 def validate_torques(torques, joint_count):

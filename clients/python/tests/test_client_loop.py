@@ -29,6 +29,8 @@ def free_port():
 class FakePlant:
     """Listens on tcp/127.0.0.1:PORT; answers description queries; publishes states; collects commands."""
 
+    INSTANCE = "fake-plant-1"
+
     def __init__(self, joint_count=2):
         self.port = free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -43,7 +45,7 @@ class FakePlant:
             "schema_version": handsim_client.protocol.SCHEMA_VERSION, "session": S, "scenario": "fake", "control_period_ns": 1000000,
             "fingers": [{"name": "f", "joints": [f"f.q{j + 1}" for j in range(joint_count)], "dof": joint_count}],
             "joint_count": joint_count, "object": "none",
-            "sensors": {"object_position": False, "object_angle": False},
+            "sensors": {"object_position": False, "object_angle": False}, "instance": self.INSTANCE,
         })
         self.commands = queue.SimpleQueue()
         self.tokens = queue.SimpleQueue()
@@ -58,12 +60,17 @@ class FakePlant:
         key, kind = self.tokens.get(timeout=TIMEOUT)
         assert key == keys.controller_token(S, cid) and kind == zenoh.SampleKind.PUT, (key, kind)
 
-    def state(self, k, active, q=None):
+    def state(self, k, active, q=None, instance=None):
         self.state_pub.put(msgpack.packb({
             "k": k, "time_ns": k * 1000000, "active_controller": active,
             "q_rad": q if q is not None else [0.1 * k] * self.n, "qdot_rad_per_s": [0.0] * self.n,
             "object_position_m": None, "object_angle_rad": None, "object_angular_velocity_rad_per_s": None,
+            "instance": instance or self.INSTANCE,
         }))
+
+    def rejected(self, k, controller_id, instance, kind):
+        self.event_pub.put(msgpack.packb({"event": "command_rejected", "controller_id": controller_id,
+                                          "instance": instance, "k": k, "reason": {"kind": kind}}))
 
     def command(self):
         return self.commands.get(timeout=TIMEOUT)
@@ -208,12 +215,81 @@ class LockstepLoop(unittest.TestCase):
         t.join(TIMEOUT)
         self.assertRegex(str(t.error), "returned 1 torques; the plant has 2 joints")
 
-    def test_a_plant_of_another_size_is_refused(self):
-        t = ClientThread(lambda obs: [0.0] * 3, endpoint=self.plant.endpoint, controller_id="py", joint_count=3)
-        t.start()
+    def test_states_of_another_instance_or_out_of_order_are_ignored_and_counted(self):
+        law = Law()
+        t = self.start(law)
+        self.plant.state(0, "py")
+        self.assertEqual(self.plant.command()["k"], 0)
+        # A stranger's states (another instance), then the plant's state 0 again and a reordered
+        # one: none is answered; the plant's next state is.
+        for k in (1, 2):
+            self.plant.state(k, "py", q=[0.5, 0.5], instance="stranger")
+        self.plant.state(0, "py")
+        self.plant.state(3, "other")
+        self.plant.state(2, "py")
+        self.plant.state(3, "py")
+        self.assertEqual(self.plant.command()["k"], 3)
+        self.plant.finish(4)
         t.join(TIMEOUT)
-        self.assertIsInstance(t.error, handsim_client.ProtocolError)
-        self.assertIn("plant has 2 joints", str(t.error))
+        self.assertIsNone(t.error)
+        s = t.summary
+        self.assertEqual((s.foreign_states, s.stale_states, s.answered), (2, 2, 2))
+        self.assertEqual(law.seen, [0, 3])
+        self.assertTrue(self.plant.commands.empty())
+
+    def test_a_garbage_description_reply_is_skipped_and_named(self):
+        stranger = self.plant.z.declare_queryable(keys.description(S),
+                                                  lambda query: query.reply(keys.description(S), b"\xc1garbage"))
+        try:
+            t = self.start(lambda obs: [0.0, 0.0])
+            self.plant.state(0, "py")
+            self.assertEqual(self.plant.command()["k"], 0)
+            self.plant.finish(1)
+            t.join(TIMEOUT)
+        finally:
+            stranger.undeclare()
+        self.assertIsNone(t.error)
+        # The replies arrive in either order: the garbage one is named if it came first.
+        for skipped in t.summary.skipped_descriptions:
+            self.assertIn("undecodable", skipped)
+
+    def test_only_garbage_description_replies_are_a_timeout_naming_them(self):
+        self.plant.q.undeclare()
+        stranger = self.plant.z.declare_queryable(keys.description(S),
+                                                  lambda query: query.reply(keys.description(S), b"\xc1garbage"))
+        try:
+            with self.assertRaises(handsim_client.RunTimeout) as e:
+                handsim_client.run(lambda obs: [0.0, 0.0], endpoint=self.plant.endpoint, session=S,
+                                   controller_id="py", start_timeout_s=1.0)
+        finally:
+            stranger.undeclare()
+        self.assertIn("no valid plant description on handsim/test/description", str(e.exception))
+        self.assertIn("undecodable (8 bytes", str(e.exception))
+
+    def test_its_own_duplicate_id_rejection_ends_the_run_naming_it(self):
+        t = self.start(lambda obs: [0.0, 0.0])
+        self.plant.state(0, "py")
+        c = self.plant.command()
+        # Another process's rejection (same id, another instance) and a late answer's are counted.
+        self.plant.rejected(0, "py", "someone-else", "duplicate_id")
+        self.plant.rejected(0, "py", c["instance"], "wrong_step")
+        self.plant.state(1, "py")
+        self.assertEqual(self.plant.command()["k"], 1)
+        self.plant.rejected(1, "py", c["instance"], "duplicate_id")
+        t.join(TIMEOUT)
+        self.assertFalse(t.is_alive())
+        self.assertIsInstance(t.error, handsim_client.Rejected)
+        self.assertIn("duplicate_id", str(t.error))
+        self.assertIn("another process has bound this controller id", str(t.error))
+        key, kind = self.plant.tokens.get(timeout=TIMEOUT)
+        self.assertEqual(kind, zenoh.SampleKind.DELETE)
+
+    def test_a_plant_of_another_size_is_refused(self):
+        # Its description is skipped as not fitting; no other comes: a timeout naming why.
+        with self.assertRaises(handsim_client.RunTimeout) as e:
+            handsim_client.run(lambda obs: [0.0] * 3, endpoint=self.plant.endpoint, session=S, controller_id="py",
+                               joint_count=3, start_timeout_s=1.0)
+        self.assertIn("instance 'fake-plant-1' does not fit: plant has 2 joints", str(e.exception))
 
 
 class NoPlant(unittest.TestCase):

@@ -20,7 +20,7 @@ from handsim_client import (
     keys,
     validate_torques,
 )
-from handsim_client.protocol import encode_activate_request
+from handsim_client.protocol import FATAL_REJECTIONS, StateOrder, encode_activate_request, rejection_of
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 SCHEMAS = os.path.join(REPO, "schemas", "src")
@@ -56,6 +56,7 @@ def state_map(**over):
         "object_angle_rad": None,
         "object_angular_velocity_rad_per_s": None,
         "object_3d": None,
+        "instance": "0f3a",
     }
     m.update(over)
     return m
@@ -129,6 +130,7 @@ class Decoding(unittest.TestCase):
         self.assertIsNone(obs.object_angular_velocity_rad_per_s)
         self.assertAlmostEqual(obs.time_s, 7.5e-4)
         self.assertEqual(obs.joint_count, 2)
+        self.assertEqual(obs.instance, "0f3a")
 
     def test_state_with_every_sensor_and_integer_values(self):
         obs = decode_state(msgpack.packb(state_map(object_angle_rad=-0.2, object_angular_velocity_rad_per_s=1,
@@ -182,7 +184,7 @@ class Decoding(unittest.TestCase):
             "schema_version": 1, "session": "default", "scenario": "x", "control_period_ns": 250000,
             "fingers": [{"name": "left", "joints": ["left.q1"], "dof": 1, "tip_radius_m": 0.02}], "joint_count": 1,
             "object": "disc", "object_geometry": {"radius_m": 0.05, "faces": []},
-            "sensors": {"object_position": True, "object_angle": False}, "space": "planar",
+            "sensors": {"object_position": True, "object_angle": False}, "space": "planar", "instance": "0f3a",
         }
         self.assertEqual(sorted(d), sorted(fields))
         self.assertEqual(rust_defaulted_fields("Description"), ["space"])
@@ -195,6 +197,8 @@ class Decoding(unittest.TestCase):
         self.assertEqual(sorted(d["fingers"][0]), sorted(rust_struct_fields("FingerDescription")))
         self.assertEqual(sorted(d["sensors"]), sorted(rust_struct_fields("Sensors")))
         self.assertEqual(decode_description(msgpack.packb(d))["joint_count"], 1)
+        with self.assertRaisesRegex(ProtocolError, "missing field 'instance'"):
+            decode_description(msgpack.packb({f: v for f, v in d.items() if f != "instance"}))
         del d["sensors"]["object_angle"]
         with self.assertRaises(ProtocolError):
             decode_description(msgpack.packb(d))
@@ -208,6 +212,35 @@ class Decoding(unittest.TestCase):
         self.assertIn("RunFinished { k: u64, reason: FinishReason }", src)
         with self.assertRaises(ProtocolError):
             decode_event(msgpack.packb({"k": 1}))
+
+
+class Identity(unittest.TestCase):
+    def test_own_rejections_are_recognised_by_id_and_instance(self):
+        def rejected(cid, inst, kind="duplicate_id"):
+            return {"event": "command_rejected", "controller_id": cid, "instance": inst, "k": 4, "reason": {"kind": kind}}
+
+        self.assertEqual(rejection_of(rejected("py", "me"), "py", "me"), "duplicate_id")
+        self.assertEqual(rejection_of(rejected("py", "me", "wrong_step"), "py", "me"), "wrong_step")
+        # Another process under the same id (or a sender without instance) is not this one.
+        self.assertIsNone(rejection_of(rejected("py", "other"), "py", "me"))
+        self.assertIsNone(rejection_of(rejected("py", None), "py", "me"))
+        self.assertIsNone(rejection_of(rejected("pd", "me"), "py", "me"))
+        self.assertIsNone(rejection_of({"event": "run_finished", "k": 1}, "py", "me"))
+        self.assertEqual(FATAL_REJECTIONS, {"duplicate_id", "wrong_length", "non_finite"})
+        with open(os.path.join(SCHEMAS, "messages.rs"), encoding="utf-8") as f:
+            self.assertIn("instance: Option<String>,\n        k: u64,", f.read())
+
+    def test_states_are_taken_in_k_order_each_answered_once(self):
+        order = StateOrder()
+        self.assertTrue(order.admit(0))
+        order.answered(0)
+        self.assertFalse(order.admit(0), "already answered")
+        self.assertTrue(order.admit(5))
+        self.assertTrue(order.admit(5), "seen, not answered: a takeover at the same k")
+        self.assertFalse(order.admit(4), "below the highest seen")
+        order.answered(5)
+        self.assertFalse(order.admit(5))
+        self.assertTrue(order.admit(6))
 
 
 class LocalValidation(unittest.TestCase):

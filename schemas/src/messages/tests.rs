@@ -47,6 +47,7 @@ fn description() -> Description {
             object_angle: false,
         },
         space: Space::Planar,
+        instance: "0f3a".into(),
     }
 }
 
@@ -61,6 +62,7 @@ fn state() -> State {
         object_angle_rad: None,
         object_angular_velocity_rad_per_s: None,
         object_3d: None,
+        instance: "0f3a".into(),
     }
 }
 
@@ -202,6 +204,7 @@ fn events() -> Vec<Event> {
     for (i, reason) in reasons.into_iter().enumerate() {
         events.push(Event::CommandRejected {
             controller_id: (i > 0).then(id),
+            instance: (i > 1).then(|| "c0de".to_string()),
             k: 4,
             reason,
         });
@@ -330,6 +333,7 @@ fn named_encoding_puts_field_names_and_tags_on_the_wire() {
         "object_position_m",
         "object_angle_rad",
         "object_angular_velocity_rad_per_s",
+        "instance",
     ] {
         assert!(keys.contains(&key.to_string()), "{key} missing from {keys:?}");
     }
@@ -340,6 +344,7 @@ fn named_encoding_puts_field_names_and_tags_on_the_wire() {
     );
     let event = encode(&Event::CommandRejected {
         controller_id: Some("pd".into()),
+        instance: Some("c0de".into()),
         k: 4,
         reason: RejectReason::WrongStep { expected: 4, got: 3 },
     });
@@ -349,11 +354,21 @@ fn named_encoding_puts_field_names_and_tags_on_the_wire() {
         serde_json::json!({
             "event": "command_rejected",
             "controller_id": "pd",
+            "instance": "c0de",
             "k": 4,
             "reason": {"kind": "wrong_step", "expected": 4, "got": 3}
         })
     );
     assert_eq!(wire(&encode(&ObjectKind::Pivoted)), serde_json::json!("pivoted"));
+}
+
+#[test]
+fn a_reject_reasons_kind_is_its_tag_on_the_wire() {
+    for event in events() {
+        if let Event::CommandRejected { reason, .. } = event {
+            assert_eq!(wire(&encode(&reason))["kind"], reason.kind(), "{reason:?}");
+        }
+    }
 }
 
 #[test]
@@ -463,7 +478,8 @@ fn json_schemas_list_the_required_fields() {
             "joint_count",
             "object",
             "object_geometry",
-            "sensors"
+            "sensors",
+            "instance"
         ])
     );
     assert_eq!(
@@ -477,7 +493,8 @@ fn json_schemas_list_the_required_fields() {
             "object_position_m",
             "object_angle_rad",
             "object_angular_velocity_rad_per_s",
-            "object_3d"
+            "object_3d",
+            "instance"
         ])
     );
     // Decoders of older (planar) plants' descriptions read `space = planar`.
@@ -597,7 +614,10 @@ fn json_schemas_list_the_required_fields() {
         .iter()
         .find(|v| v["properties"]["event"]["const"] == "command_rejected")
         .unwrap();
-    assert_eq!(required(rejected), sorted(&["event", "controller_id", "k", "reason"]));
+    assert_eq!(
+        required(rejected),
+        sorted(&["event", "controller_id", "instance", "k", "reason"])
+    );
     let reasons = schemas["event"]["$defs"]["RejectReason"]["oneOf"].as_array().unwrap();
     let kinds: Vec<&str> = reasons
         .iter()

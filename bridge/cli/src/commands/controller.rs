@@ -71,6 +71,10 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         "controller {}: answered {} states ({} takeovers), finished: {:?}",
         options.id, summary.answered, summary.takeovers, summary.finished
     );
+    let ignored = summary.ignored();
+    if !ignored.is_empty() {
+        eprintln!("controller {}: ignored {ignored}", options.id);
+    }
     Ok(Exit::Success)
 }
 

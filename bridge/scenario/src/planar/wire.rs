@@ -116,6 +116,7 @@ pub fn joints_in_world(model: &Model, q_rad: &[f64]) -> Vec<Vec<[f64; 2]>> {
 
 /// What the controller may see of a report: the joints, and the object only through the
 /// scenario's sensors.
+/// Its `instance` is empty: the plant service stamps its own on what it publishes.
 pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> State {
     let object = report.object.as_ref();
     let angle = |f: fn(&ObjectReport) -> f64| object.filter(|_| sensors.object_angle).map(f);
@@ -129,6 +130,7 @@ pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> 
         object_angle_rad: angle(|o| o.angle_rad),
         object_angular_velocity_rad_per_s: angle(|o| o.angular_velocity_rad_per_s),
         object_3d: None,
+        instance: String::new(),
     }
 }
 

@@ -67,6 +67,7 @@ pub fn description(
 
 /// What the controller may see of a 3-D report: the joints, and the object through `sensors`
 /// (position and linear velocity; orientation and angular velocity).
+/// Its `instance` is empty: the plant service stamps its own on what it publishes.
 pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> State {
     let o = &report.object;
     let position = |v: [f64; 3]| sensors.object_position.then_some(v);
@@ -86,6 +87,7 @@ pub fn state(report: &StepReport, sensors: Sensors, active_controller: &str) -> 
             orientation_wxyz: angle.then_some(o.orientation_wxyz),
             angular_velocity_in_world_rad_per_s: angle.then_some(o.angular_velocity_in_world_rad_per_s),
         }),
+        instance: String::new(),
     }
 }
 
