@@ -33,9 +33,8 @@
 //! every [`State`]; a controller answers only states of the instance of the description it
 //! fetched, each `k` at most once and in increasing order (other states on the key are
 //! ignored and counted). A controller that sees [`Event::CommandRejected`] for its own
-//! `controller_id` and `instance` with reason `duplicate_id` (another process drives its id),
-//! `wrong_length` or `non_finite` (its answers can never be applied) stops with an error;
-//! `wrong_step` and `not_active` (a late answer after a fault policy moved on) are counted.
+//! `controller_id` and `instance` with reason `duplicate_id` (another process drives its id:
+//! none of its commands will be applied) stops with an error; other reasons are counted.
 //!
 //! Topology: in the default peer configuration the plant listens and every controller or
 //! tool connects to it; peers do not forward each other's declarations, so a tool sees the

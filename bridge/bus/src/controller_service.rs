@@ -9,7 +9,7 @@
 //! for each State of the plant's instance, in k order:
 //!   if state.active_controller == id → (reset on takeover) → step → Command k
 //! on Event::RunFinished: undeclare the token and return
-//! on Event::CommandRejected of its own id and instance: fatal reasons end the run (below)
+//! on Event::CommandRejected of its own id and instance: duplicate_id ends the run (below)
 //! on the plant's liveliness token disappearing (handsim/<s>/plant): BusError::PlantGone
 //! ```
 //! States addressed to another controller are only counted (standby): this controller is
@@ -22,10 +22,10 @@
 //! hand it to another controller.
 //!
 //! Rejections of its own commands (`command_rejected` with its id and its instance):
-//! `duplicate_id` (another process has bound its id: none of its commands will be applied),
-//! `wrong_length` and `non_finite` (its law's answers cannot be applied) end the run with
-//! [`BusError::Rejected`]; `wrong_step` and `not_active` (a late answer after a fault policy
-//! moved on) are counted, and it stays on standby.
+//! `duplicate_id` (another process has bound its id: none of its commands will ever be
+//! applied) ends the run with [`BusError::Rejected`]; any other reason is counted — a late
+//! answer after a fault policy moved on (`wrong_step`, `not_active`) leaves it on standby, and
+//! its own answers always have the description's joint count.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -88,7 +88,7 @@ pub struct ControllerSummary {
     /// States of the plant's instance with a `k` already answered or below the highest seen
     /// (ignored).
     pub stale_states: u64,
-    /// Rejections of its own commands that did not end the run (`wrong_step`, `not_active`).
+    /// Rejections of its own commands that did not end the run (all but `duplicate_id`).
     pub rejected: u64,
     /// Description replies skipped before the plant's, each named with why.
     pub skipped_descriptions: Vec<String>,
@@ -103,7 +103,7 @@ impl ControllerSummary {
             (self.foreign_states, "states of another instance"),
             (self.stale_states, "stale or reordered states"),
             (self.undecodable_states, "undecodable states"),
-            (self.rejected, "rejected late answers"),
+            (self.rejected, "rejected commands of its own"),
         ];
         counts
             .iter()
@@ -127,15 +127,6 @@ enum Input {
     Rejected(u64, RejectReason),
     /// The plant's liveliness token disappeared.
     PlantGone,
-}
-
-/// Whether the rejection of its own command ends a controller's run: its commands will never
-/// be applied (another process drives its id, or its law's answers are malformed).
-pub fn is_fatal(reason: &RejectReason) -> bool {
-    matches!(
-        reason,
-        RejectReason::DuplicateId | RejectReason::WrongLength { .. } | RejectReason::NonFinite { .. }
-    )
 }
 
 /// The plant's description and the replies skipped before it.
@@ -343,16 +334,12 @@ pub fn run(
                     "the plant of session {s:?} left without finishing the run ({last}): its process exited or was killed"
                 )));
             }
-            Input::Rejected(k, reason) if is_fatal(&reason) => {
-                let why = match &reason {
-                    RejectReason::DuplicateId => "another process has bound this controller id".to_string(),
-                    other => format!("{other:?}: this law's answers cannot be applied"),
-                };
+            Input::Rejected(k, RejectReason::DuplicateId) => {
                 break Err(BusError::Rejected(format!(
-                    "the plant rejected command {k} of controller {:?} (instance {}) as {} ({why})",
+                    "the plant rejected command {k} of controller {:?} (instance {}) as duplicate_id: another \
+                     process has bound this controller id, none of its commands will be applied",
                     options.id,
                     command.instance.as_deref().unwrap_or_default(),
-                    reason.kind()
                 )));
             }
             Input::Rejected(..) => {
@@ -493,16 +480,6 @@ mod tests {
         order.answered(5);
         assert!(!order.admit(5));
         assert!(order.admit(6));
-    }
-
-    #[test]
-    fn only_rejections_that_never_clear_are_fatal() {
-        assert!(is_fatal(&RejectReason::DuplicateId));
-        assert!(is_fatal(&RejectReason::WrongLength { expected: 8, got: 7 }));
-        assert!(is_fatal(&RejectReason::NonFinite { index: 0 }));
-        assert!(!is_fatal(&RejectReason::WrongStep { expected: 5, got: 4 }));
-        assert!(!is_fatal(&RejectReason::NotActive { active: "b".into() }));
-        assert!(!is_fatal(&RejectReason::Undecodable { detail: "x".into() }));
     }
 
     #[test]

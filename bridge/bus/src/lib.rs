@@ -48,8 +48,8 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Law(#[from] handsim_scenario::LawError),
-    /// The plant rejected this controller's own commands for a reason that never clears
-    /// (`duplicate_id`, `wrong_length`, `non_finite`).
+    /// The plant rejected this controller's own command as `duplicate_id`: another process
+    /// has bound its id.
     #[error("rejected: {0}")]
     Rejected(String),
     /// The plant's liveliness token disappeared (its process exited or was killed).

@@ -216,3 +216,49 @@ fn move_this_thread_to_the_batch_class(nice: i32) {
     #[cfg(not(target_os = "linux"))]
     let _ = nice;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handsim_schemas::State;
+    use handsim_wire::codec::encode;
+
+    fn message(key: String, payload: Vec<u8>) -> BusMessage {
+        BusMessage {
+            suffix: key.strip_prefix("handsim/s/").map(str::to_string),
+            key,
+            encoding: "application/msgpack".into(),
+            payload,
+            received: Instant::now(),
+            received_unix_ns: 0,
+        }
+    }
+
+    fn state_of(instance: &str) -> Vec<u8> {
+        encode(&State {
+            instance: instance.into(),
+            ..State::default()
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn only_the_plants_states_stay_on_the_state_key() {
+        let intrusions = Intrusions::new("s", "plant-1".into());
+        let kept = intrusions.sort(message(keys::state("s"), state_of("plant-1")));
+        assert_eq!(
+            (kept.key.as_str(), kept.suffix.as_deref()),
+            ("handsim/s/state", Some("state"))
+        );
+        for payload in [state_of("stranger"), b"\xc1 garbage".to_vec()] {
+            let apart = intrusions.sort(message(keys::state("s"), payload.clone()));
+            assert_eq!(
+                (apart.key.as_str(), apart.suffix.as_deref()),
+                ("handsim/s/intrusion/state", Some("intrusion/state"))
+            );
+            assert_eq!(apart.payload, payload, "bytes unchanged");
+        }
+        let command = intrusions.sort(message(keys::command("s"), b"\xc1".to_vec()));
+        assert_eq!(command.key, "handsim/s/command", "other keys are not judged");
+    }
+}

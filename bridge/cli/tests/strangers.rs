@@ -407,9 +407,8 @@ fn a_stranger_that_binds_the_active_id_first_makes_the_real_controller_exit_nami
         !status.success(),
         "the real controller must not succeed: {status:?}\n{stderr}"
     );
-    assert!(stderr.contains("as duplicate_id"), "{stderr}");
     assert!(
-        stderr.contains("another process has bound this controller id"),
+        stderr.contains("as duplicate_id: another process has bound this controller id"),
         "{stderr}"
     );
     assert!(!stderr.contains("Completed"), "{stderr}");

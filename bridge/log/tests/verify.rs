@@ -137,6 +137,25 @@ fn deleting_the_middle_half_of_the_states_is_caught_at_the_first_missing_one() {
 }
 
 #[test]
+fn a_state_of_another_instance_is_not_the_plants_and_is_counted_apart() {
+    let path = tampered("foreign-instance", |suffix, data| {
+        let mut data = data.to_vec();
+        if suffix == keys::STATE && step_of(&data) == Some(10) {
+            let mut s: State = decode(&data).unwrap();
+            s.instance = "stranger".into();
+            data = encode(&s).unwrap();
+        }
+        Some(data)
+    });
+    let v = verify(&path).unwrap();
+    assert_eq!(v.intruding_states, 1, "{v}");
+    // Without the plant's own state 10, it is missing.
+    let d = diverges(&path);
+    assert_eq!((d.k, d.message_index), (10, None));
+    assert!(d.detail.contains("is missing"), "{d}");
+}
+
+#[test]
 fn deleting_every_other_state_is_caught_at_step_1() {
     let path = tampered("every-other", |suffix, data| {
         (suffix != keys::STATE || step_of(data).unwrap().is_multiple_of(2)).then(|| data.to_vec())

@@ -9,8 +9,8 @@ declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribe
   the plant, which waits for the token, never publishes a state nobody receives)
 for each State of the plant's instance, in k order:
   if state.active_controller == id → (reset on takeover) → step → Command k
-on command_rejected of its own id and instance: duplicate_id, wrong_length, non_finite raise
-  Rejected; wrong_step, not_active are counted
+on command_rejected of its own id and instance: duplicate_id raises Rejected; others are
+  counted
 on run_finished: undeclare the token, close the session, return a Summary
 ```
 States addressed to another controller are only counted (standby): this controller is ready
@@ -58,8 +58,8 @@ class RunTimeout(HandsimError):
 
 
 class Rejected(HandsimError):
-    """The plant rejected this controller's own command for a reason that never clears
-    (``duplicate_id``: another process drives its id; ``wrong_length``, ``non_finite``)."""
+    """The plant rejected this controller's own command as ``duplicate_id``: another process has
+    bound its id."""
 
 
 class PlantGone(HandsimError):
@@ -86,7 +86,7 @@ class Summary:
     #: States of the plant's instance with a ``k`` already answered or below the highest seen
     #: (ignored).
     stale_states: int = 0
-    #: Rejections of its own commands that did not end the run (``wrong_step``, ``not_active``).
+    #: Rejections of its own commands that did not end the run (all but ``duplicate_id``).
     rejected: int = 0
     #: Description replies skipped before the plant's, each named with why.
     skipped_descriptions: list = field(default_factory=list)
@@ -356,10 +356,9 @@ def run(
                     break
                 reason = rejection_of(ev, controller_id, instance)
                 if reason in FATAL_REJECTIONS:
-                    why = ("another process has bound this controller id" if reason == "duplicate_id"
-                           else "this controller's answers cannot be applied")
                     raise Rejected(f"the plant rejected command {ev.get('k')} of controller {controller_id!r} "
-                                   f"(instance {instance}) as {reason} ({why}: {ev.get('reason')})")
+                                   f"(instance {instance}) as {reason}: another process has bound this "
+                                   "controller id, none of its commands will be applied")
                 if reason is not None:
                     summary.rejected += 1
                 continue

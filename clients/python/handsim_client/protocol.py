@@ -255,9 +255,10 @@ def decode_event(payload):
 
 
 #: Reasons of ``command_rejected`` that end a controller's run when its own command is rejected
-#: (same id and instance): another process drives its id, or its answers can never be applied.
-#: ``wrong_step`` and ``not_active`` (a late answer after a fault policy moved on) are counted.
-FATAL_REJECTIONS = frozenset(("duplicate_id", "wrong_length", "non_finite"))
+#: (same id and instance): another process has bound its id, so none of its commands will ever
+#: be applied. Other reasons are counted (``wrong_step``, ``not_active``: a late answer after a
+#: fault policy moved on; length and finiteness are checked before sending).
+FATAL_REJECTIONS = frozenset(("duplicate_id",))
 
 
 def rejection_of(event, controller_id, instance):

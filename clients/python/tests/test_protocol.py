@@ -226,7 +226,7 @@ class Identity(unittest.TestCase):
         self.assertIsNone(rejection_of(rejected("py", None), "py", "me"))
         self.assertIsNone(rejection_of(rejected("pd", "me"), "py", "me"))
         self.assertIsNone(rejection_of({"event": "run_finished", "k": 1}, "py", "me"))
-        self.assertEqual(FATAL_REJECTIONS, {"duplicate_id", "wrong_length", "non_finite"})
+        self.assertEqual(FATAL_REJECTIONS, {"duplicate_id"})
         with open(os.path.join(SCHEMAS, "messages.rs"), encoding="utf-8") as f:
             self.assertIn("instance: Option<String>,\n        k: u64,", f.read())
 
