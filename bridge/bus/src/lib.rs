@@ -55,6 +55,10 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Law(#[from] handsim_scenario::LawError),
+    /// The plant rejected this controller's own command as `duplicate_id`: another process
+    /// has bound its id.
+    #[error("rejected: {0}")]
+    Rejected(String),
     /// The plant's liveliness token disappeared (its process exited or was killed).
     #[error("the plant is gone: {0}")]
     PlantGone(String),
