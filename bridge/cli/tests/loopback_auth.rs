@@ -66,11 +66,39 @@ fn stranger_config(connect: u16, listen: Option<u16>, usrpwd: Option<(&str, &str
     c
 }
 
+/// The raw sessions of this test binary: its tests run at once, and their strangers, with
+/// multicast scouting on, find each other. A peer of a stranger that is one of these is not
+/// a handsim process.
+static RAW_SESSIONS: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
+/// Opens a raw session of this binary (registered in [`RAW_SESSIONS`]).
+fn open_raw(config: zenoh::Config) -> zenoh::Session {
+    let session = zenoh::open(config).wait().unwrap();
+    RAW_SESSIONS.lock().unwrap().push(session.zid().to_string());
+    session
+}
+
+/// The peers of `session` now, added to `seen`.
+fn note_peers(session: &zenoh::Session, seen: &mut std::collections::BTreeSet<String>) {
+    seen.extend(session.info().peers_zid().wait().map(|zid| zid.to_string()));
+}
+
+/// Of the peers `seen`, those that are no raw session of this binary: handsim processes.
+/// (Filtered at the end, so that a raw session seen before it was registered is known.)
+fn handsim_peers(seen: &std::collections::BTreeSet<String>) -> Vec<String> {
+    let ours = RAW_SESSIONS.lock().unwrap();
+    seen.iter().filter(|zid| !ours.contains(zid)).cloned().collect()
+}
+
 /// Whether a session that must connect to the plant (or fail) opens.
 fn opens(connect: u16, usrpwd: Option<(&str, &str)>) -> bool {
     let mut c = stranger_config(connect, None, usrpwd);
     c.insert_json5("connect/exit_on_failure", "true").unwrap();
-    zenoh::open(c).wait().is_ok()
+    // Registered too: while it lives, other tests' strangers may find it by multicast.
+    zenoh::open(c)
+        .wait()
+        .inspect(|session| RAW_SESSIONS.lock().unwrap().push(session.zid().to_string()))
+        .is_ok()
 }
 
 /// `handsim plant` on `port`, waiting for its controller, without `--credentials`.
@@ -146,9 +174,9 @@ fn a_stranger_without_the_credentials_cannot_reach_the_plant() {
 
     // A stranger that keeps trying, publishing commands for the active controller at every
     // step, for the whole run.
-    let stranger = zenoh::open(stranger_config(port, None, None)).wait().unwrap();
+    let stranger = open_raw(stranger_config(port, None, None));
     let stop = Arc::new(AtomicBool::new(false));
-    let peers_seen = Arc::new(AtomicUsize::new(0));
+    let peers_seen = Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
     let forger = {
         let (stop, peers_seen) = (stop.clone(), peers_seen.clone());
         let publisher = stranger.declare_publisher(keys::command(session)).wait().unwrap();
@@ -157,8 +185,7 @@ fn a_stranger_without_the_credentials_cannot_reach_the_plant() {
             let mut k = 0;
             let mut sent = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                let peers = stranger.info().peers_zid().wait().count();
-                peers_seen.fetch_max(peers, Ordering::Relaxed);
+                note_peers(&stranger, &mut peers_seen.lock().unwrap());
                 let command = Command {
                     controller_id: "controller".into(),
                     k,
@@ -179,7 +206,8 @@ fn a_stranger_without_the_credentials_cannot_reach_the_plant() {
     assert!(controller.wait(Duration::from_secs(20)).success());
     stop.store(true, Ordering::Relaxed);
     assert!(forger.join().unwrap() > 100, "the stranger sent next to nothing");
-    assert_eq!(peers_seen.load(Ordering::Relaxed), 0, "the stranger got a peer");
+    let peers = handsim_peers(&peers_seen.lock().unwrap());
+    assert!(peers.is_empty(), "the stranger got a peer: {peers:?}");
     assert_undisturbed(&scenario, &out, &dir);
 }
 
@@ -194,22 +222,22 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
     let credentials = Credentials::wait_for(&port_credentials_path(port).unwrap(), Duration::from_secs(20)).unwrap();
 
     // A stranger listening on its own port, without credentials, publishing fake states.
-    let stranger = zenoh::open(stranger_config(port, Some(free_port()), None))
-        .wait()
-        .unwrap();
+    let stranger = open_raw(stranger_config(port, Some(free_port()), None));
     // A process of this user that read the credentials: admitted by the plant, it tells of its
     // own listener (which admits the same user) by gossip, which the controller would follow
     // if the plant relayed it. (The stranger's listener would be refused anyway: a session
     // with credentials does not complete a handshake with a listener that asks none.)
-    let insider = zenoh::open(stranger_config(
+    let insider = open_raw(stranger_config(
         port,
         Some(free_port()),
         Some((&credentials.user, &credentials.password)),
-    ))
-    .wait()
-    .unwrap();
+    ));
     let give_up = Instant::now() + Duration::from_secs(20);
-    while insider.info().peers_zid().wait().count() == 0 {
+    let mut insider_seen = std::collections::BTreeSet::new();
+    while {
+        note_peers(&insider, &mut insider_seen);
+        handsim_peers(&insider_seen).is_empty()
+    } {
         assert!(Instant::now() < give_up, "the insider never reached the plant");
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -219,11 +247,11 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
         let (stranger, insider) = (stranger.clone(), insider.clone());
         let publisher = stranger.declare_publisher(keys::state(session)).wait().unwrap();
         std::thread::spawn(move || {
-            let (mut stranger_peers, mut insider_peers) = (0, 0);
+            let (mut stranger_peers, mut insider_peers) = (Default::default(), insider_seen);
             let mut k = 0u64;
             while !stop.load(Ordering::Relaxed) {
-                stranger_peers = stranger_peers.max(stranger.info().peers_zid().wait().count());
-                insider_peers = insider_peers.max(insider.info().peers_zid().wait().count());
+                note_peers(&stranger, &mut stranger_peers);
+                note_peers(&insider, &mut insider_peers);
                 // Not a valid State: whoever decoded it would fail, which the run would show.
                 publisher.put(format!("fake state {k}")).wait().unwrap();
                 k += 1;
@@ -238,10 +266,15 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
     assert!(controller.wait(Duration::from_secs(20)).success());
     stop.store(true, Ordering::Relaxed);
     let (stranger_peers, insider_peers) = watcher.join().unwrap();
-    assert_eq!(stranger_peers, 0, "a peer connected to the stranger's listener");
+    let (stranger_peers, insider_peers) = (handsim_peers(&stranger_peers), handsim_peers(&insider_peers));
+    assert!(
+        stranger_peers.is_empty(),
+        "a peer connected to the stranger's listener: {stranger_peers:?}"
+    );
     assert_eq!(
-        insider_peers, 1,
-        "a peer other than the plant connected to the insider's listener"
+        insider_peers.len(),
+        1,
+        "a peer other than the plant connected to the insider's listener: {insider_peers:?}"
     );
     assert_undisturbed(&scenario, &out, &dir);
 }
