@@ -5,8 +5,10 @@
 //! on the plant's log), uses the plant's description, and is told when its commands are
 //! rejected (it exits non-zero naming `duplicate_id`, never a silent "Completed").
 //!
-//! Every run uses a free loopback port and its own session; every child has a bounded wait and
-//! is killed (and reaped) when its guard drops.
+//! Every run goes through its own `handsim router` on a free loopback port (on the loopback bus
+//! of `--port` a stranger without the credentials cannot connect at all: `loopback_auth.rs`),
+//! with its own session; every child has a bounded wait and is killed (and reaped) when its
+//! guard drops.
 
 mod common;
 
@@ -28,15 +30,20 @@ const DURATION_S: f64 = 2.0;
 /// Joints of the demo grasp.
 const JOINTS: usize = 8;
 
-/// A plant on a free port, and a stranger's raw session on its bus.
+/// A plant, a router on a free port, and a stranger's raw session on the router. On the
+/// loopback bus (`--port`) a stranger without the credentials cannot even connect
+/// (`loopback_auth.rs`); through a router without access control, as here, anyone who reaches
+/// it may publish, and only the instances keep the controller on its plant's states.
 struct Run {
     dir: PathBuf,
     scenario: PathBuf,
     out: PathBuf,
-    port: u16,
+    /// The Zenoh config of every process: a client of the router.
+    client: PathBuf,
     session: String,
     plant: Guard,
     stranger: zenoh::Session,
+    _router: Guard,
 }
 
 impl Run {
@@ -44,13 +51,15 @@ impl Run {
         let dir = common::temp_dir(&format!("strangers-{name}"));
         let scenario = common::demo_grasp(&dir, DURATION_S);
         let out = dir.join("out");
-        let port = common::free_port();
         let session = format!("strangers{name}");
+        let (router, client) = router(&dir);
+        let stranger = open_client(&client);
         let plant = Guard(
             Process::new(HANDSIM)
                 .arg("plant")
                 .arg(&scenario)
-                .args(["--port", &port.to_string(), "--session", &session])
+                .args(["--session", &session, "--zenoh-config"])
+                .arg(&client)
                 .args(["--start-timeout-s", "30", "--quiet", "--out"])
                 .arg(&out)
                 .args(plant_args)
@@ -58,25 +67,15 @@ impl Run {
                 .spawn()
                 .expect("spawn handsim plant"),
         );
-        // The plant listens once it has loaded the scenario: retry until it does.
-        let give_up = Instant::now() + Duration::from_secs(15);
-        let stranger = loop {
-            match stranger_session(port) {
-                Ok(session) => break session,
-                Err(e) => {
-                    assert!(Instant::now() < give_up, "no plant on port {port}: {e}");
-                    std::thread::sleep(Duration::from_millis(50));
-                }
-            }
-        };
         Run {
             dir,
             scenario,
             out,
-            port,
+            client,
             session,
             plant,
             stranger,
+            _router: router,
         }
     }
 
@@ -87,7 +86,8 @@ impl Run {
                 .arg("controller")
                 .arg("--scenario")
                 .arg(&self.scenario)
-                .args(["--port", &self.port.to_string(), "--session", &self.session])
+                .args(["--session", &self.session, "--zenoh-config"])
+                .arg(&self.client)
                 .args(["--id", "controller"])
                 .args(args)
                 .stdout(Stdio::null())
@@ -106,25 +106,43 @@ impl Run {
     }
 }
 
-/// A peer that connects to the plant and also listens, as any peer may: Zenoh's gossip then
-/// tells the controller (which listens nowhere) about it, and the controller connects to it, so
-/// that what the stranger publishes reaches the controller directly.
-fn stranger_session(plant_port: u16) -> Result<zenoh::Session, String> {
-    let mut config = zenoh::Config::default();
-    let settings = [
-        ("mode", "\"peer\"".to_string()),
-        ("scouting/multicast/enabled", "false".to_string()),
-        (
-            "listen/endpoints",
-            format!("[\"tcp/127.0.0.1:{}\"]", common::free_port()),
+/// `handsim router` on a free loopback port ⇒ its guard and the client config of that port
+/// (in `dir`) that every process of the run uses.
+fn router(dir: &Path) -> (Guard, PathBuf) {
+    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
+    let router = Guard(
+        Process::new(HANDSIM)
+            .args(["router", "--listen", &endpoint])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn handsim router"),
+    );
+    let client = dir.join("client.json5");
+    std::fs::write(
+        &client,
+        format!(
+            r#"{{ mode: "client", connect: {{ endpoints: ["{endpoint}"], timeout_ms: 10000, exit_on_failure: true }},
+                 scouting: {{ multicast: {{ enabled: false }} }} }}"#
         ),
-        ("connect/endpoints", format!("[\"tcp/127.0.0.1:{plant_port}\"]")),
-        ("connect/exit_on_failure", "true".to_string()),
-    ];
-    for (key, value) in settings {
-        config.insert_json5(key, &value).map_err(|e| format!("{key}: {e}"))?;
+    )
+    .unwrap();
+    (router, client)
+}
+
+/// A raw session with the client config `client`, retried until the router listens.
+fn open_client(client: &Path) -> zenoh::Session {
+    let give_up = Instant::now() + Duration::from_secs(15);
+    loop {
+        match zenoh::Config::from_file(client).map(zenoh::open) {
+            Ok(open) => match open.wait() {
+                Ok(session) => return session,
+                Err(e) => assert!(Instant::now() < give_up, "no router for {}: {e}", client.display()),
+            },
+            Err(e) => panic!("{}: {e}", client.display()),
+        }
+        std::thread::sleep(Duration::from_millis(50));
     }
-    zenoh::open(config).wait().map_err(|e| e.to_string())
 }
 
 impl Drop for Run {
@@ -259,37 +277,9 @@ fn a_garbage_description_reply_is_skipped_and_the_controller_runs_to_completion(
     let dir = common::temp_dir("strangers-garbage-description");
     let scenario = common::demo_grasp(&dir, DURATION_S);
     let out = dir.join("out");
-    let port = common::free_port();
     let session = "strangersgarbage";
-    let _router = Guard(
-        Process::new(HANDSIM)
-            .args(["router", "--listen", &format!("tcp/127.0.0.1:{port}")])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn handsim router"),
-    );
-    let client = dir.join("client.json5");
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    std::fs::write(
-        &client,
-        format!(
-            r#"{{ mode: "client", connect: {{ endpoints: ["{endpoint}"], timeout_ms: 10000, exit_on_failure: true }},
-                 scouting: {{ multicast: {{ enabled: false }} }} }}"#
-        ),
-    )
-    .unwrap();
-    let give_up = Instant::now() + Duration::from_secs(15);
-    let stranger = loop {
-        match zenoh::Config::from_file(&client).map(zenoh::open) {
-            Ok(open) => match open.wait() {
-                Ok(session) => break session,
-                Err(e) => assert!(Instant::now() < give_up, "no router on port {port}: {e}"),
-            },
-            Err(e) => panic!("{}: {e}", client.display()),
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let (_router, client) = router(&dir);
+    let stranger = open_client(&client);
     let replies = Arc::new(AtomicU64::new(0));
     let _garbage = {
         let replies = replies.clone();
