@@ -3,38 +3,16 @@
 //! poses, tips and links); two fingers swung into each other stop on each other, with force
 //! `k·δ²` at the measured `δ`, and the energy balance holds.
 
+mod common;
+
 use handsim_plant::finger_contact::{self, FingerTouch};
 use handsim_plant::kinematics::FingerKinematics;
-use handsim_plant::spec::{CollisionSpec, FingerSpec, LinkSpec, ObjectSpec};
+use handsim_plant::spec::{CollisionSpec, FingerSpec, ObjectSpec};
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 
+use common::{link, Rng};
+
 const STIFFNESS: f64 = 1e6;
-
-/// xorshift64*: deterministic poses without a dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let bits = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
-        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
-    }
-}
-
-fn link(length_m: f64) -> LinkSpec {
-    LinkSpec {
-        length_m,
-        com_m: length_m / 2.0,
-        mass_kg: 0.05,
-        inertia_kgm2: 0.05 * length_m * length_m / 12.0,
-        viscous_nms_per_rad: 0.0,
-        coulomb_nm: 0.0,
-        coulomb_gain_s_per_rad: 100.0,
-        radius_m: None,
-    }
-}
 
 /// Two three-link fingers pointing up, bases 0.12 m apart, no object.
 fn model(finger_finger: Option<bool>) -> Model {

@@ -4,6 +4,9 @@
 //! disc, a pivoted face and a slab); in a run, a link contact's force is `k·δ²` at the
 //! measured `δ` and the energy balance holds.
 
+mod common;
+
+use common::{link, Rng};
 use handsim_plant::collision::ObjectOutline;
 use handsim_plant::contact::{ContactKinematics, ObjectState};
 use handsim_plant::kinematics::FingerKinematics;
@@ -11,36 +14,10 @@ use handsim_plant::link_contact::{self, Precision};
 use handsim_plant::model::{ContactKind, Object};
 use handsim_plant::report::PlantEvent;
 use handsim_plant::spec::{
-    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, LinkSpec, ObjectSpec, RollingForm,
+    CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ObjectSpec, RollingForm,
 };
 use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
 use nalgebra::Vector2;
-
-/// xorshift64*: deterministic poses without a dependency.
-struct Rng(u64);
-
-impl Rng {
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let bits = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
-        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
-    }
-}
-
-fn link(length_m: f64) -> LinkSpec {
-    LinkSpec {
-        length_m,
-        com_m: length_m / 2.0,
-        mass_kg: 0.05,
-        inertia_kgm2: 0.05 * length_m * length_m / 12.0,
-        viscous_nms_per_rad: 0.0,
-        coulomb_nm: 0.0,
-        coulomb_gain_s_per_rad: 100.0,
-        radius_m: None,
-    }
-}
 
 fn model(object: ObjectSpec, mirrored: bool) -> Model {
     model_with_tips(object, mirrored, vec![])

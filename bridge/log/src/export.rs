@@ -31,8 +31,13 @@ pub enum ExportError {
     },
 }
 
-/// A message's payload as JSON (msgpack decoded; other encodings as a string if UTF-8).
-fn to_json(index: usize, message: &LoggedMessage) -> Result<Value, ExportError> {
+/// A message's payload as `T` (msgpack decoded; other encodings, as a string if UTF-8,
+/// through `text`).
+fn decode_payload<T: serde::de::DeserializeOwned>(
+    index: usize,
+    message: &LoggedMessage,
+    text: impl FnOnce(String) -> T,
+) -> Result<T, ExportError> {
     if message.message_encoding == MESSAGE_ENCODING {
         handsim_wire::codec::decode(&message.data).map_err(|detail| ExportError::Undecodable {
             index,
@@ -40,7 +45,7 @@ fn to_json(index: usize, message: &LoggedMessage) -> Result<Value, ExportError> 
             detail,
         })
     } else {
-        Ok(Value::String(String::from_utf8_lossy(&message.data).into_owned()))
+        Ok(text(String::from_utf8_lossy(&message.data).into_owned()))
     }
 }
 
@@ -123,20 +128,6 @@ impl<'de> serde::Deserialize<'de> for Tree {
     }
 }
 
-/// A message's payload for the CSV export (msgpack decoded; other encodings as a string if
-/// UTF-8).
-fn to_tree(index: usize, message: &LoggedMessage) -> Result<Tree, ExportError> {
-    if message.message_encoding == MESSAGE_ENCODING {
-        handsim_wire::codec::decode(&message.data).map_err(|detail| ExportError::Undecodable {
-            index,
-            topic: message.topic.clone(),
-            detail,
-        })
-    } else {
-        Ok(Tree::Cell(String::from_utf8_lossy(&message.data).into_owned()))
-    }
-}
-
 /// Flattens `value` into `(column, cell)` pairs: `a.b`, `q_rad.0`, …; an absent value (nil)
 /// is an empty cell.
 fn flatten(prefix: &str, value: &Tree, out: &mut Vec<(String, String)>) {
@@ -178,7 +169,7 @@ pub fn csv(log: &Log, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
     let mut tables: BTreeMap<&str, Table> = BTreeMap::new();
     for (index, message) in log.messages.iter().enumerate() {
         let mut cells = vec![("log_time_ns".to_string(), message.log_time_ns.to_string())];
-        flatten("", &to_tree(index, message)?, &mut cells);
+        flatten("", &decode_payload(index, message, Tree::Cell)?, &mut cells);
         let Table { columns, by_name, rows } = tables.entry(&message.topic).or_default();
         let row = cells
             .into_iter()
@@ -279,7 +270,8 @@ pub fn foxglove(log: &Log, out: &Path) -> Result<u64, ExportError> {
                 id
             }
         };
-        let json = serde_json::to_vec(&to_json(index, message)?).expect("a JSON value serialises");
+        let json =
+            serde_json::to_vec(&decode_payload(index, message, Value::String)?).expect("a JSON value serialises");
         let seq = sequence.entry(channel).or_default();
         w.write_to_known_channel(
             &mcap::records::MessageHeader {

@@ -211,3 +211,30 @@ pub fn plant(spec: &(ModelSpec, InitialSpec), solver: handsim_plant::SolverSpec)
     let model = handsim_plant::Model::new(&spec.0).expect("valid model");
     handsim_plant::Plant::new(model, solver, &spec.1).expect("consistent initial state")
 }
+
+/// xorshift64*: deterministic poses without a dependency.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let bits = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11;
+        lo + (hi - lo) * (bits as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// A uniform, undamped link of `length_m` (50 g, COM at its middle).
+pub fn link(length_m: f64) -> LinkSpec {
+    LinkSpec {
+        length_m,
+        com_m: length_m / 2.0,
+        mass_kg: 0.05,
+        inertia_kgm2: 0.05 * length_m * length_m / 12.0,
+        viscous_nms_per_rad: 0.0,
+        coulomb_nm: 0.0,
+        coulomb_gain_s_per_rad: 100.0,
+        radius_m: None,
+    }
+}
