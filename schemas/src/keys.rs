@@ -8,7 +8,7 @@
 //! | `handsim/<s>/event` | plant | [`Event`](crate::Event) |
 //! | `handsim/<s>/ground_truth` | plant | [`GroundTruth`](crate::GroundTruth) |
 //! | `handsim/<s>/control/active` | anyone (swap requests) | [`ActivateRequest`](crate::ActivateRequest) |
-//! | `handsim/<s>/controllers/<id>` | controllers (liveliness tokens) | none |
+//! | `handsim/<s>/controllers/<id>/<instance>` | controllers (liveliness tokens; `<instance>` is the `Command::instance` of the process) | none |
 //! | `handsim/<s>/plant` | the plant (liveliness token: its disappearance tells controllers and recorders the plant is gone) | none |
 //! | `handsim/<s>/intrusion/state` | nobody: where the plant's recorder logs what it heard on the state key that is not a state of the plant's instance | any bytes |
 //!
@@ -73,13 +73,15 @@ pub fn ground_truth_of(space: crate::Space, session: &str) -> String {
 pub fn control_active(session: &str) -> String {
     key(session, CONTROL_ACTIVE)
 }
-/// `handsim/<s>/controllers/<id>`: the liveliness token of controller `id`.
-pub fn controller_token(session: &str, controller_id: &str) -> String {
-    format!("{ROOT}/{session}/{CONTROLLERS}/{controller_id}")
+/// `handsim/<s>/controllers/<id>/<instance>`: the liveliness token of the process `instance`
+/// (its `Command::instance`) serving controller `id`. The instance is in the key so that the
+/// plant tells two processes claiming one id apart (liveliness merges equal keys).
+pub fn controller_token(session: &str, controller_id: &str, instance: &str) -> String {
+    format!("{ROOT}/{session}/{CONTROLLERS}/{controller_id}/{instance}")
 }
-/// `handsim/<s>/controllers/*`: every controller's liveliness token.
+/// `handsim/<s>/controllers/*/*`: every controller's liveliness token.
 pub fn controller_tokens(session: &str) -> String {
-    key(session, &format!("{CONTROLLERS}/*"))
+    key(session, &format!("{CONTROLLERS}/*/*"))
 }
 /// `handsim/<s>/plant`: the plant's liveliness token.
 pub fn plant_token(session: &str) -> String {
@@ -99,16 +101,17 @@ pub fn everything(session: &str) -> String {
     key(session, "**")
 }
 
-/// Controller id of a liveliness token key of `session`, or `None` for another key.
-pub fn controller_id_of_token<'a>(session: &str, token_key: &'a str) -> Option<&'a str> {
-    let id = token_key
+/// Controller id and instance of a liveliness token key of `session`, or `None` for another key.
+pub fn controller_of_token<'a>(session: &str, token_key: &'a str) -> Option<(&'a str, &'a str)> {
+    let rest = token_key
         .strip_prefix(ROOT)?
         .strip_prefix('/')?
         .strip_prefix(session)?
         .strip_prefix('/')?
         .strip_prefix(CONTROLLERS)?
         .strip_prefix('/')?;
-    is_valid_name(id).then_some(id)
+    let (id, instance) = rest.split_once('/')?;
+    (is_valid_name(id) && is_valid_name(instance)).then_some((id, instance))
 }
 
 /// Whether `name` can be a session name or a controller id: one key chunk of 1 to 64 ASCII
@@ -134,21 +137,26 @@ mod tests {
         assert_eq!(event("s1"), "handsim/s1/event");
         assert_eq!(ground_truth("s1"), "handsim/s1/ground_truth");
         assert_eq!(control_active("s1"), "handsim/s1/control/active");
-        assert_eq!(controller_token("s1", "pd"), "handsim/s1/controllers/pd");
-        assert_eq!(controller_tokens("s1"), "handsim/s1/controllers/*");
+        assert_eq!(controller_token("s1", "pd", "ab12"), "handsim/s1/controllers/pd/ab12");
+        assert_eq!(controller_tokens("s1"), "handsim/s1/controllers/*/*");
         assert_eq!(everything("s1"), "handsim/s1/**");
         assert_eq!(intrusion("s1", STATE), "handsim/s1/intrusion/state");
     }
 
     #[test]
-    fn token_keys_give_back_the_controller_id() {
+    fn token_keys_give_back_the_controller_id_and_instance() {
         assert_eq!(
-            controller_id_of_token("s1", &controller_token("s1", "pd-2")),
-            Some("pd-2")
+            controller_of_token("s1", &controller_token("s1", "pd-2", "9f")),
+            Some(("pd-2", "9f"))
         );
-        assert_eq!(controller_id_of_token("s2", &controller_token("s1", "pd")), None);
-        assert_eq!(controller_id_of_token("s1", "handsim/s1/controllers/a/b"), None);
-        assert_eq!(controller_id_of_token("s1", "handsim/s1/state"), None);
+        assert_eq!(controller_of_token("s2", &controller_token("s1", "pd", "9f")), None);
+        assert_eq!(
+            controller_of_token("s1", "handsim/s1/controllers/pd"),
+            None,
+            "no instance"
+        );
+        assert_eq!(controller_of_token("s1", "handsim/s1/controllers/a/b/c"), None);
+        assert_eq!(controller_of_token("s1", "handsim/s1/state"), None);
     }
 
     #[test]

@@ -26,15 +26,20 @@
 //! noteworthy (rejected commands, controller changes, contact changes, the end) is an
 //! [`Event`] on [`keys::event`]. A controller answers a state only when `State::active_controller`
 //! is its own id; a change of that id at step `k` tells the new controller it takes over at `k`.
-//! A controller fills [`Command::instance`] with an id of its process, so that the plant can
-//! reject a second process that claims the same controller id ([`RejectReason::DuplicateId`]).
+//! A controller fills [`Command::instance`] with an id of its process and declares its token
+//! under that instance; the plant activates an id, binds it to the process whose first valid
+//! command comes with a live token of that instance, and rejects every other process claiming
+//! the id ([`RejectReason::DuplicateId`], or [`RejectReason::NoToken`] for a process without a
+//! token). A token alone never binds: a new token under the active, unbound id has the state
+//! re-published to it.
 //!
 //! Identities: the plant chooses a random [`Description::instance`] per run and stamps it on
 //! every [`State`]; a controller answers only states of the instance of the description it
 //! fetched, each `k` at most once and in increasing order (other states on the key are
 //! ignored and counted). A controller that sees [`Event::CommandRejected`] for its own
 //! `controller_id` and `instance` with reason `duplicate_id` (another process drives its id:
-//! none of its commands will be applied) stops with an error; other reasons are counted.
+//! none of its commands will be applied), `no_token`, `wrong_length` or `non_finite` stops with an
+//! error; `wrong_step` and `not_active` (a slow controller racing a fault or a swap) are counted.
 //!
 //! Topology: in the default peer configuration the plant listens and every controller or
 //! tool connects to it; peers do not forward each other's declarations, so a tool sees the
@@ -51,8 +56,9 @@ pub use messages::*;
 /// carry their units — `tip_center_in_world_m`, `contact_point_in_world_m`, `eta_rad`,
 /// `velocity_max_m_or_rad_per_s`; 3: contact modes, friction work, link contacts; 4: a tip's
 /// `finger_clearance_m` and `finger_force_n`; 5: the plant's `instance` in the description and every
-/// state, the rejected command's `instance` in `command_rejected`).
-pub const SCHEMA_VERSION: u32 = 5;
+/// state, the rejected command's `instance` in `command_rejected`; 6: the controller's instance in its
+/// liveliness token key and in `controller_joined` / `controller_left`, rejection `no_token`).
+pub const SCHEMA_VERSION: u32 = 6;
 
 /// Zenoh encoding of every payload.
 pub const ENCODING: &str = "application/msgpack";

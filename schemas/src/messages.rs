@@ -239,10 +239,20 @@ pub enum Event {
     },
     /// That link no longer touches the object.
     LinkContactEnded { finger: String, link: u32, time_ns: u64 },
-    /// A controller's liveliness token appeared (at plant step `k`).
-    ControllerJoined { controller_id: String, k: u64 },
-    /// A controller's liveliness token disappeared (it exited, was killed, or its link lease expired).
-    ControllerLeft { controller_id: String, k: u64 },
+    /// A controller process's liveliness token appeared (at plant step `k`): one event per
+    /// process (`instance`), so two processes claiming one id are two joins.
+    ControllerJoined {
+        controller_id: String,
+        instance: String,
+        k: u64,
+    },
+    /// A controller process's liveliness token disappeared (it exited, was killed, or its link
+    /// lease expired).
+    ControllerLeft {
+        controller_id: String,
+        instance: String,
+        k: u64,
+    },
     /// From state `k` on, `controller_id` answers.
     ControllerActivated { controller_id: String, k: u64 },
     /// A swap request (or scheduled swap) to `controller_id` was not carried out at step `k`.
@@ -311,6 +321,10 @@ pub enum RejectReason {
     NotActive { active: String },
     /// Another process (another `Command::instance`) claims the active controller's id.
     DuplicateId,
+    /// The command's process declares no liveliness token under the command's id
+    /// ([`keys::controller_token`](crate::keys::controller_token) of its `instance`): activation
+    /// takes the token and the first command from one process.
+    NoToken,
 }
 
 impl RejectReason {
@@ -323,6 +337,7 @@ impl RejectReason {
             RejectReason::NonFinite { .. } => "non_finite",
             RejectReason::NotActive { .. } => "not_active",
             RejectReason::DuplicateId => "duplicate_id",
+            RejectReason::NoToken => "no_token",
         }
     }
 }

@@ -14,7 +14,7 @@ use zenoh::Wait;
 
 use crate::controller_service;
 use crate::services::{ServiceError, SinkFactory};
-use crate::tap::BusTap;
+use crate::tap::{BusTap, Provenance};
 use crate::{BusConfig, BusError, Role};
 
 /// A recorder attached to the running plant of a session, from another process or host: it
@@ -115,7 +115,14 @@ impl Attachment {
         for sink in &mut sinks {
             sink.message(&fetched).map_err(ServiceError::Sink)?;
         }
-        let tap = BusTap::start(&session, session_name, Some(description.instance.clone()), sinks)?;
+        let tap = BusTap::start(
+            &session,
+            session_name,
+            Provenance::Attached {
+                plant_instance: description.instance.clone(),
+            },
+            sinks,
+        )?;
         Ok(Self {
             session,
             session_name: session_name.into(),

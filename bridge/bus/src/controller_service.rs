@@ -4,12 +4,13 @@
 //! fetch the Description (query on handsim/<s>/description, every reply read, retried):
 //!   the first that decodes, names this session, has an instance and fits the law is the plant's
 //! declare: state subscriber, event subscriber, command publisher (Block)
-//! declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so
-//!   that the plant, which waits for the token, never publishes a state nobody receives)
+//! declare the liveliness token handsim/<s>/controllers/<id>/<instance>   (after the
+//!   subscribers, so that the plant, which waits for the token, never publishes a state nobody
+//!   receives; `instance` is the session's zid, also every command's `instance`)
 //! for each State of the plant's instance, in k order:
 //!   if state.active_controller == id → (reset on takeover) → step → Command k
 //! on Event::RunFinished: undeclare the token and return
-//! on Event::CommandRejected of its own id and instance: duplicate_id ends the run (below)
+//! on Event::CommandRejected of its own id and instance: a fatal reason ends the run (below)
 //! on the plant's liveliness token disappearing (handsim/<s>/plant): BusError::PlantGone
 //! ```
 //! States addressed to another controller are only counted (standby): this controller is
@@ -19,13 +20,13 @@
 //! description's (another peer publishing on the state key), and states whose `k` is below
 //! the highest it saw or one it already answered (replayed or reordered). The plant never
 //! publishes those: its `k` only grows, and a state is re-published at the same `k` only to
-//! hand it to another controller.
+//! hand it to another controller or to a process that joined after it was first published.
 //!
 //! Rejections of its own commands (`command_rejected` with its id and its instance):
 //! `duplicate_id` (another process has bound its id: none of its commands will ever be
-//! applied) ends the run with [`BusError::Rejected`]; any other reason is counted — a late
-//! answer after a fault policy moved on (`wrong_step`, `not_active`) leaves it on standby, and
-//! its own answers always have the description's joint count.
+//! applied), `no_token`, `wrong_length`, `non_finite` and `undecodable` end the run with
+//! [`BusError::Rejected`] naming the reason ([`fatal`]); a late answer after a fault policy
+//! moved on (`wrong_step`, `not_active`) is counted and leaves it on standby.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -299,7 +300,7 @@ pub fn run(
         .map_err(BusError::zenoh)?;
     let token = session
         .liveliness()
-        .declare_token(keys::controller_token(s, &options.id))
+        .declare_token(keys::controller_token(s, &options.id, &instance))
         .wait()
         .map_err(BusError::zenoh)?;
 
@@ -334,18 +335,20 @@ pub fn run(
                     "the plant of session {s:?} left without finishing the run ({last}): its process exited or was killed"
                 )));
             }
-            Input::Rejected(k, RejectReason::DuplicateId) => {
-                break Err(BusError::Rejected(format!(
-                    "the plant rejected command {k} of controller {:?} (instance {}) as duplicate_id: another \
-                     process has bound this controller id, none of its commands will be applied",
-                    options.id,
-                    command.instance.as_deref().unwrap_or_default(),
-                )));
-            }
-            Input::Rejected(..) => {
-                summary.rejected += 1;
-                continue;
-            }
+            Input::Rejected(k, reason) => match fatal(&reason) {
+                Some(why) => {
+                    break Err(BusError::Rejected(format!(
+                        "the plant rejected command {k} of controller {:?} (instance {}) as {}: {why}",
+                        options.id,
+                        command.instance.as_deref().unwrap_or_default(),
+                        reason.kind(),
+                    )));
+                }
+                None => {
+                    summary.rejected += 1;
+                    continue;
+                }
+            },
             Input::State(Err(_)) => {
                 summary.undecodable_states += 1;
                 continue;
@@ -383,6 +386,23 @@ pub fn run(
     };
     token.undeclare().wait().map_err(BusError::zenoh)?;
     result.map(|()| summary)
+}
+
+/// Why a rejection of this controller's own command ends its run, or `None` for one that a slow
+/// controller racing a fault or a swap meets (`wrong_step`, `not_active`: counted).
+fn fatal(reason: &RejectReason) -> Option<String> {
+    match reason {
+        RejectReason::DuplicateId => {
+            Some("another process has bound this controller id, none of its commands will be applied".into())
+        }
+        RejectReason::NoToken => Some("the plant does not see this process's liveliness token".into()),
+        RejectReason::WrongLength { expected, got } => {
+            Some(format!("{got} torques where the plant has {expected} joints"))
+        }
+        RejectReason::NonFinite { index } => Some(format!("torque {index} is not finite")),
+        RejectReason::Undecodable { detail } => Some(format!("the plant could not decode it: {detail}")),
+        RejectReason::WrongStep { .. } | RejectReason::NotActive { .. } => None,
+    }
 }
 
 /// Which states of the plant's instance a controller acts on: `k` never below the highest seen

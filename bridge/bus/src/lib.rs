@@ -25,6 +25,7 @@ pub mod config;
 pub mod controller_service;
 pub mod flood;
 pub mod inbox;
+mod membership;
 pub mod ping;
 pub mod plant_service;
 pub mod services;

@@ -36,13 +36,20 @@
 //! every `command_rejected` event names the rejected command's `controller_id` and
 //! `instance`, so that its sender recognises its own rejection.
 //!
-//! Two processes with one id: liveliness merges equal tokens (one `controller_joined`; a
-//! `controller_left` only when the last of them is gone), so the plant tells them apart by
-//! `Command::instance`: after each activation the first valid command binds its instance, and
-//! every command of another instance under that id is rejected (`duplicate_id`). An impostor
-//! that exits therefore goes unnoticed, and the bound process dying while an impostor lives is
-//! seen by the deadline only (then the policy applies; the plant never switches instances by
-//! itself).
+//! Processes: a controller's liveliness token names its id and its instance
+//! (`handsim/<s>/controllers/<id>/<instance>`, the instance its commands carry), so two
+//! processes claiming one id are two tokens (`membership.rs`). Activation picks an *id*; the
+//! first valid command for the awaited step that comes with a live token of its instance
+//! *binds* the id to that process (until the next activation). Under the active id, a command
+//! of an instance without a token is rejected `no_token`, and once bound, one of another
+//! instance `duplicate_id`. A token alone never binds: a new token under the active, unbound
+//! id has the awaited state re-published, so that a controller that subscribed after it went
+//! out can answer it (an impostor's token declared first cannot block the run). The bound
+//! process's token leaving is the active controller leaving (the fault policy applies), even
+//! while another process still holds a token under the id.
+//!
+//! Intrusions: a subscriber per plant key (description, state, event, ground truth) that hears
+//! only other processes counts what they publish there ([`RunSummary::intrusions`]).
 //!
 //! Detection time: a controller process that exits or is killed closes its TCP link, and its
 //! token's deletion reaches the plant within milliseconds (measured: see the tests); a hung
@@ -51,14 +58,15 @@
 //! detection: at most `deadline` after State k was published.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use handsim_schemas::{keys, ActivateRequest, Command, Description, Event, FinishReason, RejectReason, Sensors};
+use zenoh::bytes::ZBytes;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::SampleKind;
+use zenoh::sample::{Locality, SampleKind};
 use zenoh::{Session, Wait};
 
 use handsim_run::digest::{kind_of, EventDigest};
@@ -66,6 +74,7 @@ use handsim_scenario::{RecordedReport, SimPlant};
 use handsim_wire::codec::{decode, encode, ENCODING};
 
 use crate::inbox::{Inbox, WaitStrategy};
+use crate::membership::{Membership, Token};
 use crate::stats::LatencyRecord;
 use crate::BusError;
 
@@ -195,6 +204,9 @@ pub struct RunSummary {
     /// Rejected commands by reason kind (`wrong_step`, `not_active`, …).
     pub rejected: BTreeMap<&'static str, u64>,
     pub deadline_misses: u64,
+    /// Messages other processes published on the plant's own keys (description, state,
+    /// event, ground truth), by key suffix; only keys that saw any.
+    pub intrusions: BTreeMap<String, u64>,
     /// Per accepted command: wall time from publishing State k to dequeuing Command k.
     pub round_trips: LatencyRecord,
     /// Wall time of the lockstep loop (first State to last GroundTruth).
@@ -213,11 +225,33 @@ impl RunSummary {
     }
 }
 
+/// Publications of other processes on the plant's own keys, counted by one subscriber per key
+/// that hears only remote origins (the plant's own puts are local): for the summary.
+#[derive(Default)]
+struct Intrusions {
+    counts: [AtomicU64; 4],
+}
+
+impl Intrusions {
+    /// The plant's keys; `ground_truth` stands for the plant kind's ground truth key.
+    const KEYS: [&'static str; 4] = [keys::DESCRIPTION, keys::STATE, keys::EVENT, keys::GROUND_TRUTH];
+
+    /// The counts so far, by key suffix (only the keys that saw an intrusion).
+    fn counts(&self) -> BTreeMap<String, u64> {
+        Self::KEYS
+            .iter()
+            .zip(&self.counts)
+            .map(|(key, n)| (key.to_string(), n.load(Ordering::Relaxed)))
+            .filter(|(_, n)| *n > 0)
+            .collect()
+    }
+}
+
 /// What the callbacks deliver to the loop.
 enum Input {
     Command(Result<Command, String>),
-    Joined(String),
-    Left(String),
+    Joined(Token),
+    Left(Token),
     Activate(Result<ActivateRequest, String>),
 }
 
@@ -243,16 +277,22 @@ pub struct PlantService {
     _plant_token: zenoh::liveliness::LivelinessToken,
     _activate_sub: zenoh::pubsub::Subscriber<()>,
     _queryable: zenoh::query::Queryable<()>,
-    /// Live controllers, in order of appearance.
-    live: Vec<String>,
+    /// Live controller processes, in order of appearance.
+    live: Membership,
     active: Option<String>,
     /// A swap to apply at the next step boundary.
     pending_swap: Option<String>,
-    /// `Command::instance` of the process that drives the active id (bound by its first
-    /// accepted command after each activation).
-    active_instance: Option<Option<String>>,
-    /// Policy `hold` in force: the controllers live when it began (they do not end it).
-    holding: Option<Vec<String>>,
+    /// The instance of the process that drives the active id: after each activation, the
+    /// first valid command that comes with a live token of its instance binds it.
+    bound_instance: Option<String>,
+    /// The last state published (its `k` and bytes): re-published to a process that joins
+    /// under the active, unbound id, which subscribed after it went out.
+    last_state: Option<(u64, ZBytes)>,
+    /// Publications of other processes on the plant's own keys, by key suffix.
+    intrusions: Arc<Intrusions>,
+    _intrusion_subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    /// Policy `hold` in force: the controller processes live when it began (they do not end it).
+    holding: Option<Membership>,
     /// Why a fault policy stopped the run (the `aborted` detail).
     stop_detail: Option<String>,
     summary: RunSummary,
@@ -318,12 +358,17 @@ impl PlantService {
                 .declare_subscriber(keys::controller_tokens(s))
                 .history(true)
                 .callback(move |sample| {
-                    let Some(id) = keys::controller_id_of_token(&session_name, sample.key_expr().as_str()) else {
+                    let Some((id, instance)) = keys::controller_of_token(&session_name, sample.key_expr().as_str())
+                    else {
                         return;
                     };
+                    let token = Token {
+                        id: id.to_string(),
+                        instance: instance.to_string(),
+                    };
                     inbox.push(match sample.kind() {
-                        SampleKind::Put => Input::Joined(id.to_string()),
-                        SampleKind::Delete => Input::Left(id.to_string()),
+                        SampleKind::Put => Input::Joined(token),
+                        SampleKind::Delete => Input::Left(token),
                     })
                 })
                 .wait()
@@ -340,6 +385,26 @@ impl PlantService {
                 .wait()
                 .map_err(BusError::zenoh)?
         };
+        let intrusions = Arc::new(Intrusions::default());
+        let intrusion_subs = Intrusions::KEYS
+            .iter()
+            .enumerate()
+            .map(|(n, suffix)| {
+                let intrusions = intrusions.clone();
+                let suffix = match *suffix {
+                    keys::GROUND_TRUTH => keys::ground_truth_suffix(description.space),
+                    other => other,
+                };
+                session
+                    .declare_subscriber(format!("{}/{s}/{suffix}", keys::ROOT))
+                    .allowed_origin(Locality::Remote)
+                    .callback(move |_| {
+                        intrusions.counts[n].fetch_add(1, Ordering::Relaxed);
+                    })
+                    .wait()
+                    .map_err(BusError::zenoh)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         // Controllers and recorders watch it to notice a plant that died.
         let plant_token = session
             .liveliness()
@@ -360,10 +425,13 @@ impl PlantService {
             _liveliness_sub: liveliness_sub,
             _activate_sub: activate_sub,
             _queryable: queryable,
-            live: Vec::new(),
+            live: Membership::default(),
             active: None,
             pending_swap: None,
-            active_instance: None,
+            bound_instance: None,
+            last_state: None,
+            intrusions,
+            _intrusion_subs: intrusion_subs,
             holding: None,
             stop_detail: None,
             summary: RunSummary {
@@ -371,6 +439,7 @@ impl PlantService {
                 reason: FinishReason::Completed,
                 rejected: BTreeMap::new(),
                 deadline_misses: 0,
+                intrusions: BTreeMap::new(),
                 round_trips: LatencyRecord::default(),
                 lockstep_wall: Duration::ZERO,
                 bus_events: EventDigest::default(),
@@ -420,10 +489,10 @@ impl PlantService {
             if let Some(id) = self.pending_swap.take() {
                 if self.active.as_deref() == Some(&id) {
                     // Already active: nothing to do.
-                } else if self.live.contains(&id) {
+                } else if self.live.is_live(&id) {
                     self.activate(id, k)?;
                 } else {
-                    let detail = format!("no live controller {id:?} (live: {:?})", self.live);
+                    let detail = format!("no live controller {id:?} (live: {:?})", self.live.ids());
                     self.publish_event(Event::SwapRefused {
                         controller_id: id,
                         k,
@@ -469,6 +538,7 @@ impl PlantService {
         self.summary.lockstep_wall = start.elapsed();
         self.summary.steps = k;
         self.summary.reason = reason.clone();
+        self.summary.intrusions = self.intrusions.counts();
         self.publish_event(Event::RunFinished { k, reason })?;
         self.linger();
         Ok(self.summary)
@@ -498,10 +568,14 @@ impl PlantService {
 
     /// Publishes State k of `plant`, addressed to `active_controller`, stamped with this run's
     /// instance.
-    fn put_state(&self, plant: &impl SimPlant, active_controller: &str) -> Result<(), BusError> {
+    fn put_state(&mut self, plant: &impl SimPlant, active_controller: &str) -> Result<(), BusError> {
         let mut state = plant.state(self.options.sensors, active_controller);
         state.instance.clone_from(&self.description.instance);
-        self.put(&self.state_pub, &state)
+        // Reference-counted: keeping it for a re-publication copies nothing.
+        let bytes = ZBytes::from(encode(&state)?);
+        self.state_pub.put(bytes.clone()).wait().map_err(BusError::zenoh)?;
+        self.last_state = Some((state.k, bytes));
+        Ok(())
     }
 
     fn put<T: serde::Serialize>(&self, publisher: &Publisher<'static>, message: &T) -> Result<(), BusError> {
@@ -519,7 +593,7 @@ impl PlantService {
 
     fn activate(&mut self, id: String, k: u64) -> Result<(), BusError> {
         self.active = Some(id.clone());
-        self.active_instance = None;
+        self.bound_instance = None;
         self.holding = None;
         self.publish_event(Event::ControllerActivated { controller_id: id, k })
     }
@@ -543,8 +617,11 @@ impl PlantService {
         if command.controller_id != active {
             return Some(RejectReason::NotActive { active: active.into() });
         }
-        if self.active_instance.as_ref().is_some_and(|i| *i != command.instance) {
-            return Some(RejectReason::DuplicateId);
+        match (&self.bound_instance, &command.instance) {
+            (Some(bound), Some(instance)) if bound == instance => {}
+            (Some(_), _) => return Some(RejectReason::DuplicateId),
+            (None, Some(instance)) if self.live.holds(active, instance) => {}
+            (None, _) => return Some(RejectReason::NoToken),
         }
         if command.k != k {
             return Some(RejectReason::WrongStep {
@@ -566,24 +643,51 @@ impl PlantService {
             .map(|index| RejectReason::NonFinite { index: index as u32 })
     }
 
+    /// `command` (valid for the awaited step) binds the active id to its process, if unbound.
+    fn bind(&mut self, command: &Command) {
+        if self.bound_instance.is_none() {
+            self.bound_instance.clone_from(&command.instance);
+        }
+    }
+
     /// Handles one non-command input (tokens, swap requests); `Some(fault)` when the active
-    /// controller left.
+    /// controller left: the bound process's token went, or the id's last token while unbound.
     fn handle_membership(&mut self, input: Input, k: u64) -> Result<Option<Fault>, BusError> {
         match input {
-            Input::Joined(id) => {
-                if !self.live.contains(&id) {
-                    self.live.push(id.clone());
-                    self.publish_event(Event::ControllerJoined { controller_id: id, k })?;
+            Input::Joined(token) => {
+                if self.live.join(token.clone()) {
+                    let Token { id, instance } = token;
+                    // A token alone never binds: the newcomer subscribed after the awaited
+                    // state went out, so it is handed the state again and may answer first.
+                    if self.active.as_deref() == Some(&id) && self.bound_instance.is_none() {
+                        if let Some((_, bytes)) = self.last_state.as_ref().filter(|(at, _)| *at == k) {
+                            self.state_pub.put(bytes.clone()).wait().map_err(BusError::zenoh)?;
+                        }
+                    }
+                    self.publish_event(Event::ControllerJoined {
+                        controller_id: id,
+                        instance,
+                        k,
+                    })?;
                 }
             }
-            Input::Left(id) => {
-                self.live.retain(|l| l != &id);
-                self.publish_event(Event::ControllerLeft {
-                    controller_id: id.clone(),
-                    k,
-                })?;
-                if self.active.as_deref() == Some(&id) {
-                    return Ok(Some(Fault::Left(id)));
+            Input::Left(token) => {
+                if self.live.leave(&token) {
+                    let Token { id, instance } = token;
+                    let active = self.active.as_deref() == Some(&id);
+                    let fault = active
+                        && match &self.bound_instance {
+                            Some(bound) => *bound == instance,
+                            None => !self.live.is_live(&id),
+                        };
+                    self.publish_event(Event::ControllerLeft {
+                        controller_id: id.clone(),
+                        instance,
+                        k,
+                    })?;
+                    if fault {
+                        return Ok(Some(Fault::Left(id)));
+                    }
                 }
             }
             Input::Activate(Ok(request)) => {
@@ -618,7 +722,7 @@ impl PlantService {
                 Input::Command(Ok(command)) => match self.check(&command, k) {
                     None => {
                         self.summary.round_trips.record(published.elapsed().as_nanos() as u64);
-                        self.active_instance.get_or_insert_with(|| command.instance.clone());
+                        self.bind(&command);
                         return Ok(Ok(command));
                     }
                     Some(reason) => self.reject(Some(command), k, reason)?,
@@ -654,7 +758,7 @@ impl PlantService {
         torques: &[f64],
     ) -> Result<Result<Command, Fault>, BusError> {
         self.put_state(plant, "")?;
-        let mut candidate = self.pending_swap.take().filter(|id| self.live.contains(id));
+        let mut candidate = self.pending_swap.take().filter(|id| self.live.is_live(id));
         while candidate.is_none() {
             let Some(input) = self.inbox.pop(Some(Instant::now())) else {
                 break;
@@ -669,15 +773,16 @@ impl PlantService {
                     self.reject(None, k, RejectReason::Undecodable { detail })?;
                     None
                 }
-                Input::Joined(id) => {
-                    let fresh = !self.holding.as_ref().is_some_and(|s| s.contains(&id));
-                    self.handle_membership(Input::Joined(id.clone()), k)?;
+                Input::Joined(token) => {
+                    let fresh = !self.holding.as_ref().is_some_and(|s| s.contains(&token));
+                    let id = token.id.clone();
+                    self.handle_membership(Input::Joined(token), k)?;
                     let wanted = self.options.controller.as_ref().is_none_or(|c| c == &id);
                     (fresh && wanted).then_some(id)
                 }
                 Input::Activate(Ok(request)) => {
                     let id = request.controller_id;
-                    self.live.contains(&id).then_some(id)
+                    self.live.is_live(&id).then_some(id)
                 }
                 other => {
                     self.handle_membership(other, k)?;
@@ -718,14 +823,14 @@ impl PlantService {
             }
             FaultPolicy::Hold => {
                 self.active = None;
-                self.active_instance = None;
+                self.bound_instance = None;
                 let standby = self.live.clone();
                 self.holding = Some(standby);
                 let detail = format!("{detail}; holding the last torque");
                 self.publish_event(Event::RunPaused { k, detail })?;
                 return Ok(Some(Self::held(k, torques)));
             }
-            FaultPolicy::Fallback(id) if id != failed && self.live.contains(&id) => {
+            FaultPolicy::Fallback(id) if id != failed && self.live.is_live(&id) => {
                 let detail = format!("{detail}; falling back to {id}");
                 self.publish_event(Event::RunPaused { k, detail })?;
                 self.activate(id.clone(), k)?;
@@ -753,7 +858,7 @@ impl PlantService {
         let give_up = self.options.pause_timeout.map(|t| paused + t);
         // Tokens present when the pause starts do not resume it: only a new one, a swap
         // request for a live controller, or the active controller's late command does.
-        let standby: Vec<String> = self.live.clone();
+        let standby = self.live.clone();
         loop {
             let Some(input) = self.inbox.pop(give_up) else {
                 self.stop_detail = Some(format!("{detail}; pause timeout"));
@@ -762,7 +867,7 @@ impl PlantService {
             let candidate = match input {
                 Input::Command(Ok(command)) if self.active.is_some() => match self.check(&command, k) {
                     None => {
-                        self.active_instance.get_or_insert_with(|| command.instance.clone());
+                        self.bind(&command);
                         let id = command.controller_id.clone();
                         self.publish_event(Event::RunResumed { k, controller_id: id })?;
                         return Ok(Some(command));
@@ -781,15 +886,16 @@ impl PlantService {
                     self.reject(None, k, RejectReason::Undecodable { detail })?;
                     None
                 }
-                Input::Joined(id) => {
-                    let fresh = !standby.contains(&id);
-                    self.handle_membership(Input::Joined(id.clone()), k)?;
+                Input::Joined(token) => {
+                    let fresh = !standby.contains(&token);
+                    let id = token.id.clone();
+                    self.handle_membership(Input::Joined(token), k)?;
                     let wanted = self.options.controller.as_ref().is_none_or(|c| c == &id);
                     (fresh && wanted).then_some(id)
                 }
                 Input::Activate(Ok(request)) => {
                     let id = request.controller_id;
-                    self.live.contains(&id).then_some(id)
+                    self.live.is_live(&id).then_some(id)
                 }
                 other => {
                     if let Some(Fault::Left(_)) = self.handle_membership(other, k)? {
@@ -825,10 +931,10 @@ impl PlantService {
                 next_description = Instant::now() + self.options.description_period;
             }
             let chosen = match &self.options.controller {
-                Some(name) => self.live.iter().find(|id| *id == name).cloned(),
-                None => self.live.first().cloned(),
+                Some(name) => self.live.is_live(name).then(|| name.clone()),
+                None => self.live.first_id().map(str::to_string),
             }
-            .filter(|_| self.options.wait_for.iter().all(|w| self.live.contains(w)));
+            .filter(|_| self.options.wait_for.iter().all(|w| self.live.is_live(w)));
             if let Some(id) = chosen {
                 self.wait_for_state_subscriber(give_up)?;
                 return self.activate(id, k);
@@ -879,7 +985,9 @@ impl PlantService {
         let until = Instant::now() + self.options.linger;
         while !self.live.is_empty() {
             match self.inbox.pop(Some(until)) {
-                Some(Input::Left(id)) => self.live.retain(|l| l != &id),
+                Some(Input::Left(token)) => {
+                    self.live.leave(&token);
+                }
                 Some(_) => {}
                 None => break,
             }

@@ -27,7 +27,7 @@ use zenoh::Wait;
 
 use crate::controller_service::{self, ControllerOptions, ControllerSummary};
 use crate::plant_service::{FaultPolicy, PlantOptions, PlantService};
-use crate::tap::{BusTap, TapError};
+use crate::tap::{BusTap, Provenance, TapError};
 use crate::{BusConfig, BusError, Role, WaitStrategy};
 
 #[derive(Debug, Error)]
@@ -148,7 +148,7 @@ pub fn run_plant<K: PlantKind>(
         Some(_) => Some(BusTap::start(
             &session,
             &options.session,
-            Some(description.instance.clone()),
+            Provenance::PlantSession,
             sinks.sinks,
         )?),
         None => None,
@@ -203,6 +203,7 @@ pub fn run_plant<K: PlantKind>(
         round_trip_us: bus_summary.round_trips.percentiles(),
         rejected: bus_summary.rejected.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         deadline_misses: bus_summary.deadline_misses,
+        intrusions: bus_summary.intrusions.clone(),
         bus_events: bus_summary.bus_events.examples(),
         bus_event_counts: bus_summary.bus_events.counts(),
     });

@@ -15,12 +15,14 @@
 //!   its chunks every half second, a killed plant loses less than the last second.
 //! * A sink that fails is dropped (its error is the recorder's result at the end); the queue is
 //!   still drained, so a failing disk does not stall the run.
-//! * In the plant process (as `handsim plant` and `handsim run` use it) the subscriber sees the
-//!   plant's own publications and every controller's commands, external ones included.
-//! * Given the plant's instance, a message on the state key that is not a state of that instance
-//!   (another peer's, or garbage) is logged apart, under [`keys::intrusion`] of the state key,
-//!   with its exact bytes: the log's `state` channel holds the plant's states only, and what
-//!   intruded is kept for inspection.
+//! * In the plant process (as `handsim plant` and `handsim run` use it, [`Provenance::PlantSession`])
+//!   it logs the plant's own publications as the plant made them (this session's, by origin),
+//!   and every other process's messages: commands and swap requests as they are, and whatever
+//!   another process published on one of the plant's own keys apart, under
+//!   [`keys::intrusion`] of that key, with its exact bytes — whatever it claims to be.
+//! * Attached from another process ([`Provenance::Attached`]) it can judge only by content: a
+//!   message on the state key that is not a state of the plant's instance is logged apart.
+//!   Either way the log's `state` channel holds the plant's states only.
 
 use std::sync::mpsc::{self, Receiver, TryRecvError};
 use std::thread::JoinHandle;
@@ -33,6 +35,7 @@ use handsim_wire::{
 };
 use serde::Deserialize;
 use thiserror::Error;
+use zenoh::sample::Locality;
 use zenoh::Wait;
 
 /// Samples waiting for the recorder thread (≈ 0.3 s of lockstep at full rate, 3 samples a
@@ -55,21 +58,29 @@ pub enum TapError {
 
 /// A running recorder; [`BusTap::finish`] stops it and closes its sinks.
 pub struct BusTap {
-    subscriber: zenoh::pubsub::Subscriber<()>,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     thread: JoinHandle<Result<SinkReport, TapError>>,
 }
 
 impl BusTap {
-    /// Subscribes to everything of `session_name` and starts the recorder thread feeding `sinks`.
-    /// With `plant_instance`, states of another instance are logged apart ([`Intrusions`]).
+    /// Subscribes to everything of `session_name` and starts the recorder thread feeding `sinks`;
+    /// `provenance` says how the plant's own messages are told from intrusions.
     pub fn start(
         session: &zenoh::Session,
         session_name: &str,
-        plant_instance: Option<String>,
+        provenance: Provenance,
         sinks: Vec<Box<dyn MessageSink>>,
     ) -> Result<Self, TapError> {
         let (tx, rx) = mpsc::sync_channel::<BusMessage>(TAP_QUEUE);
-        let intrusions = plant_instance.map(|instance| Intrusions::new(session_name, instance));
+        let (origins, intrusions) = match provenance {
+            // Everything this session publishes is the plant's; from elsewhere, on the plant's
+            // keys, an intrusion.
+            Provenance::PlantSession => (vec![(Locality::SessionLocal, false), (Locality::Remote, true)], None),
+            Provenance::Attached { plant_instance } => (
+                vec![(Locality::Any, false)],
+                Some(StateIntrusions::new(session_name, plant_instance)),
+            ),
+        };
         let thread = std::thread::Builder::new()
             .name("handsim-recorder".into())
             .spawn(move || {
@@ -78,46 +89,89 @@ impl BusTap {
             })
             .map_err(|e| TapError::Zenoh(format!("cannot start the recorder thread: {e}")))?;
         let session_prefix = format!("{}/{session_name}/", keys::ROOT);
-        let subscriber = session
-            .declare_subscriber(keys::everything(session_name))
-            .callback(move |sample| {
-                let key = sample.key_expr().as_str();
-                let payload = sample.payload();
-                let payload_len = payload.len();
-                // An oversized payload is queued as its head only (the log records its size),
-                // copied without making the whole of it contiguous first.
-                let kept = if payload_len > MAX_RECORDED_PAYLOAD_BYTES {
-                    let mut head = vec![0; OVERSIZE_HEAD_BYTES];
-                    let _ = std::io::Read::read_exact(&mut payload.reader(), &mut head);
-                    head
-                } else {
-                    payload.to_bytes().into_owned()
-                };
-                let message = BusMessage {
-                    key: key.to_string(),
-                    suffix: key.strip_prefix(&session_prefix).map(str::to_string),
-                    encoding: sample.encoding().to_string(),
-                    payload: kept,
-                    payload_len,
-                    received: Instant::now(),
-                    received_unix_ns: unix_time_ns(),
-                };
-                // Blocks when the recorder is behind (never drops); fails only once it stopped.
-                let _ = tx.send(message);
+        let subscribers = origins
+            .into_iter()
+            .map(|(origin, foreign)| {
+                let (tx, session_prefix) = (tx.clone(), session_prefix.clone());
+                session
+                    .declare_subscriber(keys::everything(session_name))
+                    .allowed_origin(origin)
+                    .callback(move |sample| {
+                        let mut message = message_of(&sample, &session_prefix);
+                        if let (true, Some(suffix)) = (foreign, message.suffix.as_deref()) {
+                            if PLANT_SUFFIXES.contains(&suffix) {
+                                let apart = keys::intrusion_suffix(suffix);
+                                message.key = format!("{session_prefix}{apart}");
+                                message.suffix = Some(apart);
+                            }
+                        }
+                        // Blocks when the recorder is behind (never drops); fails only once it
+                        // stopped.
+                        let _ = tx.send(message);
+                    })
+                    .wait()
+                    .map_err(|e| TapError::Zenoh(e.to_string()))
             })
-            .wait()
-            .map_err(|e| TapError::Zenoh(e.to_string()))?;
-        Ok(Self { subscriber, thread })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { subscribers, thread })
     }
 
     /// Stops listening, lets the recorder drain its queue, closes the sinks.
     pub fn finish(self) -> Result<SinkReport, TapError> {
-        // Undeclaring drops the callback and with it the queue's sender: the thread then ends.
-        self.subscriber
-            .undeclare()
-            .wait()
-            .map_err(|e| TapError::Zenoh(e.to_string()))?;
+        // Undeclaring drops the callbacks and with them the queue's senders: the thread then ends.
+        for subscriber in self.subscribers {
+            subscriber
+                .undeclare()
+                .wait()
+                .map_err(|e| TapError::Zenoh(e.to_string()))?;
+        }
         self.thread.join().map_err(|_| TapError::Panicked)?
+    }
+}
+
+/// How a recorder tells the plant's own messages from what other processes publish on the
+/// plant's keys (intrusions, logged apart under [`keys::intrusion`]).
+pub enum Provenance {
+    /// The recorder shares the plant's Zenoh session (`handsim plant`, `handsim run`): what this
+    /// session published is the plant's, whatever it says; what reached it from another process
+    /// on one of the plant's keys is an intrusion, whatever it says.
+    PlantSession,
+    /// A recorder in another process (`handsim record`, `handsim view`): it can only judge by
+    /// content, so a message on the state key that is not a state of `plant_instance` is an
+    /// intrusion.
+    Attached { plant_instance: String },
+}
+
+/// The keys only the plant publishes on (suffixes under `handsim/<s>/`).
+const PLANT_SUFFIXES: &[&str] = &[
+    keys::DESCRIPTION,
+    keys::STATE,
+    keys::EVENT,
+    keys::GROUND_TRUTH,
+    keys::GROUND_TRUTH_SPATIAL,
+];
+
+/// `sample` as a [`BusMessage`]; an oversized payload as its head only (the log records its
+/// size), copied without making the whole of it contiguous first.
+fn message_of(sample: &zenoh::sample::Sample, session_prefix: &str) -> BusMessage {
+    let key = sample.key_expr().as_str();
+    let payload = sample.payload();
+    let payload_len = payload.len();
+    let kept = if payload_len > MAX_RECORDED_PAYLOAD_BYTES {
+        let mut head = vec![0; OVERSIZE_HEAD_BYTES];
+        let _ = std::io::Read::read_exact(&mut payload.reader(), &mut head);
+        head
+    } else {
+        payload.to_bytes().into_owned()
+    };
+    BusMessage {
+        key: key.to_string(),
+        suffix: key.strip_prefix(session_prefix).map(str::to_string),
+        encoding: sample.encoding().to_string(),
+        payload: kept,
+        payload_len,
+        received: Instant::now(),
+        received_unix_ns: unix_time_ns(),
     }
 }
 
@@ -127,8 +181,9 @@ struct StateInstance {
     instance: String,
 }
 
-/// Moves what another peer publishes on the state key to a key of its own.
-struct Intrusions {
+/// Moves what another peer publishes on the state key to a key of its own (an attached
+/// recorder, which judges by content).
+struct StateIntrusions {
     /// `handsim/<s>/state`.
     state_key: String,
     /// `handsim/<s>/intrusion/state` and its suffix.
@@ -138,7 +193,7 @@ struct Intrusions {
     instance: String,
 }
 
-impl Intrusions {
+impl StateIntrusions {
     fn new(session_name: &str, instance: String) -> Self {
         Self {
             state_key: keys::state(session_name),
@@ -166,7 +221,7 @@ impl Intrusions {
 /// The recorder thread: queue ⇒ (intrusions apart) ⇒ every sink.
 fn record(
     rx: Receiver<BusMessage>,
-    intrusions: Option<Intrusions>,
+    intrusions: Option<StateIntrusions>,
     mut sinks: Vec<Box<dyn MessageSink>>,
 ) -> Result<SinkReport, TapError> {
     let mut first_error = None;
@@ -259,7 +314,7 @@ mod tests {
 
     #[test]
     fn only_the_plants_states_stay_on_the_state_key() {
-        let intrusions = Intrusions::new("s", "plant-1".into());
+        let intrusions = StateIntrusions::new("s", "plant-1".into());
         let kept = intrusions.sort(message(keys::state("s"), state_of("plant-1")));
         assert_eq!(
             (kept.key.as_str(), kept.suffix.as_deref()),

@@ -684,7 +684,7 @@ fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_told_so_and_
 }
 
 #[test]
-fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_deadline() {
+fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_its_own_token_leaving() {
     let mut run = Run::start("dupkill", DURATION_S, &["--on-fault", "abort", "--deadline-ms", "300"]);
     let mut first = run.controller("controller");
     run.wait_for_step(STRIKE_AT);
@@ -693,7 +693,7 @@ fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_dead
     let _impostor_token = run
         ._observer
         .liveliness()
-        .declare_token(keys::controller_token(&run.session, "controller"))
+        .declare_token(keys::controller_token(&run.session, "controller", "impostor"))
         .wait()
         .unwrap();
     let publisher = run.publisher(keys::command(&run.session));
@@ -716,16 +716,16 @@ fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_the_dead
     assert_eq!(status.code(), Some(1), "abort exits with status 1");
     let summary = run.summary();
     let error = summary["error"].as_str().unwrap();
-    assert!(error.contains("controller controller missed the deadline"), "{error}");
-    // The impostor's token keeps the id live (no controller_left): the plant never switches
-    // instances by itself.
+    // One token per process: the bound one's leaving is the fault, though the impostor's keeps
+    // the id live (and the plant never hands the id to the impostor by itself).
+    assert!(error.contains("controller controller left"), "{error}");
     let events = events(&summary);
-    assert!(!events.iter().any(|e| e.0 == "controller_left"), "{events:?}");
-    let missed = events
+    assert!(!events.iter().any(|e| e.0 == "deadline_missed"), "{events:?}");
+    let left = events
         .iter()
-        .find(|e| e.0 == "deadline_missed")
-        .expect("deadline_missed");
-    let k = missed.2;
+        .find(|e| e.0 == "controller_left")
+        .expect("controller_left");
+    let k = left.2;
     assert_eq!(events.last().unwrap(), &("run_finished".into(), String::new(), k));
     let rejected = summary["lockstep"]["rejected"].as_object().unwrap();
     assert_eq!(rejected.keys().collect::<Vec<_>>(), ["duplicate_id"], "{rejected:?}");

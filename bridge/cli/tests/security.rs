@@ -216,7 +216,7 @@ fn only_authorised_certificates_reach_the_plant_and_the_run_is_the_one_of_sim() 
     let intruder = open(deployment.client_config("controller", "intruder")).expect("the intruder's link opens");
     let _intruder_token = intruder
         .liveliness()
-        .declare_token(keys::controller_token(SESSION, "intruder"))
+        .declare_token(keys::controller_token(SESSION, "intruder", &intruder.zid().to_string()))
         .wait()
         .unwrap();
     let control = open(deployment.client_config("controller", "controller")).expect("the control session opens");

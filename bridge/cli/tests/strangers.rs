@@ -264,10 +264,7 @@ fn fake_states_of_another_instance_are_ignored_and_the_run_is_the_one_of_sim() {
     let verify = replay_verify(&log_path);
     let report = String::from_utf8_lossy(&verify.stdout);
     assert!(verify.status.success(), "{report}");
-    assert!(
-        report.contains(&format!("({forged} intruding states ignored)")),
-        "{report}"
-    );
+    assert!(report.contains(&format!("({forged} intrusions ignored)")), "{report}");
 }
 
 /// Through a router (which forwards a query to every queryable, as a deployment's does), a

@@ -8,8 +8,8 @@
 //! * every `description` must equal, byte for byte, the one re-derived from the scenario (with
 //!   the run's `instance`, which the plant draws at random: the first description's);
 //! * states of another `instance` than the description's, and what the plant's recorder
-//!   logged apart under `intrusion/state`, are another peer's: counted
-//!   ([`Verification::intruding_states`]), not checked;
+//!   logged apart under `intrusion/<key>` (another process publishing on the plant's keys), are
+//!   intrusions: counted ([`Verification::intrusions`]), not checked;
 //! * `ground_truth` `k` (one per step) must equal the re-simulated one byte for byte (every
 //!   position, velocity, force, energy, residual, event and the command's signals), and the
 //!   plant events on `event` must be the re-simulated plant's events of each step, in order;
@@ -118,9 +118,9 @@ pub struct Verification {
     /// Plant events re-simulated and bus events checked.
     pub events_checked: u64,
     pub descriptions_checked: u64,
-    /// Messages on the state key that are not the plant's (another instance; or logged apart
-    /// by the plant's recorder), ignored.
-    pub intruding_states: u64,
+    /// Messages of other processes on the plant's keys (states of another instance; or what the
+    /// plant's recorder logged apart under `intrusion/<key>`), ignored.
+    pub intrusions: u64,
     /// Steps `0..=n` matched in every message (`None`: not even step 0).
     pub verified_through: Option<u64>,
     /// The last step, as the log's `run_finished` says (`None`: it has none).
@@ -145,8 +145,8 @@ impl std::fmt::Display for Verification {
             self.events_checked,
             self.descriptions_checked
         );
-        if self.intruding_states > 0 {
-            counts += &format!(" ({} intruding states ignored)", self.intruding_states);
+        if self.intrusions > 0 {
+            counts += &format!(" ({} intrusions ignored)", self.intrusions);
         }
         match &self.outcome {
             Outcome::Verified => write!(f, "verified bit for bit: {counts}"),
@@ -250,7 +250,7 @@ fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>)
                 commands_checked: 0,
                 events_checked: 0,
                 descriptions_checked: 0,
-                intruding_states: 0,
+                intrusions: 0,
                 verified_through: None,
                 finished_at: None,
                 outcome: Outcome::Diverged(d),
@@ -278,7 +278,7 @@ fn verify_with<K: PlantKind>(log: &Log, plant: K::Plant, scenario: &Scenario<K>)
             commands_checked: 0,
             events_checked: 0,
             descriptions_checked: 0,
-            intruding_states: index.intruding_states,
+            intrusions: index.intrusions,
             verified_through: None,
             finished_at: index.finished.as_ref().map(|f| f.1),
             outcome: Outcome::Verified,
@@ -301,7 +301,7 @@ struct Index {
     /// The plant's instance: the first description's.
     instance: String,
     /// Messages on the state key of another instance, and on `intrusion/state`.
-    intruding_states: u64,
+    intrusions: u64,
     states: BTreeMap<u64, Vec<usize>>,
     ground_truths: BTreeMap<u64, Vec<(usize, AppliedTruth)>>,
     /// Decodable commands answering each step, in arrival order (an undecodable one was
@@ -319,7 +319,7 @@ impl Index {
     /// Ground truths on the topic of `ground_truth_suffix`. Undecodable plant messages are
     /// errors; a wrong channel encoding, or a plant message after `run_finished`, a divergence.
     fn of(log: &Log, ground_truth_suffix: &str) -> Result<Self, Stop> {
-        let intrusion_topic = log.topic(&keys::intrusion_suffix(keys::STATE));
+        let intrusion_prefix = log.topic(&keys::intrusion_suffix(""));
         let (description_topic, state_topic, command_topic, event_topic, gt_topic) = (
             log.topic(keys::DESCRIPTION),
             log.topic(keys::STATE),
@@ -330,7 +330,7 @@ impl Index {
         let mut index = Self {
             descriptions: Vec::new(),
             instance: String::new(),
-            intruding_states: 0,
+            intrusions: 0,
             states: BTreeMap::new(),
             commands: BTreeMap::new(),
             ground_truths: BTreeMap::new(),
@@ -340,8 +340,8 @@ impl Index {
         };
         let prefix = log.topic("");
         for (i, message) in log.messages.iter().enumerate() {
-            if message.topic == intrusion_topic {
-                index.intruding_states += 1;
+            if message.topic.starts_with(&intrusion_prefix) {
+                index.intrusions += 1;
                 continue;
             }
             let Some(name) = message.topic.strip_prefix(&prefix).and_then(message_of_key) else {
@@ -352,7 +352,7 @@ impl Index {
             // Another peer's state (a recorder elsewhere logs all it hears); one of the plant's
             // instance is the plant's, checked (and malformed, an error) below.
             if *topic == state_topic && !index.of_plant_instance(&message.data) {
-                index.intruding_states += 1;
+                index.intrusions += 1;
                 continue;
             }
             let of_plant = [&description_topic, &state_topic, &event_topic, &gt_topic].contains(&topic);
@@ -476,8 +476,8 @@ struct Walk<'a, P: SimPlant> {
     applied: Option<Command>,
     /// That step was held (policy `hold`).
     held: bool,
-    /// Controllers joined and not left (from the events).
-    live: Vec<String>,
+    /// Controller processes (id, instance) joined and not left (from the events).
+    live: Vec<(String, String)>,
     /// The controller states are addressed to, once one is activated.
     active: Option<String>,
     bus_cursor: usize,
@@ -622,18 +622,30 @@ impl<P: SimPlant> Walk<'_, P> {
             let (i, event) = &events[n];
             let i = *i;
             match event {
-                Event::ControllerJoined { controller_id, .. } => {
-                    if self.live.contains(controller_id) {
-                        return Err(self.diverged(i, k, format!("{controller_id} joined twice")));
+                Event::ControllerJoined {
+                    controller_id,
+                    instance,
+                    ..
+                } => {
+                    let process = (controller_id.clone(), instance.clone());
+                    if self.live.contains(&process) {
+                        let detail = format!("{controller_id} (instance {instance}) joined twice");
+                        return Err(self.diverged(i, k, detail));
                     }
-                    self.live.push(controller_id.clone());
+                    self.live.push(process);
                 }
-                Event::ControllerLeft { controller_id, .. } => {
-                    self.live.retain(|l| l != controller_id);
+                Event::ControllerLeft {
+                    controller_id,
+                    instance,
+                    ..
+                } => {
+                    self.live.retain(|(id, inst)| id != controller_id || inst != instance);
+                    // Whether the process that left was the bound one is the plant's to say
+                    // (commands name instances, tokens do not reach the log): it may be a fault.
                     fault |= controller_id == plan.addressed();
                 }
                 Event::ControllerActivated { controller_id, .. } => {
-                    if !self.live.contains(controller_id) {
+                    if !self.live.iter().any(|(id, _)| id == controller_id) {
                         return Err(self.diverged(i, k, format!("{controller_id} activated while not live")));
                     }
                     if paired(n) {

@@ -148,7 +148,7 @@ fn a_state_of_another_instance_is_not_the_plants_and_is_counted_apart() {
         Some(data)
     });
     let v = verify(&path).unwrap();
-    assert_eq!(v.intruding_states, 1, "{v}");
+    assert_eq!(v.intrusions, 1, "{v}");
     // Without the plant's own state 10, it is missing.
     let d = diverges(&path);
     assert_eq!((d.k, d.message_index), (10, None));

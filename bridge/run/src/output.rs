@@ -187,6 +187,10 @@ pub struct Lockstep {
     /// `undecodable`, `duplicate_id`).
     pub rejected: std::collections::BTreeMap<String, u64>,
     pub deadline_misses: u64,
+    /// Messages other processes published on the plant's own keys (`description`, `state`,
+    /// `event`, `ground_truth`), by key; only keys that saw any (empty: none). The recording
+    /// keeps them apart under `intrusion/<key>`.
+    pub intrusions: std::collections::BTreeMap<String, u64>,
     /// Bus events (controllers joined/left/activated, swaps, pauses, rejections) in order,
     /// kept as `events` are (`bus_event_counts` has them all, rejections by reason).
     pub bus_events: Vec<handsim_schemas::Event>,

@@ -334,8 +334,8 @@ def run(
             express=express,
         )
         declared.append(pub)
-        token = z.liveliness().declare_token(keys.controller_token(session, controller_id))
         instance = str(z.zid())
+        token = z.liveliness().declare_token(keys.controller_token(session, controller_id, instance))
 
         summary = Summary(controller_id=controller_id, description=description, skipped_descriptions=skipped)
         order = StateOrder()
@@ -377,8 +377,7 @@ def run(
                 reason = rejection_of(ev, controller_id, instance)
                 if reason in FATAL_REJECTIONS:
                     raise Rejected(f"the plant rejected command {ev.get('k')} of controller {controller_id!r} "
-                                   f"(instance {instance}) as {reason}: another process has bound this "
-                                   "controller id, none of its commands will be applied")
+                                   f"(instance {instance}) as {reason}: {FATAL_REJECTIONS[reason]}")
                 if reason is not None:
                     summary.rejected += 1
                 continue

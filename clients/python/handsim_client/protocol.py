@@ -12,7 +12,7 @@ from numbers import Real
 import msgpack
 
 #: Version of the message schemas this client speaks (``handsim_schemas::SCHEMA_VERSION``).
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 #: Zenoh encoding of every payload.
 ENCODING = "application/msgpack"
 
@@ -60,8 +60,10 @@ class keys:
         return f"handsim/{session}/control/active"
 
     @staticmethod
-    def controller_token(session, controller_id):
-        return f"handsim/{session}/controllers/{controller_id}"
+    def controller_token(session, controller_id, instance):
+        """The liveliness token of the process ``instance`` (its commands' ``instance``)
+        serving ``controller_id``."""
+        return f"handsim/{session}/controllers/{controller_id}/{instance}"
 
     @staticmethod
     def plant_token(session):
@@ -255,10 +257,15 @@ def decode_event(payload):
 
 
 #: Reasons of ``command_rejected`` that end a controller's run when its own command is rejected
-#: (same id and instance): another process has bound its id, so none of its commands will ever
-#: be applied. Other reasons are counted (``wrong_step``, ``not_active``: a late answer after a
-#: fault policy moved on; length and finiteness are checked before sending).
-FATAL_REJECTIONS = frozenset(("duplicate_id",))
+#: (same id and instance), each with why: none of its commands would be applied. Other reasons
+#: are counted (``wrong_step``, ``not_active``: a late answer after a fault policy moved on).
+FATAL_REJECTIONS = {
+    "duplicate_id": "another process has bound this controller id, none of its commands will be applied",
+    "no_token": "the plant does not see this process's liveliness token",
+    "wrong_length": "not one torque per joint of the plant",
+    "non_finite": "a torque is not finite",
+    "undecodable": "the plant could not decode it",
+}
 
 
 def rejection_of(event, controller_id, instance):

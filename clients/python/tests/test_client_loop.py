@@ -61,13 +61,13 @@ class FakePlant:
         self.q = self.z.declare_queryable(keys.description(S), lambda query: query.reply(keys.description(S), self.description))
         self.cmd_sub = self.z.declare_subscriber(keys.command(S), lambda s: self.commands.put(msgpack.unpackb(s.payload.to_bytes())))
         self.live = self.z.liveliness().declare_subscriber(
-            f"handsim/{S}/controllers/*", lambda s: self.tokens.put((str(s.key_expr), s.kind)), history=True)
+            f"handsim/{S}/controllers/*/*", lambda s: self.tokens.put((str(s.key_expr), s.kind)), history=True)
         self.state_pub = self.z.declare_publisher(keys.state(S))
         self.event_pub = self.z.declare_publisher(keys.event(S))
 
     def wait_token(self, cid):
         key, kind = self.tokens.get(timeout=TIMEOUT)
-        assert key == keys.controller_token(S, cid) and kind == zenoh.SampleKind.PUT, (key, kind)
+        assert key.startswith(f"handsim/{S}/controllers/{cid}/") and kind == zenoh.SampleKind.PUT, (key, kind)
 
     def state(self, k, active, q=None, instance=None):
         self.state_pub.put(msgpack.packb({

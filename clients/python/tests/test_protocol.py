@@ -110,7 +110,7 @@ class SchemaAgreement(unittest.TestCase):
         self.assertEqual(keys.ground_truth("s1"), "handsim/s1/ground_truth")
         self.assertEqual(keys.ground_truth_spatial("s1"), "handsim/s1/ground_truth_spatial")
         self.assertEqual(keys.control_active("s1"), "handsim/s1/control/active")
-        self.assertEqual(keys.controller_token("s1", "pd"), "handsim/s1/controllers/pd")
+        self.assertEqual(keys.controller_token("s1", "pd", "ab12"), "handsim/s1/controllers/pd/ab12")
 
     def test_names_are_single_plain_chunks(self):
         for ok in ["default", "pd", "run-3", "a_b.c", "X9", "x" * 64]:
@@ -226,7 +226,7 @@ class Identity(unittest.TestCase):
         self.assertIsNone(rejection_of(rejected("py", None), "py", "me"))
         self.assertIsNone(rejection_of(rejected("pd", "me"), "py", "me"))
         self.assertIsNone(rejection_of({"event": "run_finished", "k": 1}, "py", "me"))
-        self.assertEqual(FATAL_REJECTIONS, {"duplicate_id"})
+        self.assertEqual(set(FATAL_REJECTIONS), {"duplicate_id", "no_token", "wrong_length", "non_finite", "undecodable"})
         with open(os.path.join(SCHEMAS, "messages.rs"), encoding="utf-8") as f:
             self.assertIn("instance: Option<String>,\n        k: u64,", f.read())
 

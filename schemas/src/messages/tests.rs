@@ -155,10 +155,12 @@ fn events() -> Vec<Event> {
         },
         Event::ControllerJoined {
             controller_id: id(),
+            instance: "1f".into(),
             k: 0,
         },
         Event::ControllerLeft {
             controller_id: id(),
+            instance: "1f".into(),
             k: 9,
         },
         Event::ControllerActivated {
@@ -200,6 +202,7 @@ fn events() -> Vec<Event> {
         RejectReason::NonFinite { index: 2 },
         RejectReason::NotActive { active: "pd".into() },
         RejectReason::DuplicateId,
+        RejectReason::NoToken,
     ];
     for (i, reason) in reasons.into_iter().enumerate() {
         events.push(Event::CommandRejected {

@@ -74,6 +74,7 @@ impl KindVisitor for Record {
             keys::EVENT,
             &Event::ControllerJoined {
                 controller_id: id.clone(),
+                instance: "c1".into(),
                 k: 0,
             },
         );
@@ -113,6 +114,7 @@ impl KindVisitor for Record {
                     },
                     Event::ControllerJoined {
                         controller_id: backup.clone(),
+                        instance: "c2".into(),
                         k,
                     },
                     Event::ControllerActivated {
