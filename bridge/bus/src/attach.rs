@@ -12,7 +12,7 @@ use handsim_wire::codec::{decode, encode};
 use handsim_wire::{unix_time_ns, BusMessage, SinkReport};
 use zenoh::Wait;
 
-use crate::controller_service;
+use crate::client;
 use crate::services::{ServiceError, SinkFactory};
 use crate::tap::{BusTap, Provenance};
 use crate::{BusConfig, BusError, Role};
@@ -55,9 +55,9 @@ impl Attachment {
         scenario: Option<&str>,
         sinks: SinkFactory<'_>,
     ) -> Result<Self, ServiceError> {
-        let fits = controller_service::check_schema_version;
+        let fits = client::check_schema_version;
         let description =
-            controller_service::fetch_description(&session, session_name, Duration::from_secs(10), &fits)?.description;
+            client::fetch_description(&session, session_name, Duration::from_secs(10), &fits)?.description;
         if let Some(name) = scenario.filter(|name| *name != description.scenario) {
             return Err(ServiceError::Spec(format!(
                 "the plant of session {session_name:?} runs scenario {:?}, not {name:?}",

@@ -99,6 +99,36 @@ impl BusConfig {
         }
     }
 
+    /// Loopback endpoint on `port`, with the credentials file `credentials` (`None`: this user's
+    /// file of the port).
+    pub fn loopback_with(port: u16, credentials: Option<PathBuf>) -> Self {
+        let credentials = match credentials {
+            Some(path) => CredentialsFile::Path(path),
+            None => CredentialsFile::PortDefault(port),
+        };
+        Self {
+            credentials,
+            ..Self::loopback(port)
+        }
+    }
+
+    /// The plant's endpoint `PROTOCOL/HOST:PORT` (e.g. `tcp/127.0.0.1:7447`), with the credentials
+    /// file `credentials` (`None`: this user's file of the endpoint's port).
+    pub fn at_endpoint(endpoint: &str, credentials: Option<PathBuf>) -> Result<Self, BusError> {
+        let port = endpoint
+            .split_once('/')
+            .filter(|(protocol, _)| !protocol.is_empty())
+            .and_then(|(_, address)| address.rsplit_once(':'))
+            .filter(|(host, _)| !host.is_empty())
+            .and_then(|(_, port)| port.parse::<u16>().ok())
+            .filter(|&port| port > 0)
+            .ok_or_else(|| BusError::Config(format!("endpoint {endpoint:?} is not PROTOCOL/HOST:PORT")))?;
+        Ok(Self {
+            endpoint: endpoint.into(),
+            ..Self::loopback_with(port, credentials)
+        })
+    }
+
     /// Opens a `role` session (blocking). On the loopback defaults, the plant reads (or
     /// creates) the credentials file and admits only its user; other roles wait for the file
     /// and present its user and password.
@@ -495,6 +525,26 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn an_endpoint_names_its_port_and_default_credentials() {
+        let at = BusConfig::at_endpoint("tcp/10.0.0.2:7450", None).unwrap();
+        assert_eq!(at.endpoint, "tcp/10.0.0.2:7450");
+        assert_eq!(at.credentials, CredentialsFile::PortDefault(7450));
+        let given = BusConfig::at_endpoint("tcp/127.0.0.1:7447", Some("c.toml".into())).unwrap();
+        assert_eq!(given.credentials, CredentialsFile::Path("c.toml".into()));
+        for bad in [
+            "127.0.0.1:7447",
+            "tcp/127.0.0.1",
+            "tcp/:7447",
+            "/h:1",
+            "tcp/h:0",
+            "tcp/h:70000",
+        ] {
+            let error = BusConfig::at_endpoint(bad, None).unwrap_err().to_string();
+            assert!(error.contains(bad) && error.contains("PROTOCOL/HOST:PORT"), "{error}");
         }
     }
 

@@ -1,58 +1,26 @@
-//! The controller service: answers the plant's states with a [`Law`] of any plant kind.
+//! The controller service: answers the plant's states with a [`Law`] of any plant kind, a
+//! short loop over [`ControllerClient`] (which holds the protocol: description, token,
+//! instance filter, `k` order, standby and takeover, rejections, the plant's token):
 //!
 //! ```text
-//! fetch the Description (query on handsim/<s>/description, every reply read, retried):
-//!   the first that decodes, names this session, has an instance and fits the law is the plant's
-//! declare: state subscriber, event subscriber, command publisher (Block)
-//! declare the liveliness token handsim/<s>/controllers/<id>/<instance>   (after the
-//!   subscribers, so that the plant, which waits for the token, never publishes a state nobody
-//!   receives; `instance` is the session's zid, also every command's `instance`)
-//! for each State of the plant's instance, in k order:
-//!   if state.active_controller == id → (reset on takeover) → step → Command k
-//! on Event::RunFinished: undeclare the token and return
-//! on Event::CommandRejected of its own id and instance: a fatal reason ends the run (below)
-//! on the plant's liveliness token disappearing (handsim/<s>/plant): BusError::PlantGone
+//! open ⇒ loop { next ⇒ State (reset the law on takeover) ⇒ law.answer ⇒ send | Finished ⇒ stop } ⇒ close
 //! ```
-//! States addressed to another controller are only counted (standby): this controller is
-//! ready to take over at a step boundary (swap, or a pause resumed by a swap request).
-//!
-//! What it ignores (and counts in [`ControllerSummary`]): states of another instance than the
-//! description's (another peer publishing on the state key), and states whose `k` is below
-//! the highest it saw or one it already answered (replayed or reordered). The plant never
-//! publishes those: its `k` only grows, and a state is re-published at the same `k` only to
-//! hand it to another controller or to a process that joined after it was first published.
-//!
-//! Rejections of its own commands (`command_rejected` with its id and its instance):
-//! `duplicate_id` (another process has bound its id: none of its commands will ever be
-//! applied), `no_token`, `wrong_length`, `non_finite` and `undecodable` end the run with
-//! [`BusError::Rejected`] naming the reason ([`fatal`]); a late answer after a fault policy
-//! moved on (`wrong_step`, `not_active`) is counted and leaves it on standby.
 
-use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use handsim_scenario::Law;
-use handsim_schemas::{keys, Command, Description, Event, FinishReason, RejectReason, Space, State, SCHEMA_VERSION};
-use handsim_wire::codec::{decode, encode, ENCODING};
-use zenoh::qos::CongestionControl;
-use zenoh::query::{ConsolidationMode, QueryTarget};
-use zenoh::{Session, Wait};
+use handsim_schemas::Description;
+use zenoh::Session;
 
-use crate::inbox::{Inbox, WaitStrategy};
+use crate::client::{check_description, ClientOptions, ControllerClient, ControllerSummary, Next};
 use crate::BusError;
 
 #[derive(Debug, Clone)]
 pub struct ControllerOptions {
-    pub session: String,
-    /// This controller's id (its liveliness token's last chunk).
-    pub id: String,
-    pub wait: WaitStrategy,
-    /// How long to look for the plant's description.
-    pub start_timeout: Duration,
+    /// Who it is and how it waits.
+    pub client: ClientOptions,
     /// Give up when no state arrives for this long (`None`: wait for ever).
     pub idle_timeout: Option<Duration>,
-    /// Publish without batching (Zenoh `express`).
-    pub express: bool,
     /// Testing aid: wait this long before computing each answer (a slow law), to exercise the
     /// plant's deadline and fault policies.
     pub answer_delay: Duration,
@@ -61,174 +29,11 @@ pub struct ControllerOptions {
 impl Default for ControllerOptions {
     fn default() -> Self {
         Self {
-            session: keys::DEFAULT_SESSION.into(),
-            id: "controller".into(),
-            wait: WaitStrategy::Block,
-            start_timeout: Duration::from_secs(30),
+            client: ClientOptions::default(),
             idle_timeout: None,
-            express: true,
             answer_delay: Duration::ZERO,
         }
     }
-}
-
-#[derive(Debug, Clone, Default)]
-pub struct ControllerSummary {
-    /// Commands sent.
-    pub answered: u64,
-    /// First and last `k` answered.
-    pub first_k: Option<u64>,
-    pub last_k: Option<u64>,
-    /// Times this controller became the active one (each followed by a reset).
-    pub takeovers: u64,
-    /// States addressed to another controller.
-    pub standby_states: u64,
-    pub undecodable_states: u64,
-    /// States of another instance than the plant's (ignored).
-    pub foreign_states: u64,
-    /// States of the plant's instance with a `k` already answered or below the highest seen
-    /// (ignored).
-    pub stale_states: u64,
-    /// Rejections of its own commands that did not end the run (all but `duplicate_id`).
-    pub rejected: u64,
-    /// Description replies skipped before the plant's, each named with why.
-    pub skipped_descriptions: Vec<String>,
-    /// How the run ended, when the plant said so.
-    pub finished: Option<FinishReason>,
-}
-
-impl ControllerSummary {
-    /// What was ignored, for a report line (empty when nothing was).
-    pub fn ignored(&self) -> String {
-        let counts = [
-            (self.foreign_states, "states of another instance"),
-            (self.stale_states, "stale or reordered states"),
-            (self.undecodable_states, "undecodable states"),
-            (self.rejected, "rejected commands of its own"),
-        ];
-        counts
-            .iter()
-            .filter(|(n, _)| *n > 0)
-            .map(|(n, what)| format!("{n} {what}"))
-            .chain(
-                self.skipped_descriptions
-                    .iter()
-                    .map(|s| format!("skipped description reply: {s}")),
-            )
-            .collect::<Vec<_>>()
-            .join("; ")
-    }
-}
-
-enum Input {
-    /// Boxed: a state is large beside the other inputs.
-    State(Result<Box<State>, String>),
-    Finished(FinishReason),
-    /// One of its own commands was rejected (the step the plant waited on, why).
-    Rejected(u64, RejectReason),
-    /// The plant's liveliness token disappeared.
-    PlantGone,
-}
-
-/// The plant's description and the replies skipped before it.
-#[derive(Debug, Clone)]
-pub struct FetchedDescription {
-    pub description: Description,
-    /// Each skipped reply, named with why (undecodable, another session, no instance, does not
-    /// fit).
-    pub skipped: Vec<String>,
-}
-
-/// Queries the plant's description, retrying until `timeout`. Every reply is read: one that
-/// does not decode, names another session, has no instance or does not pass `fits` is skipped
-/// (another peer may answer on the key too), and the first valid one is the plant's. Without
-/// one by `timeout`, the error names what was received.
-pub fn fetch_description(
-    session: &Session,
-    session_name: &str,
-    timeout: Duration,
-    fits: &dyn Fn(&Description) -> Result<(), BusError>,
-) -> Result<FetchedDescription, BusError> {
-    let give_up = Instant::now() + timeout;
-    let key = keys::description(session_name);
-    let mut skipped = Vec::new();
-    loop {
-        // Every queryable, every reply: by default Zenoh asks only the best-matching one and
-        // keeps one reply per key, which may be another peer's rather than the plant's.
-        let replies = session
-            .get(&key)
-            .target(QueryTarget::All)
-            .consolidation(ConsolidationMode::None)
-            .timeout(Duration::from_millis(500))
-            .wait()
-            .map_err(BusError::zenoh)?;
-        while let Ok(reply) = replies.recv() {
-            let Ok(sample) = reply.result() else {
-                skipped.push("an error reply".to_string());
-                continue;
-            };
-            match judge_description(&sample.payload().to_bytes(), session_name, fits) {
-                Ok(description) => return Ok(FetchedDescription { description, skipped }),
-                Err(why) => skipped.push(why),
-            }
-        }
-        if Instant::now() >= give_up {
-            let received = match skipped.len() {
-                0 => "no reply".to_string(),
-                n => format!("{n} invalid replies: {}", skipped.join("; ")),
-            };
-            return Err(BusError::Timeout(format!(
-                "no valid plant description on {key} within {timeout:?} ({received})"
-            )));
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-/// A description reply ⇒ the plant's description, or why it is not.
-fn judge_description(
-    bytes: &[u8],
-    session_name: &str,
-    fits: &dyn Fn(&Description) -> Result<(), BusError>,
-) -> Result<Description, String> {
-    let description: Description = decode(bytes).map_err(|e| format!("undecodable ({} bytes: {e})", bytes.len()))?;
-    if description.session != session_name {
-        return Err(format!("of session {:?}, not {session_name:?}", description.session));
-    }
-    if description.instance.is_empty() {
-        return Err(format!("scenario {:?} without an instance", description.scenario));
-    }
-    fits(&description).map_err(|e| format!("instance {:?} does not fit: {e}", description.instance))?;
-    Ok(description)
-}
-
-/// The schema version a client speaks.
-pub fn check_schema_version(description: &Description) -> Result<(), BusError> {
-    if description.schema_version != SCHEMA_VERSION {
-        return Err(BusError::Protocol(format!(
-            "plant speaks schema version {}, this client {}",
-            description.schema_version, SCHEMA_VERSION
-        )));
-    }
-    Ok(())
-}
-
-/// Checks a description against what this controller was built for.
-pub fn check_description(description: &Description, space: Space, joint_count: usize) -> Result<(), BusError> {
-    check_schema_version(description)?;
-    if description.space != space {
-        return Err(BusError::Protocol(format!(
-            "the plant is {:?}, this controller is built for a {space:?} plant",
-            description.space
-        )));
-    }
-    if description.joint_count as usize != joint_count {
-        return Err(BusError::Protocol(format!(
-            "plant has {} joints, the controller's model {}",
-            description.joint_count, joint_count
-        )));
-    }
-    Ok(())
 }
 
 /// Runs `law` against the plant of `options.session` until the run finishes.
@@ -238,283 +43,28 @@ pub fn run(
     joint_count: usize,
     options: &ControllerOptions,
 ) -> Result<ControllerSummary, BusError> {
-    if !keys::is_valid_name(&options.id) || !keys::is_valid_name(&options.session) {
-        return Err(BusError::Protocol(format!(
-            "invalid session {:?} or controller id {:?}",
-            options.session, options.id
-        )));
-    }
-    let s = &options.session;
     let space = law.space();
     let fits = move |d: &Description| check_description(d, space, joint_count);
-    let FetchedDescription { description, skipped } = fetch_description(session, s, options.start_timeout, &fits)?;
-    let instance = session.zid().to_string();
-
-    let inbox = Arc::new(Inbox::new(options.wait));
-    let _state_sub = {
-        let inbox = inbox.clone();
-        session
-            .declare_subscriber(keys::state(s))
-            .callback(move |sample| inbox.push(Input::State(decode(&sample.payload().to_bytes()).map(Box::new))))
-            .wait()
-            .map_err(BusError::zenoh)?
-    };
-    let _event_sub = {
-        let inbox = inbox.clone();
-        let (id, instance) = (options.id.clone(), instance.clone());
-        session
-            .declare_subscriber(keys::event(s))
-            .callback(move |sample| match decode::<Event>(&sample.payload().to_bytes()) {
-                Ok(Event::RunFinished { reason, .. }) => inbox.push(Input::Finished(reason)),
-                Ok(Event::CommandRejected {
-                    controller_id: Some(c),
-                    instance: Some(i),
-                    k,
-                    reason,
-                }) if c == id && i == instance => inbox.push(Input::Rejected(k, reason)),
-                _ => {}
-            })
-            .wait()
-            .map_err(BusError::zenoh)?
-    };
-    let _plant_sub = {
-        let inbox = inbox.clone();
-        session
-            .liveliness()
-            .declare_subscriber(keys::plant_token(s))
-            .history(true)
-            .callback(move |sample| {
-                if sample.kind() == zenoh::sample::SampleKind::Delete {
-                    inbox.push(Input::PlantGone);
-                }
-            })
-            .wait()
-            .map_err(BusError::zenoh)?
-    };
-    let command_pub = session
-        .declare_publisher(keys::command(s))
-        .encoding(ENCODING)
-        .congestion_control(CongestionControl::Block)
-        .express(options.express)
-        .wait()
-        .map_err(BusError::zenoh)?;
-    let token = session
-        .liveliness()
-        .declare_token(keys::controller_token(s, &options.id, &instance))
-        .wait()
-        .map_err(BusError::zenoh)?;
-
-    let mut summary = ControllerSummary {
-        skipped_descriptions: skipped,
-        ..ControllerSummary::default()
-    };
-    let mut was_active = false;
-    let mut order = StateOrder::default();
-    let mut command = Command {
-        k: 0,
-        controller_id: options.id.clone(),
-        torques_nm: vec![0.0; joint_count],
-        instance: Some(instance),
-        signals: Vec::new(),
-    };
+    let mut client = ControllerClient::open(session, &options.client, &fits)?;
+    let mut torques_nm = vec![0.0; joint_count];
+    let mut signals = Vec::new();
     let result = loop {
-        let deadline = options.idle_timeout.map(|t| Instant::now() + t);
-        let Some(input) = inbox.pop(deadline) else {
-            break Err(BusError::Timeout(format!("no state for {:?}", options.idle_timeout)));
+        let (state, takeover) = match client.next(options.idle_timeout) {
+            Ok(Next::State { state, takeover }) => (state, takeover),
+            Ok(Next::Finished(_)) => break Ok(()),
+            Err(e) => break Err(e),
         };
-        let state = match input {
-            Input::Finished(reason) => {
-                summary.finished = Some(reason);
-                break Ok(());
-            }
-            Input::PlantGone => {
-                let last = summary
-                    .last_k
-                    .map_or_else(|| "before any state".into(), |k| format!("after state {k}"));
-                break Err(BusError::PlantGone(format!(
-                    "the plant of session {s:?} left without finishing the run ({last}): its process exited or was killed"
-                )));
-            }
-            Input::Rejected(k, reason) => match fatal(&reason) {
-                Some(why) => {
-                    break Err(BusError::Rejected(format!(
-                        "the plant rejected command {k} of controller {:?} (instance {}) as {}: {why}",
-                        options.id,
-                        command.instance.as_deref().unwrap_or_default(),
-                        reason.kind(),
-                    )));
-                }
-                None => {
-                    summary.rejected += 1;
-                    continue;
-                }
-            },
-            Input::State(Err(_)) => {
-                summary.undecodable_states += 1;
-                continue;
-            }
-            Input::State(Ok(state)) => state,
-        };
-        if state.instance != description.instance {
-            summary.foreign_states += 1;
-            continue;
-        }
-        if !order.admit(state.k) {
-            summary.stale_states += 1;
-            continue;
-        }
-        if state.active_controller != options.id {
-            was_active = false;
-            summary.standby_states += 1;
-            continue;
-        }
-        if !was_active {
+        if takeover {
             law.reset();
-            summary.takeovers += 1;
-            was_active = true;
         }
         std::thread::sleep(options.answer_delay);
-        if let Err(e) = law.answer(&state, &mut command.torques_nm, &mut command.signals) {
+        if let Err(e) = law.answer(&state, &mut torques_nm, &mut signals) {
             break Err(BusError::Law(e));
         }
-        command.k = state.k;
-        order.answered(state.k);
-        command_pub.put(encode(&command)?).wait().map_err(BusError::zenoh)?;
-        summary.answered += 1;
-        summary.first_k.get_or_insert(state.k);
-        summary.last_k = Some(state.k);
+        if let Err(e) = client.send(state.k, &torques_nm, &signals) {
+            break Err(e);
+        }
     };
-    token.undeclare().wait().map_err(BusError::zenoh)?;
+    let summary = client.close()?;
     result.map(|()| summary)
-}
-
-/// Why a rejection of this controller's own command ends its run, or `None` for one that a slow
-/// controller racing a fault or a swap meets (`wrong_step`, `not_active`: counted).
-fn fatal(reason: &RejectReason) -> Option<String> {
-    match reason {
-        RejectReason::DuplicateId => {
-            Some("another process has bound this controller id, none of its commands will be applied".into())
-        }
-        RejectReason::NoToken => Some("the plant does not see this process's liveliness token".into()),
-        RejectReason::WrongLength { expected, got } => {
-            Some(format!("{got} torques where the plant has {expected} joints"))
-        }
-        RejectReason::NonFinite { index } => Some(format!("torque {index} is not finite")),
-        RejectReason::Undecodable { detail } => Some(format!("the plant could not decode it: {detail}")),
-        RejectReason::WrongStep { .. } | RejectReason::NotActive { .. } => None,
-    }
-}
-
-/// Which states of the plant's instance a controller acts on: `k` never below the highest seen
-/// and never one it already answered.
-#[derive(Debug, Default)]
-struct StateOrder {
-    highest_seen: Option<u64>,
-    last_answered: Option<u64>,
-}
-
-impl StateOrder {
-    /// Whether state `k` is in order (and, if so, notes it as seen).
-    fn admit(&mut self, k: u64) -> bool {
-        let stale = self.highest_seen.is_some_and(|h| k < h) || self.last_answered.is_some_and(|a| k <= a);
-        if !stale {
-            self.highest_seen = Some(k);
-        }
-        !stale
-    }
-
-    fn answered(&mut self, k: u64) {
-        self.last_answered = Some(k);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_controller_of_the_other_space_is_refused_by_the_description() {
-        let setup = handsim_controller::paper002::setups::four_and_three_dof_fingers().unwrap();
-        let model = handsim_plant::spatial::Model::new(&setup.model).unwrap();
-        let d = handsim_scenario::spatial::wire::description(&model, "s", "paper002", 1_000_000, Default::default());
-        assert_eq!(
-            (d.joint_count, d.object, d.space),
-            (7, handsim_schemas::ObjectKind::Sphere, Space::Spatial)
-        );
-        check_description(&d, Space::Spatial, 7).unwrap();
-        let e = check_description(&d, Space::Planar, 7).unwrap_err();
-        assert!(e.to_string().contains("the plant is Spatial"), "{e}");
-        assert!(check_description(&d, Space::Spatial, 6).is_err());
-    }
-
-    fn planar_description() -> Description {
-        let mut d =
-            handsim_scenario::kind::describe_fingers([("f", 2, 0.01)].into_iter(), "s", "x", 1, Default::default());
-        d.instance = crate::plant_service::new_instance();
-        d
-    }
-
-    #[test]
-    fn description_replies_are_judged_and_the_skipped_ones_named() {
-        let fits = |d: &Description| check_description(d, Space::Planar, 2);
-        let good = planar_description();
-        assert_eq!(judge_description(&encode(&good).unwrap(), "s", &fits), Ok(good.clone()));
-        let garbage = judge_description(b"\xc1 garbage", "s", &fits).unwrap_err();
-        assert!(garbage.starts_with("undecodable (9 bytes"), "{garbage}");
-        let other = judge_description(&encode(&good).unwrap(), "t", &fits).unwrap_err();
-        assert_eq!(other, r#"of session "s", not "t""#);
-        let anonymous = Description {
-            instance: String::new(),
-            ..good.clone()
-        };
-        let why = judge_description(&encode(&anonymous).unwrap(), "s", &fits).unwrap_err();
-        assert_eq!(why, r#"scenario "x" without an instance"#);
-        let bigger = Description {
-            joint_count: 3,
-            ..good.clone()
-        };
-        let why = judge_description(&encode(&bigger).unwrap(), "s", &fits).unwrap_err();
-        assert!(why.contains("does not fit: plant has 3 joints"), "{why}");
-        assert!(why.contains(&good.instance), "{why}");
-    }
-
-    #[test]
-    fn plant_instances_are_fresh_and_hexadecimal() {
-        let (a, b) = (
-            crate::plant_service::new_instance(),
-            crate::plant_service::new_instance(),
-        );
-        assert_ne!(a, b);
-        assert!(a.len() == 32 && a.bytes().all(|c| c.is_ascii_hexdigit()), "{a}");
-    }
-
-    #[test]
-    fn states_are_taken_in_k_order_each_answered_once() {
-        let mut order = StateOrder::default();
-        assert!(order.admit(0));
-        order.answered(0);
-        assert!(!order.admit(0), "already answered");
-        assert!(order.admit(5));
-        assert!(order.admit(5), "seen, not answered: a takeover at the same k");
-        assert!(!order.admit(4), "below the highest seen");
-        order.answered(5);
-        assert!(!order.admit(5));
-        assert!(order.admit(6));
-    }
-
-    #[test]
-    fn what_was_ignored_is_named_in_one_line() {
-        let summary = ControllerSummary {
-            foreign_states: 3,
-            stale_states: 1,
-            skipped_descriptions: vec!["undecodable (2 bytes: eof)".into()],
-            ..ControllerSummary::default()
-        };
-        assert_eq!(
-            summary.ignored(),
-            "3 states of another instance; 1 stale or reordered states; \
-             skipped description reply: undecodable (2 bytes: eof)"
-        );
-        assert_eq!(ControllerSummary::default().ignored(), "");
-    }
 }

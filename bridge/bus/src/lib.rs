@@ -7,7 +7,9 @@
 //!   user/password authentication, no gossip, latency knobs, a user file verbatim) and the router;
 //! * [`inbox`] — what Zenoh callbacks deliver, and the blocking / busy-polling wait on it;
 //! * [`plant_service`] — publishes description and states, runs the lockstep loop, faults;
-//! * [`controller_service`] — answers states with a [`handsim_scenario::Law`];
+//! * [`client`] — the controller's side of the protocol, pull-style (`next` → `send`): the one
+//!   implementation under the controller service and the C library;
+//! * [`controller_service`] — answers states with a [`handsim_scenario::Law`], a loop over [`client`];
 //! * [`tap`] — the bus recorder: every message of a session, off the lockstep path, to
 //!   [`handsim_wire::MessageSink`]s (the MCAP log, the Rerun view);
 //! * [`services`] — those services built from a scenario (`handsim plant`, `handsim
@@ -21,6 +23,7 @@
 use std::path::PathBuf;
 
 pub mod attach;
+pub mod client;
 pub mod config;
 pub mod controller_service;
 pub mod flood;
@@ -56,10 +59,15 @@ pub enum BusError {
     Timeout(String),
     #[error("controller: {0}")]
     Law(#[from] handsim_scenario::LawError),
-    /// The plant rejected this controller's own command as `duplicate_id`: another process
-    /// has bound its id.
+    /// The plant rejected this controller's own command for a reason that ends the run
+    /// (`duplicate_id`: another process has bound its id; `no_token`, `wrong_length`,
+    /// `non_finite`, `undecodable`).
     #[error("rejected: {0}")]
     Rejected(String),
+    /// A call out of the client's contract (a command for a state it was not given, a wrong
+    /// number of torques): nothing was sent.
+    #[error("{0}")]
+    Usage(String),
     /// The plant's liveliness token disappeared (its process exited or was killed).
     #[error("the plant is gone: {0}")]
     PlantGone(String),

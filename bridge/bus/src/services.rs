@@ -25,7 +25,8 @@ use handsim_wire::{MessageSink, SinkError};
 use thiserror::Error;
 use zenoh::Wait;
 
-use crate::controller_service::{self, ControllerOptions, ControllerSummary};
+use crate::client::ControllerSummary;
+use crate::controller_service::{self, ControllerOptions};
 use crate::plant_service::{FaultPolicy, PlantOptions, PlantService};
 use crate::tap::{BusTap, Provenance, TapError};
 use crate::{BusConfig, BusError, Role, WaitStrategy};

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use handsim_bus::plant_service::FaultPolicy;
-use handsim_bus::{BusConfig, CredentialsFile, WaitStrategy};
+use handsim_bus::{BusConfig, WaitStrategy};
 #[cfg(feature = "view")]
 use handsim_view::ViewerOptions;
 
@@ -124,15 +124,10 @@ pub struct BusArgs {
 
 impl BusArgs {
     pub fn config(&self) -> BusConfig {
-        let credentials = match &self.credentials {
-            Some(path) => CredentialsFile::Path(path.clone()),
-            None => CredentialsFile::PortDefault(self.port),
-        };
         BusConfig {
             user_file: self.zenoh_config.clone(),
             low_latency: self.low_latency,
-            credentials,
-            ..BusConfig::loopback(self.port)
+            ..BusConfig::loopback_with(self.port, self.credentials.clone())
         }
     }
 }

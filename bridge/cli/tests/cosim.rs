@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use handsim_bus::client::ClientOptions;
 use handsim_bus::controller_service::{self, ControllerOptions};
 use handsim_bus::services::{self as cosim, PlantRunOptions};
 use handsim_bus::zenoh;
@@ -232,9 +233,12 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
         injected: 0,
     };
     let options = ControllerOptions {
-        session: session_name.into(),
-        id: "pd".into(),
-        start_timeout: Duration::from_secs(20),
+        client: ClientOptions {
+            session: session_name.into(),
+            id: "pd".into(),
+            start_timeout: Duration::from_secs(20),
+            ..ClientOptions::default()
+        },
         idle_timeout: Some(Duration::from_secs(20)),
         ..ControllerOptions::default()
     };

@@ -6,6 +6,7 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use handsim_bus::client::ClientOptions;
 use handsim_bus::controller_service::ControllerOptions;
 use handsim_bus::services::{self as cosim, PlantRunOptions};
 use handsim_bus::zenoh;
@@ -64,8 +65,11 @@ fn a_subscriber_gets_the_ground_truth_of_every_step_matching_the_trajectory() {
             .unwrap()
     };
     let options = ControllerOptions {
-        session: session_name.into(),
-        start_timeout: Duration::from_secs(20),
+        client: ClientOptions {
+            session: session_name.into(),
+            start_timeout: Duration::from_secs(20),
+            ..ClientOptions::default()
+        },
         idle_timeout: Some(Duration::from_secs(20)),
         ..ControllerOptions::default()
     };

@@ -4,7 +4,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use handsim_bus::controller_service::{ControllerOptions, ControllerSummary};
+use handsim_bus::client::{ClientOptions, ControllerSummary};
+use handsim_bus::controller_service::ControllerOptions;
 use handsim_bus::services::{self, ServiceError};
 use handsim_bus::{BusConfig, WaitStrategy};
 use handsim_scenario::{KindVisitor, PlantKind, Scenario, PRIMARY_CONTROLLER};
@@ -55,9 +56,12 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         None => None,
     };
     let options = ControllerOptions {
-        session: args.bus.session.clone(),
-        id: args.id.clone(),
-        wait: args.wait,
+        client: ClientOptions {
+            session: args.bus.session.clone(),
+            id: args.id.clone(),
+            wait: args.wait,
+            ..ClientOptions::default()
+        },
         answer_delay: Duration::from_millis(args.delay_ms),
         ..ControllerOptions::default()
     };
@@ -69,11 +73,11 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     })?;
     eprintln!(
         "controller {}: answered {} states ({} takeovers), finished: {:?}",
-        options.id, summary.answered, summary.takeovers, summary.finished
+        options.client.id, summary.answered, summary.takeovers, summary.finished
     );
     let ignored = summary.ignored();
     if !ignored.is_empty() {
-        eprintln!("controller {}: ignored {ignored}", options.id);
+        eprintln!("controller {}: ignored {ignored}", options.client.id);
     }
     Ok(Exit::Success)
 }
@@ -91,7 +95,9 @@ impl KindVisitor for Service<'_> {
         let mut law = match self.law {
             Some(name) => services::law_from_name(scenario, name, self.gains)?,
             // The scenario's controller of this id if it has one, else its [controller].
-            None if scenario.controller_ids().contains(&self.options.id) => scenario.build_law(&self.options.id)?,
+            None if scenario.controller_ids().contains(&self.options.client.id) => {
+                scenario.build_law(&self.options.client.id)?
+            }
             None => scenario.build_law(PRIMARY_CONTROLLER)?,
         };
         services::run_controller(scenario, law.as_mut(), self.bus, self.options)
