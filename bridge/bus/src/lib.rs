@@ -26,6 +26,7 @@ pub mod controller_service;
 pub mod flood;
 pub mod inbox;
 mod membership;
+pub mod pacing;
 pub mod ping;
 pub mod plant_service;
 pub mod services;

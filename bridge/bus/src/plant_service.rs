@@ -8,6 +8,7 @@
 //!   (the one named in `controller`, else the first), and the state publisher matches it
 //!   (and, first, until every controller of `wait_for` is live)
 //! publish GroundTruth 0, then for k = 0, 1, …, steps:
+//!   with a real-time factor, wait for the wall-clock slot of state k (`pacing.rs`)
 //!   publish State k (active_controller = the active id)
 //!   the previous step's by-products, while the controller computes: plant Events of step k,
 //!     GroundTruth k (only while someone subscribes to it), on_step(report k-1, command k-1)
@@ -49,7 +50,10 @@
 //! while another process still holds a token under the id.
 //!
 //! Intrusions: a subscriber per plant key (description, state, event, ground truth) that hears
-//! only other processes counts what they publish there ([`RunSummary::intrusions`]).
+//! only other processes counts what they publish there ([`RunSummary::intrusions`]). A state
+//! under this plant's own instance from another process is an impersonation that controllers
+//! cannot detect: the run stops (`run_finished {aborted}`, naming it) before the next command is
+//! applied.
 //!
 //! Detection time: a controller process that exits or is killed closes its TCP link, and its
 //! token's deletion reaches the plant within milliseconds (measured: see the tests); a hung
@@ -75,6 +79,7 @@ use handsim_wire::codec::{decode, encode, ENCODING};
 
 use crate::inbox::{Inbox, WaitStrategy};
 use crate::membership::{Membership, Token};
+use crate::pacing::{Pacer, PacingSummary};
 use crate::stats::LatencyRecord;
 use crate::BusError;
 
@@ -170,6 +175,9 @@ pub struct PlantOptions {
     pub schedule: Vec<(u64, String)>,
     /// Controllers that must all be live before step 0 (those a schedule names).
     pub wait_for: Vec<String>,
+    /// Hold each period to its wall-clock slot at this multiple of real time ([`Pacer`]);
+    /// `None`: as fast as possible.
+    pub real_time_factor: Option<f64>,
 }
 
 impl Default for PlantOptions {
@@ -191,6 +199,7 @@ impl Default for PlantOptions {
             express: true,
             schedule: Vec::new(),
             wait_for: Vec::new(),
+            real_time_factor: None,
         }
     }
 }
@@ -211,6 +220,8 @@ pub struct RunSummary {
     pub round_trips: LatencyRecord,
     /// Wall time of the lockstep loop (first State to last GroundTruth).
     pub lockstep_wall: Duration,
+    /// What real-time pacing did (`None`: not paced).
+    pub pacing: Option<PacingSummary>,
     /// The bus events published (joins, activations, pauses, rejections…): counted by kind,
     /// the first and last of each kept — a flood of bad commands cannot grow it.
     pub bus_events: EventDigest<Event>,
@@ -230,11 +241,35 @@ impl RunSummary {
 #[derive(Default)]
 struct Intrusions {
     counts: [AtomicU64; 4],
+    /// States another process published under this plant's instance: a controller cannot tell
+    /// them from the plant's, so the run cannot be trusted.
+    impersonations: AtomicU64,
 }
 
 impl Intrusions {
     /// The plant's keys; `ground_truth` stands for the plant kind's ground truth key.
     const KEYS: [&'static str; 4] = [keys::DESCRIPTION, keys::STATE, keys::EVENT, keys::GROUND_TRUTH];
+    const STATE: usize = 1;
+
+    /// Counts a publication of another process on key `KEYS[n]` (`payload`: its bytes).
+    fn count(&self, n: usize, payload: &[u8], plant_instance: &str) {
+        self.counts[n].fetch_add(1, Ordering::Relaxed);
+        if n == Self::STATE && decode::<InstanceOnly>(payload).is_ok_and(|s| s.instance == plant_instance) {
+            self.impersonations.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Why the run cannot go on, once another process has published states under this
+    /// plant's instance.
+    fn impersonation(&self, plant_instance: &str) -> Option<String> {
+        let n = self.impersonations.load(Ordering::Relaxed);
+        (n > 0).then(|| {
+            format!(
+                "another process published {n} state(s) under this plant's instance {plant_instance}: its \
+                 controllers cannot tell them from the plant's, so the run stops (impersonation)"
+            )
+        })
+    }
 
     /// The counts so far, by key suffix (only the keys that saw an intrusion).
     fn counts(&self) -> BTreeMap<String, u64> {
@@ -245,6 +280,12 @@ impl Intrusions {
             .filter(|(_, n)| *n > 0)
             .collect()
     }
+}
+
+/// What marks a message as one of an instance's.
+#[derive(serde::Deserialize)]
+struct InstanceOnly {
+    instance: String,
 }
 
 /// What the callbacks deliver to the loop.
@@ -390,7 +431,7 @@ impl PlantService {
             .iter()
             .enumerate()
             .map(|(n, suffix)| {
-                let intrusions = intrusions.clone();
+                let (intrusions, instance) = (intrusions.clone(), description.instance.clone());
                 let suffix = match *suffix {
                     keys::GROUND_TRUTH => keys::ground_truth_suffix(description.space),
                     other => other,
@@ -398,9 +439,7 @@ impl PlantService {
                 session
                     .declare_subscriber(format!("{}/{s}/{suffix}", keys::ROOT))
                     .allowed_origin(Locality::Remote)
-                    .callback(move |_| {
-                        intrusions.counts[n].fetch_add(1, Ordering::Relaxed);
-                    })
+                    .callback(move |sample| intrusions.count(n, &sample.payload().to_bytes(), &instance))
                     .wait()
                     .map_err(BusError::zenoh)
             })
@@ -440,6 +479,7 @@ impl PlantService {
                 rejected: BTreeMap::new(),
                 deadline_misses: 0,
                 intrusions: BTreeMap::new(),
+                pacing: None,
                 round_trips: LatencyRecord::default(),
                 lockstep_wall: Duration::ZERO,
                 bus_events: EventDigest::default(),
@@ -477,9 +517,13 @@ impl PlantService {
         }
         // Report k-1 and command k-1, handled once State k is out (off the lockstep's path).
         let mut previous: Option<(P::Report, Command)> = None;
+        let mut pacer = (self.options.real_time_factor).map(|x| Pacer::new(self.options.control_period_ns, x));
         let reason = loop {
             if k > self.options.steps {
                 break FinishReason::Completed;
+            }
+            if let Some(pacer) = &mut pacer {
+                pacer.wait_for_slot(k);
             }
             let now_ns = plant.report().time_ns();
             if let Some(i) = self.options.schedule.iter().position(|(t, _)| *t <= now_ns) {
@@ -520,6 +564,12 @@ impl PlantService {
                     }
                 },
             };
+            // A command answering a forged state reaches the plant after the forgery did (it
+            // is counted first), so checking here stops the run before it is applied.
+            // The command is not recorded: it may answer a forgery.
+            if let Some(detail) = self.intrusions.impersonation(&self.description.instance) {
+                break FinishReason::Aborted { detail };
+            }
             if k == self.options.steps {
                 on_step(plant.report(), &command);
                 break FinishReason::Completed;
@@ -539,6 +589,7 @@ impl PlantService {
         self.summary.steps = k;
         self.summary.reason = reason.clone();
         self.summary.intrusions = self.intrusions.counts();
+        self.summary.pacing = pacer.map(|p| p.summary());
         self.publish_event(Event::RunFinished { k, reason })?;
         self.linger();
         Ok(self.summary)
@@ -657,13 +708,6 @@ impl PlantService {
             Input::Joined(token) => {
                 if self.live.join(token.clone()) {
                     let Token { id, instance } = token;
-                    // A token alone never binds: the newcomer subscribed after the awaited
-                    // state went out, so it is handed the state again and may answer first.
-                    if self.active.as_deref() == Some(&id) && self.bound_instance.is_none() {
-                        if let Some((_, bytes)) = self.last_state.as_ref().filter(|(at, _)| *at == k) {
-                            self.state_pub.put(bytes.clone()).wait().map_err(BusError::zenoh)?;
-                        }
-                    }
                     self.publish_event(Event::ControllerJoined {
                         controller_id: id,
                         instance,
@@ -729,8 +773,15 @@ impl PlantService {
                 },
                 Input::Command(Err(detail)) => self.reject(None, k, RejectReason::Undecodable { detail })?,
                 other => {
+                    // A token alone never binds: a process joining under the active, unbound id
+                    // subscribed after state k went out, so it is handed the state again.
+                    let newcomer = matches!(&other, Input::Joined(t)
+                        if self.active.as_deref() == Some(&t.id) && self.bound_instance.is_none() && !self.live.contains(t));
                     if let Some(fault) = self.handle_membership(other, k)? {
                         return Ok(Err(fault));
+                    }
+                    if let Some((_, bytes)) = self.last_state.as_ref().filter(|(at, _)| newcomer && *at == k) {
+                        self.state_pub.put(bytes.clone()).wait().map_err(BusError::zenoh)?;
                     }
                 }
             }

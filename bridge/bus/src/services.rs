@@ -15,7 +15,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use handsim_run::output::{self, BusRecording, Lockstep, Summary};
+use handsim_run::output::{self, BusRecording, Lockstep, Pacing, Summary};
 use handsim_run::run::{start_recorder, RecorderStartError};
 use handsim_run::{RunOptions, RunResult};
 use handsim_scenario::{Law, PlantKind, Scenario, ScenarioError, SimPlant, PRIMARY_CONTROLLER};
@@ -67,6 +67,9 @@ pub struct PlantRunOptions {
     pub out_dir: Option<PathBuf>,
     /// Write every N-th step to trajectory.csv (and always the last); ≥ 1.
     pub record_every: u64,
+    /// Hold each period to its wall-clock slot at this multiple of real time (`None`: as fast
+    /// as possible).
+    pub real_time_factor: Option<f64>,
 }
 
 impl Default for PlantRunOptions {
@@ -81,6 +84,7 @@ impl Default for PlantRunOptions {
             start_timeout: Duration::from_secs(30),
             out_dir: None,
             record_every: 1,
+            real_time_factor: None,
         }
     }
 }
@@ -133,6 +137,7 @@ pub fn run_plant<K: PlantKind>(
             .map(|e| (e.at_ns, e.controller.clone()))
             .collect(),
         wait_for: scheduled,
+        real_time_factor: options.real_time_factor,
         ..PlantOptions::default()
     };
     let run_options = RunOptions {
@@ -204,6 +209,12 @@ pub fn run_plant<K: PlantKind>(
         rejected: bus_summary.rejected.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         deadline_misses: bus_summary.deadline_misses,
         intrusions: bus_summary.intrusions.clone(),
+        pacing: bus_summary.pacing.as_ref().map(|p| Pacing {
+            requested_real_time_factor: p.real_time_factor,
+            late_periods: p.late_periods,
+            re_anchored: p.re_anchored,
+            slot_error_us: p.slot_errors.percentiles(),
+        }),
         bus_events: bus_summary.bus_events.examples(),
         bus_event_counts: bus_summary.bus_events.counts(),
     });

@@ -36,6 +36,14 @@ pub fn rate_hz(text: &str) -> Result<f64, String> {
     }
 }
 
+/// `--real-time-factor`: a finite multiple of real time greater than 0.
+pub fn real_time_factor(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err("must be a finite multiple of real time greater than 0 (1: real time, 2: twice as fast)".into()),
+    }
+}
+
 /// What a plant run records and shows besides trajectory.csv and summary.json.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ObserveArgs {
@@ -171,6 +179,12 @@ pub struct LockstepArgs {
     /// `plant` waits for ever, `run` 20 s].
     #[arg(long, allow_negative_numbers = true, value_name = "S", value_parser = wait_seconds)]
     pub pause_timeout_s: Option<f64>,
+    /// Hold each control period to its wall-clock slot at X times real time (1: real time,
+    /// for hardware in the loop or to watch the run at its real speed; 0.5: half speed) [default:
+    /// as fast as possible]. Late periods and the slot error (p50/p99) are in summary.json
+    /// (`lockstep.pacing`).
+    #[arg(long, allow_negative_numbers = true, value_name = "X", value_parser = real_time_factor)]
+    pub real_time_factor: Option<f64>,
 }
 
 impl LockstepArgs {
@@ -185,7 +199,7 @@ impl LockstepArgs {
     /// The same options as `handsim plant` arguments.
     pub fn plant_args(&self, default_pause_timeout_s: f64) -> anyhow::Result<Vec<String>> {
         let pause_timeout_s = self.pause_timeout_s.unwrap_or(default_pause_timeout_s);
-        Ok([
+        let mut args: Vec<String> = [
             "--wait".into(),
             self.wait.name().into(),
             "--on-fault".into(),
@@ -195,7 +209,11 @@ impl LockstepArgs {
             "--pause-timeout-s".into(),
             pause_timeout_s.to_string(),
         ]
-        .into())
+        .into();
+        if let Some(x) = self.real_time_factor {
+            args.extend(["--real-time-factor".into(), x.to_string()]);
+        }
+        Ok(args)
     }
 }
 

@@ -112,6 +112,40 @@ fn run_of_a_paper001_scenario_and_the_demo_grasp_is_byte_identical_to_sim() {
 }
 
 #[test]
+fn a_paced_run_keeps_to_its_wall_clock_slots_and_its_trajectory_is_the_one_of_sim() {
+    let name = "demo-disc-grasp-hold";
+    let path = scenario_path(name);
+    let path = path.to_str().unwrap();
+    let (sim, run) = (temp_dir("paced-sim"), temp_dir("paced-run"));
+    assert!(handsim(&["sim", path], &sim, Duration::from_secs(20)).success());
+    // Real time (unpaced, this scenario runs several times faster): the lockstep cannot end
+    // before its simulated time has passed.
+    let args = ["run", path, "--no-record", "--real-time-factor", "1"];
+    assert!(handsim(&args, &run, Duration::from_secs(60)).success());
+    let trajectory = |dir: &Path| std::fs::read(dir.join("trajectory.csv")).unwrap();
+    assert!(trajectory(&sim) == trajectory(&run), "pacing changed the trajectory");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let pacing = &summary["lockstep"]["pacing"];
+    assert_eq!(pacing["requested_real_time_factor"], 1.0, "{pacing}");
+    let steps_per_s = summary["lockstep"]["steps_per_s"].as_f64().unwrap();
+    let simulated_s = summary["simulated_time_s"].as_f64().unwrap();
+    let lockstep_s = summary["steps"].as_f64().unwrap() / steps_per_s;
+    assert!(
+        lockstep_s >= simulated_s * 0.999,
+        "{lockstep_s} s of lockstep for {simulated_s} s simulated in real time"
+    );
+    let states = pacing["slot_error_us"]["count"].as_u64().unwrap();
+    assert!(
+        states > 0 && pacing["late_periods"].as_u64().unwrap() <= states,
+        "{pacing}"
+    );
+    assert!(lockstep_of(&sim).is_null() && lockstep_of(&run)["pacing"].is_object());
+    let _ = std::fs::remove_dir_all(sim);
+    let _ = std::fs::remove_dir_all(run);
+}
+
+#[test]
 fn the_swap_scenario_under_run_swaps_at_5_s_and_matches_sim() {
     let (sim, run) = sim_and_run("paper000-swap-grasping-to-orientation");
     let lockstep = lockstep_of(&run);
@@ -136,15 +170,60 @@ fn the_swap_scenario_under_run_swaps_at_5_s_and_matches_sim() {
     let _ = std::fs::remove_dir_all(run);
 }
 
-/// Wraps the scenario's law and, at every 100th state, publishes bad commands on the same
-/// session just before the service publishes the real one (same link: ordered before it).
+/// A bad command, as [`Injecting`] publishes it.
+#[derive(Clone, Copy)]
+enum Bad {
+    /// Under another id.
+    Intruder,
+    /// For a step 1000 ahead.
+    FutureStep,
+    /// One torque short.
+    Short,
+    /// A NaN torque.
+    Nan,
+    /// Infinite torques.
+    Infinite,
+    /// Not MessagePack.
+    Garbage,
+}
+
+/// Wraps the scenario's law and, at every 100th state (from state 50), publishes bad commands
+/// on the same session just before the service publishes the real one (same link: ordered
+/// before it), under the controller's own instance.
 struct Injecting {
     inner: Box<dyn Law>,
     publisher: zenoh::pubsub::Publisher<'static>,
     id: String,
     instance: String,
     joints: usize,
+    bad: &'static [Bad],
     injected: u64,
+}
+
+impl Injecting {
+    fn payload(&self, bad: Bad, k: u64) -> Vec<u8> {
+        let n = self.joints;
+        let command = |k, id: &str, torques: Vec<f64>| {
+            encode(&Command {
+                k,
+                controller_id: id.into(),
+                torques_nm: torques,
+                instance: Some(self.instance.clone()),
+                signals: Vec::new(),
+            })
+            .unwrap()
+        };
+        let mut nan = vec![0.0; n];
+        nan[1] = f64::NAN;
+        match bad {
+            Bad::Intruder => command(k, "intruder", vec![0.0; n]),
+            Bad::FutureStep => command(k + 1000, &self.id, vec![0.0; n]),
+            Bad::Short => command(k, &self.id, vec![0.0; n - 1]),
+            Bad::Nan => command(k, &self.id, nan),
+            Bad::Infinite => command(k, &self.id, vec![f64::INFINITY; n]),
+            Bad::Garbage => b"\xc1 not msgpack".to_vec(),
+        }
+    }
 }
 
 impl Law for Injecting {
@@ -162,29 +241,8 @@ impl Law for Injecting {
     ) -> Result<(), LawError> {
         self.inner.answer(state, torques_nm, signals)?;
         if state.k % 100 == 50 {
-            let n = self.joints;
-            let command = |k, id: &str, torques: Vec<f64>| {
-                encode(&Command {
-                    k,
-                    controller_id: id.into(),
-                    torques_nm: torques,
-                    instance: Some(self.instance.clone()),
-                    signals: Vec::new(),
-                })
-                .unwrap()
-            };
-            let k = state.k;
-            let mut nan = vec![0.0; n];
-            nan[1] = f64::NAN;
-            for payload in [
-                command(k, "intruder", vec![0.0; n]),
-                command(k + 1000, &self.id, vec![0.0; n]),
-                command(k, &self.id, vec![0.0; n - 1]),
-                command(k, &self.id, nan),
-                command(k, &self.id, vec![f64::INFINITY; n]),
-                b"\xc1 not msgpack".to_vec(),
-            ] {
-                self.publisher.put(payload).wait().unwrap();
+            for bad in self.bad {
+                self.publisher.put(self.payload(*bad, state.k)).wait().unwrap();
             }
             self.injected += 1;
         }
@@ -192,25 +250,34 @@ impl Law for Injecting {
     }
 }
 
-#[test]
-fn bad_commands_are_rejected_counted_and_never_applied() {
-    let name = "demo-disc-grasp-hold";
-    let path = scenario_path(name);
+/// What a run of the demo grasp with `bad` commands injected gave.
+struct Injected {
+    scenario: Scenario,
+    /// The controller service's outcome: states answered, or why it stopped.
+    answered: Result<u64, handsim_bus::BusError>,
+    injected: u64,
+    plant: handsim_run::RunResult,
+    out: PathBuf,
+}
+
+/// The demo grasp over the loopback bus, the controller `pd` injecting `bad` (policy `abort`).
+fn run_injecting(name: &str, bad: &'static [Bad]) -> Injected {
+    let path = scenario_path("demo-disc-grasp-hold");
     let scenario = Scenario::load(&path).unwrap();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port();
-    let session_name = "badcommands";
-    let out = temp_dir("bad-commands");
+    let session_name = name.replace('-', "");
+    let out = temp_dir(name);
     let plant = {
         let scenario = scenario.clone();
         let options = PlantRunOptions {
             bus: BusConfig::loopback(port),
-            session: session_name.into(),
+            session: session_name.clone(),
+            on_fault: handsim_bus::plant_service::FaultPolicy::Abort,
             start_timeout: Duration::from_secs(20),
-            pause_timeout: Some(Duration::from_secs(10)),
             out_dir: Some(out.clone()),
             ..PlantRunOptions::default()
         };
@@ -218,7 +285,7 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     };
     let session = BusConfig::loopback(port).open(Role::Controller).unwrap();
     let publisher = session
-        .declare_publisher(keys::command(session_name))
+        .declare_publisher(keys::command(&session_name))
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .wait()
         .unwrap();
@@ -229,10 +296,11 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
         id: "pd".into(),
         instance: session.zid().to_string(),
         joints,
+        bad,
         injected: 0,
     };
     let options = ControllerOptions {
-        session: session_name.into(),
+        session: session_name,
         id: "pd".into(),
         start_timeout: Duration::from_secs(20),
         idle_timeout: Some(Duration::from_secs(20)),
@@ -240,34 +308,40 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     };
     let answered = controller_service::run(&session, &mut law, joints, &options).map(|c| c.answered);
     session.close().wait().unwrap();
-    let result = plant.join().unwrap().unwrap();
-    let steps = scenario.timing.steps;
-    assert_eq!(answered.unwrap(), steps + 1, "states 0 … steps answered");
-    let n = law.injected;
+    let plant = plant.join().unwrap().unwrap();
+    Injected {
+        scenario,
+        answered,
+        injected: law.injected,
+        plant,
+        out,
+    }
+}
+
+#[test]
+fn bad_commands_are_rejected_counted_and_never_applied() {
+    let run = run_injecting("bad-commands", &[Bad::Intruder, Bad::FutureStep, Bad::Garbage]);
+    let steps = run.scenario.timing.steps;
+    assert_eq!(run.answered.unwrap(), steps + 1, "states 0 … steps answered");
+    let n = run.injected;
     assert_eq!(n, steps.div_ceil(100));
-    let lockstep = result.summary.lockstep.clone().unwrap();
-    let expected: std::collections::BTreeMap<String, u64> = [
-        ("undecodable", n),
-        ("not_active", n),
-        ("wrong_step", n),
-        ("wrong_length", n),
-        ("non_finite", 2 * n),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
+    let lockstep = run.plant.summary.lockstep.clone().unwrap();
+    let expected: std::collections::BTreeMap<String, u64> = [("undecodable", n), ("not_active", n), ("wrong_step", n)]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
     assert_eq!(lockstep.rejected, expected);
     let rejected_events = lockstep
         .bus_events
         .iter()
         .filter(|e| matches!(e, handsim_schemas::Event::CommandRejected { .. }))
         .count() as u64;
-    assert_eq!(rejected_events, 6 * n);
-    assert!(result.summary.passed, "{}", result.summary.table());
+    assert_eq!(rejected_events, 3 * n);
+    assert!(run.plant.summary.passed, "{}", run.plant.summary.table());
 
     // Nothing bad was ever applied: the trajectory is the in-process one, byte for byte.
     let reference = handsim_run::run_in_process(
-        &scenario,
+        &run.scenario,
         &handsim_run::RunOptions {
             out_dir: Some(temp_dir("bad-commands-reference")),
             record_every: 1,
@@ -276,10 +350,32 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     )
     .unwrap();
     let a = std::fs::read(reference.trajectory_path().unwrap()).unwrap();
-    let b = std::fs::read(out.join("trajectory.csv")).unwrap();
+    let b = std::fs::read(run.out.join("trajectory.csv")).unwrap();
     assert!(a == b, "a rejected command changed the trajectory");
-    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_dir_all(run.out);
     let _ = std::fs::remove_dir_all(reference.out_dir.unwrap());
+}
+
+#[test]
+fn a_malformed_command_of_the_controllers_own_is_rejected_and_stops_it_naming_the_reason() {
+    for (bad, reason, why) in [
+        (&[Bad::Short], "wrong_length", "7 torques where the plant has 8 joints"),
+        (&[Bad::Nan], "non_finite", "torque 1 is not finite"),
+        (&[Bad::Infinite], "non_finite", "torque 0 is not finite"),
+    ] {
+        let run = run_injecting(&format!("own-{reason}"), bad);
+        let error = run.answered.expect_err("the controller must stop").to_string();
+        assert!(
+            error.contains(&format!("as {reason}: {why}")) && error.contains("command 50 of controller \"pd\""),
+            "{error}"
+        );
+        // Rejected, never applied; the controller's exit then aborted the run (policy abort).
+        let lockstep = run.plant.summary.lockstep.clone().unwrap();
+        assert_eq!(lockstep.rejected, [(reason.to_string(), 1)].into(), "{reason}");
+        let aborted = run.plant.summary.error.clone().unwrap_or_default();
+        assert!(aborted.contains("controller pd left"), "{aborted}");
+        let _ = std::fs::remove_dir_all(run.out);
+    }
 }
 
 /// The children of process `parent` whose command line contains `word` (from `/proc`).

@@ -646,12 +646,13 @@ fn start_impostor(run: &Run) -> Guard {
 }
 
 #[test]
-fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_told_so_and_its_exit_goes_unnoticed() {
+fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_told_so_and_its_exit_is_no_fault() {
     let mut run = Run::start("dupid", DURATION_S, &["--on-fault", "abort"]);
     let mut first = run.controller("controller");
     let mut impostor = start_impostor(&run);
-    // The impostor sees its own command rejected as duplicate_id and exits non-zero; its token
-    // merged with the first's, so the plant sees nothing of it.
+    // The impostor sees its own command rejected as duplicate_id and exits non-zero; its token is
+    // its own (one per process), so the plant sees it join and leave, and knows it is not the
+    // bound process.
     assert!(
         !impostor.wait(Duration::from_secs(10)).success(),
         "the impostor must fail"
@@ -670,13 +671,22 @@ fn a_second_process_with_the_active_id_is_rejected_as_duplicate_and_told_so_and_
     assert!(rejections
         .iter()
         .all(|r| r == &("controller".into(), "duplicate_id".into())));
-    // One join (equal tokens merge), no leave, no fault: the first process drove every step.
+    // The impostor's join and leave, no fault: the first process drove every step.
     let names: Vec<String> = events(&summary)
         .into_iter()
         .map(|e| e.0)
         .filter(|n| n != "command_rejected")
         .collect();
-    assert_eq!(names, ["controller_joined", "controller_activated", "run_finished"]);
+    assert_eq!(
+        names,
+        [
+            "controller_joined",
+            "controller_activated",
+            "controller_joined",
+            "controller_left",
+            "run_finished"
+        ]
+    );
     run.assert_contiguous(STEPS);
     // The impostor's law was reset at its late start (another PD target): had one of its
     // commands been applied, the trajectory would differ.

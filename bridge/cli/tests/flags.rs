@@ -35,9 +35,11 @@ fn cases() -> Vec<(Vec<&'static str>, &'static str, [Outcome; 5])> {
         (vec!["plant", "missing.toml"], "--view-rate-hz", rate),
         (vec!["plant", "missing.toml"], "--record-every", positive_integer),
         (vec!["plant", "missing.toml"], "--port", positive_integer),
+        (vec!["plant", "missing.toml"], "--real-time-factor", rate),
         (vec!["run", "missing.toml"], "--deadline-ms", positive_integer),
         (vec!["run", "missing.toml"], "--pause-timeout-s", seconds),
         (vec!["run", "missing.toml"], "--view-rate-hz", rate),
+        (vec!["run", "missing.toml"], "--real-time-factor", rate),
         (
             vec!["controller", "--scenario", "missing.toml"],
             "--delay-ms",

@@ -1,9 +1,14 @@
 //! Strangers on the bus, against the real binaries: a peer that is neither the plant nor a
-//! controller publishes fake states, answers the description query with garbage, or binds the
-//! active controller id with its own instance before the real controller. The controller acts
-//! only on its plant's states (the trajectory is `handsim sim`'s, and `replay --verify` passes
-//! on the plant's log), uses the plant's description, and is told when its commands are
-//! rejected (it exits non-zero naming `duplicate_id`, never a silent "Completed").
+//! controller publishes fake states (of another instance, or forged under the plant's own),
+//! answers the description query with garbage, answers as the active controller with or
+//! without a token of its own, or declares a token under the controller's id before the real
+//! controller starts. The controller acts only on its plant's states and uses the plant's
+//! description; a stranger without a token cannot bind an id, nor can a token alone block the
+//! run (each of these runs is `handsim sim`'s, bit for bit, and `replay --verify` passes on the
+//! plant's log); what cannot be prevented on an open bus ends in a clear error, never a silent
+//! divergence: a second process with a token that binds the id first makes the real controller
+//! exit non-zero naming `duplicate_id`, and a forgery under the plant's instance stops the plant
+//! naming the impersonation.
 //!
 //! Every run goes through its own `handsim router` on a free loopback port (on the loopback bus
 //! of `--port` a stranger without the credentials cannot connect at all: `loopback_auth.rs`),
@@ -104,6 +109,80 @@ impl Run {
     fn trajectory(&self) -> Vec<u8> {
         std::fs::read(self.out.join("trajectory.csv")).expect("trajectory.csv written")
     }
+
+    fn summary(&self) -> serde_json::Value {
+        let text = std::fs::read_to_string(self.out.join("summary.json")).expect("summary.json written");
+        serde_json::from_str(&text).expect("summary.json parses")
+    }
+
+    /// The plant's log verifies bit for bit ⇒ `replay --verify`'s report.
+    fn assert_log_verifies(&self) -> String {
+        let verify = replay_verify(&self.out.join("run.mcap"));
+        let report = String::from_utf8_lossy(&verify.stdout).into_owned();
+        assert!(verify.status.success(), "{report}");
+        report
+    }
+
+    /// A thread of the stranger's that answers, under `controller` and its own instance, every
+    /// state addressed to that id, and floods `k = 0` until the first one (so that it answers
+    /// state 0 before any real controller could); it stops when the returned flag is set.
+    fn answer_as_controller(&self) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+        let command = |k: u64| Command {
+            k,
+            controller_id: "controller".into(),
+            torques_nm: vec![0.0; JOINTS],
+            instance: Some("stranger".into()),
+            signals: Vec::new(),
+        };
+        let publisher = common::matched_publisher(&self.stranger, keys::command(&self.session));
+        let (tx, rx) = mpsc::channel::<u64>();
+        let states = self
+            .stranger
+            .declare_subscriber(keys::state(&self.session))
+            .callback(move |sample| {
+                if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
+                    if state.active_controller == "controller" {
+                        let _ = tx.send(state.k);
+                    }
+                }
+            })
+            .wait()
+            .unwrap();
+        let stop = Arc::new(AtomicBool::new(false));
+        let answering = {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let _states = states;
+                let mut first = true;
+                while !stop.load(Ordering::SeqCst) {
+                    match rx.recv_timeout(Duration::from_micros(100)) {
+                        Ok(k) => {
+                            first = false;
+                            publisher.put(encode(&command(k)).unwrap()).wait().unwrap();
+                        }
+                        Err(mpsc::RecvTimeoutError::Timeout) if first => {
+                            publisher.put(encode(&command(0)).unwrap()).wait().unwrap();
+                        }
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                    }
+                }
+            })
+        };
+        (stop, answering)
+    }
+}
+
+/// The rejections of `summary` with reason `kind` of commands under `controller` from
+/// instances `of_stranger` (or not).
+fn rejections(summary: &serde_json::Value, kind: &str, of_stranger: bool) -> usize {
+    summary["lockstep"]["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "command_rejected" && e["reason"]["kind"] == kind)
+        .filter(|e| e["controller_id"] == "controller" && (e["instance"] == "stranger") == of_stranger)
+        .count()
 }
 
 /// `handsim router` on a free loopback port ⇒ its guard and the client config of that port
@@ -245,6 +324,9 @@ fn fake_states_of_another_instance_are_ignored_and_the_run_is_the_one_of_sim() {
         run.trajectory() == run.sim_trajectory(),
         "the trajectory differs from handsim sim's"
     );
+    // The plant counted the forgeries as intrusions on its state key.
+    let intrusions = &run.summary()["lockstep"]["intrusions"];
+    assert_eq!(intrusions, &serde_json::json!({ "state": forged }), "{intrusions}");
 
     // The plant's log keeps the forgeries apart from its own states, and verifies.
     let log_path = run.out.join("run.mcap");
@@ -339,51 +421,17 @@ fn a_garbage_description_reply_is_skipped_and_the_controller_runs_to_completion(
 }
 
 #[test]
-fn a_stranger_that_binds_the_active_id_first_makes_the_real_controller_exit_naming_duplicate_id() {
+fn a_stranger_with_a_token_that_binds_the_active_id_first_makes_the_real_controller_exit_naming_duplicate_id() {
     let mut run = Run::start("bound-first", &["--on-fault", "abort"]);
-    let command = |k: u64| Command {
-        k,
-        controller_id: "controller".into(),
-        torques_nm: vec![0.0; JOINTS],
-        instance: Some("stranger".into()),
-        signals: Vec::new(),
-    };
-    let publisher = common::matched_publisher(&run.stranger, keys::command(&run.session));
-    // The stranger answers every state addressed to the id, in a thread of its own (not in
-    // the Zenoh callback), and floods k = 0 until the first state: it binds the id first.
-    let (tx, rx) = mpsc::channel::<u64>();
-    let _states = run
+    // The stranger holds a token under the id (its own instance), as a second real process
+    // would: its first command binds the id, the real controller's are duplicates.
+    let _token = run
         .stranger
-        .declare_subscriber(keys::state(&run.session))
-        .callback(move |sample| {
-            if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
-                if state.active_controller == "controller" {
-                    let _ = tx.send(state.k);
-                }
-            }
-        })
+        .liveliness()
+        .declare_token(keys::controller_token(&run.session, "controller", "stranger"))
         .wait()
         .unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
-    let answering = {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            let mut first = true;
-            while !stop.load(Ordering::SeqCst) {
-                match rx.recv_timeout(Duration::from_micros(100)) {
-                    Ok(k) => {
-                        first = false;
-                        publisher.put(encode(&command(k)).unwrap()).wait().unwrap();
-                    }
-                    Err(mpsc::RecvTimeoutError::Timeout) if first => {
-                        publisher.put(encode(&command(0)).unwrap()).wait().unwrap();
-                    }
-                    Err(mpsc::RecvTimeoutError::Timeout) => {}
-                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
-                }
-            }
-        })
-    };
+    let (stop, answering) = run.answer_as_controller();
     // The real controller answers 5 ms late, so that the stranger's answer to state 0 is
     // certainly first (its flood usually wins this race anyway).
     let mut controller = run.controller(&["--delay-ms", "5"]);
@@ -403,14 +451,140 @@ fn a_stranger_that_binds_the_active_id_first_makes_the_real_controller_exit_nami
     // to its end or the real controller's exit aborted it is a matter of speed).
     let (plant_status, _) = finish(&mut run.plant, Duration::from_secs(60));
     assert!(matches!(plant_status.code(), Some(0..=2)), "plant: {plant_status:?}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run.out.join("summary.json")).unwrap()).unwrap();
-    let real = summary["lockstep"]["bus_events"]
+    assert!(
+        rejections(&run.summary(), "duplicate_id", false) >= 1,
+        "{}",
+        run.summary()
+    );
+}
+
+#[test]
+fn a_stranger_without_a_token_cannot_bind_the_active_id_and_the_run_is_the_one_of_sim() {
+    let mut run = Run::start("no-token", &["--on-fault", "abort"]);
+    let (stop, answering) = run.answer_as_controller();
+    let mut controller = run.controller(&["--delay-ms", "5"]);
+    let (status, stderr) = finish(&mut controller, Duration::from_secs(120));
+    stop.store(true, Ordering::SeqCst);
+    answering.join().unwrap();
+    assert!(status.success(), "controller: {status:?}\n{stderr}");
+    assert!(stderr.contains("finished: Some(Completed)"), "{stderr}");
+    let (plant_status, _) = finish(&mut run.plant, Duration::from_secs(60));
+    assert_eq!(plant_status.code(), Some(0), "plant: {plant_status:?}");
+    // Every command of the stranger was refused for want of a token; none of the real one's.
+    let summary = run.summary();
+    assert!(rejections(&summary, "no_token", true) >= 1, "{summary}");
+    assert_eq!(rejections(&summary, "duplicate_id", false), 0, "{summary}");
+    assert!(
+        run.trajectory() == run.sim_trajectory(),
+        "the trajectory differs from handsim sim's"
+    );
+    run.assert_log_verifies();
+}
+
+#[test]
+fn an_impostor_token_declared_first_cannot_block_the_run() {
+    let mut run = Run::start("token-first", &["--on-fault", "abort"]);
+    // The impostor's token alone: the plant activates the id and publishes state 0 to it.
+    let _token = run
+        .stranger
+        .liveliness()
+        .declare_token(keys::controller_token(&run.session, "controller", "impostor"))
+        .wait()
+        .unwrap();
+    let activated = Arc::new(AtomicBool::new(false));
+    let _events = {
+        let activated = activated.clone();
+        run.stranger
+            .declare_subscriber(keys::event(&run.session))
+            .callback(move |sample| {
+                if let Ok(handsim_schemas::Event::ControllerActivated { .. }) = decode(&sample.payload().to_bytes()) {
+                    activated.store(true, Ordering::SeqCst);
+                }
+            })
+            .wait()
+            .unwrap()
+    };
+    let give_up = Instant::now() + Duration::from_secs(30);
+    while !activated.load(Ordering::SeqCst) {
+        assert!(Instant::now() < give_up, "the plant never activated the impostor's id");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The real controller subscribes after state 0 went out: its token has the state
+    // re-published to it, and it binds the id by answering first.
+    let mut controller = run.controller(&[]);
+    let (status, stderr) = finish(&mut controller, Duration::from_secs(120));
+    assert!(status.success(), "controller: {status:?}\n{stderr}");
+    assert!(stderr.contains("finished: Some(Completed)"), "{stderr}");
+    let (plant_status, _) = finish(&mut run.plant, Duration::from_secs(60));
+    assert_eq!(plant_status.code(), Some(0), "plant: {plant_status:?}");
+    let summary = run.summary();
+    let joined: Vec<&str> = summary["lockstep"]["bus_events"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|e| e["event"] == "command_rejected" && e["reason"]["kind"] == "duplicate_id")
-        .filter(|e| e["controller_id"] == "controller" && e["instance"] != "stranger")
-        .count();
-    assert!(real >= 1, "{summary}");
+        .filter(|e| e["event"] == "controller_joined")
+        .map(|e| e["instance"].as_str().unwrap())
+        .collect();
+    assert_eq!(joined.len(), 2, "one join per process: {joined:?}");
+    assert_eq!(joined[0], "impostor");
+    assert!(
+        run.trajectory() == run.sim_trajectory(),
+        "the trajectory differs from handsim sim's"
+    );
+    run.assert_log_verifies();
+}
+
+#[test]
+fn states_forged_under_the_plants_own_instance_stop_the_plant_naming_the_impersonation() {
+    let mut run = Run::start("impersonation", &[]);
+    let mut controller = run.controller(&[]);
+    let (tx, rx) = mpsc::channel::<State>();
+    let _states = run
+        .stranger
+        .declare_subscriber(keys::state(&run.session))
+        .callback(move |sample| {
+            if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
+                let _ = tx.send(state);
+            }
+        })
+        .wait()
+        .unwrap();
+    let publisher = common::matched_publisher(&run.stranger, keys::state(&run.session));
+    // One forgery, a copy of a real state with the plant's instance, one step ahead and other
+    // joint angles: what a controller would answer as the plant's.
+    let real = loop {
+        let state = rx.recv_timeout(Duration::from_secs(30)).expect("the plant's states");
+        if state.k >= 100 {
+            break state;
+        }
+    };
+    let forged = State {
+        k: real.k + 1,
+        q_rad: real.q_rad.iter().map(|q| q + 0.5).collect(),
+        ..real.clone()
+    };
+    publisher.put(encode(&forged).unwrap()).wait().unwrap();
+    let (plant_status, _) = finish(&mut run.plant, Duration::from_secs(60));
+    let _ = finish(&mut controller, Duration::from_secs(30));
+    assert_eq!(plant_status.code(), Some(1), "plant: {plant_status:?}");
+    let summary = run.summary();
+    let error = summary["error"].as_str().unwrap_or_default();
+    assert!(
+        error.contains("1 state(s) under this plant's instance") && error.contains("impersonation"),
+        "{summary}"
+    );
+    assert_eq!(summary["lockstep"]["intrusions"], serde_json::json!({ "state": 1 }));
+    // Every row written is the one of sim, up to the stop (no command answering the forgery
+    // was applied or recorded).
+    let trajectory = run.trajectory();
+    let sim = run.sim_trajectory();
+    let rows = trajectory.iter().filter(|b| **b == b'\n').count();
+    assert!(rows > 100, "{rows} rows");
+    assert!(
+        sim.starts_with(&trajectory),
+        "the rows written differ from handsim sim's"
+    );
+    // The plant's log holds its own states on the state channel, the forgery apart.
+    let report = run.assert_log_verifies();
+    assert!(report.contains("(1 intrusions ignored)"), "{report}");
 }

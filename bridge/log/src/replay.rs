@@ -26,7 +26,9 @@
 //!   re-simulated: they are checked for order (non-decreasing `k`, `run_finished` last and
 //!   once) and consistency (a controller is activated only while live; a pause follows a
 //!   missed deadline or the active controller leaving; a held step follows a pause; a
-//!   deadline is missed by the controller the state addressed);
+//!   deadline is missed by the controller the state addressed; a run is aborted only where a
+//!   controller failed, a pause began, or — an impersonation — something intruded; there are
+//!   no more `command_rejected` events than logged commands the plant did not apply);
 //! * every handsim channel has the `msgpack` encoding and its message's JSON Schema; nothing
 //!   of the plant's is published after `run_finished`, nor for a step after it.
 //!
@@ -307,6 +309,10 @@ struct Index {
     /// Decodable commands answering each step, in arrival order (an undecodable one was
     /// rejected by the plant: it cannot have been applied).
     commands: BTreeMap<u64, Vec<(usize, Command)>>,
+    /// Messages on the command key, decodable or not.
+    commands_logged: u64,
+    /// `command_rejected` events.
+    rejections: u64,
     /// Plant (physics) events, in log order.
     plant_events: Vec<usize>,
     /// Bus events (all but `run_finished`) with their step, in log order.
@@ -333,6 +339,8 @@ impl Index {
             intrusions: 0,
             states: BTreeMap::new(),
             commands: BTreeMap::new(),
+            commands_logged: 0,
+            rejections: 0,
             ground_truths: BTreeMap::new(),
             plant_events: Vec::new(),
             bus_events: Vec::new(),
@@ -374,6 +382,7 @@ impl Index {
                 let state: State = decode_at(message, i)?;
                 index.states.entry(state.k).or_default().push(i);
             } else if *topic == command_topic {
+                index.commands_logged += 1;
                 if let Ok(command) = decode::<Command>(&message.data) {
                     index.commands.entry(command.k).or_default().push((i, command));
                 }
@@ -384,7 +393,10 @@ impl Index {
                 match decode_at::<Event>(message, i)? {
                     Event::RunFinished { k, reason } => index.finished = Some((i, k, reason)),
                     event => match bus_event_step(&event) {
-                        Some(k) => index.bus_events.push((i, k, event)),
+                        Some(k) => {
+                            index.rejections += u64::from(matches!(event, Event::CommandRejected { .. }));
+                            index.bus_events.push((i, k, event));
+                        }
                         None => index.plant_events.push(i),
                     },
                 }
@@ -453,6 +465,9 @@ struct StepPlan {
     states: Vec<String>,
     /// A pause (or a hold) began after the last state and was not resumed.
     paused: bool,
+    /// The controller the last state was addressed to failed (missed its deadline or left)
+    /// and no pause or takeover followed: what a fault policy `abort` ends a run on.
+    faulted: bool,
 }
 
 impl StepPlan {
@@ -615,8 +630,11 @@ impl<P: SimPlant> Walk<'_, P> {
         let mut plan = StepPlan {
             states: vec![first],
             paused: false,
+            faulted: false,
         };
         let mut fault = false;
+        // An activation in this step's events so far: the active id is not yet bound.
+        let mut activated_now = false;
         let mut n = 0;
         while n < events.len() {
             let (i, event) = &events[n];
@@ -633,6 +651,11 @@ impl<P: SimPlant> Walk<'_, P> {
                         return Err(self.diverged(i, k, detail));
                     }
                     self.live.push(process);
+                    // A process joining under the active id before any command bound it (one was
+                    // applied at each step since an activation) is handed the state again.
+                    if activated_now && controller_id == plan.addressed() && !plan.paused && !fault {
+                        plan.states.push(controller_id.clone());
+                    }
                 }
                 Event::ControllerLeft {
                     controller_id,
@@ -645,6 +668,7 @@ impl<P: SimPlant> Walk<'_, P> {
                     fault |= controller_id == plan.addressed();
                 }
                 Event::ControllerActivated { controller_id, .. } => {
+                    activated_now = true;
                     if !self.live.iter().any(|(id, _)| id == controller_id) {
                         return Err(self.diverged(i, k, format!("{controller_id} activated while not live")));
                     }
@@ -695,6 +719,7 @@ impl<P: SimPlant> Walk<'_, P> {
         if let Some(id) = plan.states.last().filter(|id| !id.is_empty()) {
             self.active = Some(id.clone());
         }
+        plan.faulted = fault;
         Ok(plan)
     }
 
@@ -820,7 +845,19 @@ impl<P: SimPlant> Walk<'_, P> {
                     }
                 }
             }
-            FinishReason::Completed | FinishReason::Aborted { .. } => {}
+            // A run stops short only on a fault (policy `abort`), a pause that timed out, or
+            // another process impersonating the plant (its forgeries are in the log, apart).
+            FinishReason::Aborted { detail } => {
+                let impersonated = detail.contains("(impersonation)") && self.index.intrusions > 0;
+                if !(plan.faulted || plan.paused || impersonated) {
+                    let detail = format!(
+                        "the run was aborted ({detail:?}) at step {k}, where no controller failed, no pause \
+                         began and nothing intruded"
+                    );
+                    return Err(self.diverged(index, k, detail));
+                }
+            }
+            FinishReason::Completed => {}
         }
         self.result.events_checked += 1;
         let after = |map: &BTreeMap<u64, Vec<usize>>| map.range(k + 1..).next().map(|(_, v)| v[0]);
@@ -833,6 +870,16 @@ impl<P: SimPlant> Walk<'_, P> {
         }
         if let Some((i, ek, _)) = self.index.bus_events.get(self.bus_cursor) {
             return Err(self.diverged(*i, *ek, format!("an event for a step after the run's last step {k}")));
+        }
+        // Every rejection answers a command the plant heard and did not apply (the recorder
+        // hears every command the plant does).
+        let unapplied = self.index.commands_logged.saturating_sub(self.result.commands_checked);
+        if self.index.rejections > unapplied {
+            let detail = format!(
+                "{} command_rejected events, but only {unapplied} logged commands were not applied",
+                self.index.rejections
+            );
+            return Err(self.diverged(index, k, detail));
         }
         Ok(())
     }

@@ -440,3 +440,111 @@ fn malformed_messages_are_errors_that_name_the_message_not_panics() {
     let d = diverges(&path);
     assert_eq!(d.k, 3, "{d}");
 }
+
+#[test]
+fn a_channel_with_another_encoding_is_caught() {
+    let source = &recorded().0;
+    let target = temp_dir("channel-encoding").join("run.mcap");
+    let mut json = None;
+    let path = common::rewrite_messages(source, &target, 100, |suffix, message| {
+        if suffix == keys::STATE {
+            let channel = json.get_or_insert_with(|| {
+                let mut channel = (*common::owned_channel(&message.channel)).clone();
+                channel.message_encoding = "json".into();
+                std::sync::Arc::new(channel)
+            });
+            message.channel = channel.clone();
+        }
+        Some(())
+    });
+    let d = diverges(&path);
+    assert_eq!(d.topic, topic(keys::STATE));
+    assert!(d.detail.starts_with(r#"channel encoding "json""#), "{}", d.detail);
+}
+
+/// A copy of the recorded run whose `run_finished` says `reason`.
+fn finished_with(name: &str, reason: handsim_schemas::FinishReason) -> PathBuf {
+    tampered(name, |suffix, data| {
+        let mut data = data.to_vec();
+        if suffix == keys::EVENT {
+            if let Ok(handsim_schemas::Event::RunFinished { k, .. }) = decode(&data) {
+                let reason = reason.clone();
+                data = encode(&handsim_schemas::Event::RunFinished { k, reason }).unwrap();
+            }
+        }
+        Some(data)
+    })
+}
+
+#[test]
+fn a_plant_error_the_re_simulated_plant_does_not_make_is_caught() {
+    let detail = "state not finite at t = 1 s".to_string();
+    let path = finished_with("plant-error", handsim_schemas::FinishReason::PlantError { detail });
+    let d = diverges(&path);
+    assert_eq!(d.k, recorded().1);
+    assert!(
+        d.detail.contains(
+            r#"the run ended on the plant error "state not finite at t = 1 s"; the re-simulated plant steps on"#
+        ),
+        "{}",
+        d.detail
+    );
+}
+
+#[test]
+fn an_abort_where_no_controller_failed_and_nothing_intruded_is_caught() {
+    for detail in [
+        "controller controller left (fault policy abort)",
+        "3 state(s) … (impersonation)",
+    ] {
+        let reason = handsim_schemas::FinishReason::Aborted { detail: detail.into() };
+        let d = diverges(&finished_with("aborted", reason));
+        assert!(
+            d.detail
+                .contains("where no controller failed, no pause began and nothing intruded"),
+            "{}",
+            d.detail
+        );
+    }
+}
+
+#[test]
+fn more_rejections_than_commands_the_plant_did_not_apply_is_caught() {
+    // The second description (the plant publishes it until a controller is live) replaced by a
+    // rejection: no logged command answers it.
+    let source = &recorded().0;
+    let bytes = std::fs::read(source).unwrap();
+    let messages: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).collect();
+    let logged = |suffix: &str| messages.iter().filter(|m| m.channel.topic == topic(suffix)).count();
+    assert!(
+        logged(keys::DESCRIPTION) >= 2,
+        "the recorded run publishes the description twice"
+    );
+    let event = messages.iter().find(|m| m.channel.topic == topic(keys::EVENT));
+    let event_channel = common::owned_channel(&event.expect("an event").channel);
+    let rejection = handsim_schemas::Event::CommandRejected {
+        controller_id: Some("controller".into()),
+        instance: Some("c1".into()),
+        k: 0,
+        reason: handsim_schemas::RejectReason::WrongStep { expected: 0, got: 1 },
+    };
+    let mut descriptions = 0;
+    let target = temp_dir("rejections").join("run.mcap");
+    let path = common::rewrite_messages(source, &target, 100, |suffix, message| {
+        if suffix == keys::DESCRIPTION {
+            descriptions += 1;
+            if descriptions == 2 {
+                message.channel = event_channel.clone();
+                message.data = std::borrow::Cow::Owned(encode(&rejection).unwrap());
+            }
+        }
+        Some(())
+    });
+    let d = diverges(&path);
+    assert!(
+        d.detail
+            .contains("1 command_rejected events, but only 0 logged commands were not applied"),
+        "{}",
+        d.detail
+    );
+}

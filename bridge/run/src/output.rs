@@ -191,10 +191,26 @@ pub struct Lockstep {
     /// `event`, `ground_truth`), by key; only keys that saw any (empty: none). The recording
     /// keeps them apart under `intrusion/<key>`.
     pub intrusions: std::collections::BTreeMap<String, u64>,
+    /// Real-time pacing (`--real-time-factor`), when on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pacing: Option<Pacing>,
     /// Bus events (controllers joined/left/activated, swaps, pauses, rejections) in order,
     /// kept as `events` are (`bus_event_counts` has them all, rejections by reason).
     pub bus_events: Vec<handsim_schemas::Event>,
     pub bus_event_counts: EventCounts,
+}
+
+/// How a paced lockstep kept its wall-clock slots.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Pacing {
+    /// `--real-time-factor` (the achieved one is the summary's `real_time_factor`).
+    pub requested_real_time_factor: f64,
+    /// Periods whose state went out after its slot.
+    pub late_periods: u64,
+    /// Times the run fell more than one period behind and took its pace again from there.
+    pub re_anchored: u64,
+    /// When each state went out, minus its slot.
+    pub slot_error_us: Percentiles,
 }
 
 /// Latency figures (nearest-rank percentiles, in µs; NaN, i.e. `null`, without samples).

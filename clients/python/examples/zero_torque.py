@@ -18,7 +18,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--port", type=int, default=7447, help="the plant's loopback port (tcp/127.0.0.1:PORT)")
     ap.add_argument("--endpoint", help="a full Zenoh endpoint instead of --port")
-    ap.add_argument("--id", default="controller", help="controller id (liveliness token handsim/<s>/controllers/<id>; the plant waits for \"controller\")")
+    ap.add_argument("--id", default="controller", help="controller id (liveliness token handsim/<s>/controllers/<id>/<instance>; the plant waits for \"controller\")")
     ap.add_argument("--session", default="default")
     ap.add_argument("--credentials", help="the plant's bus credentials file [default: this user's file of the port, which the plant creates]")
     ap.add_argument("--wait", choices=["block", "spin"], default="block")

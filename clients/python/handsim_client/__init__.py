@@ -12,7 +12,7 @@ Write one function, ``step(obs) -> torques``, and hand it to :func:`run`::
 :func:`run` does the rest of the protocol of ``handsim-schemas`` (see ``protocol``): it opens
 a Zenoh session configured like the Rust controllers (peer, multicast scouting off, connect to
 the plant's endpoint), fetches and checks the plant's Description, subscribes to the states,
-declares the liveliness token ``handsim/<session>/controllers/<id>``, answers each State ``k``
+declares the liveliness token ``handsim/<session>/controllers/<id>/<instance>``, answers each State ``k``
 addressed to it with Command ``k``, calls ``reset()`` when it takes over, and returns a
 :class:`Summary` when the plant publishes ``run_finished``.
 """

@@ -6,12 +6,12 @@ open a peer session (multicast scouting and gossip off, the bus credentials) tha
 fetch the Description (query on handsim/<s>/description, every reply read, retried): the
   first that decodes, names this session, has an instance and fits is the plant's
 declare: state subscriber, event subscriber, command publisher (congestion control Block)
-declare the liveliness token handsim/<s>/controllers/<id>   (after the subscribers, so that
+declare the liveliness token handsim/<s>/controllers/<id>/<instance>   (after the subscribers, so that
   the plant, which waits for the token, never publishes a state nobody receives)
 for each State of the plant's instance, in k order:
   if state.active_controller == id → (reset on takeover) → step → Command k
-on command_rejected of its own id and instance: duplicate_id raises Rejected; others are
-  counted
+on command_rejected of its own id and instance: a reason of FATAL_REJECTIONS raises Rejected;
+  wrong_step and not_active are counted
 on run_finished: undeclare the token, close the session, return a Summary
 ```
 States addressed to another controller are only counted (standby): this controller is ready

@@ -634,7 +634,8 @@ fn json_schemas_list_the_required_fields() {
             "wrong_length",
             "non_finite",
             "not_active",
-            "duplicate_id"
+            "duplicate_id",
+            "no_token"
         ]
     );
 }

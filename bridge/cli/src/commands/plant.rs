@@ -54,6 +54,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         start_timeout: Duration::from_secs_f64(args.start_timeout_s),
         out_dir: None,
         record_every: args.observe.record_every,
+        real_time_factor: args.lockstep.real_time_factor,
     };
     let scenario = match load(&args.scenario) {
         Ok(s) => s,

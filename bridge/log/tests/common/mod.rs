@@ -174,6 +174,20 @@ pub fn rewrite(
     per_chunk: usize,
     mut edit: impl FnMut(&str, &[u8]) -> Option<Vec<u8>>,
 ) -> PathBuf {
+    rewrite_messages(source, target, per_chunk, |suffix, message| {
+        let data = edit(suffix, &message.data)?;
+        message.data = Cow::Owned(data);
+        Some(())
+    })
+}
+
+/// [`rewrite`], each whole message (channel included) through `edit` (`None` drops it).
+pub fn rewrite_messages(
+    source: &Path,
+    target: &Path,
+    per_chunk: usize,
+    mut edit: impl FnMut(&str, &mut mcap::Message<'_>) -> Option<()>,
+) -> PathBuf {
     let bytes = std::fs::read(source).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished log");
     let options = mcap::WriteOptions::new()
@@ -189,16 +203,12 @@ pub fn rewrite(
     let prefix = format!("{}/{SESSION}/", keys::ROOT);
     let mut written = 0usize;
     for message in mcap::MessageStream::new(&bytes).unwrap() {
-        let message = message.unwrap();
+        let mut message = message.unwrap();
         let suffix = message.channel.topic.strip_prefix(&prefix).unwrap_or("").to_string();
-        let Some(data) = edit(&suffix, &message.data) else {
+        if edit(&suffix, &mut message).is_none() {
             continue;
-        };
-        w.write(&mcap::Message {
-            data: Cow::Owned(data),
-            ..message
-        })
-        .unwrap();
+        }
+        w.write(&message).unwrap();
         written += 1;
         if written.is_multiple_of(per_chunk) {
             w.flush().unwrap();
@@ -206,6 +216,25 @@ pub fn rewrite(
     }
     w.finish().unwrap();
     target.to_path_buf()
+}
+
+/// `channel` owning its schema, so that an edit of [`rewrite_messages`] may put it on any message.
+pub fn owned_channel(channel: &mcap::Channel<'_>) -> std::sync::Arc<mcap::Channel<'static>> {
+    let schema = channel.schema.as_ref().map(|s| {
+        std::sync::Arc::new(mcap::Schema {
+            id: s.id,
+            name: s.name.clone(),
+            encoding: s.encoding.clone(),
+            data: Cow::Owned(s.data.to_vec()),
+        })
+    });
+    std::sync::Arc::new(mcap::Channel {
+        id: channel.id,
+        topic: channel.topic.clone(),
+        schema,
+        message_encoding: channel.message_encoding.clone(),
+        metadata: channel.metadata.clone(),
+    })
 }
 
 /// The step `k` of a message with one (states, commands, ground truths, bus events).
