@@ -41,7 +41,7 @@ pub mod paper002;
 #[cfg(test)]
 mod testkit;
 
-use handsim_plant::{Model, ModelError, ModelSpec};
+use handsim_plant::{InitialSpec, Model, ModelError, ModelSpec};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -70,8 +70,8 @@ pub enum ControllerSpec {
     Zero,
     /// τ = the given torques, held (`torques_nm`, one list per finger).
     ConstantTorque(baseline::ConstantTorqueGains),
-    /// τ = −K_p·(q − q_d) − K_d·q̇ (+ g(q) when `gravity_compensation`); q_d defaults to the
-    /// first observed posture (a hold).
+    /// τ = −K_p·(q − q_d) − K_d·q̇ (+ g(q) when `gravity_compensation`); q_d is `target_q_rad`,
+    /// else per `target`: the posture at takeover (default, a hold) or the scenario's initial one.
     JointPd(baseline::JointPdGains),
     /// τ = g(q): the fingers float under gravity.
     GravityCompensation,
@@ -110,13 +110,18 @@ pub enum ControllerError {
     Knowledge { law: &'static str, problem: String },
 }
 
-/// Spec and model knowledge ⇒ a ready controller.
-pub fn build(spec: &ControllerSpec, knowledge: &ModelSpec) -> Result<Box<dyn Controller>, ControllerError> {
+/// Spec, model knowledge and the scenario's initial state (a joint PD's `target = "initial"`)
+/// ⇒ a ready controller.
+pub fn build(
+    spec: &ControllerSpec,
+    knowledge: &ModelSpec,
+    initial: &InitialSpec,
+) -> Result<Box<dyn Controller>, ControllerError> {
     let model = Model::new(knowledge)?;
     Ok(match spec {
         ControllerSpec::Zero => Box::new(baseline::Zero),
         ControllerSpec::ConstantTorque(gains) => Box::new(baseline::ConstantTorque::new(&model, gains)?),
-        ControllerSpec::JointPd(gains) => Box::new(baseline::JointPd::new(model, gains.clone())?),
+        ControllerSpec::JointPd(gains) => Box::new(baseline::JointPd::new(model, gains.clone(), initial)?),
         ControllerSpec::GravityCompensation => Box::new(baseline::GravityCompensation::new(model)),
         ControllerSpec::Paper000OptimalGrasping(g) => Box::new(paper000::Paper000::optimal_grasping(model, g)?),
         ControllerSpec::Paper000Orientation(g) => Box::new(paper000::Paper000::orientation(model, g)?),

@@ -840,6 +840,7 @@ mod tests {
     use super::*;
     use crate::testkit::*;
     use crate::{build, ControllerSpec};
+    use handsim_plant::InitialSpec;
 
     const Q: [f64; 8] = [0.75, 1.0, 0.65, 0.2, 0.85, 0.8, 0.8, 0.2];
     const QDOT: [f64; 8] = [0.3, -0.2, 0.5, 1.0, -0.4, 0.25, -0.6, 0.8];
@@ -979,7 +980,7 @@ mod tests {
     }
 
     fn law(spec: &ControllerSpec, gravity: f64) -> Box<dyn Controller> {
-        build(spec, &paper000_model(gravity)).unwrap()
+        build(spec, &paper000_model(gravity), &InitialSpec::default()).unwrap()
     }
 
     fn grasp_gains(k: Params) -> OptimalGraspingGains {
@@ -1143,7 +1144,12 @@ mod tests {
         // Without a soft contact in the controller's model there is no force estimate.
         let mut model = paper000_model(0.0);
         model.contacts.clear();
-        let mut bare = build(&ControllerSpec::Paper000OptimalGrasping(grasp_gains(k)), &model).unwrap();
+        let mut bare = build(
+            &ControllerSpec::Paper000OptimalGrasping(grasp_gains(k)),
+            &model,
+            &InitialSpec::default(),
+        )
+        .unwrap();
         run(bare.as_mut(), None).unwrap();
         assert!(!has_signal(bare.as_ref(), "f_est_left_n"));
     }
@@ -1352,9 +1358,16 @@ mod tests {
             cases.push((ControllerSpec::Paper000Synergy(g), key));
         }
         synergy.gamma_x_n_per_m = 0.0;
-        assert!(build(&ControllerSpec::Paper000Synergy(synergy), &paper000_model(0.0)).is_ok());
+        assert!(build(
+            &ControllerSpec::Paper000Synergy(synergy),
+            &paper000_model(0.0),
+            &InitialSpec::default()
+        )
+        .is_ok());
         for (spec, key) in cases {
-            let err = build(&spec, &paper000_model(0.0)).err().expect("must fail");
+            let err = build(&spec, &paper000_model(0.0), &InitialSpec::default())
+                .err()
+                .expect("must fail");
             match &err {
                 ControllerError::Gains { key: k, .. } => assert_eq!(k, key, "{err}"),
                 other => panic!("{key}: {other}"),
@@ -1366,13 +1379,15 @@ mod tests {
     #[test]
     fn knowledge_must_be_a_two_finger_disc_grasp() {
         let spec = ControllerSpec::Paper000OptimalGrasping(Default::default());
-        let e = build(&spec, &paper001_pinch_model()).err().unwrap();
+        let e = build(&spec, &paper001_pinch_model(), &InitialSpec::default())
+            .err()
+            .unwrap();
         assert!(matches!(e, ControllerError::Knowledge { .. }), "{e}");
         assert!(e.to_string().contains("disc"), "{e}");
         let mut one = paper000_model(0.0);
         one.fingers.pop();
         one.contacts.pop();
-        let e = build(&spec, &one).err().unwrap();
+        let e = build(&spec, &one, &InitialSpec::default()).err().unwrap();
         assert!(e.to_string().contains("two fingers"), "{e}");
     }
 }

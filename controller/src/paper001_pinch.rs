@@ -389,6 +389,7 @@ mod tests {
     use super::*;
     use crate::testkit::*;
     use crate::{build, ControllerSpec};
+    use handsim_plant::InitialSpec;
     use std::f64::consts::PI;
 
     const L: [f64; 2] = [0.04, 0.04];
@@ -479,7 +480,12 @@ mod tests {
             c_damping_nms_per_rad: 0.004,
             f_d_n: 0.7,
         };
-        let mut c = build(&ControllerSpec::Paper001PinchGrasp(g), &paper001_pinch_model()).unwrap();
+        let mut c = build(
+            &ControllerSpec::Paper001PinchGrasp(g),
+            &paper001_pinch_model(),
+            &InitialSpec::default(),
+        )
+        .unwrap();
         let tau = torques(c.as_mut(), &obs(&q, Some(-0.05), None, false)).unwrap();
         assert_close(&tau, &reference(&q, 0.05, 0.0, 0.004, 0.7, None), 1e-6, "eq. 62");
         let (a, b) = (o(0, &q[..2]), o(1, &q[2..]));
@@ -504,7 +510,12 @@ mod tests {
             alpha_ns_per_rad: 0.05,
             theta_d_rad: 0.1,
         };
-        let mut c = build(&ControllerSpec::Paper001PinchOrientation(g), &paper001_pinch_model()).unwrap();
+        let mut c = build(
+            &ControllerSpec::Paper001PinchOrientation(g),
+            &paper001_pinch_model(),
+            &InitialSpec::default(),
+        )
+        .unwrap();
         let tau = torques(c.as_mut(), &obs(&q, Some(-0.05), Some(0.8), true)).unwrap();
         let expected = reference(&q, 0.05, -0.8, 0.004, 0.7, Some([4.0, 0.05, 0.1]));
         assert_close(&tau, &expected, 1e-6, "eq. 84");
@@ -528,6 +539,7 @@ mod tests {
         let mut c = build(
             &ControllerSpec::Paper001PinchOrientation(Default::default()),
             &paper001_pinch_model(),
+            &InitialSpec::default(),
         )
         .unwrap();
         torques(c.as_mut(), &obs(&q, Some(0.0), Some(0.0), true)).unwrap();
@@ -572,7 +584,7 @@ mod tests {
         let grasp = ControllerSpec::Paper001PinchGrasp(Default::default());
         let orient = ControllerSpec::Paper001PinchOrientation(Default::default());
         for spec in [&grasp, &orient] {
-            let mut c = build(spec, &paper001_pinch_model()).unwrap();
+            let mut c = build(spec, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
             let e = torques(c.as_mut(), &obs(&q, None, Some(0.0), true)).unwrap_err();
             assert!(
                 matches!(
@@ -585,9 +597,9 @@ mod tests {
                 "{e}"
             );
         }
-        let mut c = build(&grasp, &paper001_pinch_model()).unwrap();
+        let mut c = build(&grasp, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
         assert!(torques(c.as_mut(), &obs(&q, Some(0.0), None, false)).is_ok());
-        let mut c = build(&orient, &paper001_pinch_model()).unwrap();
+        let mut c = build(&orient, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
         let e = torques(c.as_mut(), &obs(&q, Some(0.0), None, true)).unwrap_err();
         assert!(
             matches!(
@@ -600,8 +612,8 @@ mod tests {
             "{e}"
         );
         // The torque itself does not depend on the position sensor.
-        let mut a = build(&orient, &paper001_pinch_model()).unwrap();
-        let mut b = build(&orient, &paper001_pinch_model()).unwrap();
+        let mut a = build(&orient, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
+        let mut b = build(&orient, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
         assert_eq!(
             torques(a.as_mut(), &obs(&q, Some(0.02), Some(0.1), true)).unwrap(),
             torques(b.as_mut(), &obs(&q, Some(0.02), Some(0.1), false)).unwrap()
@@ -614,8 +626,8 @@ mod tests {
         let mut swapped = paper001_pinch_model();
         swapped.fingers.swap(0, 1);
         let spec = ControllerSpec::Paper001PinchGrasp(Default::default());
-        let mut a = build(&spec, &paper001_pinch_model()).unwrap();
-        let mut b = build(&spec, &swapped).unwrap();
+        let mut a = build(&spec, &paper001_pinch_model(), &InitialSpec::default()).unwrap();
+        let mut b = build(&spec, &swapped, &InitialSpec::default()).unwrap();
         let ta = torques(a.as_mut(), &obs(&q, Some(-0.05), None, false)).unwrap();
         let q_swapped = [q[2], q[3], q[0], q[1]];
         let mut o = obs(&q_swapped, Some(-0.05), None, false);
@@ -666,9 +678,13 @@ mod tests {
             ),
         ];
         for (g, key) in cases {
-            let err = build(&ControllerSpec::Paper001PinchOrientation(g), &model)
-                .err()
-                .unwrap();
+            let err = build(
+                &ControllerSpec::Paper001PinchOrientation(g),
+                &model,
+                &InitialSpec::default(),
+            )
+            .err()
+            .unwrap();
             assert!(
                 matches!(&err, ControllerError::Gains { key: k, .. } if k == key),
                 "{err}"
@@ -678,15 +694,20 @@ mod tests {
         let err = build(
             &ControllerSpec::Paper001PinchGrasp(Default::default()),
             &paper001_pivot_model(),
+            &InitialSpec::default(),
         )
         .err()
         .unwrap();
         assert!(err.to_string().contains("slab"), "{err}");
         let mut one_face = paper001_pinch_model();
         one_face.contacts.pop();
-        let err = build(&ControllerSpec::Paper001PinchGrasp(Default::default()), &one_face)
-            .err()
-            .unwrap();
+        let err = build(
+            &ControllerSpec::Paper001PinchGrasp(Default::default()),
+            &one_face,
+            &InitialSpec::default(),
+        )
+        .err()
+        .unwrap();
         assert!(err.to_string().contains("right face"), "{err}");
     }
 }

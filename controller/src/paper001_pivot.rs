@@ -338,6 +338,7 @@ mod tests {
     use super::*;
     use crate::testkit::*;
     use crate::{build, ControllerSpec};
+    use handsim_plant::InitialSpec;
     use std::f64::consts::PI;
 
     const L: [f64; 3] = [0.04, 0.04, 0.04];
@@ -401,7 +402,12 @@ mod tests {
             c_damping_nms_per_rad: 0.004,
             f_d_n: 0.7,
         };
-        let mut c = build(&ControllerSpec::Paper001PivotStop(g), &paper001_pivot_model()).unwrap();
+        let mut c = build(
+            &ControllerSpec::Paper001PivotStop(g),
+            &paper001_pivot_model(),
+            &InitialSpec::default(),
+        )
+        .unwrap();
         // Plant angle −0.1 (counter-clockwise) = paper θ = +0.1 (clockwise).
         let tau = torques(c.as_mut(), &obs(&q, Some(-0.1), None)).unwrap();
         assert_close(&tau, &reference(&q, 0.1, 0.0, 0.004, 0.7, None), 1e-6, "eq. 16");
@@ -425,7 +431,12 @@ mod tests {
             alpha_ns_per_rad: 0.05,
             theta_d_rad: 0.2,
         };
-        let mut c = build(&ControllerSpec::Paper001PivotPosture(g), &paper001_pivot_model()).unwrap();
+        let mut c = build(
+            &ControllerSpec::Paper001PivotPosture(g),
+            &paper001_pivot_model(),
+            &InitialSpec::default(),
+        )
+        .unwrap();
         let tau = torques(c.as_mut(), &obs(&q, Some(-0.1), Some(0.6))).unwrap();
         let expected = reference(&q, 0.1, -0.6, 0.004, 0.7, Some([2.5, 0.05, 0.2]));
         assert_close(&tau, &expected, 1e-6, "eq. 11");
@@ -445,6 +456,7 @@ mod tests {
         let mut c = build(
             &ControllerSpec::Paper001PivotStop(Default::default()),
             &paper001_pivot_model(),
+            &InitialSpec::default(),
         )
         .unwrap();
         torques(c.as_mut(), &obs(&q, Some(0.0), None)).unwrap();
@@ -481,7 +493,7 @@ mod tests {
         let stop = ControllerSpec::Paper001PivotStop(Default::default());
         let posture = ControllerSpec::Paper001PivotPosture(Default::default());
         for spec in [&stop, &posture] {
-            let mut c = build(spec, &paper001_pivot_model()).unwrap();
+            let mut c = build(spec, &paper001_pivot_model(), &InitialSpec::default()).unwrap();
             let e = torques(c.as_mut(), &obs(&q, None, Some(0.0))).unwrap_err();
             assert!(
                 matches!(
@@ -495,9 +507,9 @@ mod tests {
             );
         }
         // Eq. (16) does not use θ̇; eq. (11) does.
-        let mut c = build(&stop, &paper001_pivot_model()).unwrap();
+        let mut c = build(&stop, &paper001_pivot_model(), &InitialSpec::default()).unwrap();
         assert!(torques(c.as_mut(), &obs(&q, Some(0.0), None)).is_ok());
-        let mut c = build(&posture, &paper001_pivot_model()).unwrap();
+        let mut c = build(&posture, &paper001_pivot_model(), &InitialSpec::default()).unwrap();
         let e = torques(c.as_mut(), &obs(&q, Some(0.0), None)).unwrap_err();
         assert!(
             matches!(
@@ -553,7 +565,13 @@ mod tests {
             ),
         ];
         for (g, key) in cases {
-            let err = build(&ControllerSpec::Paper001PivotPosture(g), &model).err().unwrap();
+            let err = build(
+                &ControllerSpec::Paper001PivotPosture(g),
+                &model,
+                &InitialSpec::default(),
+            )
+            .err()
+            .unwrap();
             assert!(
                 matches!(&err, ControllerError::Gains { key: k, .. } if k == key),
                 "{err}"
@@ -565,6 +583,7 @@ mod tests {
                 ..Default::default()
             }),
             &model,
+            &InitialSpec::default(),
         )
         .err()
         .unwrap();
@@ -572,6 +591,7 @@ mod tests {
         let err = build(
             &ControllerSpec::Paper001PivotStop(Default::default()),
             &paper000_model(0.0),
+            &InitialSpec::default(),
         )
         .err()
         .unwrap();

@@ -888,20 +888,26 @@ fn state_len(model: &Model) -> usize {
     2 * model.dof() + 2 + friction
 }
 
+impl InitialSpec {
+    /// The initial joint angles in radians, one list per finger (`q_rad`, or `q_deg`
+    /// converted), as the plant starts from them.
+    pub fn joint_angles_rad(&self) -> Result<Vec<Vec<f64>>, InitError> {
+        match (&self.q_rad, &self.q_deg) {
+            (Some(_), Some(_)) => Err(InitError::RadAndDeg {
+                rad: "q_rad",
+                deg: "q_deg",
+            }),
+            (Some(q), None) => Ok(q.clone()),
+            (None, Some(q)) => Ok(q.iter().map(|f| f.iter().map(|v| v.to_radians()).collect()).collect()),
+            (None, None) => Err(InitError::MissingJointAngles),
+        }
+    }
+}
+
 /// Initial spec ⇒ `[ν, ν̇, 0, …]`, checking counts and units.
 fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<f64>) -> Result<(), InitError> {
     let n = model.dof();
-    let q = match (&initial.q_rad, &initial.q_deg) {
-        (Some(_), Some(_)) => {
-            return Err(InitError::RadAndDeg {
-                rad: "q_rad",
-                deg: "q_deg",
-            })
-        }
-        (Some(q), None) => q.clone(),
-        (None, Some(q)) => q.iter().map(|f| f.iter().map(|v| v.to_radians()).collect()).collect(),
-        (None, None) => return Err(InitError::MissingJointAngles),
-    };
+    let q = initial.joint_angles_rad()?;
     let key = if initial.q_rad.is_some() { "q_rad" } else { "q_deg" };
     write_joint_lists(model, &q, key, state, 0)?;
     if let Some(qd) = &initial.qdot_rad_per_s {

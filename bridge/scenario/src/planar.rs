@@ -238,7 +238,8 @@ impl PlantKind for Planar {
     }
 
     fn build_law_from_spec(scenario: &Scenario<Self>, spec: &ControllerSpec) -> Result<Box<dyn Law>, LawError> {
-        let controller = handsim_controller::build(spec, scenario.sections.controller_knowledge())?;
+        let s = &scenario.sections;
+        let controller = handsim_controller::build(spec, s.controller_knowledge(), &s.initial)?;
         Ok(Box::new(PlanarLaw(controller)))
     }
 
@@ -295,7 +296,7 @@ fn build_plant_with(scenario: &Scenario<Planar>, map: &SourceMap<'_>) -> Result<
 fn build_law_with(scenario: &Scenario<Planar>, map: &SourceMap<'_>, id: &str) -> Result<Box<dyn Law>, ScenarioError> {
     let s = &scenario.sections;
     match s.controller_spec(id) {
-        Some(spec) => handsim_controller::build(spec, s.controller_knowledge())
+        Some(spec) => handsim_controller::build(spec, s.controller_knowledge(), &s.initial)
             .map(|c| Box::new(PlanarLaw(c)) as Box<dyn Law>)
             .map_err(|e| controller_error(&scenario.path, map, scenario, e)),
         None => Err(ScenarioError::at(

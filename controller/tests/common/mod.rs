@@ -206,7 +206,7 @@ pub fn run_with_knowledge(
 ) -> Result<Vec<Sample>, String> {
     let mut plant =
         Plant::new(Model::new(model).unwrap(), SolverSpec::default(), initial).map_err(|e| e.to_string())?;
-    let mut controller: Box<dyn Controller> = build(spec, knowledge).map_err(|e| e.to_string())?;
+    let mut controller: Box<dyn Controller> = build(spec, knowledge, initial).map_err(|e| e.to_string())?;
     let dt_ns = (dt_s * 1e9).round() as u64;
     let steps = (duration_s / dt_s).round() as usize;
     let mut tau = vec![0.0; plant.model().joint_count()];
