@@ -19,8 +19,8 @@ use handsim_run::output::{self, BusRecording, Lockstep, Summary};
 use handsim_run::run::{start_recorder, RecorderStartError};
 use handsim_run::{RunOptions, RunResult};
 use handsim_scenario::{Law, PlantKind, Scenario, ScenarioError, SimPlant, PRIMARY_CONTROLLER};
-use handsim_schemas::{keys, ActivateRequest, Description, FinishReason};
-use handsim_wire::codec::{encode, ENCODING};
+use handsim_schemas::{keys, ActivateRequest, Description, Event, FinishReason};
+use handsim_wire::codec::{decode, encode, ENCODING};
 use handsim_wire::{MessageSink, SinkError};
 use thiserror::Error;
 use zenoh::Wait;
@@ -251,37 +251,112 @@ pub fn law_from_name<K: PlantKind>(
     K::build_law_from_spec(scenario, &spec).map_err(|e| ServiceError::Spec(e.to_string()))
 }
 
-/// Asks the plant of `session_name` to make `controller_id` active at the next step boundary.
-/// Waits (up to `timeout`) for the plant's subscriber so that the request is not lost.
+/// The plant's answer to a swap request.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum SwapAnswer {
+    /// The controller answers from state `k` on (`controller_activated`, or a state addressed
+    /// to it: it was active already).
+    Accepted { k: u64 },
+    /// The plant did not carry it out at step `k` (`swap_refused`).
+    Refused { k: u64, detail: String },
+}
+
+/// What the swap requester listens to for the plant's answer.
+enum Heard {
+    Event(Event),
+    /// The `k` and addressee of a state (the rest is not decoded).
+    State(StateAddress),
+}
+
+#[derive(serde::Deserialize)]
+struct StateAddress {
+    k: u64,
+    active_controller: String,
+}
+
+/// Asks the plant of `session_name` to make `controller_id` active at the next step boundary
+/// and waits for its answer. Waits (up to `connect_timeout`) for the plant's subscriber so
+/// that the request is not lost, then up to `answer_timeout` for `controller_activated` or
+/// `swap_refused` naming `controller_id`, or a state addressed to it; the event and state
+/// subscribers are declared before the request goes out, so the answer cannot be missed.
 pub fn request_swap(
     bus: &BusConfig,
     session_name: &str,
     controller_id: &str,
-    timeout: Duration,
-) -> Result<(), ServiceError> {
+    connect_timeout: Duration,
+    answer_timeout: Duration,
+) -> Result<SwapAnswer, ServiceError> {
     let session = bus.open(Role::Controller)?;
     let result = (|| {
+        let (heard, hear) = std::sync::mpsc::channel();
+        let _event_sub = {
+            let heard = heard.clone();
+            session
+                .declare_subscriber(keys::event(session_name))
+                .callback(move |sample| {
+                    if let Ok(event) = decode::<Event>(&sample.payload().to_bytes()) {
+                        let _ = heard.send(Heard::Event(event));
+                    }
+                })
+                .wait()
+                .map_err(BusError::zenoh)?
+        };
+        let _state_sub = session
+            .declare_subscriber(keys::state(session_name))
+            .callback(move |sample| {
+                if let Ok(state) = decode::<StateAddress>(&sample.payload().to_bytes()) {
+                    let _ = heard.send(Heard::State(state));
+                }
+            })
+            .wait()
+            .map_err(BusError::zenoh)?;
         let publisher = session
             .declare_publisher(keys::control_active(session_name))
             .encoding(ENCODING)
             .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(BusError::zenoh)?;
-        let give_up = Instant::now() + timeout;
+        let give_up = Instant::now() + connect_timeout;
         while !publisher.matching_status().wait().map_err(BusError::zenoh)?.matching() {
             if Instant::now() >= give_up {
                 return Err(BusError::Timeout(format!(
-                    "no plant listens on {} within {timeout:?}",
+                    "no plant listens on {} within {connect_timeout:?}",
                     keys::control_active(session_name)
                 )));
             }
             std::thread::sleep(Duration::from_millis(10));
         }
+        // What was heard before the request is no answer to it.
+        while hear.try_recv().is_ok() {}
         let request = ActivateRequest {
             controller_id: controller_id.into(),
         };
         publisher.put(encode(&request)?).wait().map_err(BusError::zenoh)?;
-        Ok(())
+        let give_up = Instant::now() + answer_timeout;
+        loop {
+            let left = give_up.saturating_duration_since(Instant::now());
+            let Ok(heard) = hear.recv_timeout(left) else {
+                return Err(BusError::Timeout(format!(
+                    "the plant of session {session_name:?} did not answer the swap to {controller_id:?} within \
+                     {answer_timeout:?} (neither controller_activated nor swap_refused; a paused or holding plant \
+                     ignores a request for a controller that is not live)"
+                )));
+            };
+            match heard {
+                Heard::Event(Event::ControllerActivated { controller_id: id, k }) if id == controller_id => {
+                    return Ok(SwapAnswer::Accepted { k })
+                }
+                Heard::Event(Event::SwapRefused {
+                    controller_id: id,
+                    k,
+                    detail,
+                }) if id == controller_id => return Ok(SwapAnswer::Refused { k, detail }),
+                Heard::State(StateAddress { k, active_controller }) if active_controller == controller_id => {
+                    return Ok(SwapAnswer::Accepted { k })
+                }
+                _ => {}
+            }
+        }
     })();
     let _ = session.close().wait();
     Ok(result?)

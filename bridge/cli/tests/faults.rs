@@ -1150,3 +1150,80 @@ fn a_controller_resumed_by_sigcont_after_a_missed_deadline_injects_no_stale_comm
         assert_eq!(torques, held, "step {}: a stale command was applied", row[0]);
     }
 }
+
+/// `handsim swap` reports the plant's answer: an accepted swap prints the step the plant's
+/// `controller_activated` names (exit 0), as does a swap to the controller already active; a
+/// swap to an id that is not live is refused with the plant's reason (exit 1); and a request
+/// the plant leaves unanswered — a paused plant ignores one for a controller that is not live —
+/// is an error once `--answer-timeout-s` is over, after which a swap to the live standby
+/// resumes the run.
+#[test]
+fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_refused_with_its_reason_or_none() {
+    let run = Run::start_with("swap-cli", LONG_DURATION_S, &["--on-fault", "pause"], SECOND_CONTROLLER);
+    let mut guards = [
+        ("controller", run.controller("controller")),
+        ("second", run.controller("second")),
+    ];
+    run.wait_for_join("controller");
+    run.wait_for_join("second");
+    run.wait_for_step(100);
+    let swap = |to: &str, timeout_s: &str| {
+        let out = Process::new(HANDSIM)
+            .arg("swap")
+            .args(["--port", &run.port.to_string(), "--session", &run.session, "--to", to])
+            .args(["--answer-timeout-s", timeout_s])
+            .output()
+            .expect("run handsim swap");
+        let text = |bytes: &[u8]| String::from_utf8_lossy(bytes).trim().to_string();
+        (out.status.code(), text(&out.stdout), text(&out.stderr))
+    };
+    let active = run.activated.lock().unwrap()[0].0.clone();
+    let to = if active == "controller" { "second" } else { "controller" };
+
+    let (code, stdout, stderr) = swap(to, "5");
+    assert_eq!(code, Some(0), "{stdout}\n{stderr}");
+    let k = run.activated.lock().unwrap().last().cloned().unwrap();
+    assert_eq!(k.0, to);
+    assert_eq!(stdout, format!("accepted: {to} active from step {}", k.1));
+
+    let (code, stdout, _) = swap(to, "5");
+    assert_eq!(code, Some(0), "already active: {stdout}");
+    assert!(
+        stdout.starts_with(&format!("accepted: {to} active from step ")),
+        "{stdout}"
+    );
+
+    let (code, stdout, stderr) = swap("nobody", "5");
+    assert_eq!(code, Some(1), "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("refused: the plant did not activate nobody at step")
+            && stderr.contains(r#"no live controller "nobody""#),
+        "{stderr}"
+    );
+
+    let (_, active_guard) = guards.iter_mut().find(|(id, _)| *id == to).unwrap();
+    active_guard.signal("KILL");
+    active_guard.wait(Duration::from_secs(5));
+    let give_up = Instant::now() + Duration::from_secs(5);
+    while !run.left.lock().unwrap().iter().any(|(id, _)| id == to) {
+        assert!(Instant::now() < give_up, "the kill of {to} was not seen");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let (code, stdout, stderr) = swap("nobody", "1");
+    assert_eq!(code, Some(1), "{stdout}\n{stderr}");
+    assert!(
+        stderr.contains(r#"did not answer the swap to "nobody" within 1s"#),
+        "{stderr}"
+    );
+
+    let (code, stdout, stderr) = swap(&active, "5");
+    assert_eq!(code, Some(0), "{stdout}\n{stderr}");
+    assert!(
+        stdout.starts_with(&format!("accepted: {active} active from step ")),
+        "{stdout}"
+    );
+    assert!(
+        run.seen.load(Ordering::SeqCst) < LONG_STEPS,
+        "the run ended before the swaps did: lengthen it"
+    );
+}

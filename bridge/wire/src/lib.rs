@@ -4,6 +4,7 @@
 //! the views and external clients share.
 //!
 //! * [`codec`] — MessagePack with named fields;
+//! * [`protocol`] — the key table and encoding rules of `handsim protocol` and PROTOCOL.md;
 //! * [`message_of_key`], [`Stamp`] — which message a key carries, and the step and time every
 //!   step message carries;
 //! * [`MessageSink`] — what a recorder of bus messages implements (the MCAP log, the Rerun
@@ -16,6 +17,7 @@ use handsim_schemas::keys;
 use serde::Deserialize;
 
 pub mod codec;
+pub mod protocol;
 
 /// Key suffix (after `handsim/<s>/`) ⇒ name of its message in [`handsim_schemas::all_schemas`].
 const MESSAGE_OF_KEY: [(&str, &str); 7] = [

@@ -13,6 +13,7 @@ pub mod export;
 pub mod list;
 pub mod plant;
 pub mod plot;
+pub mod protocol;
 pub mod record;
 pub mod replay;
 pub mod router;

@@ -2,7 +2,8 @@
 
 use crate::exit::Exit;
 
-/// Print the JSON Schema of every bus message as one JSON document ({"name": schema, …}).
+/// Print the JSON Schema of every bus message as one JSON document ({"name": schema, …}); the
+/// keys, their QoS and the encoding rules: `handsim protocol`; the protocol: PROTOCOL.md.
 #[derive(clap::Args, Debug)]
 pub struct Args {}
 
