@@ -95,6 +95,115 @@ pub enum ControllerSpec {
     Paper001PinchOrientation(paper001_pinch::PinchOrientationGains),
 }
 
+/// What `handsim list --laws` says of a law beside what its spec type gives (its parameters'
+/// defaults are read off the spec itself, so they cannot drift from it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LawDoc {
+    /// Its `law` tag.
+    pub law: &'static str,
+    /// The control law in one line.
+    pub formula: &'static str,
+    /// The parameters a scenario must give, each with an example value (TOML).
+    pub required: &'static [(&'static str, &'static str)],
+    /// Optional parameters without a default value: (key, an example value, what the law does
+    /// without it).
+    pub optional: &'static [(&'static str, &'static str, &'static str)],
+}
+
+/// Every planar law of [`ControllerSpec`], in its order (a test checks that none is missing).
+pub const LAWS: &[LawDoc] = &[
+    LawDoc {
+        law: "zero",
+        formula: "τ = 0",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "constant_torque",
+        formula: "τ = τ_0 (torques_nm, one list per finger), whatever the state",
+        required: &[("torques_nm", "[[0.0, 0.0]]")],
+        optional: &[],
+    },
+    LawDoc {
+        law: "joint_pd",
+        formula: "τ = −K_p·(q − q_d) − K_d·q̇ [+ g(q)]; q_d = target_q_rad, else per target: \
+                  the posture at takeover (at_takeover) or the scenario's initial one (initial)",
+        required: &[("kp_nm_per_rad", "1.0"), ("kd_nms_per_rad", "0.1")],
+        optional: &[("target_q_rad", "[[0.0, 0.0]]", "the target is chosen by `target`")],
+    },
+    LawDoc {
+        law: "gravity_compensation",
+        formula: "τ = g(q) from the controller's model",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper000_optimal_grasping",
+        formula: "paper 000 eq. (16) with ū_θ = 0: τ_i = −K_q·q̇_i − (−1)^i·F_di·J_iᵀ[c_i; −s_i] \
+                  − r_i·(D_i⁻¹·J_iᵀ[s_i; c_i] − e_i)·λ_di − r_i·D_i⁻¹·J_iᵀ[s_i; c_i]·F_β, F_di, λ_di, F_β of (18)–(20)",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper000_orientation",
+        formula: "paper 000 eq. (16) − ū_θi, ū_θi = (−1)^(i+1)·β_θ·(θ̂ − θ_d)/D_L·J_iᵀ[y_1 − y_2; x_2 − x_1] \
+                  with θ̂ from the tip centres (eq. 17; the object angle is not measured)",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper000_gravity",
+        formula: "paper 000 eq. (30), ū_x = ū_y = 0: the orientation law + g_i(q_i), the weight carried \
+                  in F_di and λ_di (28)–(29)",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper000_synergy",
+        formula: "paper 000 eq. (30): the gravity law + ū_xi + ū_yi, ū_xi = −γ_x/2·(x̄ − x_d)·∂x_i/∂q_i, \
+                  ū_yi = −γ_y/2·(ȳ − y_d)·∂y_i/∂q_i (x̄, ȳ: the tip centres' mean)",
+        required: &[
+            ("gamma_x_n_per_m", "1.0"),
+            ("gamma_y_n_per_m", "1.0"),
+            ("x_d_m", "0.0"),
+            ("y_d_m", "0.0"),
+        ],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper000_measured_angle",
+        formula: "paper 000 eq. (16) with ū_θ = 0 + u_θi = (−1)^i·(∂φ_ri/∂q_i)ᵀ·(β_θ·Δθ + α_θ·θ̇)/(2R), \
+                  θ measured (Fig. 10's comparison)",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper001_pivot_stop",
+        formula: "paper 001 eq. (16): u = −C·q̇ − (∂Q/∂q)ᵀ·f_d − f_d·Y·e",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper001_pivot_posture",
+        formula: "paper 001 eq. (11): u = −C·q̇ − (∂Q/∂q)ᵀ·f_d − f_d·Y·e − (∂R/∂q)ᵀ·(β·Δθ + α·θ̇), Δθ = θ − θ_d",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper001_pinch_grasp",
+        formula: "paper 001 eq. (62): u_i = −c_i·q̇_i − (−1)^i·J_0iᵀ(cos θ, −sin θ)ᵀ·f_d \
+                  + (−1)^i·r_i·f_d/(r_1 + r_2)·(Y_1 − Y_2)·e_i",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper001_pinch_orientation",
+        formula: "paper 001 eq. (84): eq. (62) + (−1)^i·(J_0iᵀ(sin θ, cos θ)ᵀ − r_i·e_i)·(α·θ̇ + β·Δθ), Δθ = θ − θ_d",
+        required: &[],
+        optional: &[],
+    },
+];
+
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ControllerError {
     #[error("controller model knowledge: {0}")]

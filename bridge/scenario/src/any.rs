@@ -165,3 +165,8 @@ pub(crate) fn check_source_size(source: &str, path: &Path) -> Result<(), Scenari
         }),
     })
 }
+
+/// Every law of every plant kind, documented (`handsim list --laws`).
+pub fn laws() -> Result<Vec<crate::laws::LawEntry>, crate::laws::LawDocError> {
+    Ok([crate::laws::of_kind::<Planar>()?, crate::laws::of_kind::<Spatial>()?].concat())
+}

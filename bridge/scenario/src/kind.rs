@@ -30,7 +30,9 @@ pub trait PlantKind: Sized + Send + Sync + 'static {
     /// Its sections of a scenario file, validated: model, initial state, controllers.
     type Sections: fmt::Debug + Clone + Send + Sync;
     /// One controller table (`[controller]`, or `--law NAME` with `--gains FILE`).
-    type ControllerSpec: DeserializeOwned;
+    type ControllerSpec: DeserializeOwned + Serialize;
+    /// Every law of [`PlantKind::ControllerSpec`], documented (`handsim list --laws`).
+    const LAWS: &'static [handsim_controller::LawDoc];
     type Plant: SimPlant;
     type Layout: RowLayout<Report = <Self::Plant as SimPlant>::Report>;
 

@@ -90,6 +90,7 @@ pub mod any;
 pub mod error;
 pub mod expect;
 pub mod kind;
+pub mod laws;
 mod locate;
 pub mod planar;
 pub mod spatial;

@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use handsim_controller::{Controller, ControllerError, ControllerSpec};
+use handsim_controller::{Controller, ControllerError, ControllerSpec, LawDoc};
 use handsim_plant::{InitError, InitialSpec, Model, ModelError, ModelSpec, Plant};
 use handsim_schemas::{Description, Sensors, Space, State};
 use serde::Deserialize;
@@ -119,6 +119,7 @@ impl PlantKind for Planar {
     const NAME: &'static str = "planar";
     type Sections = PlanarSections;
     type ControllerSpec = ControllerSpec;
+    const LAWS: &'static [LawDoc] = handsim_controller::LAWS;
     type Plant = Plant;
     type Layout = Layout;
 

@@ -21,10 +21,11 @@
 use std::path::Path;
 
 use handsim_controller::paper002::{self, Paper002, Paper002Error, Paper002Gains, SpatialObservation};
+use handsim_controller::LawDoc;
 use handsim_plant::spatial::{InitialSpec, Model, ModelSpec, Plant};
 use handsim_plant::Stabilization;
 use handsim_schemas::{Description, Sensors, Space, State};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::expect::{validate_expectations, ExpectFile};
 use crate::kind::check_finite_start;
@@ -62,7 +63,7 @@ struct SpatialScenarioFile {
 }
 
 /// The `[controller]` table of a 3-D scenario.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(tag = "law", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SpatialControllerSpec {
     /// τ = 0 (free motion: energy conservation, gravity).
@@ -70,6 +71,29 @@ pub enum SpatialControllerSpec {
     /// Paper 002's linearizing compensator with its outer loops.
     Paper002(Paper002Gains),
 }
+
+/// Every law of [`SpatialControllerSpec`], in its order (`handsim list --laws`).
+pub const LAWS: &[LawDoc] = &[
+    LawDoc {
+        law: "zero",
+        formula: "τ = 0 (free motion: energy conservation, gravity)",
+        required: &[],
+        optional: &[],
+    },
+    LawDoc {
+        law: "paper002",
+        formula: "paper 002 eqs. (35)–(53): τ from the linearizing compensator (49)–(52) of the inputs \
+                  u_f = (f_n1_d, f_n2_d), u_ω = k_ω·(ω_Cd − ω_C), ω_Cd = −k_α·B⁻¹·(α − α_d), \
+                  u_v = v̇_Nd + k_v·(v_Nd − v_N), v_Nd = a·sin(2π·f·t)",
+        required: &[
+            ("f_n1_d_n", "1.0"),
+            ("k_omega_per_s", "1.0"),
+            ("k_alpha_per_s", "1.0"),
+            ("alpha_d_rad", "[[0.0, 0.0], [0.0, 0.0]]"),
+        ],
+        optional: &[],
+    },
+];
 
 // ---------------------------------------------------------------------------------------------
 // The kind.
@@ -100,6 +124,7 @@ impl PlantKind for Spatial {
     const NAME: &'static str = "spatial";
     type Sections = SpatialSections;
     type ControllerSpec = SpatialControllerSpec;
+    const LAWS: &'static [LawDoc] = LAWS;
     type Plant = Plant;
     type Layout = SpatialLayout;
 

@@ -20,12 +20,16 @@ use crate::exit::Exit;
 /// does not carry: the model knowledge always comes from the scenario ([controller_model],
 /// else [model]). Without --law the law is the scenario's [controllers.<ID>] table if it
 /// has one, else its [controller] table (so the same law can run under several ids).
+///
+/// `handsim list --laws` names every law (planar and 3-D), its parameters with their defaults
+/// and its formula; the bus protocol a controller in another language speaks is PROTOCOL.md.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Scenario file: model knowledge, and the law unless --law is given.
     #[arg(long, value_name = "SCENARIO")]
     pub scenario: PathBuf,
-    /// A law of the controller crate (e.g. paper000_orientation) instead of the scenario's.
+    /// A law of the scenario's plant kind (e.g. paper000_orientation) instead of the scenario's
+    /// own (`handsim list --laws` lists them).
     #[arg(long, value_name = "NAME")]
     pub law: Option<String>,
     /// TOML file of the law's gains (the keys of a [controller] table, without `law`).

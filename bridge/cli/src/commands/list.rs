@@ -1,4 +1,5 @@
-//! `handsim list`: every scenario of a directory with its one-line description.
+//! `handsim list`: every scenario of a directory with its one-line description, or (`--laws`)
+//! every control law.
 
 use std::path::PathBuf;
 
@@ -16,8 +17,16 @@ pub struct Args {
     /// Directory of scenario files.
     #[arg(default_value = "scenarios")]
     pub dir: PathBuf,
+    /// List the control laws instead: for each plant kind, every `law` of a [controller] table
+    /// (or `handsim controller --law`), its formula and its parameters with their defaults.
+    #[arg(long, conflicts_with = "dir")]
+    pub laws: bool,
 }
+
 pub fn run(args: Args) -> anyhow::Result<Exit> {
+    if args.laws {
+        return list_laws();
+    }
     let dir = &args.dir;
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("reading the scenario directory {}", dir.display()))?
@@ -63,6 +72,22 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     if invalid > 0 {
         eprintln!("{invalid} of {} scenarios are invalid", loaded.len());
         return Ok(Exit::Error);
+    }
+    Ok(Exit::Success)
+}
+
+/// Every law, one line each: plant kind, `law`, formula, parameters.
+fn list_laws() -> anyhow::Result<Exit> {
+    let laws = handsim_scenario::any::laws()?;
+    let width = laws.iter().map(|l| l.law.len()).max().unwrap_or(0);
+    for l in &laws {
+        let parameters: Vec<String> = l.parameters.iter().map(|p| p.to_string()).collect();
+        let parameters = if parameters.is_empty() {
+            "no parameters".to_string()
+        } else {
+            parameters.join(", ")
+        };
+        println!("{:<7}  {:<width$}  {}  [{parameters}]", l.plant, l.law, l.formula);
     }
     Ok(Exit::Success)
 }
