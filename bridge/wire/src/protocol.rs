@@ -105,7 +105,8 @@ pub const ENCODING_RULES: &str = "\
 - A message is a map from field name (a string) to value, field names exactly as in `handsim schema`; the
   decoders also accept a positional array of the fields in schema order, but send maps.
 - Floats are float64 (`q_rad`, `torques_nm`, every `*_m`, `*_n`, …); a decoder also reads integers and
-  float32 there. `k`, `time_ns`, `*_ns` and `joint_count` are unsigned integers (never floats, never negative).
+  float32 there. `k`, `time_ns`, every `*_ns`, counts and indices (`joint_count`, `dof`, `link`, `index`)
+  are unsigned integers (never floats, never negative).
   Strings are UTF-8 strings; lists are arrays; `[x, y]`-style fixed vectors are arrays of that length.
 - An absent optional value is `nil`. What the plant publishes carries every field (`nil` where absent);
   a command may leave out `instance` and `signals` (`signals`: `[[name, value], …]` pairs).
