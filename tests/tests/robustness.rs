@@ -23,15 +23,20 @@ impl Rng {
 }
 
 /// The demo grasp over `duration_s`, tips `friction`, with a second joint PD and `swaps`
-/// swaps 1 to `max_gap` control periods apart from 0.05 s on.
-fn storm(seed: u64, friction: &str, duration_s: f64, swaps: usize, max_gap: u64) -> AnyScenario {
+/// swaps 1 to `max_gap` control periods apart from 0.05 s on; both PDs have `target`.
+fn storm(seed: u64, friction: &str, duration_s: f64, swaps: usize, max_gap: u64, target: &str) -> AnyScenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/demo-disc-grasp-hold.toml");
     let text = std::fs::read_to_string(&path).expect("the demo grasp");
+    let gains = "kd_nms_per_rad = 0.02\n";
     assert!(text.contains("duration_s = 1.0") && text.contains("friction = \"ideal\""));
+    assert_eq!(text.matches(gains).count(), 1, "one joint PD");
+    let gains_and_target = format!("{gains}target = \"{target}\"\n");
     let mut text = text
         .replace("duration_s = 1.0", &format!("duration_s = {duration_s:?}"))
-        .replace("friction = \"ideal\"", &format!("friction = \"{friction}\""));
-    text.push_str("\n[controllers.second]\nlaw = \"joint_pd\"\nkp_nm_per_rad = 5.0\nkd_nms_per_rad = 0.02\n");
+        .replace("friction = \"ideal\"", &format!("friction = \"{friction}\""))
+        .replace(gains, &gains_and_target);
+    text.push_str("\n[controllers.second]\nlaw = \"joint_pd\"\nkp_nm_per_rad = 5.0\n");
+    text.push_str(&gains_and_target);
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15 ^ seed.wrapping_mul(0x2545_f491_4f6c_dd1d));
     let mut step = 100;
     for i in 0..swaps {
@@ -62,7 +67,7 @@ fn swap_storms_that_throw_the_disc_around_run_to_their_end() {
     let (mut failures, mut thrown, mut count) = (Vec::new(), 0, 0);
     for (friction, seed) in runs {
         count += 1;
-        match handsim_run::run_any(&storm(seed, friction, 2.0, 100, 40), &options, |_| {}) {
+        match handsim_run::run_any(&storm(seed, friction, 2.0, 100, 40, "at_takeover"), &options, |_| {}) {
             // The storm really shakes the grasp: links strike the disc.
             Ok(result) => {
                 let events = &result.summary.events;
@@ -76,4 +81,31 @@ fn swap_storms_that_throw_the_disc_around_run_to_their_end() {
         thrown * 5 >= count,
         "only {thrown} of {count} storms threw the disc against a link"
     );
+}
+
+/// `target = "initial"`: a joint PD pulls towards the scenario's initial posture whenever it
+/// takes over, so swaps between two such PDs with equal gains change nothing — the trajectory
+/// is the one without swaps, byte for byte — whereas PDs holding their posture at takeover
+/// (the default) retarget at every swap.
+#[test]
+fn swaps_between_joint_pds_that_target_the_initial_posture_leave_the_trajectory_unchanged() {
+    let trajectory = |swaps: usize, target: &str| {
+        let out = std::env::temp_dir().join(format!("handsim-robustness-{}-{swaps}-{target}", std::process::id()));
+        let options = RunOptions {
+            out_dir: Some(out.clone()),
+            record_every: 1,
+        };
+        handsim_run::run_any(&storm(7, "ideal", 0.5, swaps, 40, target), &options, |_| {}).expect("the run");
+        let csv = std::fs::read(out.join("trajectory.csv")).expect("trajectory.csv");
+        let _ = std::fs::remove_dir_all(&out);
+        csv
+    };
+    let unswapped = trajectory(0, "initial");
+    assert_eq!(trajectory(20, "initial"), unswapped);
+    assert_eq!(
+        trajectory(0, "at_takeover"),
+        unswapped,
+        "both hold the initial posture from k = 0"
+    );
+    assert_ne!(trajectory(20, "at_takeover"), unswapped, "a takeover retargets");
 }
