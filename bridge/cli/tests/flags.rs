@@ -65,6 +65,11 @@ fn cases() -> Vec<(Vec<&'static str>, &'static str, [Outcome; 5])> {
             seconds,
         ),
         (vec!["view", "--zenoh-config", "missing.toml"], "--view-rate-hz", rate),
+        (
+            vec!["swap", "--to", "pd", "--zenoh-config", "missing.toml"],
+            "--answer-timeout-s",
+            seconds,
+        ),
         (vec!["replay", "missing.mcap", "--verify"], "--view-rate-hz", rate),
         (vec!["bench", "lockstep"], "--steps", positive_integer),
         (vec!["bench", "lockstep"], "--pings", positive_integer),

@@ -21,7 +21,7 @@ pub struct Args {
     pub to: String,
     /// How long to wait for the plant's answer (`controller_activated` or `swap_refused`),
     /// in seconds, once the request is sent.
-    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = wait_seconds)]
+    #[arg(long, allow_negative_numbers = true, value_name = "S", default_value_t = 5.0, value_parser = wait_seconds)]
     pub answer_timeout_s: f64,
     #[command(flatten)]
     pub bus: BusArgs,
