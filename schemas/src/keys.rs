@@ -6,11 +6,14 @@
 //! | `handsim/<s>/state` | plant | [`State`](crate::State) |
 //! | `handsim/<s>/command` | controllers | [`Command`](crate::Command) |
 //! | `handsim/<s>/event` | plant | [`Event`](crate::Event) |
-//! | `handsim/<s>/ground_truth` | plant | [`GroundTruth`](crate::GroundTruth) |
+//! | `handsim/<s>/ground_truth` | plant (planar) | [`GroundTruth`](crate::GroundTruth) |
+//! | `handsim/<s>/ground_truth_spatial` | plant (3-D) | [`SpatialGroundTruth`](crate::SpatialGroundTruth) |
 //! | `handsim/<s>/control/active` | anyone (swap requests) | [`ActivateRequest`](crate::ActivateRequest) |
 //! | `handsim/<s>/controllers/<id>/<instance>` | controllers (liveliness tokens; `<instance>` is the `Command::instance` of the process) | none |
 //! | `handsim/<s>/plant` | the plant (liveliness token: its disappearance tells controllers and recorders the plant is gone) | none |
-//! | `handsim/<s>/intrusion/state` | nobody: where the plant's recorder logs what it heard on the state key that is not a state of the plant's instance | any bytes |
+//! | `handsim/<s>/intrusion/<key>` | nobody: where the plant's recorder logs what other processes published on its key `<key>` | any bytes |
+//!
+//! With the QoS and the encoding rules: `handsim protocol` and `PROTOCOL.md`.
 //!
 //! Session names and controller ids are single key chunks: see [`is_valid_name`].
 

@@ -694,6 +694,21 @@ impl PlantService {
             .map(|index| RejectReason::NonFinite { index: index as u32 })
     }
 
+    /// A swap request for `id` while no controller answers (a pause, a hold): `id` if it is
+    /// live, else refused (`swap_refused`, so that the requester hears an answer).
+    fn live_or_refused(&mut self, id: String, k: u64) -> Result<Option<String>, BusError> {
+        if self.live.is_live(&id) {
+            return Ok(Some(id));
+        }
+        let detail = format!("no live controller {id:?} (live: {:?})", self.live.ids());
+        self.publish_event(Event::SwapRefused {
+            controller_id: id,
+            k,
+            detail,
+        })?;
+        Ok(None)
+    }
+
     /// `command` (valid for the awaited step) binds the active id to its process, if unbound.
     fn bind(&mut self, command: &Command) {
         if self.bound_instance.is_none() {
@@ -831,10 +846,7 @@ impl PlantService {
                     let wanted = self.options.controller.as_ref().is_none_or(|c| c == &id);
                     (fresh && wanted).then_some(id)
                 }
-                Input::Activate(Ok(request)) => {
-                    let id = request.controller_id;
-                    self.live.is_live(&id).then_some(id)
-                }
+                Input::Activate(Ok(request)) => self.live_or_refused(request.controller_id, k)?,
                 other => {
                     self.handle_membership(other, k)?;
                     None
@@ -944,10 +956,7 @@ impl PlantService {
                     let wanted = self.options.controller.as_ref().is_none_or(|c| c == &id);
                     (fresh && wanted).then_some(id)
                 }
-                Input::Activate(Ok(request)) => {
-                    let id = request.controller_id;
-                    self.live.is_live(&id).then_some(id)
-                }
+                Input::Activate(Ok(request)) => self.live_or_refused(request.controller_id, k)?,
                 other => {
                     if let Some(Fault::Left(_)) = self.handle_membership(other, k)? {
                         self.active = None;
