@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use handsim_controller::{Controller, ControllerError, ControllerSpec};
+use handsim_controller::{Controller, ControllerError, ControllerSpec, LawDoc};
 use handsim_plant::{InitError, InitialSpec, Model, ModelError, ModelSpec, Plant};
 use handsim_schemas::{Description, Sensors, Space, State};
 use serde::Deserialize;
@@ -119,6 +119,7 @@ impl PlantKind for Planar {
     const NAME: &'static str = "planar";
     type Sections = PlanarSections;
     type ControllerSpec = ControllerSpec;
+    const LAWS: &'static [LawDoc] = handsim_controller::LAWS;
     type Plant = Plant;
     type Layout = Layout;
 
@@ -238,7 +239,8 @@ impl PlantKind for Planar {
     }
 
     fn build_law_from_spec(scenario: &Scenario<Self>, spec: &ControllerSpec) -> Result<Box<dyn Law>, LawError> {
-        let controller = handsim_controller::build(spec, scenario.sections.controller_knowledge())?;
+        let s = &scenario.sections;
+        let controller = handsim_controller::build(spec, s.controller_knowledge(), &s.initial)?;
         Ok(Box::new(PlanarLaw(controller)))
     }
 
@@ -295,7 +297,7 @@ fn build_plant_with(scenario: &Scenario<Planar>, map: &SourceMap<'_>) -> Result<
 fn build_law_with(scenario: &Scenario<Planar>, map: &SourceMap<'_>, id: &str) -> Result<Box<dyn Law>, ScenarioError> {
     let s = &scenario.sections;
     match s.controller_spec(id) {
-        Some(spec) => handsim_controller::build(spec, s.controller_knowledge())
+        Some(spec) => handsim_controller::build(spec, s.controller_knowledge(), &s.initial)
             .map(|c| Box::new(PlanarLaw(c)) as Box<dyn Law>)
             .map_err(|e| controller_error(&scenario.path, map, scenario, e)),
         None => Err(ScenarioError::at(
