@@ -33,6 +33,16 @@ fn library_dir() -> PathBuf {
     deps
 }
 
+/// The gains of `scenarios/demo-disc-grasp-hold.toml`, as `joint_pd.c` takes them.
+const JOINT_PD_GAINS: [&str; 2] = ["5.0", "0.02"];
+
+/// `examples/joint_pd.c` compiled into a fresh directory for `test` ⇒ (the directory, the
+/// executable), or `None` without a C compiler outside CI.
+fn joint_pd(test: &str) -> Option<(PathBuf, PathBuf)> {
+    let dir = temp_dir(test);
+    compile("cc", "joint_pd.c", "c11", &dir).map(|exe| (dir, exe))
+}
+
 /// `compiler` with `-Wall -Werror` and no floating-point contraction, `source` ⇒ an executable
 /// linked to libhandsim_c.so, or `None` (said on stderr) when there is no such compiler outside
 /// CI.
@@ -169,8 +179,7 @@ fn assert_same_trajectory(bus: &[u8], sim: &[u8], what: &str) {
 
 #[test]
 fn the_c_joint_pd_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
-    let dir = temp_dir("c-joint-pd");
-    let Some(exe) = compile("cc", "joint_pd.c", "c11", &dir) else {
+    let Some((dir, exe)) = joint_pd("c-joint-pd") else {
         return;
     };
     // 2 000 steps of a joint PD hold of the disc; the C example takes the scenario's gains.
@@ -180,7 +189,7 @@ fn the_c_joint_pd_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
         text.contains("kp_nm_per_rad = 5.0\nkd_nms_per_rad = 0.02\n"),
         "the scenario's gains changed"
     );
-    let bus = plant_with(&scenario, &exe, &["5.0", "0.02"], &dir);
+    let bus = plant_with(&scenario, &exe, &JOINT_PD_GAINS, &dir);
     let sim = sim_trajectory(&scenario, &dir.join("sim"));
     assert_eq!(
         String::from_utf8_lossy(&sim).lines().count(),
@@ -210,15 +219,14 @@ fn the_cpp_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_
 
 #[test]
 fn a_second_c_controller_under_the_same_id_is_rejected_and_the_run_is_undisturbed() {
-    let dir = temp_dir("c-duplicate-id");
-    let Some(exe) = compile("cc", "joint_pd.c", "c11", &dir) else {
+    let Some((dir, exe)) = joint_pd("c-duplicate-id") else {
         return;
     };
     let scenario = scenarios_dir().join("demo-disc-grasp-hold.toml");
     let plant = Plant::start(&scenario, &dir);
     let twins = [
-        plant.controller(&exe, "pd", &["5.0", "0.02"]),
-        plant.controller(&exe, "pd", &["5.0", "0.02"]),
+        plant.controller(&exe, "pd", &JOINT_PD_GAINS),
+        plant.controller(&exe, "pd", &JOINT_PD_GAINS),
     ];
     let outcomes = twins.map(finish);
     // The process whose first valid command came with its token is bound; the other one's
@@ -237,14 +245,13 @@ fn a_second_c_controller_under_the_same_id_is_rejected_and_the_run_is_undisturbe
 
 #[test]
 fn a_c_controller_whose_plant_is_killed_says_the_plant_is_gone() {
-    let dir = temp_dir("c-plant-gone");
-    let Some(exe) = compile("cc", "joint_pd.c", "c11", &dir) else {
+    let Some((dir, exe)) = joint_pd("c-plant-gone") else {
         return;
     };
     // 100 s of simulated time: the plant is killed long before the end.
     let scenario = common::demo_grasp(&dir, 100.0);
     let mut plant = Plant::start(&scenario, &dir);
-    let controller = plant.controller(&exe, "controller", &["5.0", "0.02"]);
+    let controller = plant.controller(&exe, "controller", &JOINT_PD_GAINS);
     // Killed once the lockstep runs (its first rows are written).
     let rows = plant.out.join("trajectory.csv");
     let give_up = std::time::Instant::now() + Duration::from_secs(30);

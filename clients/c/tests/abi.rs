@@ -21,8 +21,9 @@ fn open(
     timeout_s: f64,
 ) -> (HandsimStatus, String, *mut HandsimController) {
     let ptr = |s: Option<&CStr>| s.map_or(null(), CStr::as_ptr);
-    let mut controller = 1usize as *mut HandsimController; // overwritten with NULL on failure
-                                                           // SAFETY: NUL-terminated strings or NULL, a writable output.
+    // Not NULL before the call: a failing open must set it to NULL.
+    let mut controller = std::ptr::dangling_mut::<HandsimController>();
+    // SAFETY: NUL-terminated strings or NULL, a writable output.
     let status = unsafe {
         handsim_open(
             ptr(endpoint),
