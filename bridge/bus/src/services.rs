@@ -350,8 +350,7 @@ pub fn request_swap(
             let Ok(heard) = hear.recv_timeout(left) else {
                 return Err(BusError::Timeout(format!(
                     "the plant of session {session_name:?} did not answer the swap to {controller_id:?} within \
-                     {answer_timeout:?} (neither controller_activated nor swap_refused; a paused or holding plant \
-                     ignores a request for a controller that is not live)"
+                     {answer_timeout:?} (neither controller_activated nor swap_refused)"
                 )));
             };
             match heard {

@@ -1168,7 +1168,7 @@ fn a_controller_resumed_by_sigcont_after_a_missed_deadline_injects_no_stale_comm
 /// is an error once `--answer-timeout-s` is over, after which a swap to the live standby
 /// resumes the run.
 #[test]
-fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_refused_with_its_reason_or_none() {
+fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_or_refused_with_its_reason() {
     let run = Run::start_with("swap-cli", LONG_DURATION_S, &["--on-fault", "pause"], SECOND_CONTROLLER);
     let mut guards = [
         ("controller", run.controller("controller")),
@@ -1219,10 +1219,12 @@ fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_refused_with_its_rea
         assert!(Instant::now() < give_up, "the kill of {to} was not seen");
         std::thread::sleep(Duration::from_millis(1));
     }
-    let (code, stdout, stderr) = swap("nobody", "1");
+    // Paused: a swap to an id that is not live is refused there too (not left unanswered).
+    let (code, stdout, stderr) = swap("nobody", "5");
     assert_eq!(code, Some(1), "{stdout}\n{stderr}");
     assert!(
-        stderr.contains(r#"did not answer the swap to "nobody" within 1s"#),
+        stderr.contains("refused: the plant did not activate nobody at step")
+            && stderr.contains(r#"no live controller "nobody""#),
         "{stderr}"
     );
 
