@@ -1189,6 +1189,15 @@ fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_or_refused_with_its_
     };
     let active = run.activated.lock().unwrap()[0].0.clone();
     let to = if active == "controller" { "second" } else { "controller" };
+    let assert_refused = |to: &str| {
+        let (code, stdout, stderr) = swap(to, "5");
+        assert_eq!(code, Some(1), "{stdout}\n{stderr}");
+        assert!(
+            stderr.contains(&format!("refused: the plant did not activate {to} at step"))
+                && stderr.contains(&format!("no live controller {to:?}")),
+            "{stderr}"
+        );
+    };
 
     let (code, stdout, stderr) = swap(to, "5");
     assert_eq!(code, Some(0), "{stdout}\n{stderr}");
@@ -1203,13 +1212,7 @@ fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_or_refused_with_its_
         "{stdout}"
     );
 
-    let (code, stdout, stderr) = swap("nobody", "5");
-    assert_eq!(code, Some(1), "{stdout}\n{stderr}");
-    assert!(
-        stderr.contains("refused: the plant did not activate nobody at step")
-            && stderr.contains(r#"no live controller "nobody""#),
-        "{stderr}"
-    );
+    assert_refused("nobody");
 
     let (_, active_guard) = guards.iter_mut().find(|(id, _)| *id == to).unwrap();
     active_guard.signal("KILL");
@@ -1220,13 +1223,7 @@ fn handsim_swap_reports_the_plant_answer_accepted_at_a_step_or_refused_with_its_
         std::thread::sleep(Duration::from_millis(1));
     }
     // Paused: a swap to an id that is not live is refused there too (not left unanswered).
-    let (code, stdout, stderr) = swap("nobody", "5");
-    assert_eq!(code, Some(1), "{stdout}\n{stderr}");
-    assert!(
-        stderr.contains("refused: the plant did not activate nobody at step")
-            && stderr.contains(r#"no live controller "nobody""#),
-        "{stderr}"
-    );
+    assert_refused("nobody");
 
     let (code, stdout, stderr) = swap(&active, "5");
     assert_eq!(code, Some(0), "{stdout}\n{stderr}");

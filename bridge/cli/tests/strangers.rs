@@ -123,6 +123,23 @@ impl Run {
         report
     }
 
+    /// Every state the stranger hears on the state key (the plant's and any other's), as it
+    /// hears them (keep the subscriber).
+    fn states_heard(&self) -> (zenoh::pubsub::Subscriber<()>, mpsc::Receiver<State>) {
+        let (tx, rx) = mpsc::channel::<State>();
+        let subscriber = self
+            .stranger
+            .declare_subscriber(keys::state(&self.session))
+            .callback(move |sample| {
+                if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
+                    let _ = tx.send(state);
+                }
+            })
+            .wait()
+            .unwrap();
+        (subscriber, rx)
+    }
+
     /// A thread of the stranger's that answers, under `controller` and its own instance, every
     /// state addressed to that id, and floods `k = 0` until the first one (so that it answers
     /// state 0 before any real controller could); it stops when the returned flag is set.
@@ -262,17 +279,7 @@ fn fake_states_of_another_instance_are_ignored_and_the_run_is_the_one_of_sim() {
     let mut controller = run.controller(&[]);
     // For each plant state k, the stranger publishes a fake k+1 with other joint angles,
     // addressed to the active controller: what an answering controller would follow.
-    let (tx, rx) = mpsc::channel::<State>();
-    let _states = run
-        .stranger
-        .declare_subscriber(keys::state(&run.session))
-        .callback(move |sample| {
-            if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
-                let _ = tx.send(state);
-            }
-        })
-        .wait()
-        .unwrap();
+    let (_states, rx) = run.states_heard();
     // The plant does not forward between peers: the stranger reaches the controller on a link
     // of their own (gossip), there once the stranger hears the controller's commands.
     let linked = Arc::new(AtomicBool::new(false));
@@ -538,17 +545,7 @@ fn an_impostor_token_declared_first_cannot_block_the_run() {
 fn states_forged_under_the_plants_own_instance_stop_the_plant_naming_the_impersonation() {
     let mut run = Run::start("impersonation", &[]);
     let mut controller = run.controller(&[]);
-    let (tx, rx) = mpsc::channel::<State>();
-    let _states = run
-        .stranger
-        .declare_subscriber(keys::state(&run.session))
-        .callback(move |sample| {
-            if let Ok(state) = decode::<State>(&sample.payload().to_bytes()) {
-                let _ = tx.send(state);
-            }
-        })
-        .wait()
-        .unwrap();
+    let (_states, rx) = run.states_heard();
     let publisher = common::matched_publisher(&run.stranger, keys::state(&run.session));
     // One forgery, a copy of a real state with the plant's instance, one step ahead and other
     // joint angles: what a controller would answer as the plant's.
