@@ -751,3 +751,81 @@ const STATUS_NAMES: [(HandsimStatus, &CStr); 10] = [
 pub extern "C" fn handsim_schema_version() -> u32 {
     SCHEMA_VERSION
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use handsim_schemas::ObjectState3d;
+
+    #[test]
+    fn a_state_maps_every_present_value_with_its_flag_and_zeros_the_absent_ones() {
+        let planar = State {
+            k: 7,
+            time_ns: 3_500_000,
+            q_rad: vec![0.1, 0.2],
+            qdot_rad_per_s: vec![-1.0, 2.0],
+            object_position_m: Some([0.075, 0.21]),
+            ..State::default()
+        };
+        let c = c_state(&planar, true);
+        assert_eq!((c.k, c.time_ns, c.takeover, c.joint_count), (7, 3_500_000, true, 2));
+        // SAFETY: two values each, in `planar`.
+        let (q, qdot) = unsafe {
+            (
+                std::slice::from_raw_parts(c.q_rad, 2),
+                std::slice::from_raw_parts(c.qdot_rad_per_s, 2),
+            )
+        };
+        assert_eq!((q, qdot), (&[0.1, 0.2][..], &[-1.0, 2.0][..]));
+        assert!(c.has_object_position && c.object_position_m == [0.075, 0.21]);
+        assert!(!c.has_object_angle && c.object_angle_rad == 0.0 && !c.has_object_angular_velocity);
+        assert!(!c.has_object_position_3d && !c.has_object_orientation_3d);
+
+        let spatial = State {
+            object_3d: Some(ObjectState3d {
+                position_in_world_m: Some([1.0, 2.0, 3.0]),
+                velocity_in_world_m_per_s: None,
+                orientation_wxyz: Some([0.5, 0.5, 0.5, 0.5]),
+                angular_velocity_in_world_rad_per_s: Some([0.0, -0.1, 0.2]),
+            }),
+            ..State::default()
+        };
+        let c = c_state(&spatial, false);
+        assert!(!c.takeover && !c.has_object_position);
+        assert!(c.has_object_position_3d && c.object_position_in_world_m == [1.0, 2.0, 3.0]);
+        assert!(!c.has_object_velocity_3d && c.object_velocity_in_world_m_per_s == [0.0; 3]);
+        assert!(c.has_object_orientation_3d && c.object_orientation_wxyz == [0.5; 4]);
+        assert!(c.has_object_angular_velocity_3d && c.object_angular_velocity_in_world_rad_per_s == [0.0, -0.1, 0.2]);
+    }
+
+    #[test]
+    fn bus_errors_map_to_their_statuses_with_their_messages() {
+        let (status, message) = from_bus(BusError::Rejected("the plant rejected command 3".into()));
+        assert_eq!(
+            (status, message.as_str()),
+            (HandsimStatus::Rejected, "rejected: the plant rejected command 3")
+        );
+        assert_eq!(from_bus(BusError::PlantGone("x".into())).0, HandsimStatus::PlantGone);
+        assert_eq!(from_bus(BusError::Timeout("x".into())).0, HandsimStatus::Timeout);
+        assert_eq!(from_bus(BusError::Usage("x".into())).0, HandsimStatus::InvalidArgument);
+        assert_eq!(from_bus(BusError::Protocol("x".into())).0, HandsimStatus::Protocol);
+        assert_eq!(from_bus(BusError::Config("x".into())).0, HandsimStatus::Config);
+        assert_eq!(from_bus(BusError::Zenoh("x".into())).0, HandsimStatus::Bus);
+        let aborted = FinishReason::Aborted {
+            detail: "deadline".into(),
+        };
+        assert_eq!(
+            finished(&aborted),
+            (HandsimStatus::Finished, "aborted: deadline".into())
+        );
+    }
+
+    #[test]
+    fn a_panic_becomes_an_internal_status_with_its_message() {
+        let status = guarded(|| panic!("boom"));
+        assert_eq!(status, HandsimStatus::Internal);
+        // SAFETY: never NULL, NUL-terminated, valid until this thread's next failing call.
+        let message = unsafe { CStr::from_ptr(handsim_last_error_message()) };
+        assert_eq!(message.to_str().unwrap(), "internal error in handsim-c: boom");
+    }
+}
