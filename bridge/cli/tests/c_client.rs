@@ -217,6 +217,78 @@ fn the_cpp_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_
     assert_same_trajectory(&bus, &sim, "paper000_orientation.cpp");
 }
 
+/// `clients/matlab/handsim_mex.c` built with Octave's `mkoctfile --mex` into `dir` against
+/// libhandsim_c.so, or `None` (said on stderr) without Octave outside CI.
+fn octave_mex(dir: &Path) -> Option<()> {
+    let missing = ["octave", "mkoctfile"]
+        .into_iter()
+        .find(|tool| Command::new(tool).arg("--version").output().is_err());
+    if let Some(tool) = missing {
+        let why = format!("no `{tool}` on PATH (Debian: octave, liboctave-dev): the Octave client cannot be built");
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI: {why}");
+        eprintln!("SKIPPED: {why}");
+        return None;
+    }
+    std::fs::create_dir_all(dir).unwrap();
+    let lib = library_dir();
+    let output = Command::new("mkoctfile")
+        .arg("--mex")
+        .env("CFLAGS", "-Wall -Wextra -Werror -O2 -ffp-contract=off -fPIC")
+        .arg(format!("-I{}", clients_c().join("include").display()))
+        .arg(clients_c().join("../matlab/handsim_mex.c"))
+        .arg(format!("-L{}", lib.display()))
+        .arg(format!("-Wl,-rpath,{}", lib.display()))
+        .args(["-lhandsim_c", "-o"])
+        .arg(dir.join("handsim_mex.mex"))
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "mkoctfile --mex handsim_mex.c:\n{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    Some(())
+}
+
+#[test]
+fn the_octave_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
+    let dir = temp_dir("octave-paper000");
+    let Some(()) = octave_mex(&dir.join("mex")) else {
+        return;
+    };
+    // Figs. 8–9's run, 0.1 s (400 steps of 0.25 ms): the Octave interpreter is the slow part.
+    let scenario = shortened(&dir, "paper000-fig08-09-orientation", "15.0", "0.1");
+    let plant = Plant::start(&scenario, &dir);
+    let matlab = clients_c().join("../matlab");
+    let script = format!(
+        "addpath('{}', '{}', '{}'); run_paper000_orientation('{}', '{SESSION}', 'controller', '{}')",
+        matlab.display(),
+        matlab.join("examples").display(),
+        dir.join("mex").display(),
+        plant.endpoint,
+        plant.credentials.display()
+    );
+    let octave = Guard(
+        Command::new("octave")
+            .args(["--no-gui", "--no-window-system", "--norc", "--quiet", "--eval", &script])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let (ok, stderr) = finish(octave);
+    assert!(ok, "octave run_paper000_orientation:\n{stderr}");
+    let bus = plant.trajectory();
+    let sim = sim_trajectory(&scenario, &dir.join("sim"));
+    assert_eq!(
+        String::from_utf8_lossy(&sim).lines().count(),
+        402,
+        "header + k = 0 … 400"
+    );
+    assert_same_trajectory(&bus, &sim, "paper000_orientation.m under Octave");
+}
+
 #[test]
 fn a_second_c_controller_under_the_same_id_is_rejected_and_the_run_is_undisturbed() {
     let Some((dir, exe)) = joint_pd("c-duplicate-id") else {
