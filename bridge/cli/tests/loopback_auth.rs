@@ -266,11 +266,26 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
     assert!(controller.wait(Duration::from_secs(20)).success());
     stop.store(true, Ordering::Relaxed);
     let (stranger_peers, insider_peers) = watcher.join().unwrap();
-    let (stranger_peers, insider_peers) = (handsim_peers(&stranger_peers), handsim_peers(&insider_peers));
-    assert!(
-        stranger_peers.is_empty(),
-        "a peer connected to the stranger's listener: {stranger_peers:?}"
-    );
+    // The controller's zid is the instance of its token (the plant's controller_joined): what
+    // must be among neither listener's peers. (Other sessions on the machine that scout by
+    // multicast may reach the stranger's listener; they are not what this test is about.)
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let controllers: Vec<String> = summary["lockstep"]["bus_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"] == "controller_joined")
+        .map(|e| e["instance"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(controllers.len(), 1, "{summary}");
+    for (listener, peers) in [("stranger", &stranger_peers), ("insider", &insider_peers)] {
+        assert!(
+            !peers.contains(&controllers[0]),
+            "the controller connected to the {listener}'s listener: {peers:?}"
+        );
+    }
+    let insider_peers = handsim_peers(&insider_peers);
     assert_eq!(
         insider_peers.len(),
         1,
