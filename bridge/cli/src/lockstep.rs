@@ -6,8 +6,11 @@
 //! and echoes; same transport settings and wait strategy as the lockstep), then a lockstep run
 //! of the demo grasp (`scenarios/demo-disc-grasp-hold.toml`, built in, lengthened to the
 //! requested number of steps) as `handsim plant` + `handsim controller` processes; the figures
-//! come from the plant's `summary.json`. Every child runs on its own free loopback port and is
-//! killed if anything fails.
+//! come from the plant's `summary.json`. With `--scenario FILE` that scenario runs as it is; each
+//! `--client NAME=COMMAND` is run after `handsim controller` against the same plant options, a
+//! row of its own (C, C++, Octave or Python controllers, measured in the same run). Every child
+//! runs on its own free loopback port, with a credentials file of its own, and is killed if
+//! anything fails.
 //!
 //! With `spin`, every child gets [`crate::spawn::SINGLE_WORKER_RUNTIME`] in `ZENOH_RUNTIME`
 //! unless the user set that variable (a spinning waiter and two Zenoh RX workers do not fit on two cores).
@@ -28,9 +31,54 @@ const SCENARIO: &str = include_str!("../../../scenarios/demo-disc-grasp-hold.tom
 const SCENARIO_DURATION: &str = "duration_s = 1.0";
 const SCENARIO_PERIOD_S: f64 = 0.0005;
 
+/// An external controller the bench runs beside `handsim controller` (`--client NAME=COMMAND`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Client {
+    pub name: String,
+    /// The program and its arguments, with [`Client::PLACEHOLDERS`] in them.
+    pub argv: Vec<String>,
+}
+
+impl Client {
+    /// What a client's command line may name, replaced for each run.
+    pub const PLACEHOLDERS: [&'static str; 5] = ["{endpoint}", "{port}", "{session}", "{credentials}", "{scenario}"];
+
+    /// `NAME=COMMAND` (the command split at white space: use a script for quoting).
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (name, command) = text
+            .split_once('=')
+            .ok_or_else(|| format!("{text:?} is not NAME=COMMAND"))?;
+        let argv: Vec<String> = command.split_whitespace().map(String::from).collect();
+        if name.trim().is_empty() || argv.is_empty() {
+            return Err(format!("{text:?}: both NAME and COMMAND must be given"));
+        }
+        Ok(Self {
+            name: name.trim().into(),
+            argv,
+        })
+    }
+
+    /// The command line with the placeholders of one run replaced.
+    fn command_line(&self, values: &[String; 5]) -> Vec<String> {
+        self.argv
+            .iter()
+            .map(|arg| {
+                Self::PLACEHOLDERS
+                    .iter()
+                    .zip(values)
+                    .fold(arg.clone(), |arg, (key, value)| arg.replace(key, value))
+            })
+            .collect()
+    }
+}
+
 /// What `handsim bench lockstep` measures.
 #[derive(Debug, Clone)]
 pub struct BenchOptions {
+    /// A scenario of the user's, run as it is [default: the demo grasp lengthened to `steps`].
+    pub scenario: Option<std::path::PathBuf>,
+    /// External controllers, each run like `handsim controller` (a row of its own).
+    pub clients: Vec<Client>,
     pub steps: u64,
     pub pings: u64,
     pub waits: Vec<WaitStrategy>,
@@ -43,6 +91,8 @@ pub struct BenchOptions {
 /// One row of the table: one wait strategy.
 #[derive(Debug, Clone)]
 pub struct BenchRow {
+    /// `handsim-controller` or a client's name.
+    pub controller: String,
     pub wait: WaitStrategy,
     /// The plant recorded run.mcap and run.rrd.
     pub recording: bool,
@@ -80,7 +130,10 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
         "--steps and --pings must be ≥ 1"
     );
     std::fs::create_dir_all(work).with_context(|| format!("creating {}", work.display()))?;
-    let scenario_path = lengthened_scenario(work, options.steps)?;
+    let scenario_path = match &options.scenario {
+        Some(path) => path.clone(),
+        None => lengthened_scenario(work, options.steps)?,
+    };
     let state_bytes = AnyScenario::load(&scenario_path)
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .visit(StateBytes)?;
@@ -118,59 +171,95 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
             .with_context(|| format!("reading the ping result {out:?}"))?;
         let _ = pong.wait(Some(Duration::from_secs(10)));
 
-        // Lockstep: plant and controller processes, without and/or with recording.
+        // Lockstep: plant and controller processes, without and/or with recording; then each
+        // client, with the same plant options.
         for &recording in &options.recording {
-            let port = free_port()?.to_string();
-            let session = format!("bench{}{name}{recording}", std::process::id());
-            let out_dir = work.join(format!("out-{name}-{recording}"));
-            let bus = vec!["--port".to_string(), port, "--session".into(), session];
-            let mut args = vec!["plant".into(), scenario_path.display().to_string()];
-            args.extend(bus.clone());
-            args.extend(common.clone());
-            args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
-            args.extend(["--out".into(), out_dir.display().to_string()]);
-            if !recording {
-                args.push("--no-record".into());
+            let controllers = std::iter::once(None).chain(options.clients.iter().map(Some));
+            for (n, client) in controllers.enumerate() {
+                let port = free_port()?.to_string();
+                let session = format!("bench{}{name}{recording}{n}", std::process::id());
+                let out_dir = work.join(format!("out-{name}-{recording}-{n}"));
+                let credentials = work.join(format!("credentials-{name}-{recording}-{n}.toml"));
+                let bus = vec![
+                    "--port".to_string(),
+                    port.clone(),
+                    "--session".into(),
+                    session.clone(),
+                    "--credentials".into(),
+                    credentials.display().to_string(),
+                ];
+                let mut args = vec!["plant".into(), scenario_path.display().to_string()];
+                args.extend(bus.clone());
+                args.extend(common.clone());
+                args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
+                args.extend(["--out".into(), out_dir.display().to_string()]);
+                if !recording {
+                    args.push("--no-record".into());
+                }
+                let plant = start("plant", args)?;
+                let (controller_name, controller) = match client {
+                    None => {
+                        let mut args = vec![
+                            "controller".into(),
+                            "--scenario".into(),
+                            scenario_path.display().to_string(),
+                        ];
+                        args.extend(bus);
+                        args.extend(common.clone());
+                        ("handsim-controller".to_string(), start("controller", args)?)
+                    }
+                    Some(client) => {
+                        // The plant writes the credentials file; the client may read it at once.
+                        let values = [
+                            format!("tcp/127.0.0.1:{port}"),
+                            port,
+                            session,
+                            credentials.display().to_string(),
+                            scenario_path.display().to_string(),
+                        ];
+                        let argv = client.command_line(&values);
+                        let process = Process::start(&client.name, Path::new(&argv[0]), &argv[1..], wait)?;
+                        (client.name.clone(), process)
+                    }
+                };
+                let ended = plant.wait(Some(Duration::from_secs(600)))?;
+                // 2: the expectations of the shortened scenario failed; the lockstep ran.
+                anyhow::ensure!(
+                    matches!(ended.status.code(), Some(0 | 2)),
+                    "handsim plant ({name}, {controller_name}) failed: {}\n{}",
+                    ended.status,
+                    ended.stderr_block()
+                );
+                let ended = controller.wait(Some(Duration::from_secs(10)))?;
+                anyhow::ensure!(
+                    ended.status.success(),
+                    "the controller {controller_name} ({name}) failed: {}\n{}",
+                    ended.status,
+                    ended.stderr_block()
+                );
+                let summary: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json"))?)?;
+                let lockstep = &summary["lockstep"];
+                let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+                let rt = &lockstep["round_trip_us"];
+                rows.push(BenchRow {
+                    controller: controller_name,
+                    wait,
+                    recording,
+                    raw: raw.clone(),
+                    steps: summary["steps"].as_u64().unwrap_or(0),
+                    steps_per_s: number(&lockstep["steps_per_s"]),
+                    round_trip_us: PingPercentiles {
+                        mean_us: number(&rt["mean_us"]),
+                        p50_us: number(&rt["p50_us"]),
+                        p90_us: number(&rt["p90_us"]),
+                        p99_us: number(&rt["p99_us"]),
+                    },
+                    rejected: lockstep["rejected"]
+                        .as_object()
+                        .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
+                });
             }
-            let plant = start("plant", args)?;
-            let mut args = vec![
-                "controller".into(),
-                "--scenario".into(),
-                scenario_path.display().to_string(),
-            ];
-            args.extend(bus);
-            args.extend(common.clone());
-            let controller = start("controller", args)?;
-            let ended = plant.wait(Some(Duration::from_secs(600)))?;
-            // 2: the expectations of the shortened scenario failed; the lockstep ran.
-            anyhow::ensure!(
-                matches!(ended.status.code(), Some(0 | 2)),
-                "handsim plant ({name}) failed: {}\n{}",
-                ended.status,
-                ended.stderr_block()
-            );
-            let _ = controller.wait(Some(Duration::from_secs(10)));
-            let summary: serde_json::Value =
-                serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json"))?)?;
-            let lockstep = &summary["lockstep"];
-            let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-            let rt = &lockstep["round_trip_us"];
-            rows.push(BenchRow {
-                wait,
-                recording,
-                raw: raw.clone(),
-                steps: summary["steps"].as_u64().unwrap_or(0),
-                steps_per_s: number(&lockstep["steps_per_s"]),
-                round_trip_us: PingPercentiles {
-                    mean_us: number(&rt["mean_us"]),
-                    p50_us: number(&rt["p50_us"]),
-                    p90_us: number(&rt["p90_us"]),
-                    p99_us: number(&rt["p99_us"]),
-                },
-                rejected: lockstep["rejected"]
-                    .as_object()
-                    .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
-            });
         }
     }
     Ok(BenchReport {
@@ -198,7 +287,8 @@ impl BenchReport {
             }
         );
         s += &format!(
-            "{:<6} {:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>8}  {}\n",
+            "{:<20} {:<6} {:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>8}  {}\n",
+            "controller",
             "wait",
             "record",
             "raw_p50_us",
@@ -220,7 +310,8 @@ impl BenchReport {
             let raw = &r.raw.round_trip_us;
             let rt = &r.round_trip_us;
             s += &format!(
-                "{:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
+                "{:<20} {:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
+                r.controller,
                 r.wait.name(),
                 if r.recording { "on" } else { "off" },
                 raw.p50_us,
@@ -240,9 +331,14 @@ impl BenchReport {
             );
         }
         for on in self.rows.iter().filter(|r| r.recording) {
-            if let Some(off) = self.rows.iter().find(|r| r.wait == on.wait && !r.recording) {
+            let off = self
+                .rows
+                .iter()
+                .find(|r| r.wait == on.wait && !r.recording && r.controller == on.controller);
+            if let Some(off) = off {
                 s += &format!(
-                    "recording cost ({}): {:.1} % of the lockstep rate ({:.0} vs {:.0} steps/s)\n",
+                    "recording cost ({}, {}): {:.1} % of the lockstep rate ({:.0} vs {:.0} steps/s)\n",
+                    on.controller,
                     on.wait.name(),
                     100.0 * (1.0 - on.steps_per_s / off.steps_per_s),
                     on.steps_per_s,

@@ -32,6 +32,7 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
     );
     let header: Vec<&str> = lines.next().unwrap().split_whitespace().filter(|f| *f != "|").collect();
     let expected = [
+        "controller",
         "wait",
         "record",
         "raw_p50_us",
@@ -59,18 +60,61 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
     assert_eq!(rows.len(), 4, "{text}");
     let runs = [("block", "off"), ("block", "on"), ("spin", "off"), ("spin", "on")];
     for (row, (wait, record)) in rows.iter().zip(runs) {
-        assert_eq!((row[0], row[1]), (wait, record), "{text}");
-        for (name, value) in expected[2..15].iter().zip(&row[2..15]) {
-            let v: f64 = value.parse().unwrap_or_else(|_| panic!("{name} = {value:?} in {text}"));
-            assert!(v.is_finite() && v >= 0.0, "{name} = {v}");
-        }
-        assert_eq!(row[7], "200", "steps: {text}");
-        assert_eq!(row[14], "0", "rejected: {text}");
+        assert_row(row, "handsim-controller", wait, record, &text);
     }
     assert_eq!(costs.len(), 2, "{text}");
     for (line, wait) in costs.iter().zip(["block", "spin"]) {
-        assert!(line.starts_with(&format!("recording cost ({wait}): ")), "{text}");
+        assert!(
+            line.starts_with(&format!("recording cost (handsim-controller, {wait}): ")),
+            "{text}"
+        );
     }
+}
+
+/// A lockstep row of the table: its controller, wait and recording, finite non-negative
+/// figures, 200 steps and no rejection.
+fn assert_row(row: &[&str], controller: &str, wait: &str, record: &str, text: &str) {
+    assert_eq!((row[0], row[1], row[2]), (controller, wait, record), "{text}");
+    for value in &row[3..16] {
+        let v: f64 = value.parse().unwrap_or_else(|_| panic!("{value:?} in {text}"));
+        assert!(v.is_finite() && v >= 0.0, "{v} in {text}");
+    }
+    assert_eq!(row[8], "200", "steps: {text}");
+    assert_eq!(row[15], "0", "rejected: {text}");
+}
+
+#[test]
+fn bench_lockstep_runs_an_external_client_beside_the_rust_controller() {
+    // The client is `handsim controller` again, through the placeholders a C, Octave or Python
+    // client's command line gets.
+    let client = format!(
+        "again={} controller --scenario {{scenario}} --port {{port}} --session {{session}} --credentials {{credentials}}",
+        env!("CARGO_BIN_EXE_handsim")
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args([
+            "bench", "lockstep", "--steps", "200", "--pings", "200", "--wait", "block",
+        ])
+        .args(["--recording", "off", "--client", &client])
+        .output()
+        .expect("run handsim bench");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(2)
+        .map(|l| l.split_whitespace().filter(|f| *f != "|").collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert_row(&rows[0], "handsim-controller", "block", "off", &text);
+    assert_row(&rows[1], "again", "block", "off", &text);
+    // A malformed --client is a usage error naming it.
+    let bad = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args(["bench", "lockstep", "--client", "no-command"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("is not NAME=COMMAND"));
 }
 
 /// `handsim bench soak ARGS --keep DIR`, which must succeed ⇒ its report.

@@ -58,6 +58,16 @@ pub enum BenchCommand {
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]
         recording: RecordingArg,
+        /// Run this scenario as it is (e.g. a paper's, cut short), not the built-in demo grasp
+        /// lengthened to --steps.
+        #[arg(long, value_name = "FILE")]
+        scenario: Option<std::path::PathBuf>,
+        /// An external controller to measure beside `handsim controller`, a row of its own:
+        /// NAME=COMMAND, the command split at white space, with {endpoint}, {port}, {session},
+        /// {credentials} and {scenario} replaced for each run (e.g. `cpp=./paper000_orientation
+        /// {endpoint} {session} controller {credentials}`). Repeatable.
+        #[arg(long, value_name = "NAME=COMMAND", value_parser = lockstep::Client::parse)]
+        client: Vec<lockstep::Client>,
     },
     /// A long co-simulated run (the demo grasp as `handsim plant`, recording, + `handsim
     /// controller`) that samples both processes' resident memory and checks the MCAP log:
@@ -135,10 +145,14 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             wait,
             low_latency,
             recording,
+            scenario,
+            client,
         } => {
             let exe = std::env::current_exe().context("locating the handsim executable")?;
             let work = std::env::temp_dir().join(format!("handsim-bench-{}", std::process::id()));
             let options = lockstep::BenchOptions {
+                scenario,
+                clients: client,
                 steps,
                 pings,
                 waits: wait.map_or_else(|| vec![WaitStrategy::Block, WaitStrategy::Spin], |w| vec![w]),
