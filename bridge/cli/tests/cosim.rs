@@ -6,6 +6,8 @@
 //! its own; the in-test plant binds 127.0.0.1:0 first), every child has a bounded wait and is
 //! killed on failure.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -382,25 +384,6 @@ fn a_malformed_command_of_the_controllers_own_is_rejected_and_stops_it_naming_th
     }
 }
 
-/// The children of process `parent` whose command line contains `word` (from `/proc`).
-fn children_with(parent: u32, word: &str) -> Vec<u32> {
-    let Ok(entries) = std::fs::read_dir("/proc") else {
-        return Vec::new();
-    };
-    entries
-        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-            // Field 4 (after the parenthesised command name) is the parent's pid.
-            let ppid = stat
-                .rsplit_once(')')
-                .and_then(|(_, rest)| rest.split_whitespace().nth(1));
-            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            ppid == Some(&parent.to_string()[..]) && cmdline.split(|b| *b == 0).any(|arg| arg == word.as_bytes())
-        })
-        .collect()
-}
-
 #[test]
 fn a_failing_controller_child_of_run_has_its_stderr_shown() {
     // The plant is killed mid-run: its controller sees the plant's token go, says so on its
@@ -419,7 +402,7 @@ fn a_failing_controller_child_of_run_has_its_stderr_shown() {
     let give_up = Instant::now() + Duration::from_secs(30);
     // Kill the plant once the run is under way (its trajectory has rows).
     let plant = loop {
-        let plants = children_with(run_pid, "plant");
+        let plants = common::children_with(run_pid, "plant");
         let started = std::fs::read_to_string(out.join("trajectory.csv")).is_ok_and(|t| t.lines().count() > 100);
         if let (Some(&pid), true) = (plants.first(), started) {
             break pid;

@@ -742,28 +742,6 @@ fn the_bound_process_killed_while_an_impostor_holds_its_id_is_caught_by_its_own_
     run.assert_contiguous(k - 1);
 }
 
-/// The pids of the living children of `parent` whose command line contains `word`.
-fn children_of(parent: u32, word: &str) -> Vec<u32> {
-    let mut found = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid …: comm may hold spaces, so split after its ')'.
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1));
-        let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-        if ppid == Some(&parent.to_string()) && String::from_utf8_lossy(&cmdline).split('\0').any(|a| a == word) {
-            found.push(pid);
-        }
-    }
-    found
-}
-
 /// SIGKILLs a process by pid when dropped (a grandchild the test stopped).
 struct KillOnDrop(u32);
 
@@ -801,7 +779,7 @@ fn run_passes_on_fault_and_deadline_to_its_plant_process() {
         assert!(Instant::now() < give_up, "handsim run did not start stepping");
         std::thread::sleep(Duration::from_millis(5));
     }
-    let controllers = children_of(run.0.id(), "controller");
+    let controllers = common::children_with(run.0.id(), "controller");
     assert_eq!(controllers.len(), 1, "one controller process: {controllers:?}");
     let controller = KillOnDrop(controllers[0]);
     let stopped = Process::new("kill")

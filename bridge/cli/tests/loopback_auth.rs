@@ -294,32 +294,6 @@ fn the_controller_connects_to_no_listener_it_is_told_of() {
     assert_undisturbed(&scenario, &out, &dir);
 }
 
-/// The pids of the processes whose parent is `parent`, with their command lines (NUL-split).
-fn children(parent: u32) -> Vec<(u32, Vec<String>)> {
-    let mut found = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid …: comm may hold spaces, so split after its ')'.
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1));
-        if ppid == Some(&parent.to_string()) {
-            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            let args = String::from_utf8_lossy(&cmdline)
-                .split('\0')
-                .map(String::from)
-                .collect();
-            found.push((pid, args));
-        }
-    }
-    found
-}
-
 /// The value after `--credentials` in `args`.
 fn credentials_arg(args: &[String]) -> Option<PathBuf> {
     let at = args.iter().position(|a| a == "--credentials")?;
@@ -345,7 +319,7 @@ fn run_hands_its_children_a_private_file_not_the_credentials() {
     // Plant and controller, both seen while the run goes.
     let give_up = Instant::now() + Duration::from_secs(60);
     let children = loop {
-        let children = children(run.0.id());
+        let children = common::children(run.0.id());
         let of = |word: &str| children.iter().any(|(_, args)| args.iter().any(|a| a == word));
         if of("plant") && of("controller") {
             break children;

@@ -247,3 +247,39 @@ pub fn demo_grasp(dir: &std::path::Path, duration_s: f64) -> PathBuf {
     .unwrap();
     path
 }
+
+/// The living children of process `parent`, each with its command line (split at its NULs),
+/// from `/proc`.
+pub fn children(parent: u32) -> Vec<(u32, Vec<String>)> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid …: comm may hold spaces, so split after its ')'.
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1));
+        if ppid == Some(&parent.to_string()) {
+            let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args = String::from_utf8_lossy(&cmdline)
+                .split('\0')
+                .map(String::from)
+                .collect();
+            found.push((pid, args));
+        }
+    }
+    found
+}
+
+/// Of the children of process `parent`, the pids of those with `word` among their arguments.
+pub fn children_with(parent: u32, word: &str) -> Vec<u32> {
+    children(parent)
+        .into_iter()
+        .filter(|(_, args)| args.iter().any(|a| a == word))
+        .map(|(pid, _)| pid)
+        .collect()
+}
