@@ -97,6 +97,9 @@ pub struct ContactKinematics {
     pub slip_velocity_m_per_s: f64,
     /// A link contact's distance along its link from the link's joint (0 for a tip).
     pub along_link_m: f64,
+    /// Whether the contact point is this contact's (`link_contact.rs`: a link's shared end may
+    /// be its neighbour's); always for a tip.
+    pub owns_point: bool,
 }
 
 impl ContactKinematics {
@@ -117,6 +120,7 @@ impl ContactKinematics {
             rolling: Row::new(finger_dof),
             slip_velocity_m_per_s: 0.0,
             along_link_m: 0.0,
+            owns_point: true,
         }
     }
 }

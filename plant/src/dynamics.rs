@@ -18,7 +18,7 @@ use crate::finger_contact;
 use crate::friction::{self, ContactMode};
 use crate::kinematics::FingerKinematics;
 use crate::link_contact;
-use crate::model::{ContactKind, ContactLaw, Model, Object};
+use crate::model::{Contact, ContactKind, ContactLaw, Model, Object};
 use crate::spec::Stabilization;
 
 /// What a constraint row enforces.
@@ -177,6 +177,11 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
     for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
+        // A rigid contact's rows may be enforced at any gap: always computed.
+        let precision = match contact.law {
+            ContactLaw::Rigid => link_contact::Precision::Report,
+            ContactLaw::Soft { .. } => precision,
+        };
         match (contact.kind, &outline) {
             (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
             (
@@ -232,6 +237,7 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
                     finger,
                     link,
                     radius_m,
+                    matches!(contact.law, ContactLaw::Rigid),
                     &position[finger.dofs()],
                     &velocity[finger.dofs()],
                     object_velocity,
@@ -332,7 +338,7 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     ws.rows.clear();
     let mut coupled = false;
     for (c, contact) in model.all_contacts().iter().enumerate() {
-        if matches!(contact.law, ContactLaw::Rigid) {
+        if normal_is_enforced(contact, modes[c]) {
             let tangential_coupling = match modes[c] {
                 ContactMode::Slip { direction, normal_sign } => {
                     normal_sign * friction::slip_force_n(contact.friction, 1.0, direction)
@@ -381,6 +387,12 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
         }
         w
     });
+}
+
+/// Whether a contact's normal row is enforced in `mode`: a rigid tip's always (bilateral, as in
+/// paper 001), a rigid link's while it touches (unilateral, `link_contact.rs`).
+pub fn normal_is_enforced(contact: &Contact, mode: ContactMode) -> bool {
+    matches!(contact.law, ContactLaw::Rigid) && (contact.kind == ContactKind::Tip || mode != ContactMode::Off)
 }
 
 /// Column `j` of a (column-major) matrix.
@@ -741,13 +753,27 @@ pub fn load_row_rates(ws: &mut Workspace, velocity: &[f64]) -> f64 {
 
 /// Factors and the residual `r` loaded by [`load_row_positions`] or [`load_row_rates`] ⇒
 /// `x − H⁻¹·Gᵀ·(G·H⁻¹·Gᵀ)⁻¹·r`, the smallest mass-weighted change of `x` (`ν` or `ν̇`) that
-/// removes it (the scratch is consumed).
+/// removes it (the scratch is left holding `(G·H⁻¹·Gᵀ)⁻¹·r`).
 pub fn subtract_correction(ws: &mut Workspace, x: &mut [f64]) {
     if ws.rows.is_empty() {
         return;
     }
     solve_schur(&ws.schur_factor, &ws.schur_lu, &mut ws.row_scratch);
     add_columns(&ws.minv_gt, -1.0, ws.row_scratch.as_slice(), x);
+}
+
+/// After a velocity projection ([`load_row_rates`], [`subtract_correction`]) ⇒ contact `c`'s
+/// normal and tangential impulses (N·s, 0 for a row not enforced): the projection is an
+/// impact whose impulse along row `i` is minus the solved scratch.
+pub fn impact_impulses(ws: &Workspace, c: usize) -> (f64, f64) {
+    let (mut normal_n_s, mut tangential_n_s) = (0.0, 0.0);
+    for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
+        match row.kind {
+            RowKind::Normal => normal_n_s = -ws.row_scratch[i],
+            RowKind::Rolling => tangential_n_s = -ws.row_scratch[i],
+        }
+    }
+    (normal_n_s, tangential_n_s)
 }
 
 /// Kinetic energy `½·ν̇ᵀ·H·ν̇` (needs `factor_mass` at this position).

@@ -21,6 +21,27 @@
 //! displacement of 1e-6 (m or rad), exact to O(1e-12) relative; the projection onto the
 //! sticking rows removes what drift it leaves.
 //!
+//! # Rigid link contacts (`link_object_model = "rigid"`)
+//!
+//! The normal row becomes a unilateral constraint `s ≥ 0`, `f ≥ 0`, `f·s = 0`, enforced (at
+//! acceleration level with the bias `Ġ_n·ν̇`, a central difference like the tangential one,
+//! and projected onto `s = 0` with the positions) only while the contact touches:
+//!
+//! * **apart ⇒ touching** when the gap reaches zero, located in time like a friction switch.
+//!   The touch is an impact, perfectly inelastic on every enforced row at once (the
+//!   mass-weighted velocity projection: `ṡ = 0` after it, and the other contacts keep their
+//!   rows). With Coulomb friction the link lands sticking when the impulses that take satisfy
+//!   `|P_t| ≤ μs·P_n`; otherwise it lands slipping the way its material points were sliding,
+//!   with the kinetic impulse `P_t = −μk·σ·P_n` (the slip mode's force direction
+//!   `G_n − μk·σ·G_t`, `friction.rs`), which cannot reverse the slip. The kinetic energy the
+//!   impact takes is the balance's impact loss.
+//! * **touching ⇒ apart** when the normal multiplier `f` reaches zero (located), with no
+//!   impulse: the force is continuous, and the link leaves with `ṡ = 0`.
+//!
+//! A touching contact whose point passes to the neighbour that owns it (see below) leaves, and
+//! the neighbour's touches there. Rigid link contacts compute their rows at every gap, since
+//! they may be enforced at `s = 0` exactly.
+//!
 //! A point two bodies share presses once: adjacent links meet at a joint and the last link
 //! ends at the tip's centre, so where two bodies' nearest points are that same point, only one
 //! of them (the later link, or the tip) has the contact ([`owns_nearest_point`]); two contacts
@@ -103,6 +124,7 @@ pub fn evaluate_geometry(
         (-proximity.gap_m).min(0.0)
     };
     out.along_link_m = proximity.along_m;
+    out.owns_point = owned;
     if proximity.gap_m < 0.0 || precision == Precision::Report {
         point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
         point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
@@ -161,20 +183,22 @@ fn point_row(
 }
 
 /// The finger's `q, q̇`, the object's state at `ν` and `ν ± ε·ν̇` (`shifted`), geometry from
-/// [`evaluate_geometry`] ⇒ the tangential row's bias and the slip velocity (0 when apart).
+/// [`evaluate_geometry`] ⇒ the tangential row's bias and the slip velocity (0 when apart); for
+/// a `rigid` contact, whose rows may be enforced at any gap, both rows' biases whatever the gap.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_rates(
     object: &Object,
     finger: &Finger,
     link: usize,
     radius_m: f64,
+    rigid: bool,
     q_rad: &[f64],
     qdot_rad_per_s: &[f64],
     object_velocity: [f64; 3],
     shifted: impl Fn(f64) -> ObjectState,
     out: &mut ContactKinematics,
 ) {
-    if out.deformation_m <= 0.0 {
+    if out.deformation_m <= 0.0 && !rigid {
         // Apart: no force, no slip (and rows possibly stale).
         out.slip_velocity_m_per_s = 0.0;
         out.normal.bias = 0.0;
@@ -208,7 +232,12 @@ pub fn evaluate_rates(
         let outline = ObjectOutline::from_model(object, &state).expect("link contacts exist only with an object");
         // Ownership changes the deformation, never the rows.
         evaluate_geometry(&outline, link, radius_m, false, &kin, &state, Precision::Report, &mut k);
-        rate(&k.rolling)
+        (rate(&k.normal), rate(&k.rolling))
     };
-    out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);
+    let ((normal_ahead, rolling_ahead), (normal_behind, rolling_behind)) = (at(1.0), at(-1.0));
+    out.rolling.bias = (rolling_ahead - rolling_behind) / (2.0 * epsilon_s);
+    // A soft contact's normal row is never enforced: its bias would go unused.
+    if rigid {
+        out.normal.bias = (normal_ahead - normal_behind) / (2.0 * epsilon_s);
+    }
 }

@@ -362,9 +362,15 @@ pub struct Contact {
 }
 
 impl Contact {
-    /// Whether the rolling row is the derivative of a position constraint (see `contact.rs`).
+    /// Whether the rolling row is the derivative of a position constraint (a tip's, see
+    /// `contact.rs`; a link's tangential row never is).
     pub fn rolling_is_holonomic(&self) -> bool {
-        matches!(self.law, ContactLaw::Rigid) || self.rolling == RollingForm::Paper
+        self.kind == ContactKind::Tip && (matches!(self.law, ContactLaw::Rigid) || self.rolling == RollingForm::Paper)
+    }
+
+    /// A rigid link contact: its normal row is a unilateral constraint (`link_contact.rs`).
+    pub fn is_unilateral_rigid(&self) -> bool {
+        matches!(self.kind, ContactKind::Link { .. }) && matches!(self.law, ContactLaw::Rigid)
     }
 }
 
@@ -561,6 +567,12 @@ impl Model {
             (_, Object::Pivoted { face, .. }) => Surface::Face(*face),
             (_, Object::Slab { faces, .. }) => Surface::Face(faces[0]),
         };
+        let law = match collisions.link_object_model {
+            ContactModelSpec::Soft => ContactLaw::Soft {
+                stiffness_n_per_m2: collisions.stiffness_n_per_m2,
+            },
+            ContactModelSpec::Rigid => ContactLaw::Rigid,
+        };
         Ok(fingers
             .iter()
             .enumerate()
@@ -575,9 +587,7 @@ impl Model {
                     },
                     finger: f,
                     surface,
-                    law: ContactLaw::Soft {
-                        stiffness_n_per_m2: collisions.stiffness_n_per_m2,
-                    },
+                    law,
                     rolling: RollingForm::Exact,
                     friction,
                     friction_coefficient: collisions.friction_coefficient,
@@ -636,6 +646,12 @@ impl Model {
     /// Whether some contact has Coulomb friction (the state then carries friction work).
     pub fn has_coulomb_friction(&self) -> bool {
         self.coulomb
+    }
+
+    /// Whether some contact switches mode in time (`simulation/modes.rs`): Coulomb friction,
+    /// or a rigid link contact touching and leaving.
+    pub fn switches_modes(&self) -> bool {
+        self.coulomb || self.contacts.iter().any(Contact::is_unilateral_rigid)
     }
 
     /// The contact made by finger `finger`, if any.

@@ -68,6 +68,11 @@ pub enum InitError {
          fix it or set initial.inconsistent = \"project\""
     )]
     InconsistentVelocity { velocity_m_per_s: f64 },
+    #[error(
+        "finger {finger:?}: link {link} starts {depth_m:.6e} m inside the object, which its rigid contact \
+         forbids; fix the initial state or set initial.inconsistent = \"project\""
+    )]
+    LinkInsideObject { finger: String, link: usize, depth_m: f64 },
     #[error("the initial contact constraints are dependent (singular grasp)")]
     Singular,
     #[error("projecting the initial state onto the constraints did not converge (residual {residual_m:.3e} m)")]
@@ -300,7 +305,7 @@ impl Plant {
     /// Current state ⇒ the candidate one RK4 step of `h` later (the start is remembered when
     /// a friction switch may have to be located inside the step).
     fn rk4_step(&mut self, h: f64, torques_nm: &[f64]) -> Result<DVector<f64>, StepError> {
-        if self.model.has_coulomb_friction() {
+        if self.model.switches_modes() {
             self.data.switching.remember_start(&self.data.state);
         }
         let mut y = std::mem::take(&mut self.data.state);
@@ -379,7 +384,7 @@ impl Plant {
         let time_ns = self.data.time_ns;
         self.factor_at_state()
             .map_err(|_| failure(time_ns, self.data.state.as_slice(), &self.data.ws))?;
-        let taken = if self.model.has_coulomb_friction() {
+        let taken = if self.model.switches_modes() {
             self.locate_switches(h, torques_nm, events)?
         } else {
             h
@@ -553,7 +558,17 @@ impl Plant {
         for (c, contact) in self.model.all_contacts().iter().enumerate() {
             let finger = self.model.fingers()[contact.finger].name.clone();
             let deformation_m = self.data.ws.contacts[c].deformation_m;
-            if let ContactKind::Link { .. } = contact.kind {
+            if let ContactKind::Link { link, .. } = contact.kind {
+                if contact.is_unilateral_rigid()
+                    && deformation_m > INITIAL_POSITION_TOLERANCE_M
+                    && policy == InconsistentInitial::Error
+                {
+                    return Err(InitError::LinkInsideObject {
+                        finger,
+                        link,
+                        depth_m: deformation_m,
+                    });
+                }
                 if deformation_m > 0.0 {
                     self.data.modes[c] = ContactMode::Stick;
                 }
@@ -607,7 +622,7 @@ impl Plant {
         let n = self.model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
         for (c, contact) in self.model.all_contacts().iter().enumerate() {
-            if matches!(contact.friction, Friction::Ideal) {
+            if matches!(contact.friction, Friction::Ideal) || self.data.modes[c] == ContactMode::Off {
                 continue;
             }
             let row = &self.data.ws.contacts[c].rolling;
@@ -976,7 +991,7 @@ impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
     type Error = StepError;
 
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
-        if self.plant.model.has_coulomb_friction() {
+        if self.plant.model.switches_modes() {
             self.plant.data.switching.remember_start(&self.plant.data.state);
         }
         let y = self.plant.data.state.clone();

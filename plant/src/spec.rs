@@ -27,9 +27,9 @@ pub struct ModelSpec {
 
 /// `[model.collisions]`: contacts of the links, each a capsule (a segment from joint to joint
 /// with a radius), with the object, and of the fingers with each other. Link–object contacts
-/// are soft (`f = k·δ²` on the penetration `δ`), unilateral, appear anywhere along a link and
-/// have stick–slip Coulomb friction like the tips' (`friction.rs`); finger–finger contacts are
-/// soft and frictionless (`finger_contact.rs`).
+/// are unilateral, soft (`f = k·δ²` on the penetration `δ`) or rigid (`link_contact.rs`),
+/// appear anywhere along a link and have stick–slip Coulomb friction like the tips'
+/// (`friction.rs`); finger–finger contacts are soft and frictionless (`finger_contact.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CollisionSpec {
@@ -48,7 +48,12 @@ pub struct CollisionSpec {
     /// Capsule radius of every link that does not give its own `radius_m` (0: a segment).
     #[serde(default)]
     pub link_radius_m: f64,
-    /// `k` of the link–object and finger–finger contacts' normal force `k·δ²`.
+    /// The link–object contacts' normal law: `soft` (default, `k·δ²` with the stiffness below)
+    /// or `rigid` (no penetration: a unilateral constraint, touching by an inelastic impact).
+    #[serde(default = "default_link_object_model")]
+    pub link_object_model: ContactModelSpec,
+    /// `k` of the normal force `k·δ²` of the soft link–object contacts and of the finger–finger
+    /// contacts (which are soft whatever `link_object_model` says).
     #[serde(default = "default_link_stiffness")]
     pub stiffness_n_per_m2: f64,
     #[serde(default)]
@@ -78,12 +83,17 @@ impl Default for CollisionSpec {
             link_object: None,
             finger_finger: None,
             link_radius_m: 0.0,
+            link_object_model: default_link_object_model(),
             stiffness_n_per_m2: default_link_stiffness(),
             friction: FrictionSpec::default(),
             friction_coefficient: default_mu(),
             kinetic_friction_coefficient: None,
         }
     }
+}
+
+fn default_link_object_model() -> ContactModelSpec {
+    ContactModelSpec::Soft
 }
 
 fn default_link_stiffness() -> f64 {

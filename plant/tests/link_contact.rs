@@ -12,7 +12,7 @@ use handsim_plant::contact::{ContactKinematics, ObjectState};
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::link_contact::{self, Precision};
 use handsim_plant::model::{ContactKind, Object};
-use handsim_plant::report::PlantEvent;
+use handsim_plant::report::{Mode, PlantEvent};
 use handsim_plant::spec::{
     CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ObjectSpec, RollingForm,
 };
@@ -438,4 +438,156 @@ fn a_finger_swung_onto_a_pivoted_face_turns_it_through_a_link_contact() {
     assert!(turned_rad > 0.01, "the face turned by {turned_rad} rad");
     // Statically this torque presses 0.5 mm in; the strike overshoots that.
     assert!(deepest_m < 5e-3, "the link went {deepest_m} m into the face");
+}
+
+/// One two-link finger along +x, a free disc above its proximal link, no gravity, link
+/// contacts with the given collision spec (`link_object_model`, friction) and no tip contact.
+fn finger_under_disc(collisions: CollisionSpec, object_velocity_m_per_s: [f64; 2]) -> Plant {
+    let spec = ModelSpec {
+        gravity_m_per_s2: 0.0,
+        fingers: vec![FingerSpec {
+            name: "finger".into(),
+            base_m: [0.0, 0.0],
+            base_angle_rad: 0.0,
+            mirrored: false,
+            tip_radius_m: 0.01,
+            links: vec![link(0.08), link(0.05)],
+        }],
+        object: ObjectSpec::Disc {
+            mass_kg: 0.05,
+            inertia_kgm2: 5.6e-6,
+            radius_m: 0.015,
+        },
+        contacts: vec![],
+        collisions: CollisionSpec {
+            link_radius_m: 0.004,
+            ..collisions
+        },
+    };
+    let solver = SolverSpec {
+        integrator: IntegratorSpec::Adaptive {
+            relative_tolerance: 1e-10,
+            absolute_tolerance: 1e-12,
+        },
+        stabilization: Stabilization::Projection,
+    };
+    let initial = InitialSpec {
+        q_rad: Some(vec![vec![0.0, 0.0]]),
+        object_position_m: Some([0.05, 0.03]),
+        object_velocity_m_per_s: Some(object_velocity_m_per_s),
+        ..InitialSpec::default()
+    };
+    Plant::new(Model::new(&spec).expect("model"), solver, &initial).expect("plant")
+}
+
+fn rigid_links(friction: FrictionSpec, friction_coefficient: f64) -> CollisionSpec {
+    CollisionSpec {
+        link_object_model: ContactModelSpec::Rigid,
+        friction,
+        friction_coefficient,
+        kinetic_friction_coefficient: (friction == FrictionSpec::Coulomb).then_some(0.8 * friction_coefficient),
+        ..CollisionSpec::default()
+    }
+}
+
+/// A rigid link contact (`link_object_model = "rigid"`): the proximal link swung into the disc
+/// strikes it (an inelastic impact whose loss the balance counts), then carries it on the
+/// surface (penetration within the projection's tolerance, a compressive force), and lets it go
+/// as the torque ramps down (the force reaches zero: the contact leaves); the energy balance
+/// holds throughout. With ideal and with Coulomb friction.
+#[test]
+fn a_rigid_link_contact_strikes_carries_and_lets_go_without_penetrating() {
+    for friction in [FrictionSpec::Ideal, FrictionSpec::Coulomb] {
+        let mut plant = finger_under_disc(rigid_links(friction, 0.5), [0.0, 0.0]);
+        assert!(plant.model().all_contacts()[0].is_unilateral_rigid());
+        let (mut started_ns, mut ended_ns, mut carried) = (None, None, 0);
+        let mut deepest_m = f64::NEG_INFINITY;
+        for k in 0..400 {
+            let torque_nm = if k < 150 { 0.02 } else { 0.02 - 5e-4 * (k - 150) as f64 };
+            let r = plant.step(1_000_000, &[torque_nm, 0.0]).expect("step");
+            for e in &r.events {
+                match e {
+                    PlantEvent::LinkContactStarted { link: 0, time_ns, .. } => {
+                        started_ns.get_or_insert(*time_ns);
+                    }
+                    PlantEvent::LinkContactEnded { link: 0, time_ns, .. } => {
+                        ended_ns.get_or_insert(*time_ns);
+                    }
+                    _ => {}
+                }
+            }
+            let c = &r.contacts[0];
+            if c.in_contact {
+                carried += 1;
+                deepest_m = deepest_m.max(c.deformation_m);
+                assert!(
+                    c.normal_force_n >= -1e-9,
+                    "{friction:?} step {k}: a pulling contact {c:?}"
+                );
+                assert!(c.along_link_m > 0.0 && c.along_link_m < 0.08, "{c:?}");
+            }
+            assert!(!r.contacts[1].in_contact, "the distal link stays clear");
+            let scale = r.energy.input_work_j.abs().max(1e-6);
+            assert!(
+                r.energy.balance_error_j.abs() < 1e-9 * scale,
+                "{friction:?} step {k}: {:?}",
+                r.energy
+            );
+        }
+        let (started, ended) = (
+            started_ns.expect("the link struck the disc"),
+            ended_ns.expect("the disc left"),
+        );
+        assert!(
+            started < ended && ended > 150_000_000,
+            "{friction:?}: touched {started} ns, left {ended} ns"
+        );
+        assert!(carried > 10, "{friction:?}: carried for {carried} samples only");
+        assert!(
+            deepest_m <= 1e-15,
+            "{friction:?}: the rigid link went {deepest_m:e} m into the disc"
+        );
+        let energy = plant.report().energy;
+        assert!(
+            energy.impact_loss_j > 0.0,
+            "{friction:?}: the strike lost no energy: {energy:?}"
+        );
+        let disc = plant.report().object.expect("disc");
+        assert!(
+            disc.velocity_m_per_s[1] > 0.05,
+            "{friction:?}: the disc was not thrown: {disc:?}"
+        );
+    }
+}
+
+/// A disc sliding along the link as the link strikes it: with a small static coefficient the
+/// impulse that would stop the sliding is outside the cone, so the contact lands slipping
+/// (the kinetic impulse against the slip) and friction opposes the slip; with a large one it
+/// lands sticking.
+#[test]
+fn a_rigid_link_struck_by_a_sliding_disc_lands_slipping_unless_the_cone_holds_it() {
+    for (mu, lands) in [(0.05, Mode::Slip), (3.0, Mode::Stick)] {
+        let mut plant = finger_under_disc(rigid_links(FrictionSpec::Coulomb, mu), [-0.3, -0.2]);
+        let mut first = None;
+        for k in 0..60 {
+            let r = plant.step(1_000_000, &[0.0, 0.0]).expect("step");
+            let c = r.contacts[0].clone();
+            if c.in_contact {
+                first.get_or_insert(c.mode);
+                if c.mode == Mode::Slip {
+                    assert!(
+                        c.tangential_force_n * c.slip_velocity_m_per_s <= 0.0,
+                        "μ = {mu}, step {k}: friction drives the slip: {c:?}"
+                    );
+                }
+            }
+            let scale = r.energy.kinetic_j.abs().max(1e-6);
+            assert!(
+                r.energy.balance_error_j.abs() < 1e-9 * scale,
+                "μ = {mu} step {k}: {:?}",
+                r.energy
+            );
+        }
+        assert_eq!(first, Some(lands), "μ = {mu}: the disc landed {first:?}");
+    }
 }

@@ -104,11 +104,21 @@ impl Plant {
         // stops the tangential motion at once and the location would chatter.
         let deformation_m = ws.contacts[c].deformation_m;
         let soft_coulomb = matches!(contact.law, ContactLaw::Soft { .. }) && contact.friction != Friction::Ideal;
-        let touching = soft_coulomb.then_some(if modes[c] == ContactMode::Off {
-            -deformation_m
+        let touching = if contact.is_unilateral_rigid() {
+            // Apart: the gap. Touching: the normal force (N), while the contact point stays this
+            // link's (handed to a neighbour, it counts as broken: −1).
+            Some(match (modes[c], ws.contacts[c].owns_point) {
+                (ContactMode::Off, _) => -deformation_m,
+                (_, true) => dynamics::contact_forces(model, ws, modes, c).0,
+                (_, false) => -1.0,
+            })
         } else {
-            deformation_m
-        });
+            soft_coulomb.then_some(if modes[c] == ContactMode::Off {
+                -deformation_m
+            } else {
+                deformation_m
+            })
+        };
         if modes[c] == ContactMode::Off || contact.friction == Friction::Ideal {
             return Values {
                 tangential: None,
@@ -120,7 +130,9 @@ impl Plant {
         let n = model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
         let rate = dynamics::contact_row_rate(model, contact.finger, &ws.contacts[c].rolling, velocity);
-        let rigid = matches!(contact.law, ContactLaw::Rigid);
+        // A rigid tip's normal row is bilateral and its force may change sign; a rigid link's
+        // leaves when its force reaches zero (`touching`).
+        let rigid = matches!(contact.law, ContactLaw::Rigid) && !contact.is_unilateral_rigid();
         Values {
             tangential: friction::switching_value(modes[c], contact.friction, f, lambda, rate),
             normal_sign: if rigid {
@@ -146,7 +158,7 @@ impl Plant {
     /// State, new torques ⇒ modes that hold at this instant (switching at once where a torque
     /// jump broke one).
     pub(super) fn settle_modes(&mut self, torques_nm: &[f64], events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
-        if !self.model.has_coulomb_friction() {
+        if !self.model.switches_modes() {
             return Ok(());
         }
         for _ in 0..=self.model.all_contacts().len() {
@@ -288,6 +300,11 @@ impl Plant {
                 return Err(self.chattering(c));
             }
             let contact = self.model.all_contacts()[c].clone();
+            if contact.is_unilateral_rigid() && self.switching_values(c).touching.is_some_and(|v| v < -SWITCH_TOLERANCE)
+            {
+                self.touch_or_leave(c, events)?;
+                continue;
+            }
             let Friction::Coulomb { static_coefficient, .. } = contact.friction else {
                 continue;
             };
@@ -351,6 +368,57 @@ impl Plant {
         self.factor_here()?;
         self.evaluate_here(torques_nm)?;
         self.check_painleve(torques_nm)
+    }
+
+    /// Evaluated state, rigid link contact `c` whose touching value broke ⇒ it leaves (off: its
+    /// force reached zero, no impulse) or touches: on the surface exactly, then a perfectly
+    /// inelastic impact on every enforced row, sticking when the impulse that takes is inside
+    /// the static cone (always with ideal friction), else sliding the way it was going with the
+    /// kinetic impulse (`link_contact.rs`); events pushed, the impact's energy counted as impact
+    /// loss, factored for the new mode.
+    fn touch_or_leave(&mut self, c: usize, events: &mut Vec<PlantEvent>) -> Result<(), StepError> {
+        let contact = self.model.all_contacts()[c].clone();
+        let ContactKind::Link { link, .. } = contact.kind else {
+            unreachable!("only link contacts are unilateral");
+        };
+        let finger = self.model.fingers()[contact.finger].name.clone();
+        let time_ns = self.data.switching.event_time_ns();
+        if self.data.modes[c] != ContactMode::Off {
+            self.data.modes[c] = ContactMode::Off;
+            events.push(PlantEvent::LinkContactEnded { finger, link, time_ns });
+            return self.factor_here();
+        }
+        let singular = |_| StepError::SingularConstraints { time_ns };
+        self.data.modes[c] = ContactMode::Stick;
+        self.factor_here()?;
+        // On the surface, so that a contact leaving at once is not found touching again.
+        self.project_positions().map_err(singular)?;
+        let n = self.model.dof();
+        let approach: Vec<f64> = self.data.state.as_slice()[n..2 * n].to_vec();
+        let before = self.kinetic_energy();
+        self.project_velocities().map_err(singular)?;
+        if let Friction::Coulomb { static_coefficient, .. } = contact.friction {
+            let (normal_n_s, tangential_n_s) = dynamics::impact_impulses(&self.data.ws, c);
+            if tangential_n_s.abs() > static_coefficient * normal_n_s {
+                let ws = &self.data.ws;
+                let rate = dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, &approach);
+                self.data.modes[c] = ContactMode::Slip {
+                    direction: friction::sign(rate),
+                    normal_sign: 1.0,
+                };
+                self.data.state.as_mut_slice()[n..2 * n].copy_from_slice(&approach);
+                self.factor_here()?;
+                self.project_velocities().map_err(singular)?;
+            }
+        }
+        self.data.impact_loss_j += before - self.kinetic_energy();
+        events.push(PlantEvent::LinkContactStarted {
+            finger,
+            link,
+            time_ns,
+            along_link_m: self.data.ws.contacts[c].along_link_m,
+        });
+        Ok(())
     }
 
     /// A contact that just stuck at `v_t ≈ 0` ⇒ velocities on its rolling row (the tiny
