@@ -175,7 +175,7 @@ impl<L: RowLayout> Recorder<L> {
         let (step, time_ns) = (report.step(), report.time_ns());
         self.layout.fill_row(report, torques, signals, &mut self.row);
         for t in &mut self.trackers {
-            t.observe(time_ns, t.value(&self.row));
+            t.observe_row(time_ns, &self.row);
         }
         let t_s = time_ns as f64 / 1e9;
         let r = report.residuals();

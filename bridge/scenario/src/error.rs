@@ -74,8 +74,15 @@ pub enum SpecError {
         to_s: f64,
         duration_s: f64,
     },
-    #[error("{key}: decay_factor needs a window with from_s < to_s (it compares the two ends)")]
+    #[error("{key}: needs a window with from_s < to_s (it compares the window's ends or fits a line over it)")]
     DecayWindow { key: String },
+    #[error("{key} = {until_s}: must lie in the entry's window [{from_s}, {to_s}] s")]
+    UntilOutsideWindow {
+        key: String,
+        until_s: f64,
+        from_s: f64,
+        to_s: f64,
+    },
 }
 
 impl SpecError {
@@ -104,7 +111,8 @@ impl SpecError {
             | SpecError::NoCriterion { key }
             | SpecError::MinAboveMax { key, .. }
             | SpecError::Window { key, .. }
-            | SpecError::DecayWindow { key } => key.clone(),
+            | SpecError::DecayWindow { key }
+            | SpecError::UntilOutsideWindow { key, .. } => key.clone(),
         }
     }
 }

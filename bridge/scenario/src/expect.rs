@@ -33,6 +33,25 @@ pub struct ExpectFile {
     max_abs: Option<f64>,
     #[serde(default)]
     decay_factor: Option<f64>,
+    /// Half-width of the band `|x| ≤ band` of `settles_within_s`, `settles_before` and
+    /// `outside_until_s`.
+    #[serde(default)]
+    band: Option<f64>,
+    #[serde(default)]
+    settles_within_s: Option<f64>,
+    /// Another column that must settle later than this one (into `other_band`, default `band`).
+    #[serde(default)]
+    settles_before: Option<String>,
+    #[serde(default)]
+    other_band: Option<f64>,
+    /// Least rate (1/s) of the exponential fitted to `|x|` over the window.
+    #[serde(default)]
+    rate_at_least: Option<f64>,
+    /// Simulation time (s) until which the signal stays outside the band.
+    #[serde(default)]
+    outside_until_s: Option<f64>,
+    #[serde(default)]
+    monotone: Option<Direction>,
     #[serde(default)]
     note: Option<String>,
     #[serde(default)]
@@ -91,6 +110,29 @@ pub enum Criterion {
     MaxAbs(f64),
     /// `|x(to)| ≤ |x(from)| / factor` (first and last samples of the window).
     DecayFactor(f64),
+    /// The signal enters the band `|x| ≤ band` for the last time (it stays in it to the
+    /// window's end) at most `within_s` after the window starts.
+    SettlesWithin { within_s: f64, band: f64 },
+    /// The signal settles into `|x| ≤ band` (as for `SettlesWithin`) before the entry's
+    /// `settles_before` column settles into `|y| ≤ other_band` (a column that never settles in
+    /// the window settles after any that does).
+    SettlesBefore { band: f64, other_band: f64 },
+    /// The least-squares line through `(t, ln|x|)` over the window falls at least this fast
+    /// (1/s): an exponential decay at that rate or faster. The fit's residual is reported.
+    RateAtLeast(f64),
+    /// No sample from the window's start until `until_s` (simulation time) is inside
+    /// `|x| ≤ band`: the signal stays outside it that long ("slower", "only after").
+    OutsideUntil { until_s: f64, band: f64 },
+    /// Every sample of the window is on the direction's side of the one before (non-strict).
+    Monotone(Direction),
+}
+
+/// A direction of [`Criterion::Monotone`] (`monotone = "increasing" | "decreasing"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Direction {
+    Increasing,
+    Decreasing,
 }
 
 impl Criterion {
@@ -101,12 +143,27 @@ impl Criterion {
             Criterion::Max(_) => "max",
             Criterion::MaxAbs(_) => "max_abs",
             Criterion::DecayFactor(_) => "decay_factor",
+            Criterion::SettlesWithin { .. } => "settles_within_s",
+            Criterion::SettlesBefore { .. } => "settles_before",
+            Criterion::RateAtLeast(_) => "rate_at_least",
+            Criterion::OutsideUntil { .. } => "outside_until_s",
+            Criterion::Monotone(_) => "monotone",
         }
     }
 
+    /// The number the criterion compares with (0 for `settles_before`, where this signal's
+    /// settling time minus the other's must be negative, and for `monotone`, the largest
+    /// step against the direction).
     pub fn bound(&self) -> f64 {
         match *self {
-            Criterion::Min(v) | Criterion::Max(v) | Criterion::MaxAbs(v) | Criterion::DecayFactor(v) => v,
+            Criterion::Min(v)
+            | Criterion::Max(v)
+            | Criterion::MaxAbs(v)
+            | Criterion::DecayFactor(v)
+            | Criterion::RateAtLeast(v)
+            | Criterion::SettlesWithin { within_s: v, .. }
+            | Criterion::OutsideUntil { until_s: v, .. } => v,
+            Criterion::SettlesBefore { .. } | Criterion::Monotone(_) => 0.0,
         }
     }
 }
@@ -121,10 +178,13 @@ pub struct Expectation {
     /// Another column subtracted from `signal` (e.g. a plant force minus the controller's
     /// desired value).
     pub minus: Option<String>,
+    /// The column of [`Criterion::SettlesBefore`].
+    pub settles_before: Option<String>,
     pub from_ns: u64,
     /// Window end (default, or clipped to, the end of the run).
     pub to_ns: u64,
-    /// In file order: min, max, max_abs, decay_factor.
+    /// In file order: min, max, max_abs, decay_factor, settles_within_s, settles_before,
+    /// rate_at_least, outside_until_s, monotone.
     pub criteria: Vec<Criterion>,
     pub note: Option<String>,
     /// `outcome`: whether the bounds are declared to hold.
@@ -155,7 +215,11 @@ pub fn validate_expectation(
     columns: &[String],
 ) -> Result<Expectation, SpecError> {
     let key = format!("expect[{index}]");
-    for (field, name) in [("signal", Some(&e.signal)), ("minus", e.minus.as_ref())] {
+    for (field, name) in [
+        ("signal", Some(&e.signal)),
+        ("minus", e.minus.as_ref()),
+        ("settles_before", e.settles_before.as_ref()),
+    ] {
         let Some(name) = name else { continue };
         if !columns.iter().any(|c| c == name) {
             let close = close_names(name, columns);
@@ -220,6 +284,7 @@ pub fn validate_expectation(
             });
         }
     }
+    criteria.extend(shape_criteria(&key, e, from_s, to_s)?);
     if criteria.is_empty() {
         return Err(SpecError::NoCriterion { key });
     }
@@ -247,6 +312,7 @@ pub fn validate_expectation(
         index,
         signal: e.signal.clone(),
         minus: e.minus.clone(),
+        settles_before: e.settles_before.clone(),
         from_ns: ((from_s * 1e9).round() as u64).min(to_ns),
         to_ns,
         criteria,
@@ -254,6 +320,85 @@ pub fn validate_expectation(
         outcome: e.outcome,
         deviation,
     })
+}
+
+/// An entry's order-and-shape keys (`band` and what uses it, `rate_at_least`, `monotone`),
+/// validated, in file order; its window is `[from_s, to_s]`.
+fn shape_criteria(key: &str, e: &ExpectFile, from_s: f64, to_s: f64) -> Result<Vec<Criterion>, SpecError> {
+    let band = |field: &str, band: Option<f64>, users: &'static str| match band {
+        Some(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Some(v) => Err(SpecError::Negative {
+            key: format!("{key}.{field}"),
+            value: v,
+        }),
+        None => Err(SpecError::NotApplicable {
+            key: format!("{key}.{users}"),
+            applies: "band = … (the half-width of the band |x| ≤ band it uses)",
+            chosen: "no band",
+        }),
+    };
+    let mut out = Vec::new();
+    if let Some(v) = e.settles_within_s {
+        let within_s = finite(&format!("{key}.settles_within_s"), v)?;
+        if within_s < 0.0 {
+            return Err(SpecError::Negative {
+                key: format!("{key}.settles_within_s"),
+                value: within_s,
+            });
+        }
+        out.push(Criterion::SettlesWithin {
+            within_s,
+            band: band("band", e.band, "settles_within_s")?,
+        });
+    }
+    if e.settles_before.is_some() {
+        let own = band("band", e.band, "settles_before")?;
+        out.push(Criterion::SettlesBefore {
+            band: own,
+            other_band: band("other_band", e.other_band.or(Some(own)), "settles_before")?,
+        });
+    } else if e.other_band.is_some() {
+        return Err(SpecError::NotApplicable {
+            key: format!("{key}.other_band"),
+            applies: "settles_before = \"column\"",
+            chosen: "no settles_before",
+        });
+    }
+    if let Some(v) = e.rate_at_least {
+        out.push(Criterion::RateAtLeast(finite(&format!("{key}.rate_at_least"), v)?));
+        if from_s >= to_s {
+            return Err(SpecError::DecayWindow {
+                key: format!("{key}.rate_at_least"),
+            });
+        }
+    }
+    if let Some(v) = e.outside_until_s {
+        let until_s = finite(&format!("{key}.outside_until_s"), v)?;
+        if !(from_s..=to_s).contains(&until_s) {
+            return Err(SpecError::UntilOutsideWindow {
+                key: format!("{key}.outside_until_s"),
+                until_s,
+                from_s,
+                to_s,
+            });
+        }
+        out.push(Criterion::OutsideUntil {
+            until_s,
+            band: band("band", e.band, "outside_until_s")?,
+        });
+    }
+    if let Some(direction) = e.monotone {
+        out.push(Criterion::Monotone(direction));
+    }
+    let uses_band = e.settles_within_s.is_some() || e.settles_before.is_some() || e.outside_until_s.is_some();
+    if e.band.is_some() && !uses_band {
+        return Err(SpecError::NotApplicable {
+            key: format!("{key}.band"),
+            applies: "settles_within_s, settles_before or outside_until_s",
+            chosen: "none of them",
+        });
+    }
+    Ok(out)
 }
 
 /// The outcome of one criterion of one `[[expect]]` entry.
@@ -309,6 +454,71 @@ pub struct Tracker {
     last: Option<(f64, u64)>,
     nan_at: Option<u64>,
     last_seen_ns: Option<u64>,
+    /// The column of `settles_before`, and its name.
+    other_column: Option<usize>,
+    other_name: Option<String>,
+    settling: Settling,
+    other_settling: Settling,
+    fit: LogFit,
+    /// First sample inside the band, up to `outside_until_s`.
+    first_inside_ns: Option<u64>,
+    previous: Option<f64>,
+    /// Largest step against `monotone`'s direction and its time.
+    against: Option<(f64, u64)>,
+}
+
+/// When a signal last entered a band and stayed in it: the time of the first sample of its
+/// final run inside `|x| ≤ band` (`None` while outside).
+#[derive(Debug, Clone, Copy, Default)]
+struct Settling {
+    entered_ns: Option<u64>,
+}
+
+impl Settling {
+    fn observe(&mut self, time_ns: u64, value: f64, band: f64) {
+        if value.abs() <= band {
+            self.entered_ns.get_or_insert(time_ns);
+        } else {
+            self.entered_ns = None;
+        }
+    }
+}
+
+/// Streaming least squares of `y = ln|x|` on `t` (Welford's updates: no cancellation over
+/// long windows).
+#[derive(Debug, Clone, Copy, Default)]
+struct LogFit {
+    n: f64,
+    mean_t: f64,
+    mean_y: f64,
+    m_tt: f64,
+    m_ty: f64,
+    m_yy: f64,
+    /// A sample with `x = 0`, where `ln|x|` is undefined.
+    zero_at: Option<u64>,
+}
+
+impl LogFit {
+    fn observe(&mut self, time_ns: u64, t_s: f64, value: f64) {
+        if value == 0.0 {
+            self.zero_at.get_or_insert(time_ns);
+            return;
+        }
+        let y = value.abs().ln();
+        self.n += 1.0;
+        let (dt, dy) = (t_s - self.mean_t, y - self.mean_y);
+        self.mean_t += dt / self.n;
+        self.mean_y += dy / self.n;
+        self.m_tt += dt * (t_s - self.mean_t);
+        self.m_ty += dt * (y - self.mean_y);
+        self.m_yy += dy * (y - self.mean_y);
+    }
+
+    /// The fitted slope of `ln|x|` (1/s) and the RMS residual of the fit (in `ln` units).
+    fn slope_and_residual(&self) -> (f64, f64) {
+        let slope = self.m_ty / self.m_tt;
+        (slope, ((self.m_yy - slope * self.m_ty).max(0.0) / self.n).sqrt())
+    }
 }
 
 impl Tracker {
@@ -335,6 +545,14 @@ impl Tracker {
             last: None,
             nan_at: None,
             last_seen_ns: None,
+            other_column: None,
+            other_name: expectation.settles_before.clone(),
+            settling: Settling::default(),
+            other_settling: Settling::default(),
+            fit: LogFit::default(),
+            first_inside_ns: None,
+            previous: None,
+            against: None,
         }
     }
 
@@ -343,12 +561,22 @@ impl Tracker {
         row[self.column] - self.minus_column.map_or(0.0, |m| row[m])
     }
 
-    /// One sample of the signal at `time_ns`.
+    /// One recorded row at `time_ns` (the signal, and the `settles_before` column).
+    pub fn observe_row(&mut self, time_ns: u64, row: &[f64]) {
+        self.observe_with(time_ns, self.value(row), self.other_column.map(|c| row[c]));
+    }
+
+    /// One sample of the signal at `time_ns` (a tracker without another column).
     pub fn observe(&mut self, time_ns: u64, value: f64) {
+        self.observe_with(time_ns, value, None);
+    }
+
+    fn observe_with(&mut self, time_ns: u64, value: f64, other: Option<f64>) {
         self.last_seen_ns = Some(time_ns);
         if time_ns < self.from_ns || time_ns > self.to_ns {
             return;
         }
+        self.observe_shape(time_ns, value, other);
         if value.is_nan() {
             self.nan_at.get_or_insert(time_ns);
         }
@@ -359,12 +587,46 @@ impl Tracker {
         let worse = |new: f64, old: f64| match self.criterion {
             Criterion::Min(_) => new < old,
             Criterion::Max(_) => new > old,
-            Criterion::MaxAbs(_) | Criterion::DecayFactor(_) => new.abs() > old.abs(),
+            _ => new.abs() > old.abs(),
         };
         match self.worst {
             Some((old, _)) if !worse(value, old) => {}
             _ if value.is_nan() => {}
             _ => self.worst = Some((value, time_ns)),
+        }
+    }
+
+    /// A sample in the window ⇒ the state of an order-and-shape criterion.
+    fn observe_shape(&mut self, time_ns: u64, value: f64, other: Option<f64>) {
+        match self.criterion {
+            Criterion::SettlesWithin { band, .. } => self.settling.observe(time_ns, value, band),
+            Criterion::SettlesBefore { band, other_band } => {
+                self.settling.observe(time_ns, value, band);
+                self.other_settling
+                    .observe(time_ns, other.unwrap_or(f64::NAN), other_band);
+            }
+            Criterion::RateAtLeast(_) => {
+                let t_s = (time_ns - self.from_ns) as f64 / 1e9;
+                self.fit.observe(time_ns, t_s, value);
+            }
+            Criterion::OutsideUntil { until_s, band } => {
+                if value.abs() <= band && time_ns as f64 / 1e9 <= until_s {
+                    self.first_inside_ns.get_or_insert(time_ns);
+                }
+            }
+            Criterion::Monotone(direction) => {
+                if let Some(previous) = self.previous {
+                    let step = match direction {
+                        Direction::Increasing => previous - value,
+                        Direction::Decreasing => value - previous,
+                    };
+                    if self.against.is_none_or(|(worst, _)| step > worst) {
+                        self.against = Some((step, time_ns));
+                    }
+                }
+                self.previous = Some(value);
+            }
+            Criterion::Min(_) | Criterion::Max(_) | Criterion::MaxAbs(_) | Criterion::DecayFactor(_) => {}
         }
     }
 
@@ -448,9 +710,95 @@ impl Tracker {
                     s(t1)
                 );
             }
+            Criterion::SettlesWithin { within_s, band } => {
+                let Some(entered) = self.settling.entered_ns else {
+                    out.measured = f64::INFINITY;
+                    out.message = format!("never settles into |x| ≤ {band:e} {window}: outside it at the end");
+                    out.judged = true;
+                    return out;
+                };
+                let settle_s = (entered - self.from_ns) as f64 / 1e9;
+                out.measured = settle_s;
+                out.at_s = Some(s(entered));
+                out.bounds_met = settle_s <= within_s;
+                out.message = format!(
+                    "settles into |x| ≤ {band:e} at t = {} s, {settle_s} s into the window, needed within {within_s} s",
+                    s(entered)
+                );
+            }
+            Criterion::SettlesBefore { band, other_band } => {
+                let other = self.expectation_other();
+                let (own, theirs) = (self.settling.entered_ns, self.other_settling.entered_ns);
+                let at = |t: Option<u64>| t.map_or("never".to_string(), |t| format!("at t = {} s", s(t)));
+                out.measured = match (own, theirs) {
+                    (Some(a), Some(b)) => s(a) - s(b),
+                    (Some(_), None) => f64::NEG_INFINITY,
+                    (None, _) => f64::INFINITY,
+                };
+                out.at_s = own.map(s);
+                out.bounds_met = out.measured < 0.0;
+                out.message = format!(
+                    "settles into |x| ≤ {band:e} {}, {other} into |y| ≤ {other_band:e} {} {window}: needed first",
+                    at(own),
+                    at(theirs)
+                );
+            }
+            Criterion::RateAtLeast(rate) => {
+                if let Some(t) = self.fit.zero_at {
+                    out.at_s = Some(s(t));
+                    out.message = format!("{} = 0 at t = {} s: ln|x| is undefined there", self.signal, s(t));
+                    return out;
+                }
+                if self.fit.n < 2.0 {
+                    out.message = format!("fewer than two samples {window}: no rate can be fitted");
+                    return out;
+                }
+                let (slope, residual) = self.fit.slope_and_residual();
+                out.measured = -slope;
+                out.bounds_met = -slope >= rate;
+                out.message = format!(
+                    "ln|x| falls at {:.4e} /s {window} (least squares over {} samples, RMS residual {residual:.3e}, \
+                     i.e. within ×{:.4}), needed ≥ {rate:e} /s",
+                    -slope,
+                    self.fit.n,
+                    residual.exp()
+                );
+            }
+            Criterion::OutsideUntil { until_s, band } => {
+                out.measured = self.first_inside_ns.map_or(f64::INFINITY, s);
+                out.at_s = self.first_inside_ns.map(s);
+                out.bounds_met = self.first_inside_ns.is_none();
+                out.message = match self.first_inside_ns {
+                    Some(t) => format!(
+                        "inside |x| ≤ {band:e} at t = {} s, needed outside until {until_s} s",
+                        s(t)
+                    ),
+                    None => format!("outside |x| ≤ {band:e} from {} s until {until_s} s", out.from_s),
+                };
+            }
+            Criterion::Monotone(direction) => {
+                let (step, at) = self.against.unwrap_or((0.0, self.from_ns));
+                out.measured = step.max(0.0);
+                out.at_s = Some(s(at));
+                out.bounds_met = step <= 0.0;
+                let word = match direction {
+                    Direction::Increasing => "increasing",
+                    Direction::Decreasing => "decreasing",
+                };
+                out.message = format!(
+                    "{word} {window}: largest step against it {:.4e} at t = {} s, needed 0",
+                    step.max(0.0),
+                    s(at)
+                );
+            }
         }
         out.judged = true;
         out
+    }
+
+    /// The `settles_before` column's name, for messages.
+    fn expectation_other(&self) -> &str {
+        self.other_name.as_deref().unwrap_or("the other column")
     }
 }
 
@@ -522,7 +870,11 @@ pub fn trackers(expectations: &[Expectation], columns: &[String]) -> Result<Vec<
     for e in expectations {
         let column = find(&e.signal)?;
         let minus = e.minus.as_ref().map(find).transpose()?;
-        out.extend(e.criteria.iter().map(|&c| Tracker::new(e, c, column, minus)));
+        let other = e.settles_before.as_ref().map(find).transpose()?;
+        out.extend(e.criteria.iter().map(|&c| Tracker {
+            other_column: other,
+            ..Tracker::new(e, c, column, minus)
+        }));
     }
     Ok(out)
 }
@@ -584,6 +936,7 @@ mod tests {
             index: 0,
             signal: "x".into(),
             minus: None,
+            settles_before: None,
             from_ns,
             to_ns,
             criteria,
@@ -682,6 +1035,7 @@ mod outcome_tests {
             index: 0,
             signal: "x".into(),
             minus: None,
+            settles_before: None,
             from_ns: 0,
             to_ns: 4,
             criteria: criteria.to_vec(),
@@ -927,6 +1281,55 @@ max_abs = 1e-12
     }
 
     #[test]
+    fn shape_keys_are_validated_naming_the_key() {
+        for (keys, key, says) in [
+            ("settles_within_s = 0.5", "expect[1].settles_within_s", "band = …"),
+            (
+                "band = 0.1",
+                "expect[1].band",
+                "settles_within_s, settles_before or outside_until_s",
+            ),
+            ("band = -0.1\nsettles_within_s = 0.5", "expect[1].band", "-0.1"),
+            ("other_band = 0.1", "expect[1].other_band", "settles_before"),
+            (
+                "band = 0.1\nsettles_before = \"finger.q1_radd\"",
+                "expect[1].settles_before",
+                "finger.q1_rad",
+            ),
+            (
+                "band = 0.1\noutside_until_s = 0.5",
+                "expect[1].outside_until_s",
+                "[0, 0.01]",
+            ),
+            (
+                "monotone = \"upwards\"",
+                "expect[1].monotone",
+                "`increasing` or `decreasing`",
+            ),
+        ] {
+            let e = load_err(&with_entry(keys));
+            let text = e.to_string();
+            assert_eq!(e.key.as_deref(), Some(key), "{keys}: {text}");
+            assert!(text.contains(says), "{keys}: {text}");
+        }
+        let s = PlanarScenario::from_source(
+            with_entry(
+                "band = 0.1\nsettles_before = \"finger.q1_rad\"\nrate_at_least = 1.0\nmonotone = \"decreasing\"",
+            ),
+            "s.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            s.expectations[1]
+                .criteria
+                .iter()
+                .map(Criterion::key)
+                .collect::<Vec<_>>(),
+            ["max", "settles_before", "rate_at_least", "monotone"]
+        );
+    }
+
+    #[test]
     fn an_unknown_outcome_is_an_error_naming_the_key_and_the_values() {
         let src = with_entry("outcome = \"deviate\"\ndeviation = \"why\"");
         let e = load_err(&src);
@@ -936,5 +1339,199 @@ max_abs = 1e-12
             text.contains("unknown variant `deviate`, expected `pass` or `deviates`"),
             "{text}"
         );
+    }
+}
+
+/// The order-and-shape criteria on synthetic signals: each where it must pass and where it must
+/// fail, with the measured value it reports.
+#[cfg(test)]
+mod shape_tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn expectation(criteria: &[Criterion], from_ns: u64, to_ns: u64, before: Option<&str>) -> Expectation {
+        Expectation {
+            index: 0,
+            signal: "x".into(),
+            minus: None,
+            settles_before: before.map(str::to_string),
+            from_ns,
+            to_ns,
+            criteria: criteria.to_vec(),
+            note: None,
+            outcome: DeclaredOutcome::Pass,
+            deviation: None,
+        }
+    }
+
+    /// `criterion` on columns `x = f(t)` (and `y = g(t)`) sampled every millisecond over
+    /// [0, `end_ms`] ms.
+    fn judge(
+        criterion: Criterion,
+        end_ms: u64,
+        f: impl Fn(f64) -> f64,
+        g: Option<&dyn Fn(f64) -> f64>,
+    ) -> ExpectationResult {
+        let e = expectation(&[criterion], 0, end_ms * MS, g.map(|_| "y"));
+        let columns = ["x".to_string(), "y".to_string()];
+        let mut all = trackers(&[e], &columns).unwrap();
+        for k in 0..=end_ms {
+            let t_s = k as f64 * 1e-3;
+            let row = [f(t_s), g.map_or(0.0, |g| g(t_s))];
+            all[0].observe_row(k * MS, &row);
+        }
+        all[0].result()
+    }
+
+    #[test]
+    fn settling_time_is_the_last_entry_into_the_band() {
+        // e^{−5t} enters |x| ≤ 0.01 at ln(100)/5 = 0.921 s.
+        let decay = |t: f64| (-5.0 * t).exp();
+        let r = judge(
+            Criterion::SettlesWithin {
+                within_s: 1.0,
+                band: 0.01,
+            },
+            2000,
+            decay,
+            None,
+        );
+        assert!(r.passed, "{}", r.message);
+        assert!((r.measured - 100f64.ln() / 5.0).abs() < 1e-3, "{}", r.message);
+        let r = judge(
+            Criterion::SettlesWithin {
+                within_s: 0.9,
+                band: 0.01,
+            },
+            2000,
+            decay,
+            None,
+        );
+        assert!(!r.passed, "{}", r.message);
+        // In the band early, out again at 1 s, back at 1.5 s: the last entry counts.
+        let bump = |t: f64| if (1.0..1.5).contains(&t) { 1.0 } else { 0.0 };
+        let r = judge(
+            Criterion::SettlesWithin {
+                within_s: 1.6,
+                band: 0.01,
+            },
+            2000,
+            bump,
+            None,
+        );
+        assert!(r.passed && (r.measured - 1.5).abs() < 1e-9, "{}", r.message);
+        let r = judge(
+            Criterion::SettlesWithin {
+                within_s: 1.2,
+                band: 0.01,
+            },
+            2000,
+            bump,
+            None,
+        );
+        assert!(!r.passed, "{}", r.message);
+        // Outside at the end: never settled.
+        let r = judge(
+            Criterion::SettlesWithin {
+                within_s: 5.0,
+                band: 0.01,
+            },
+            2000,
+            |t| t,
+            None,
+        );
+        assert!(!r.passed && r.measured == f64::INFINITY, "{}", r.message);
+    }
+
+    #[test]
+    fn settles_before_compares_two_settling_times() {
+        let fast = |t: f64| (-10.0 * t).exp();
+        let slow = |t: f64| (-2.0 * t).exp();
+        let c = Criterion::SettlesBefore {
+            band: 0.01,
+            other_band: 0.01,
+        };
+        let r = judge(c, 3000, fast, Some(&slow));
+        assert!(r.passed, "{}", r.message);
+        // ln(100)·(1/10 − 1/2) s
+        assert!((r.measured - 100f64.ln() * (0.1 - 0.5)).abs() < 2e-3, "{}", r.message);
+        let r = judge(c, 3000, slow, Some(&fast));
+        assert!(!r.passed && r.measured > 0.0, "{}", r.message);
+        assert!(r.message.contains("y into"), "{}", r.message);
+        // The other never settles in the window: this one is first.
+        let r = judge(c, 3000, fast, Some(&|_| 1.0));
+        assert!(r.passed, "{}", r.message);
+        // This one never settles: not first, even if neither does.
+        let r = judge(c, 3000, |_| 1.0, Some(&|_| 1.0));
+        assert!(!r.passed, "{}", r.message);
+    }
+
+    #[test]
+    fn the_rate_is_the_slope_of_ln_x_and_tells_exponential_from_linear() {
+        let exponential = |t: f64| 3.0 * (-4.0 * t).exp() * (1.0 + 0.01 * (50.0 * t).sin());
+        let r = judge(Criterion::RateAtLeast(3.9), 1000, exponential, None);
+        assert!(r.passed && (r.measured - 4.0).abs() < 0.02, "{}", r.message);
+        assert!(!judge(Criterion::RateAtLeast(4.1), 1000, exponential, None).passed);
+        // A linear fall from 1 to 0.02 over [0, 0.98] s also ends 50 times lower than it began,
+        // which is all that decay_factor could see; its log-slope is steep only at the end,
+        // and its fit's residual says it is no exponential.
+        let linear = |t: f64| 1.0 - t;
+        let r = judge(Criterion::RateAtLeast(3.9), 980, linear, None);
+        assert!(!r.passed, "{}", r.message);
+        let residual = |m: &str| -> f64 {
+            let after = m.split("RMS residual ").nth(1).unwrap();
+            after.split(',').next().unwrap().parse().unwrap()
+        };
+        assert!(residual(&r.message) > 0.3, "{}", r.message);
+        let r = judge(Criterion::RateAtLeast(3.9), 1000, exponential, None);
+        assert!(residual(&r.message) < 0.01, "{}", r.message);
+        // ln 0 is undefined: not judged, so not passed.
+        let r = judge(
+            Criterion::RateAtLeast(0.0),
+            100,
+            |t| if t > 0.05 { 0.0 } else { 1.0 },
+            None,
+        );
+        assert!(!r.passed && r.message.contains("undefined"), "{}", r.message);
+    }
+
+    #[test]
+    fn outside_until_fails_at_the_first_sample_inside_the_band() {
+        // e^{−t} enters |x| ≤ 0.5 at ln 2 = 0.693 s.
+        let decay = |t: f64| (-t).exp();
+        let r = judge(
+            Criterion::OutsideUntil {
+                until_s: 0.6,
+                band: 0.5,
+            },
+            1000,
+            decay,
+            None,
+        );
+        assert!(r.passed, "{}", r.message);
+        let r = judge(
+            Criterion::OutsideUntil {
+                until_s: 0.8,
+                band: 0.5,
+            },
+            1000,
+            decay,
+            None,
+        );
+        assert!(!r.passed && (r.measured - 0.694).abs() < 1e-9, "{}", r.message);
+    }
+
+    #[test]
+    fn monotone_reports_the_largest_step_against_its_direction() {
+        let decay = |t: f64| (-t).exp();
+        let r = judge(Criterion::Monotone(Direction::Decreasing), 1000, decay, None);
+        assert!(r.passed && r.measured == 0.0, "{}", r.message);
+        assert!(!judge(Criterion::Monotone(Direction::Increasing), 1000, decay, None).passed);
+        let bumped = |t: f64| (-t).exp() + if t >= 0.5 { 0.01 } else { 0.0 };
+        let r = judge(Criterion::Monotone(Direction::Decreasing), 1000, bumped, None);
+        let step = 0.01 - ((-0.499f64).exp() - (-0.5f64).exp());
+        assert!(!r.passed && (r.measured - step).abs() < 1e-12, "{}", r.message);
+        assert_eq!(r.at_s, Some(0.5));
     }
 }
