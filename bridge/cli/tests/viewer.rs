@@ -1,6 +1,10 @@
 //! The Rerun view, checked with Rerun's own tools: `rerun rrd verify` (CLI) and the Python SDK's
-//! `RrdReader` (rerun-sdk 0.36.3, via `tests/support/rrd_summary.py`). Both must be installed: a missing
-//! tool fails the test with a message saying what to install.
+//! `RrdReader` (rerun-sdk 0.36.3, via `tests/support/rrd_summary.py`, and
+//! `tests/support/check_view.py` for what a person reads: the active blueprint's views against
+//! the entities with data, labels, units, colours, event sentences). Both must be installed: a
+//! missing tool fails the test (under CI and elsewhere) with a message saying what to install.
+
+mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -452,7 +456,24 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
     );
     assert_eq!(summary["rerun_version"], "0.36.3");
     assert_eq!(summary["recordings"], 1);
-    assert_eq!(summary["blueprints"], 1, "the blueprint travels in the file");
+    assert_eq!(
+        summary["blueprints"], 2,
+        "the blueprints travel in the file: the first with the views every step fills, the \
+         second adds the orientation error and the round trips once they have data"
+    );
+    let report = check_view(&path);
+    assert_readable(&report);
+    assert_eq!(report["recording_name"], "viewer-test");
+    let origins = view_origins(&report);
+    for origin in [
+        "series/orientation_error",
+        "series/lockstep",
+        "series/object",
+        "scene",
+        "events",
+    ] {
+        assert!(origins.contains(&origin.to_string()), "{origin} missing: {origins:?}");
+    }
     let entities = summary["entities"].as_object().unwrap();
     let rows = |path: &str| {
         let entity = entities
@@ -503,7 +524,10 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
     ] {
         assert_eq!(rows(path), n, "{path}");
     }
-    for path in ["/series/object/theta_hat_cw", "/series/object/delta_theta_bar_cw"] {
+    for path in [
+        "/series/object/theta_hat_cw",
+        "/series/orientation_error/delta_theta_bar_cw",
+    ] {
         assert_eq!(rows(path), n - 1, "{path}");
     }
     assert_eq!(rows("/events"), events().len() as u64);
@@ -583,9 +607,25 @@ fn the_rrd_verifies_and_holds_the_scene_and_series() {
     // Events at their own steps: `contact_lost` at 123.4 ms is step 123.
     let text = &summary["values"]["/events:TextLog:text"];
     assert_eq!(as_u64s(&text["step"]), [0, 100, 123, 130, 200, STEPS - 1]);
-    assert!(text["values"][1].to_string().contains("SlipStarted"), "{text}");
-    assert!(text["values"][2].to_string().contains("ContactLost"), "{text}");
-    assert!(text["values"][4].to_string().contains("SlipStopped"), "{text}");
+    // As sentences with their time and units.
+    let sentences: Vec<String> = text["values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v[0].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(
+        sentences[1],
+        "t = 0.1000 s: right tip starts to slip (|λ|/(μs·f) = 1.000, normal force 2.500 N)"
+    );
+    assert_eq!(
+        sentences[2],
+        "t = 0.1234 s: right tip lost contact with the object (no deformation left)"
+    );
+    assert!(
+        sentences[4].starts_with("t = 0.200") && sentences[4].ends_with(" s: right tip sticks again"),
+        "{sentences:?}"
+    );
 
     assert_friction_entities(&summary, &logged);
 }
@@ -668,8 +708,8 @@ fn assert_friction_entities(summary: &Value, logged: &[u64]) {
     }
     let (steps, labels) = column(summary, "/scene/contacts/left/mode:Points2D:labels");
     let at_340 = steps.iter().position(|&k| k == 340).unwrap();
-    assert_eq!(labels[at_340], serde_json::json!(["off"]));
-    assert_eq!(labels[0], serde_json::json!(["stick"]));
+    assert_eq!(labels[at_340], serde_json::json!(["left tip: off"]));
+    assert_eq!(labels[0], serde_json::json!(["left tip: stick"]));
     let (steps, positions) = column(summary, "/scene/contacts/right/mode:Points2D:positions");
     let at_102 = steps.iter().position(|&k| k == 102).unwrap();
     let p = ground_truth(102).contacts[1].contact_point_in_world_m;
@@ -695,10 +735,14 @@ fn assert_friction_entities(summary: &Value, logged: &[u64]) {
     let link = format!("/scene/link_contacts/left/{LINK}");
     let (steps, labels) = column(summary, &format!("{link}:Points2D:labels"));
     assert_eq!(steps, touching);
-    assert!(
-        labels.iter().all(|l| *l == serde_json::json!(["left link 2"])),
-        "{labels:?}"
-    );
+    let expected: Vec<Value> = touching
+        .iter()
+        .map(|k| match LINK_SLIP_STEPS.contains(k) {
+            true => serde_json::json!(["left link 2: slip"]),
+            false => serde_json::json!(["left link 2: stick"]),
+        })
+        .collect();
+    assert_eq!(*labels, expected);
     let (_, colors) = column(summary, &format!("{link}:Points2D:colors"));
     let got: Vec<u32> = colors.iter().map(|c| as_u64s(c)[0] as u32).collect();
     let expected: Vec<u32> = touching
@@ -962,7 +1006,10 @@ fn a_listening_viewer_gets_the_run_and_its_blueprint() {
         }
     );
     let summary = rrd_summary_without_footer(&live);
-    assert_eq!(summary["blueprints"], 1, "{summary}");
+    assert_eq!(
+        summary["blueprints"], 2,
+        "the first and the one with the law's signals: {summary}"
+    );
     assert_eq!(
         summary["entities"]["/series/force/left/f"]["rows"],
         logged.len() as u64,
@@ -973,4 +1020,204 @@ fn a_listening_viewer_gets_the_run_and_its_blueprint() {
         logged.len() as u64,
         "{summary}"
     );
+}
+
+/// `tests/support/check_view.py` on an .rrd: the report of what a person sees.
+fn check_view(path: &Path) -> Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/support/check_view.py");
+    let out = run_tool("python3", &[script, path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "check_view.py failed (is rerun-sdk==0.36.3 installed for python3?):\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("check_view.py prints JSON")
+}
+
+fn assert_readable(report: &Value) {
+    assert_eq!(report["rerun_version"], "0.36.3");
+    let problems = report["problems"].as_array().unwrap();
+    assert!(problems.is_empty(), "{:#?}", problems);
+}
+
+fn view_origins(report: &Value) -> Vec<String> {
+    report["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["origin"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// `scenarios/<name>.toml` with its `duration_s` cut to `duration_s` and without its
+/// expectations (their windows may lie beyond the cut), written into `dir` under the same name
+/// (a scenario is named after its file).
+fn cut_scenario(dir: &Path, name: &str, duration_s: f64) -> PathBuf {
+    let text = std::fs::read_to_string(common::scenarios_dir().join(format!("{name}.toml"))).unwrap();
+    let mut in_expect = false;
+    let mut cut = String::new();
+    let mut durations = 0;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            in_expect = line.trim() == "[[expect]]";
+        }
+        if in_expect {
+            continue;
+        }
+        if line.starts_with("duration_s = ") {
+            durations += 1;
+            cut += &format!("duration_s = {duration_s:?}\n");
+        } else {
+            cut += line;
+            cut.push('\n');
+        }
+    }
+    assert_eq!(durations, 1, "{name}: one duration_s");
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, cut).unwrap();
+    path
+}
+
+/// `handsim ARGS…` ⇒ its stdout; exit 0, or 2 (an expectation of the cut scenario failed).
+fn handsim(args: &[&std::ffi::OsStr]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args(args)
+        .output()
+        .expect("run handsim");
+    assert!(
+        matches!(out.status.code(), Some(0 | 2)),
+        "handsim {args:?}: {:?}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// A scenario cut to `duration_s` run as a co-simulation (plant and controller processes)
+/// ⇒ its output directory (run.rrd, run.mcap).
+fn co_simulate(name: &str, duration_s: f64) -> PathBuf {
+    let dir = common::temp_dir(&format!("view-{name}"));
+    let scenario = cut_scenario(&dir, name, duration_s);
+    let out = dir.join("out");
+    handsim(&[
+        "run".as_ref(),
+        scenario.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--quiet".as_ref(),
+    ]);
+    out
+}
+
+#[test]
+fn the_view_check_reports_every_kind_of_problem() {
+    let dir = test_dir("check-self-test");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/support/check_view.py");
+    let out = run_tool("python3", &[script, "--self-test", dir.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "check_view.py --self-test:\n{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn a_planar_paper_run_and_its_replay_read_as_a_person_reads_them() {
+    let name = "paper000-fig08-09-orientation";
+    // 0.25 ms steps: 200 steps, 12 view frames at 60 Hz.
+    let out = co_simulate(name, 0.05);
+    let run = check_view(&out.join("run.rrd"));
+    assert_readable(&run);
+    assert_eq!(run["recording_name"], name);
+    let origins = view_origins(&run);
+    for origin in [
+        "scene",
+        "series/force",
+        "series/object",
+        "series/orientation_error",
+        "series/residuals",
+        "series/lockstep",
+        "events",
+    ] {
+        assert!(origins.contains(&origin.to_string()), "{origin}: {origins:?}");
+    }
+
+    let replay_rrd = out.join("replay.rrd");
+    let said = handsim(&[
+        "replay".as_ref(),
+        out.join("run.mcap").as_os_str(),
+        "--rrd".as_ref(),
+        replay_rrd.as_os_str(),
+    ]);
+    // Steps 0 to 200 of 0.05 s / 0.25 ms, however many the view draws.
+    assert!(
+        said.contains(&format!(": 201 simulation steps of {name} streamed into")),
+        "{said}"
+    );
+    let replay = check_view(&replay_rrd);
+    assert_readable(&replay);
+    assert_eq!(
+        replay["recording_name"], name,
+        "named after the scenario in a replay too"
+    );
+    let replay_origins = view_origins(&replay);
+    assert!(
+        !replay_origins.contains(&"series/lockstep".to_string()),
+        "a log has no round trips, so no lockstep view: {replay_origins:?}"
+    );
+    let without_lockstep: Vec<&String> = origins.iter().filter(|o| *o != "series/lockstep").collect();
+    assert_eq!(replay_origins.iter().collect::<Vec<_>>(), without_lockstep);
+}
+
+#[test]
+fn three_d_paper_runs_read_as_a_person_reads_them() {
+    // With null motion (m = 8): v_N and its target have a view.
+    let null_motion = co_simulate("paper002-two-4dof-fingers-null-motion", 0.05);
+    let report = check_view(&null_motion.join("run.rrd"));
+    assert_readable(&report);
+    assert_eq!(report["recording_name"], "paper002-two-4dof-fingers-null-motion");
+    let origins = view_origins(&report);
+    for origin in [
+        "scene",
+        "series/force",
+        "series/eta/left",
+        "series/eta/right",
+        "series/alpha_error",
+        "series/omega_c/left",
+        "series/omega_c/right",
+        "series/v_n",
+        "series/residuals",
+        "series/lockstep",
+    ] {
+        assert!(origins.contains(&origin.to_string()), "{origin}: {origins:?}");
+    }
+    // The measured ω_C and its target, both axes, in the left contact's view.
+    let omega = report["views"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|v| v["origin"] == "series/omega_c/left")
+        .unwrap();
+    assert_eq!(
+        omega["entities"],
+        serde_json::json!([
+            "series/omega_c/left/x",
+            "series/omega_c/left/x_d",
+            "series/omega_c/left/y",
+            "series/omega_c/left/y_d"
+        ])
+    );
+
+    // Without (m = 6): no v_N view, the rest as above.
+    let rolling = co_simulate("paper002-two-3dof-fingers-rolling", 0.05);
+    let report = check_view(&rolling.join("run.rrd"));
+    assert_readable(&report);
+    let rolling_origins = view_origins(&report);
+    assert!(
+        !rolling_origins.contains(&"series/v_n".to_string()),
+        "{rolling_origins:?}"
+    );
+    let expected: Vec<&String> = origins.iter().filter(|o| *o != "series/v_n").collect();
+    assert_eq!(rolling_origins.iter().collect::<Vec<_>>(), expected);
 }

@@ -164,19 +164,29 @@ fn show(rx: Receiver<ViewerInput>, mut viewer: RunViewer) -> Result<FinishReport
     logged.and(finished)
 }
 
+/// What [`replay`] streamed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Replayed {
+    /// Simulation steps in the log (its ground truths).
+    pub steps: u64,
+    /// Of those, the steps drawn (one per view frame, see the viewer's decimation).
+    pub drawn: u64,
+}
+
 /// A recorded run's messages `(key suffix, payload)`, in log order ⇒ a Rerun view (an .rrd
-/// file or a viewer); returns the number of steps drawn.
+/// file or a viewer).
 pub fn replay<'a>(
     description: &Description,
     messages: impl IntoIterator<Item = (&'a str, &'a [u8])>,
     sinks: &ViewerSinks,
     options: &ViewerOptions,
-) -> Result<u64, ViewerError> {
+) -> Result<Replayed, ViewerError> {
     let mut viewer = RunViewer::new(description, sinks, options)?;
-    let mut drawn = 0;
+    let mut replayed = Replayed::default();
     for (suffix, payload) in messages {
         if suffix == viewer.ground_truth_suffix() {
-            drawn += u64::from(viewer.log_ground_truth_bytes(payload)?);
+            replayed.steps += 1;
+            replayed.drawn += u64::from(viewer.log_ground_truth_bytes(payload)?);
         } else if suffix == keys::EVENT {
             let event = decode::<Event>(payload).map_err(|detail| ViewerError::Undecodable {
                 suffix: keys::EVENT,
@@ -186,7 +196,7 @@ pub fn replay<'a>(
         }
     }
     viewer.finish(Duration::from_secs(10))?;
-    Ok(drawn)
+    Ok(replayed)
 }
 
 /// Moves the calling thread to the idle scheduling class (Linux; elsewhere a no-op). Best

@@ -5,8 +5,8 @@
 //!
 //! * [`viewer`] — [`RunViewer`]: description, ground truths, events and round trips ⇒ a Rerun
 //!   recording (an `.rrd` and/or a live viewer); the scene is chosen once, from the
-//!   description's space: the planar scene is drawn by [`viewer`] itself, the 3-D one by
-//!   [`viewer::spatial`];
+//!   description's space: the planar scene and the 3-D one ([`viewer::spatial`]) each bring
+//!   their entities, series and views, [`viewer::events`] words the events;
 //! * [`feed`] — the view as a [`handsim_wire::MessageSink`] of the bus recorder (a lossy queue,
 //!   a viewer thread in the idle class), and [`feed::replay`] for a recorded log;
 //! * [`plot`] — PNG figures of a planar run in the papers' layout.

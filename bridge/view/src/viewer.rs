@@ -44,7 +44,7 @@
 //! | `scene/link_contacts/<name>/<j>` | `Points2D` | the contact point of link `j` (0 = proximal) of the finger with the object, labelled `<name> link <j>`: a larger marker, teal while sticking, crimson while slipping |
 //! | `scene/link_contacts/<name>/<j>/normal_force` | `Arrows2D` | that contact's `f·n` (dark teal / dark crimson) |
 //! | `scene/link_contacts/<name>/<j>/tangential_force` | `Arrows2D` | that contact's `λ·t` (light teal / orange-red) |
-//! | `scene/theta_hat` | `LineStrips2D` | paper 000's `θ̂` line: first finger's tip centre → second finger's tip centre (`θ̂ = atan((y1 − y2)/(x2 − x1))` is its clockwise angle) |
+//! | `scene/theta_hat` | `LineStrips2D` | paper 000's estimated angle line: first finger's tip centre → second finger's tip centre (`θ̂ = atan((y1 − y2)/(x2 − x1))` is its clockwise angle) |
 //!
 //! A link contact's entities exist from the first logged step where the link touches the object;
 //! they are cleared (`Clear`, recursive, on `scene/link_contacts/<name>/<j>`) at the first logged
@@ -72,30 +72,46 @@
 //! | `series/slip_velocity/<name>/link_<j>` | link `j`'s `slip_velocity_m_per_s` [m/s], while in contact |
 //! | `series/friction_cone/<name>/link_<j>` | link `j`'s `friction_cone_ratio`, while in contact |
 //! | `series/object/theta_cw` | `−object.angle_rad` [rad]: the papers' clockwise `θ` |
-//! | `series/object/theta_hat_cw` | signal `theta_hat_rad` [rad] (clockwise by construction) |
-//! | `series/object/delta_theta_bar_cw` | signal `delta_theta_bar_rad` [rad] (`θ̂ − θ_d`, clockwise) |
+//! | `series/object/theta_hat_cw` | signal `theta_hat_rad` [rad]: the estimate from the tips (clockwise by construction) |
+//! | `series/orientation_error/delta_theta_bar_cw` | signal `delta_theta_bar_rad` [rad] (`θ̂ − θ_d`, clockwise): a panel of its own, since with `θ_d = 0` it equals `θ̂` |
 //! | `series/energy/{kinetic,gravity,elastic,total}` | `energy.*_j` [J] |
 //! | `series/energy/contact_friction` | `energy.contact_friction_j` [J]: work taken by sliding friction at the contacts |
-//! | `series/residuals/position` | `residuals.position_max_m` [m] |
-//! | `series/residuals/velocity` | `residuals.velocity_max_m_per_s` [m/s] |
-//! | `series/residuals/no_slip` | `residuals.no_slip_max_m_per_s` [m/s] |
+//! | `series/residuals/position` | `log10(max(residuals.position_max_m, 1e−20))` [log10 m] |
+//! | `series/residuals/velocity` | the same of `residuals.velocity_max_m_per_s` [log10 m/s] |
+//! | `series/residuals/no_slip` | the same of `residuals.no_slip_max_m_per_s` [log10 m/s] |
 //! | `series/lockstep/round_trip_us` | lockstep round trip [µs] (max over the decimation window) |
 //!
-//! Non-finite values (e.g. an infinite friction-cone ratio) are not logged.
+//! Non-finite values (e.g. an infinite friction-cone ratio) are not logged. Residuals are
+//! logged as `log10` ([`log10_residual`]): Rerun 0.36's plots have no logarithmic axis, and on a
+//! linear one round-off (1e−16) is invisible beside the first spike; an exact zero is drawn at
+//! [`RESIDUAL_FLOOR_LOG10`].
 //!
-//! Events: `events` (`TextLog`, one row per event, level `WARN` for faults, `ERROR` for an
-//! abnormal end; rejected commands at most one row per reason and view frame, with the count
-//! of those left out). [`RunViewer::log_ground_truth`] does not log [`GroundTruth::events`]: plant
-//! events are also published on the event topic, and are logged once, by
-//! [`RunViewer::log_event`].
+//! Labels (series names, view titles, point labels, event texts) are plain text without
+//! combining characters, which the viewer drops (`θ̂` would show as `θ`): the estimate is
+//! "θ estimated", `θ̂ − θ_d` is "θ estimated − θ_d".
 //!
-//! The blueprint (sent with the recording) shows the scene and the events beside a grid of
-//! time-series views, one per `series/<group>`, on the `sim_time` timeline.
+//! Events: `events` (`TextLog`, one sentence per event with its time and units, see
+//! [`events`]; level `WARN` for faults, `ERROR` for an abnormal end; rejected commands at most
+//! one row per reason and view frame, with the count of those left out).
+//! [`RunViewer::log_ground_truth`] does not log [`GroundTruth::events`]: plant events are also
+//! published on the event topic, and are logged once, by [`RunViewer::log_event`].
+//!
+//! # Blueprint
+//!
+//! The scene beside a grid of time-series views, the events below them across the width, on
+//! the `sim_time` timeline. A time-series view (one per `series/<group>`, or per finger where a
+//! group's series would crowd one legend) is in the blueprint only while some series under its
+//! origin has data: the blueprint sent with the recording holds the views every ground truth
+//! fills; after each logged step (and at [`RunViewer::finish`]) it is sent again, activated, when
+//! the views with data changed (typically once, when the law's signals and the round trips
+//! arrive; a replay has no round trips, so no lockstep view). Each view only grows, so a run
+//! sends at most a few blueprints; the last one is the one the viewer shows.
 //!
 //! A 3-D plant's run ([`Space::Spatial`]) has a 3-D scene and series of its own, logged from
 //! [`SpatialGroundTruth`] by [`RunViewer::log_spatial_ground_truth`]: see [`spatial`]; events
 //! and round trips are as above.
 
+pub mod events;
 mod planar;
 pub mod spatial;
 
@@ -108,7 +124,9 @@ use std::time::{Duration, Instant};
 use handsim_schemas::{keys, Description, Event, FinishReason, GroundTruth, RejectReason, Space, SpatialGroundTruth};
 use handsim_wire::codec::decode;
 use handsim_wire::Stamp;
-use rerun::blueprint::{Blueprint, ContainerLike, Grid, Horizontal, TextLogView, TimePanel, TimeSeriesView, Vertical};
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, ContainerLike, Grid, Horizontal, TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
 use rerun::external::re_uri;
 use rerun::log::{ChunkBatcherConfig, LogMsg};
 use rerun::sink::{FileSink, FileSinkOptions, GrpcSink, GrpcSinkConnectionState, LogSink, SinkFlushError};
@@ -158,9 +176,21 @@ const FINGER_COLORS: [[u8; 3]; 6] = [
     [140, 86, 75],
     [188, 189, 34],
 ];
+/// The components of one vector (or the series of one group) in one panel: distinct hues.
+const COMPONENT_COLORS: [[u8; 3]; 5] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+];
 const OBJECT_COLOR: [u8; 3] = [90, 90, 90];
-const NORMAL_FORCE_COLOR: [u8; 3] = [214, 39, 40];
-const TANGENTIAL_FORCE_COLOR: [u8; 3] = [23, 190, 207];
+/// What an exact zero residual is drawn at, in log10 units (round-off is about −16).
+pub const RESIDUAL_FLOOR_LOG10: f64 = -20.0;
+/// Panels per row of the series grid: two while they fit, three for the larger sets.
+const GRID_COLUMNS_FEW: u32 = 2;
+const GRID_COLUMNS_MANY: u32 = 3;
+const GRID_FEW_PANELS: usize = 6;
 
 /// Where the recording goes. At least one sink is required.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -277,6 +307,8 @@ pub struct RunViewer {
     /// Per rejection reason: the view frame (`k / stride_steps`) of its last row, and the
     /// rejections of that reason not logged since.
     rejections: HashMap<std::mem::Discriminant<RejectReason>, (u64, u64)>,
+    /// The origins of the time-series views of the blueprint last sent.
+    shown_panels: Vec<String>,
 }
 
 impl RunViewer {
@@ -319,12 +351,14 @@ impl RunViewer {
                 reason: err.to_string(),
             }
         })?;
-        let (scene, blueprint) = scene_for(description);
+        let mut scene = scene_for(description);
+        let expected: Vec<Panel> = scene.panels().into_iter().filter(|p| p.every_step).collect();
+        let shown_panels = expected.iter().map(|p| p.origin.clone()).collect();
         let mut builder = RecordingStreamBuilder::new(application_id)
             .recording_name(options.recording_name.as_str())
             // The .rrd is a run output: the `RERUN=off` environment switch must not drop it.
             .enabled(true)
-            .with_blueprint(blueprint);
+            .with_blueprint(blueprint(scene.as_ref(), &expected));
         let live = match live_uri {
             Some(uri) => {
                 let (sink, link) = LiveSink::start(uri)?;
@@ -338,6 +372,7 @@ impl RunViewer {
             None => None,
         };
         let rec = builder.set_sinks(sink_list).map_err(ViewerError::Recording)?;
+        scene.start(&rec)?;
 
         Ok(Self {
             rec,
@@ -348,8 +383,8 @@ impl RunViewer {
             force_arrow_m_per_n: options.force_arrow_m_per_n,
             events: "events".into(),
             round_trip: Series::new(
-                "series/lockstep/round_trip_us",
-                "round trip (window max) [µs]",
+                LOCKSTEP_ORIGIN.to_string() + "/round_trip_us",
+                "plant to controller and back, largest in the window [µs]",
                 FINGER_COLORS[0],
                 1.5,
             ),
@@ -357,6 +392,7 @@ impl RunViewer {
             scene,
             ground_truth_suffix: keys::ground_truth_suffix(description.space),
             rejections: HashMap::new(),
+            shown_panels,
         })
     }
 
@@ -378,6 +414,7 @@ impl RunViewer {
             .unwrap_or_default();
         self.set_time(k.unwrap_or_default(), time_ns);
         self.scene.log(&self.rec, payload, self.force_arrow_m_per_n)?;
+        self.refresh_blueprint()?;
         Ok(true)
     }
 
@@ -411,7 +448,7 @@ impl RunViewer {
             EventTime::Ns(time_ns) => (time_ns / self.control_period_ns, time_ns),
             EventTime::Step(k) => (k, k.saturating_mul(self.control_period_ns)),
         };
-        let mut text = format!("{event:?}");
+        let mut text = events::sentence(event, time_ns as f64 / 1e9);
         if let Event::CommandRejected { reason, .. } = event {
             let frame = k / self.stride_steps;
             let reason = std::mem::discriminant(reason);
@@ -422,7 +459,7 @@ impl RunViewer {
                 }
                 Some((last_frame, left_out)) => {
                     if *left_out > 0 {
-                        text += &format!(" (and {left_out} more rejections of this reason before it)");
+                        text += &format!(" (and {left_out} more for this reason before it)");
                     }
                     (*last_frame, *left_out) = (frame, 0);
                 }
@@ -454,8 +491,10 @@ impl RunViewer {
     /// written). The live viewer gets whatever is left of `timeout`; if it is not flushed by
     /// then, a detached thread keeps trying (bounded by Rerun's 5 s connect timeout when it never
     /// connected) and [`FinishReport::live_flushed`] is `Some(false)`.
-    pub fn finish(self, timeout: Duration) -> Result<FinishReport, ViewerError> {
+    pub fn finish(mut self, timeout: Duration) -> Result<FinishReport, ViewerError> {
         let deadline = Instant::now() + timeout;
+        // The views with data are final now (e.g. a run shorter than one view frame).
+        self.refresh_blueprint()?;
         let Self { rec, rrd, live, .. } = self;
         // Dropping the last handle flushes the batcher and drops the sinks: the file writer
         // writes the footer, the live queue closes. Done on a thread so that a stuck disk cannot
@@ -481,6 +520,37 @@ impl RunViewer {
         }
     }
 
+    /// Sends the blueprint again, activated, when the time-series views with data are no longer
+    /// those of the blueprint last sent (see the module doc, Blueprint).
+    fn refresh_blueprint(&mut self) -> Result<(), ViewerError> {
+        let series: Vec<&Series> = self
+            .scene
+            .series()
+            .into_iter()
+            .chain([&self.round_trip])
+            .filter(|s| s.has_data())
+            .collect();
+        let candidates = self.scene.panels().into_iter().chain([lockstep_panel()]);
+        let with_data: Vec<Panel> = candidates
+            .filter(|panel| {
+                let origin = EntityPath::from(panel.origin.as_str());
+                series.iter().any(|s| s.path.starts_with(&origin))
+            })
+            .collect();
+        if with_data.iter().map(|p| &p.origin).eq(self.shown_panels.iter()) {
+            return Ok(());
+        }
+        let activation = BlueprintActivation {
+            make_active: true,
+            make_default: true,
+        };
+        blueprint(self.scene.as_ref(), &with_data)
+            .send(&self.rec, activation)
+            .map_err(|source| log_error(&EntityPath::from("blueprint"), source))?;
+        self.shown_panels = with_data.into_iter().map(|p| p.origin).collect();
+        Ok(())
+    }
+
     fn set_time(&self, k: u64, time_ns: u64) {
         self.rec
             .set_time_sequence(TIMELINE_STEP, i64::try_from(k).unwrap_or(i64::MAX));
@@ -488,18 +558,52 @@ impl RunViewer {
     }
 }
 
-/// A plant kind's scene: its entities and series, drawn from its ground-truth messages.
+/// A plant kind's scene: its entities and series, drawn from its ground-truth messages, and
+/// its views.
 trait Scene: Send {
     /// One ground truth as it crossed the bus ⇒ entities and series, at the time already set.
     fn log(&mut self, rec: &RecordingStream, payload: &[u8], force_arrow_m_per_n: f64) -> Result<(), ViewerError>;
+    /// What is logged once, before the first ground truth (static).
+    fn start(&mut self, rec: &RecordingStream) -> Result<(), ViewerError>;
+    /// The view of the scene (2-D or 3-D), for a new blueprint.
+    fn view(&self) -> ContainerLike;
+    /// Every time-series view the scene's series can fill, in layout order.
+    fn panels(&self) -> Vec<Panel>;
+    /// Every series the scene has made so far.
+    fn series(&self) -> Vec<&Series>;
 }
 
-/// The scene and the blueprint of the plant `description` describes: the one place the viewer
-/// picks a plant kind.
-fn scene_for(description: &Description) -> (Box<dyn Scene>, Blueprint) {
+/// One time-series view of the blueprint.
+struct Panel {
+    title: String,
+    /// The entity subtree it shows.
+    origin: String,
+    /// Filled by every ground truth (not by the law's signals): in the first blueprint.
+    every_step: bool,
+}
+
+impl Panel {
+    fn new(title: impl Into<String>, origin: impl Into<String>, every_step: bool) -> Self {
+        Self {
+            title: title.into(),
+            origin: origin.into(),
+            every_step,
+        }
+    }
+}
+
+const LOCKSTEP_ORIGIN: &str = "series/lockstep";
+
+fn lockstep_panel() -> Panel {
+    Panel::new("Lockstep round trip [µs]", LOCKSTEP_ORIGIN, false)
+}
+
+/// The scene of the plant `description` describes: the one place the viewer picks a plant
+/// kind.
+fn scene_for(description: &Description) -> Box<dyn Scene> {
     match description.space {
-        Space::Planar => (Box::new(planar::PlanarScene::new(description)), planar::blueprint()),
-        Space::Spatial => (Box::new(spatial::SpatialScene::new(description)), spatial::blueprint()),
+        Space::Planar => Box::new(planar::PlanarScene::new(description)),
+        Space::Spatial => Box::new(spatial::SpatialScene::new(description)),
     }
 }
 
@@ -538,6 +642,11 @@ impl Series {
             width_ui,
             styled: false,
         }
+    }
+
+    /// Whether a value was logged (its entity exists).
+    fn has_data(&self) -> bool {
+        self.styled
     }
 
     fn log(&mut self, rec: &RecordingStream, value: f64) -> Result<(), ViewerError> {
@@ -671,19 +780,39 @@ fn spawn_named(name: &'static str, f: impl FnOnce() + Send + 'static) -> Result<
         .map_err(|source| ViewerError::Thread { name, source })
 }
 
-/// The scene view and the events on the left, a two-column grid of time series (title,
-/// entity origin) on the right, on the `sim_time` timeline.
-fn layout(scene: ContainerLike, series: &[(&str, &str)]) -> Blueprint {
+/// The scene's view beside a grid of the time-series `panels`, the events below across the
+/// width (their sentences need it), on the `sim_time` timeline.
+fn blueprint(scene: &dyn Scene, panels: &[Panel]) -> Blueprint {
+    let columns = if panels.len() <= GRID_FEW_PANELS {
+        GRID_COLUMNS_FEW
+    } else {
+        GRID_COLUMNS_MANY
+    };
     let plots = Grid::new(
-        series
+        panels
             .iter()
-            .map(|&(name, origin)| ContainerLike::from(TimeSeriesView::new(name).with_origin(origin))),
+            .map(|p| ContainerLike::from(TimeSeriesView::new(p.title.as_str()).with_origin(p.origin.as_str()))),
     )
-    .with_grid_columns(2);
-    let left =
-        Vertical::new([scene, TextLogView::new("Events").with_origin("events").into()]).with_row_shares([3.0, 1.0]);
-    Blueprint::new(Horizontal::new([left.into(), plots.into()]).with_column_shares([2.0, 3.0]))
+    .with_grid_columns(columns);
+    let top = Horizontal::new([scene.view(), plots.into()]).with_column_shares([2.0, 3.0]);
+    let events = TextLogView::new("Events").with_origin("events");
+    Blueprint::new(Vertical::new([top.into(), events.into()]).with_row_shares([4.0, 1.0]))
         .with_time_panel(TimePanel::new().with_timeline(TIMELINE_SIM_TIME))
+}
+
+/// A residual as the log10 series shows it: `log10(|r|)`, an exact zero at
+/// [`RESIDUAL_FLOOR_LOG10`].
+/// (A NaN stays NaN, so it is not logged rather than drawn as zero.)
+pub fn log10_residual(residual: f64) -> f64 {
+    if residual.is_nan() {
+        return residual;
+    }
+    residual.abs().log10().max(RESIDUAL_FLOOR_LOG10)
+}
+
+/// Halfway to white: the colour of a desired or predicted value beside its measured one.
+fn lighten(color: [u8; 3]) -> [u8; 3] {
+    color.map(|c| c / 2 + 128)
 }
 
 enum EventTime {

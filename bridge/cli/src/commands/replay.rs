@@ -80,12 +80,19 @@ fn view(args: &Args, log: &Log) -> anyhow::Result<Exit> {
         .messages
         .iter()
         .filter_map(|m| Some((m.topic.strip_prefix(&prefix)?, m.data.as_slice())));
-    let drawn = handsim_view::feed::replay(&description, messages, &sinks, &options)?;
+    let replayed = handsim_view::feed::replay(&description, messages, &sinks, &options)?;
     let into = args
         .rrd
         .as_ref()
         .map_or_else(|| "the viewer".to_string(), |p| p.display().to_string());
-    println!("{}: {drawn} steps streamed into {into}", args.log.display());
+    println!(
+        "{}: {} simulation steps of {} streamed into {into} ({} drawn, at most {} per simulated second)",
+        args.log.display(),
+        replayed.steps,
+        log.header.scenario_name,
+        replayed.drawn,
+        args.view_rate_hz
+    );
     Ok(Exit::Success)
 }
 

@@ -1,18 +1,18 @@
 //! The planar scene: ground truths of a planar plant ⇒ the 2-D scene and the series listed in
 //! the [module doc of the viewer](super) (fingers, tips, object, contact points and force arrows
 //! coloured by tangential mode, link contacts, `θ̂`; forces, α, contact modes, slip velocities,
-//! friction-cone ratios, object angle, energies, residuals).
+//! friction-cone ratios, object angle, orientation error, energies, residuals) and its views.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use handsim_schemas::{ContactMode, ContactTruth, Description, GroundTruth, ObjectGeometry};
-use rerun::blueprint::{Blueprint, Spatial2DView};
+use handsim_schemas::{ContactMode, ContactTruth, Description, GroundTruth, ObjectGeometry, ObjectKind};
+use rerun::blueprint::{ContainerLike, Spatial2DView};
 use rerun::{Arrows2D, Clear, EntityPath, LineStrips2D, Points2D, Radius, RecordingStream};
 
 use super::{
-    layout, log, rgb, Scene, Series, ViewerError, CIRCLE_SEGMENTS, FACE_LENGTH_TIP_RADII, FINGER_COLORS,
-    HANDEDNESS_MIN_JOINT_RAD, HANDEDNESS_TOLERANCE_RAD, HEMISPHERE_SEGMENTS, JOINT_RADIUS_UI, LINE_RADIUS_UI,
-    OBJECT_COLOR,
+    lighten, log, log10_residual, rgb, Panel, Scene, Series, ViewerError, CIRCLE_SEGMENTS, COMPONENT_COLORS,
+    FACE_LENGTH_TIP_RADII, FINGER_COLORS, HANDEDNESS_MIN_JOINT_RAD, HANDEDNESS_TOLERANCE_RAD, HEMISPHERE_SEGMENTS,
+    JOINT_RADIUS_UI, LINE_RADIUS_UI, OBJECT_COLOR,
 };
 
 const THETA_HAT_COLOR: [u8; 3] = [30, 30, 30];
@@ -59,6 +59,8 @@ const LINK_SLIP: ModeColors = ModeColors {
 
 /// What the planar scene draws, and its series.
 pub(super) struct PlanarScene {
+    /// Whether the hand holds an object (its angle series then come with every step).
+    has_object: bool,
     fingers: Vec<FingerView>,
     object: ObjectOutline,
     theta_hat_line: EntityPath,
@@ -84,17 +86,28 @@ impl PlanarScene {
                 view
             })
             .collect();
-        let [c0, c1, c2, c3, c4, ..] = FINGER_COLORS;
+        let [c0, c1, c2, c3, c4] = COMPONENT_COLORS;
         Self {
+            has_object: description.object != ObjectKind::None,
             fingers,
             object: ObjectOutline::new(
                 &description.object_geometry,
                 FACE_LENGTH_TIP_RADII / 2.0 * largest_tip_radius_m,
             ),
             theta_hat_line: "scene/theta_hat".into(),
-            theta: Series::new("series/object/theta_cw", "θ (clockwise) [rad]", c0, 2.0),
-            theta_hat: Series::new("series/object/theta_hat_cw", "θ̂ (clockwise) [rad]", c1, 2.0),
-            delta_theta_bar: Series::new("series/object/delta_theta_bar_cw", "Δθ̄ = θ̂ − θ_d [rad]", c2, 1.0),
+            theta: Series::new("series/object/theta_cw", "θ true (plant), clockwise [rad]", c0, 2.0),
+            theta_hat: Series::new(
+                "series/object/theta_hat_cw",
+                "θ estimated from the tips, clockwise [rad]",
+                c1,
+                2.0,
+            ),
+            delta_theta_bar: Series::new(
+                "series/orientation_error/delta_theta_bar_cw",
+                "θ estimated − θ_d, clockwise [rad]",
+                c2,
+                2.0,
+            ),
             energy: [
                 Series::new("series/energy/kinetic", "kinetic [J]", c0, 1.5),
                 Series::new("series/energy/gravity", "gravity [J]", c1, 1.5),
@@ -103,9 +116,24 @@ impl PlanarScene {
                 Series::new("series/energy/contact_friction", "contact friction work [J]", c4, 1.5),
             ],
             residuals: [
-                Series::new("series/residuals/position", "max |position constraint| [m]", c0, 1.5),
-                Series::new("series/residuals/velocity", "max |constraint velocity| [m/s]", c1, 1.5),
-                Series::new("series/residuals/no_slip", "max |slip velocity| [m/s]", c2, 1.5),
+                Series::new(
+                    "series/residuals/position",
+                    "log10 max |position constraint| [log10 m]",
+                    c0,
+                    1.5,
+                ),
+                Series::new(
+                    "series/residuals/velocity",
+                    "log10 max |constraint velocity| [log10 m/s]",
+                    c1,
+                    1.5,
+                ),
+                Series::new(
+                    "series/residuals/no_slip",
+                    "log10 max |slip velocity of sticking contacts| [log10 m/s]",
+                    c2,
+                    1.5,
+                ),
             ],
         }
     }
@@ -144,7 +172,7 @@ impl PlanarScene {
         let r = &gt.residuals;
         let residuals = [r.position_max_m, r.velocity_max_m_per_s, r.no_slip_max_m_per_s];
         for (series, value) in self.residuals.iter_mut().zip(residuals) {
-            series.log(rec, value)?;
+            series.log(rec, log10_residual(value))?;
         }
         Ok(())
     }
@@ -216,6 +244,78 @@ impl Scene for PlanarScene {
         let gt = super::decode_truth::<GroundTruth>(payload)?;
         self.log_truth(rec, &gt, force_arrow_m_per_n)
     }
+
+    /// Nothing: a 2-D view has no up axis to declare (`y` is negated instead, see the module
+    /// doc of the viewer).
+    fn start(&mut self, _rec: &RecordingStream) -> Result<(), ViewerError> {
+        Ok(())
+    }
+
+    fn view(&self) -> ContainerLike {
+        Spatial2DView::new("Scene (y up, metres)").with_origin("scene").into()
+    }
+
+    fn panels(&self) -> Vec<Panel> {
+        let contacts = !self.fingers.is_empty() && self.has_object;
+        vec![
+            Panel::new("Normal force f: measured and desired f_d [N]", "series/force", contacts),
+            Panel::new(
+                "Tangential force λ: measured and desired λ_d [N]",
+                "series/tangential",
+                contacts,
+            ),
+            Panel::new("Contact angle α (paper 000) [rad]", "series/alpha", contacts),
+            Panel::new(
+                "Object angle θ, clockwise: true and estimated from the tips [rad]",
+                "series/object",
+                self.has_object,
+            ),
+            Panel::new(
+                "Orientation error: θ estimated − θ_d, clockwise [rad]",
+                "series/orientation_error",
+                false,
+            ),
+            Panel::new("Energy [J]", "series/energy", true),
+            Panel::new(
+                "Constraint residuals, log10 (exact 0 drawn at −20) [log10 m, log10 m/s]",
+                "series/residuals",
+                true,
+            ),
+            Panel::new(
+                "Friction-cone ratio |λ|/(μs·f) [dimensionless]",
+                "series/friction_cone",
+                contacts,
+            ),
+            Panel::new("Contact mode [0 off, 1 stick, 2 slip]", "series/contact_mode", contacts),
+            Panel::new("Slip velocity [m/s]", "series/slip_velocity", contacts),
+        ]
+    }
+
+    fn series(&self) -> Vec<&Series> {
+        let fingers = self.fingers.iter().flat_map(|f| {
+            [
+                &f.f,
+                &f.f_d,
+                &f.lambda,
+                &f.lambda_d,
+                &f.alpha,
+                &f.friction_cone,
+                &f.mode,
+                &f.slip_velocity,
+            ]
+            .into_iter()
+            .chain(
+                f.link_contacts
+                    .iter()
+                    .flat_map(|l| [&l.mode, &l.slip_velocity, &l.friction_cone]),
+            )
+        });
+        fingers
+            .chain([&self.theta, &self.theta_hat, &self.delta_theta_bar])
+            .chain(&self.energy)
+            .chain(&self.residuals)
+            .collect()
+    }
 }
 
 /// One finger's entity paths, series and learnt handedness.
@@ -265,41 +365,51 @@ impl FingerView {
             normal_force: format!("scene/contacts/{name}/normal_force").into(),
             tangential_force: format!("scene/contacts/{name}/tangential_force").into(),
             contact_point: format!("scene/contacts/{name}/mode").into(),
-            f: Series::new(format!("series/force/{name}/f"), format!("f {name} [N]"), color, 2.0),
+            f: Series::new(
+                format!("series/force/{name}/f"),
+                format!("f, {name} tip [N]"),
+                color,
+                2.0,
+            ),
             f_d: Series::new(
                 format!("series/force/{name}/f_d"),
-                format!("f_d {name} [N]"),
+                format!("f_d desired, {name} tip [N]"),
                 desired,
-                1.0,
+                1.5,
             ),
             lambda: Series::new(
                 format!("series/tangential/{name}/lambda"),
-                format!("λ {name} [N]"),
+                format!("λ, {name} tip [N]"),
                 color,
                 2.0,
             ),
             lambda_d: Series::new(
                 format!("series/tangential/{name}/lambda_d"),
-                format!("λ_d {name} [N]"),
+                format!("λ_d desired, {name} tip [N]"),
                 desired,
-                1.0,
+                1.5,
             ),
-            alpha: Series::new(format!("series/alpha/{name}"), format!("α {name} [rad]"), color, 2.0),
+            alpha: Series::new(
+                format!("series/alpha/{name}"),
+                format!("α, {name} tip [rad]"),
+                color,
+                2.0,
+            ),
             friction_cone: Series::new(
                 format!("series/friction_cone/{name}"),
-                format!("|λ|/(μs·f) {name}"),
+                format!("|λ|/(μs·f), {name} tip [dimensionless]"),
                 color,
                 2.0,
             ),
             mode: Series::new(
                 format!("series/contact_mode/{name}"),
-                format!("mode {name} (0 off, 1 stick, 2 slip)"),
+                format!("mode, {name} tip [0 off, 1 stick, 2 slip]"),
                 color,
                 2.0,
             ),
             slip_velocity: Series::new(
                 format!("series/slip_velocity/{name}"),
-                format!("slip velocity {name} [m/s]"),
+                format!("slip velocity, {name} tip [m/s]"),
                 color,
                 2.0,
             ),
@@ -329,7 +439,7 @@ impl FingerView {
         let point = Points2D::new([view(contact.contact_point_in_world_m)])
             .with_radii([Radius::new_ui_points(TIP_CONTACT_RADIUS_UI)])
             .with_colors([rgb(colors.point)])
-            .with_labels([mode_name(contact_mode(contact))]);
+            .with_labels([format!("{} tip: {}", self.name, mode_name(contact_mode(contact)))]);
         log(rec, &self.contact_point, &point)?;
         self.f.log(rec, contact.normal_force_n)?;
         self.lambda.log(rec, contact.tangential_force_n)?;
@@ -362,7 +472,7 @@ impl FingerView {
             None if mode == ContactMode::Off => return Ok(()),
             None => {
                 self.link_contacts
-                    .push(LinkContactView::new(&self.name, link, lighten(self.color)));
+                    .push(LinkContactView::new(&self.name, link, link_color(self.color, link)));
                 self.link_contacts.len() - 1
             }
         };
@@ -383,7 +493,7 @@ impl FingerView {
         let point = Points2D::new([view(contact.contact_point_in_world_m)])
             .with_radii([Radius::new_ui_points(LINK_CONTACT_RADIUS_UI)])
             .with_colors([rgb(colors.point)])
-            .with_labels([link_view.label.as_str()]);
+            .with_labels([format!("{}: {}", link_view.label, mode_name(mode))]);
         log(rec, &link_view.point, &point)?;
         let (normal, tangential) = force_arrows(contact, handedness, force_arrow_m_per_n, colors);
         log(rec, &link_view.normal_force, &normal)?;
@@ -421,21 +531,21 @@ impl LinkContactView {
             point: point.into(),
             mode: Series::new(
                 format!("series/contact_mode/{finger}/link_{link}"),
-                format!("mode {label}"),
+                format!("mode, {label} [0 off, 1 stick, 2 slip]"),
                 color,
-                1.0,
+                1.5,
             ),
             slip_velocity: Series::new(
                 format!("series/slip_velocity/{finger}/link_{link}"),
-                format!("slip velocity {label} [m/s]"),
+                format!("slip velocity, {label} [m/s]"),
                 color,
-                1.0,
+                1.5,
             ),
             friction_cone: Series::new(
                 format!("series/friction_cone/{finger}/link_{link}"),
-                format!("|λ|/(μs·f) {label}"),
+                format!("|λ|/(μs·f), {label} [dimensionless]"),
                 color,
-                1.0,
+                1.5,
             ),
             label,
             drawn: false,
@@ -551,23 +661,11 @@ fn infer_handedness(chain: &[[f64; 2]], q: &[f64]) -> Option<f64> {
 fn wrap_angle(a: f64) -> f64 {
     (a + PI).rem_euclid(2.0 * PI) - PI
 }
-/// The planar blueprint: the 2-D scene beside the series.
-pub(super) fn blueprint() -> Blueprint {
-    layout(
-        Spatial2DView::new("Scene (y up)").with_origin("scene").into(),
-        &[
-            ("Normal force f vs f_d [N]", "series/force"),
-            ("Tangential force λ vs λ_d [N]", "series/tangential"),
-            ("α [rad]", "series/alpha"),
-            ("Object angle θ, θ̂, Δθ̄ (clockwise) [rad]", "series/object"),
-            ("Energy [J]", "series/energy"),
-            ("Constraint residuals", "series/residuals"),
-            ("Friction-cone ratio |λ|/(μs·f)", "series/friction_cone"),
-            ("Contact mode (0 off, 1 stick, 2 slip)", "series/contact_mode"),
-            ("Slip velocity [m/s]", "series/slip_velocity"),
-            ("Lockstep round trip [µs]", "series/lockstep"),
-        ],
-    )
+/// The series colour of link `j`'s contact: the finger's hue, lighter for each link, so that
+/// the links of one finger (and its tip) stay apart in one panel.
+fn link_color(finger_color: [u8; 3], link: u32) -> [u8; 3] {
+    let toward_white = 0.3 + 0.15 * f64::from(link % 4);
+    finger_color.map(|c| (f64::from(c) + (255.0 - f64::from(c)) * toward_white).round() as u8)
 }
 
 fn signal(gt: &GroundTruth, name: &str) -> Option<f64> {
@@ -583,11 +681,6 @@ fn strips<S: IntoIterator<Item = [f32; 2]>>(strips: impl IntoIterator<Item = S>,
 /// World metres ⇒ the 2-D view's coordinates (`y` down on screen, so negated).
 fn view(p: [f64; 2]) -> [f32; 2] {
     [p[0] as f32, -p[1] as f32]
-}
-
-/// Halfway to white: the colour of a desired value beside its measured one.
-fn lighten(color: [u8; 3]) -> [u8; 3] {
-    color.map(|c| c / 2 + 128)
 }
 
 fn add(a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
