@@ -33,10 +33,10 @@ fn what_happened(event: &Event) -> String {
             link_clearance_m,
             ..
         } => format!(
-            "a link of the {finger} finger is {:.1} mm inside the object (only tips touch in this model)",
+            "a {finger} link is {:.1} mm inside the object (only tips touch in this model)",
             -link_clearance_m * 1e3
         ),
-        Event::LinkClear { finger, .. } => format!("every link of the {finger} finger is outside the object again"),
+        Event::LinkClear { finger, .. } => format!("every {finger} link is outside the object again"),
         Event::SlipStarted {
             finger,
             link,
@@ -54,11 +54,11 @@ fn what_happened(event: &Event) -> String {
             along_link_m,
             ..
         } => format!(
-            "{finger} finger, link {link} touches the object at {:.1} mm along the link",
+            "{finger} link {link} touches the object at {:.1} mm along the link",
             along_link_m * 1e3
         ),
         Event::LinkContactEnded { finger, link, .. } => {
-            format!("{finger} finger, link {link} no longer touches the object")
+            format!("{finger} link {link} no longer touches the object")
         }
         Event::ControllerJoined {
             controller_id,
@@ -109,11 +109,11 @@ fn what_happened(event: &Event) -> String {
     }
 }
 
-/// `left tip` or `left finger, link 2`.
+/// `left tip` or `left link 2` (as the scene labels them).
 fn contact_name(finger: &str, link: Option<u32>) -> String {
     match link {
         None => format!("{finger} tip"),
-        Some(link) => format!("{finger} finger, link {link}"),
+        Some(link) => format!("{finger} link {link}"),
     }
 }
 
@@ -143,7 +143,7 @@ mod tests {
         };
         assert_eq!(
             sentence(&link, 0.129),
-            "t = 0.1290 s: left finger, link 2 touches the object at 31.0 mm along the link"
+            "t = 0.1290 s: left link 2 touches the object at 31.0 mm along the link"
         );
         let inside = Event::LinkInsideObject {
             finger: "right".into(),
@@ -152,7 +152,7 @@ mod tests {
         };
         assert_eq!(
             what_happened(&inside),
-            "a link of the right finger is 1.2 mm inside the object (only tips touch in this model)"
+            "a right link is 1.2 mm inside the object (only tips touch in this model)"
         );
         let rejected = Event::CommandRejected {
             controller_id: Some("law".into()),
