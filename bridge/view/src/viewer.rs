@@ -104,8 +104,9 @@
 //! origin has data: the blueprint sent with the recording holds the views every ground truth
 //! fills; after each logged step (and at [`RunViewer::finish`]) it is sent again, activated, when
 //! the views with data changed (typically once, when the law's signals and the round trips
-//! arrive; a replay has no round trips, so no lockstep view). Each view only grows, so a run
-//! sends at most a few blueprints; the last one is the one the viewer shows.
+//! arrive; a replay has no round trips, so no lockstep view). A series never loses its data, so
+//! after the first logged step views are only added: a run sends at most two blueprints more
+//! than it has views that come late; the last one sent is the one the viewer shows.
 //!
 //! A 3-D plant's run ([`Space::Spatial`]) has a 3-D scene and series of its own, logged from
 //! [`SpatialGroundTruth`] by [`RunViewer::log_spatial_ground_truth`]: see [`spatial`]; events
