@@ -123,7 +123,7 @@ fn spec(variant: Variant) -> ModelSpec {
             stiffness_n_per_m2: 1e6,
             friction: FrictionSpec::Coulomb,
             friction_coefficient: 0.5,
-            kinetic_friction_coefficient: None,
+            ..CollisionSpec::default()
         }
     } else {
         CollisionSpec::none()
