@@ -402,51 +402,138 @@ pub fn body_segment_in_world(kin: &FingerKinematics, body: usize) -> (Vector2<f6
     }
 }
 
-/// Two fingers' kinematics and their bodies' radii (one per link, then the tip's) ⇒ the pair
-/// of bodies with the smallest gap (axis distance minus both radii; the first pair in order on
-/// ties). Pairs whose bounding circles are farther apart than the best gap so far are skipped.
-///
-/// # Panics
-/// If a radii slice does not have one entry per link and one for the tip.
-pub fn finger_finger(
-    kin_a: &FingerKinematics,
-    body_radii_a_m: &[f64],
-    kin_b: &FingerKinematics,
-    body_radii_b_m: &[f64],
-) -> BodyPair {
-    for (radii, kin) in [(body_radii_a_m, kin_a), (body_radii_b_m, kin_b)] {
+/// One body of a finger at one pose, for the nearest-pair search: its axis, its radius and a
+/// bounding circle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Body {
+    /// Axis `[a, b]` (`a = b` for the tip's sphere).
+    pub a_in_world: Vector2<f64>,
+    pub b_in_world: Vector2<f64>,
+    pub radius_m: f64,
+    /// Middle of the axis: the bounding circle's centre.
+    pub center_in_world: Vector2<f64>,
+    /// Half the axis length plus the radius: every point of the body is within it of the centre.
+    pub reach_m: f64,
+}
+
+/// A finger's bodies at one pose (links' capsules, then the tip's sphere; see [`BodyPair`]), with
+/// their bounding circles: filled once per evaluation, used against every other finger.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FingerBodies {
+    bodies: Vec<Body>,
+    /// At least the largest `|coordinate|` of a body's axis: the scale of the rounding in its
+    /// distances.
+    scale_m: f64,
+}
+
+impl FingerBodies {
+    /// Finger kinematics and its bodies' radii (one per link, then the tip's) ⇒ the bodies
+    /// (allocates only when the number of bodies changes).
+    ///
+    /// # Panics
+    /// If `body_radii_m` does not have one entry per link and one for the tip.
+    pub fn update(&mut self, kin: &FingerKinematics, body_radii_m: &[f64]) {
         assert_eq!(
-            radii.len(),
+            body_radii_m.len(),
             kin.joint_in_world.len() + 1,
             "one radius per link and the tip's"
         );
+        let zero = Vector2::zeros();
+        let empty = Body {
+            a_in_world: zero,
+            b_in_world: zero,
+            radius_m: 0.0,
+            center_in_world: zero,
+            reach_m: 0.0,
+        };
+        self.bodies.resize(body_radii_m.len(), empty);
+        // The chain starts at the base and no body is longer than twice its reach.
+        let base = kin.joint_in_world.first().copied().unwrap_or(kin.tip_center_in_world);
+        let mut scale_m = base.x.abs() + base.y.abs();
+        for (j, (body, &radius_m)) in self.bodies.iter_mut().zip(body_radii_m).enumerate() {
+            let (a, b) = body_segment_in_world(kin, j);
+            *body = Body {
+                a_in_world: a,
+                b_in_world: b,
+                radius_m,
+                center_in_world: 0.5 * (a + b),
+                reach_m: 0.5 * (b - a).norm() + radius_m,
+            };
+            scale_m += 2.0 * body.reach_m;
+        }
+        self.scale_m = scale_m;
     }
-    let mut best: Option<BodyPair> = None;
-    for (i, &radius_a_m) in body_radii_a_m.iter().enumerate() {
-        let (a1, b1) = body_segment_in_world(kin_a, i);
-        for (j, &radius_b_m) in body_radii_b_m.iter().enumerate() {
-            let (a2, b2) = body_segment_in_world(kin_b, j);
-            if let Some(b) = best {
-                // A lower bound of the gap from the segments' bounding circles.
-                let centres_m = (0.5 * (a1 + b1) - 0.5 * (a2 + b2)).norm();
-                let bound_m = centres_m - 0.5 * ((b1 - a1).norm() + (b2 - a2).norm()) - radius_a_m - radius_b_m;
-                if bound_m >= b.gap_m {
-                    continue;
-                }
+
+    /// The bodies of `kin` (allocates; for tests and one-off queries).
+    pub fn at(kin: &FingerKinematics, body_radii_m: &[f64]) -> Self {
+        let mut bodies = Self::default();
+        bodies.update(kin, body_radii_m);
+        bodies
+    }
+
+    pub fn bodies(&self) -> &[Body] {
+        &self.bodies
+    }
+
+    /// The tip's body index (the last).
+    pub fn tip(&self) -> usize {
+        self.bodies.len().saturating_sub(1)
+    }
+}
+
+/// Margin of the broad phase's lower bound, relative to the coordinates' scale: far above the
+/// rounding of a distance between points of that size (≈ 1e-15 relative), far below any gap
+/// that matters.
+const BROAD_PHASE_MARGIN: f64 = 1e-12;
+
+/// Two fingers' bodies ⇒ the pair of bodies with the smallest gap (axis distance minus both
+/// radii; the first pair in order, body of `a` then body of `b`, on ties): the same pair, bit
+/// for bit, as computing every pair's [`segment_segment`] in order.
+///
+/// Broad phase: the pair `seed` (the nearest at the previous evaluation, say) is computed first;
+/// every other pair whose bounding circles are farther apart than the best gap so far, by more
+/// than the rounding margin, cannot have a gap as small and is skipped with one squared
+/// distance. An out-of-range `seed` is replaced by the two tips.
+///
+/// # Panics
+/// If a finger has no bodies.
+pub fn finger_finger(a: &FingerBodies, b: &FingerBodies, seed: (usize, usize)) -> BodyPair {
+    let (bodies_a, bodies_b) = (a.bodies(), b.bodies());
+    assert!(!bodies_a.is_empty() && !bodies_b.is_empty(), "a finger has bodies");
+    let exact = |i: usize, j: usize| {
+        let (p, q) = (&bodies_a[i], &bodies_b[j]);
+        let segments = segment_segment(p.a_in_world, p.b_in_world, q.a_in_world, q.b_in_world);
+        BodyPair {
+            body_a: i,
+            body_b: j,
+            gap_m: segments.distance_m - p.radius_m - q.radius_m,
+            segments,
+        }
+    };
+    let seed = if seed.0 < bodies_a.len() && seed.1 < bodies_b.len() {
+        seed
+    } else {
+        (a.tip(), b.tip())
+    };
+    let mut best = exact(seed.0, seed.1);
+    let margin_m = BROAD_PHASE_MARGIN * (a.scale_m + b.scale_m);
+    for (i, p) in bodies_a.iter().enumerate() {
+        for (j, q) in bodies_b.iter().enumerate() {
+            if (i, j) == seed {
+                continue;
             }
-            let segments = segment_segment(a1, b1, a2, b2);
-            let gap_m = segments.distance_m - radius_a_m - radius_b_m;
-            if best.is_none_or(|b| gap_m < b.gap_m) {
-                best = Some(BodyPair {
-                    body_a: i,
-                    body_b: j,
-                    gap_m,
-                    segments,
-                });
+            // gap ≥ |c_a − c_b| − reach_a − reach_b: skip unless that bound can reach the best.
+            let reach_m = best.gap_m + p.reach_m + q.reach_m + margin_m;
+            if reach_m < 0.0 || (p.center_in_world - q.center_in_world).norm_squared() > reach_m * reach_m {
+                continue;
+            }
+            let candidate = exact(i, j);
+            if candidate.gap_m < best.gap_m || (candidate.gap_m == best.gap_m && (i, j) < (best.body_a, best.body_b)) {
+                best = candidate;
             }
         }
     }
-    best.expect("a finger has bodies")
+    best
 }
 
 /// `u, v` ⇒ `u × v = u_x·v_y − u_y·v_x`.

@@ -12,7 +12,7 @@
 
 use nalgebra::{DMatrix, DVector, Dyn, LU};
 
-use crate::collision::ObjectOutline;
+use crate::collision::{FingerBodies, ObjectOutline};
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::finger_contact;
 use crate::friction::{self, ContactMode};
@@ -82,6 +82,8 @@ pub struct Workspace {
     pub friction_power_w: Vec<f64>,
     /// One per pair of fingers with finger–finger collisions on (else empty).
     pub finger_touches: Vec<finger_contact::FingerTouch>,
+    /// Every finger's bodies at the current position (finger–finger collisions' broad phase).
+    finger_bodies: Vec<FingerBodies>,
     coriolis: DVector<f64>,
     gravity: DVector<f64>,
 }
@@ -119,6 +121,7 @@ impl Workspace {
             slip_force_n: vec![0.0; model.all_contacts().len()],
             friction_power_w: vec![0.0; model.all_contacts().len()],
             finger_touches: Vec::new(),
+            finger_bodies: Vec::new(),
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -163,7 +166,7 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
     }
     ws.object = object_state(model, position, velocity);
     update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
-    finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_touches);
+    finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
 }
 
 /// Finger and object positions in `ws` ⇒ every contact's geometry, link contacts to

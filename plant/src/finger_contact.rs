@@ -26,7 +26,7 @@
 
 use nalgebra::Vector2;
 
-use crate::collision::{self, BodyPair};
+use crate::collision::{self, BodyPair, FingerBodies};
 use crate::kinematics::{perp, FingerKinematics};
 use crate::model::{FingerFinger, Model};
 
@@ -47,17 +47,34 @@ impl FingerTouch {
     }
 }
 
-/// Finger kinematics (positions) ⇒ one touch per pair of fingers `a < b`, in order, into `out`.
-pub fn update_touches(model: &Model, fingers: &[FingerKinematics], out: &mut Vec<FingerTouch>) {
-    out.clear();
+/// Finger kinematics (positions) ⇒ every finger's bodies into `bodies` and one touch per pair of
+/// fingers `a < b`, in order, into `out` (no allocation once sized). The broad phase of
+/// [`collision::finger_finger`] starts from the pair each touch in `out` had (the previous
+/// evaluation's nearest), which changes nothing in the result, only how fast it is found.
+pub fn update_touches(
+    model: &Model,
+    fingers: &[FingerKinematics],
+    bodies: &mut Vec<FingerBodies>,
+    out: &mut Vec<FingerTouch>,
+) {
     let Some(ff) = model.finger_finger() else {
+        out.clear();
         return;
     };
+    bodies.resize_with(fingers.len(), FingerBodies::default);
+    for ((b, kin), radii) in bodies.iter_mut().zip(fingers).zip(&ff.body_radii_m) {
+        b.update(kin, radii);
+    }
+    let mut k = 0;
     for a in 0..fingers.len() {
         for b in a + 1..fingers.len() {
-            let pair = collision::finger_finger(&fingers[a], &ff.body_radii_m[a], &fingers[b], &ff.body_radii_m[b]);
+            let seed = out
+                .get(k)
+                .filter(|t| (t.finger_a, t.finger_b) == (a, b))
+                .map_or((usize::MAX, usize::MAX), |t| (t.pair.body_a, t.pair.body_b));
+            let pair = collision::finger_finger(&bodies[a], &bodies[b], seed);
             let deformation_m = -pair.gap_m;
-            out.push(FingerTouch {
+            let touch = FingerTouch {
                 finger_a: a,
                 finger_b: b,
                 pair,
@@ -66,9 +83,15 @@ pub fn update_touches(model: &Model, fingers: &[FingerKinematics], out: &mut Vec
                 } else {
                     0.0
                 },
-            });
+            };
+            match out.get_mut(k) {
+                Some(slot) => *slot = touch,
+                None => out.push(touch),
+            }
+            k += 1;
         }
     }
+    out.truncate(k);
 }
 
 /// Touches ⇒ their generalised forces added to `force` (over `ν`).

@@ -27,8 +27,9 @@
 //! at one point would double the force and make the grasp singular.
 //!
 //! Most links are far from the object most of the time: [`Precision::Dynamics`] settles those
-//! with squared distances (no square root), marks them apart and skips their rows, since an
-//! apart contact adds no force; [`Precision::Report`] computes every gap exactly.
+//! with squared distances (no square root; the farthest without a division either, from the
+//! link's bounding circle), marks them apart and skips their rows, since an apart contact adds
+//! no force; [`Precision::Report`] computes every gap exactly.
 
 use nalgebra::Vector2;
 
@@ -39,6 +40,10 @@ use crate::model::{Finger, Object};
 
 /// Displacement along `ν̇` of the tangential bias's central difference.
 const BIAS_DISPLACEMENT: f64 = 1e-6;
+
+/// Margin of the division-free apart test, relative to the lengths and coordinates involved:
+/// far above their rounding (≈ 1e-16 relative), far below any clearance that matters.
+const PREFILTER_MARGIN: f64 = 1e-12;
 
 /// How much of an apart link contact to compute.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -75,10 +80,21 @@ pub fn evaluate_geometry(
         },
     ) = (precision, *outline)
     {
-        // Squared distance of the centre from the axis.
         let (ab, ac) = (b - a, center_in_world - a);
-        let t = (ac.dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
-        let reach_m = radius_m + disc_m;
+        let (reach_m, length_squared) = (radius_m + disc_m, ab.norm_squared());
+        // First without a division: every point of the axis is within `|ab|₁/2 ≥ |ab|/2` of its
+        // middle, so a centre farther than that plus the reach (and a margin far above the
+        // rounding) is also farther than the reach from the axis, as the exact test below
+        // finds for any axis of nonzero length.
+        let bound_m = reach_m + 0.5 * (ab.x.abs() + ab.y.abs());
+        let margin_m = PREFILTER_MARGIN * (bound_m + center_in_world.amax() + a.amax());
+        let (bound_m, to_middle) = (bound_m + margin_m, ac - 0.5 * ab);
+        if length_squared > 0.0 && to_middle.norm_squared() > bound_m * bound_m {
+            out.deformation_m = f64::NEG_INFINITY;
+            return;
+        }
+        // Squared distance of the centre from the axis.
+        let t = (ac.dot(&ab) / length_squared).clamp(0.0, 1.0);
         if (ac - t * ab).norm_squared() > reach_m * reach_m {
             out.deformation_m = f64::NEG_INFINITY;
             return;

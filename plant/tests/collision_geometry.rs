@@ -11,7 +11,8 @@ use std::cell::Cell;
 use std::f64::consts::PI;
 
 use handsim_plant::collision::{
-    finger_finger, finger_object, segment_disc, segment_face, segment_segment, segment_strip, ObjectOutline, Proximity,
+    finger_finger, finger_object, segment_disc, segment_face, segment_segment, segment_strip, BodyPair, FingerBodies,
+    ObjectOutline, Proximity,
 };
 use handsim_plant::contact::ObjectState;
 use handsim_plant::kinematics::FingerKinematics;
@@ -545,7 +546,11 @@ fn finger_finger_picks_the_closest_body_pair() {
         let (bodies_a, bodies_b) = (with_tip(&kin_a, &axes_a), with_tip(&kin_b, &axes_b));
         let radii_a: Vec<f64> = bodies_a.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
         let radii_b: Vec<f64> = bodies_b.iter().map(|_| rng.uniform(0.0, 0.015)).collect();
-        let pair = finger_finger(&kin_a, &radii_a, &kin_b, &radii_b);
+        let pair = finger_finger(
+            &FingerBodies::at(&kin_a, &radii_a),
+            &FingerBodies::at(&kin_b, &radii_b),
+            (0, 0),
+        );
         let mut smallest = f64::INFINITY;
         let mut gap_of_reported = f64::NAN;
         for (i, (&(a1, b1), ra)) in bodies_a.iter().zip(&radii_a).enumerate() {
@@ -570,6 +575,96 @@ fn finger_finger_picks_the_closest_body_pair() {
         let on_first = pair.segments.point_on_first_in_world;
         let along = if a1 == b1 { V::zeros() } else { (b1 - a1).normalize() };
         assert!((a1 + pair.segments.along_first_m * along - on_first).norm() <= 1e-12);
+    }
+}
+
+/// Every pair's [`segment_segment`] in order, the first smallest gap kept: what
+/// [`finger_finger`]'s broad phase must reproduce bit for bit.
+fn brute_force_pair(a: &FingerBodies, b: &FingerBodies) -> BodyPair {
+    let mut best: Option<BodyPair> = None;
+    for (i, p) in a.bodies().iter().enumerate() {
+        for (j, q) in b.bodies().iter().enumerate() {
+            let segments = segment_segment(p.a_in_world, p.b_in_world, q.a_in_world, q.b_in_world);
+            let gap_m = segments.distance_m - p.radius_m - q.radius_m;
+            if best.is_none_or(|best| gap_m < best.gap_m) {
+                best = Some(BodyPair {
+                    body_a: i,
+                    body_b: j,
+                    gap_m,
+                    segments,
+                });
+            }
+        }
+    }
+    best.expect("bodies")
+}
+
+#[test]
+fn finger_finger_broad_phase_matches_brute_force_bit_for_bit() {
+    let mut rng = Rng::new(0xb20a_d9a5_e001);
+    let (mut pruned_somewhere, mut overlapping) = (false, 0);
+    for case in 0..3000 {
+        let (kin_a, _) = random_finger(&mut rng);
+        let (mut kin_b, _) = random_finger(&mut rng);
+        // From interpenetrating to well apart (where the bounding circles prune most pairs).
+        let reach_m = 0.4 * rng.unit();
+        let shift = rng.point(reach_m);
+        for p in kin_b.joint_in_world.iter_mut().chain([&mut kin_b.tip_center_in_world]) {
+            *p += shift;
+        }
+        let radius = |rng: &mut Rng| if rng.unit() < 0.2 { 0.0 } else { rng.uniform(0.0, 0.02) };
+        let radii_a: Vec<f64> = (0..=kin_a.dof()).map(|_| radius(&mut rng)).collect();
+        let radii_b: Vec<f64> = (0..=kin_b.dof()).map(|_| radius(&mut rng)).collect();
+        let (a, b) = (FingerBodies::at(&kin_a, &radii_a), FingerBodies::at(&kin_b, &radii_b));
+        let expected = brute_force_pair(&a, &b);
+        overlapping += usize::from(expected.gap_m < 0.0);
+        // Every seed, in range or not, gives the same pair: the seed only orders the search.
+        let (na, nb) = (a.bodies().len(), b.bodies().len());
+        for seed in [(0, 0), (na - 1, nb - 1), (na, 0), (usize::MAX, usize::MAX)]
+            .into_iter()
+            .chain((0..3).map(|_| ((rng.unit() * na as f64) as usize, (rng.unit() * nb as f64) as usize)))
+        {
+            let pair = finger_finger(&a, &b, seed);
+            assert_eq!(pair, expected, "case {case}, seed {seed:?}");
+            assert_eq!(pair.gap_m.to_bits(), expected.gap_m.to_bits(), "case {case}");
+        }
+        // The broad phase did skip something here (a pair's bound beyond the best gap).
+        pruned_somewhere |= a.bodies().iter().any(|p| {
+            b.bodies()
+                .iter()
+                .any(|q| (p.center_in_world - q.center_in_world).norm() - p.reach_m - q.reach_m > expected.gap_m + 1e-6)
+        });
+    }
+    assert!(pruned_somewhere, "some poses exercise the pruning");
+    assert!(overlapping > 100, "some poses overlap ({overlapping})");
+}
+
+#[test]
+fn finger_finger_breaks_ties_toward_the_first_pair() {
+    // Two one-link fingers side by side, parallel: their link pair and their tip pair are at
+    // the same gap (radii 0) when the tips' sphere radii equal the links'.
+    let finger = |x: f64| Finger {
+        name: "f".into(),
+        base_in_world: V::new(x, 0.0),
+        base_link_angle_rad: PI / 2.0,
+        sign: 1.0,
+        tip_radius_m: 0.0,
+        links: vec![link(0.05)],
+        first_dof: 0,
+    };
+    let (fa, fb) = (finger(0.0), finger(0.03));
+    let (kin_a, kin_b) = (
+        FingerKinematics::at(&fa, &[0.0], &[0.0]),
+        FingerKinematics::at(&fb, &[0.0], &[0.0]),
+    );
+    let (a, b) = (
+        FingerBodies::at(&kin_a, &[0.0, 0.0]),
+        FingerBodies::at(&kin_b, &[0.0, 0.0]),
+    );
+    let expected = brute_force_pair(&a, &b);
+    assert_eq!((expected.body_a, expected.body_b), (0, 0), "the link pair comes first");
+    for seed in [(0, 0), (1, 1), (0, 1), (1, 0)] {
+        assert_eq!(finger_finger(&a, &b, seed), expected, "seed {seed:?}");
     }
 }
 
@@ -621,12 +716,16 @@ fn whole_finger_queries_allocate_nothing() {
             right_offset_m: 0.03,
         },
     ];
+    // Sized once; refilling them at a new pose allocates nothing.
+    let (mut a, mut b) = (FingerBodies::at(&kin_a, &bodies_a), FingerBodies::at(&kin_b, &bodies_b));
     let before = ALLOCATIONS.with(Cell::get);
     let mut sink = 0.0;
     for outline in &outlines {
         sink += finger_object(&kin_a, &radii_a, outline).1.gap_m;
     }
-    sink += finger_finger(&kin_a, &bodies_a, &kin_b, &bodies_b).gap_m;
+    a.update(&kin_a, &bodies_a);
+    b.update(&kin_b, &bodies_b);
+    sink += finger_finger(&a, &b, (0, 0)).gap_m;
     let after = ALLOCATIONS.with(Cell::get);
     assert!(sink.is_finite());
     assert_eq!(after - before, 0, "collision queries allocated");

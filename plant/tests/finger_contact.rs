@@ -47,7 +47,7 @@ fn touch(model: &Model, q: &[f64]) -> (Vec<FingerKinematics>, FingerTouch) {
         .map(|f| FingerKinematics::at(f, &q[f.dofs()], &[0.0; 3]))
         .collect();
     let mut touches = Vec::new();
-    finger_contact::update_touches(model, &kins, &mut touches);
+    finger_contact::update_touches(model, &kins, &mut Vec::new(), &mut touches);
     assert_eq!(touches.len(), 1, "one pair of fingers");
     (kins, touches[0])
 }
