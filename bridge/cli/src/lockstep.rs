@@ -24,10 +24,10 @@ use handsim_bus::WaitStrategy;
 use handsim_scenario::{AnyScenario, KindVisitor, PlantKind, Scenario, SimPlant, PRIMARY_CONTROLLER};
 use handsim_wire::codec::encode;
 
-use crate::spawn::{child_env, free_port, Process};
+use crate::spawn::{child_env, free_port, BusPlaceholders, ControllerCommand, Process};
 
 /// The built-in benchmark scenario (the demo grasp).
-const SCENARIO: &str = include_str!("../../../scenarios/demo-disc-grasp-hold.toml");
+pub const SCENARIO: &str = include_str!("../../../scenarios/demo-disc-grasp-hold.toml");
 const SCENARIO_DURATION: &str = "duration_s = 1.0";
 const SCENARIO_PERIOD_S: f64 = 0.0005;
 
@@ -35,40 +35,22 @@ const SCENARIO_PERIOD_S: f64 = 0.0005;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Client {
     pub name: String,
-    /// The program and its arguments, with [`Client::PLACEHOLDERS`] in them.
-    pub argv: Vec<String>,
+    pub command: ControllerCommand,
 }
 
 impl Client {
-    /// What a client's command line may name, replaced for each run.
-    pub const PLACEHOLDERS: [&'static str; 5] = ["{endpoint}", "{port}", "{session}", "{credentials}", "{scenario}"];
-
     /// `NAME=COMMAND` (the command split at white space: use a script for quoting).
     pub fn parse(text: &str) -> Result<Self, String> {
         let (name, command) = text
             .split_once('=')
             .ok_or_else(|| format!("{text:?} is not NAME=COMMAND"))?;
-        let argv: Vec<String> = command.split_whitespace().map(String::from).collect();
-        if name.trim().is_empty() || argv.is_empty() {
-            return Err(format!("{text:?}: both NAME and COMMAND must be given"));
+        match ControllerCommand::split(command) {
+            Some(command) if !name.trim().is_empty() => Ok(Self {
+                name: name.trim().into(),
+                command,
+            }),
+            _ => Err(format!("{text:?}: both NAME and COMMAND must be given")),
         }
-        Ok(Self {
-            name: name.trim().into(),
-            argv,
-        })
-    }
-
-    /// The command line with the placeholders of one run replaced.
-    fn command_line(&self, values: &[String; 5]) -> Vec<String> {
-        self.argv
-            .iter()
-            .map(|arg| {
-                Self::PLACEHOLDERS
-                    .iter()
-                    .zip(values)
-                    .fold(arg.clone(), |arg, (key, value)| arg.replace(key, value))
-            })
-            .collect()
     }
 }
 
@@ -210,15 +192,13 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
                     }
                     Some(client) => {
                         // The plant writes the credentials file; the client may read it at once.
-                        let values = [
-                            format!("tcp/127.0.0.1:{port}"),
-                            port,
+                        let values = BusPlaceholders {
+                            port: port.parse()?,
                             session,
-                            credentials.display().to_string(),
-                            scenario_path.display().to_string(),
-                        ];
-                        let argv = client.command_line(&values);
-                        let process = Process::start(&client.name, Path::new(&argv[0]), &argv[1..], wait)?;
+                            credentials,
+                            scenario: scenario_path.clone(),
+                        };
+                        let process = client.command.start(&client.name, &values, wait)?;
                         (client.name.clone(), process)
                     }
                 };

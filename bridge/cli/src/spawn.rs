@@ -1,6 +1,7 @@
-//! Process orchestration, in one place: child `handsim` processes (`run`, the benches and the
-//! soak) started on a free loopback port, guarded so that nothing is left running on an
-//! error, their stderr kept so that a failing child's message is shown.
+//! Process orchestration, in one place: child `handsim` processes (`run`, the benches, the
+//! soak and the conformance check) started on a free loopback port, guarded so that nothing is
+//! left running on an error, their stderr kept so that a failing child's message is shown; and
+//! the command line of an external controller, with the placeholders of the bus it is to join.
 
 use std::io::Read;
 use std::path::Path;
@@ -31,6 +32,60 @@ pub fn child_env(wait: WaitStrategy) -> Option<(&'static str, &'static str)> {
 pub fn free_port() -> anyhow::Result<u16> {
     let listener = std::net::TcpListener::bind("127.0.0.1:0").context("choosing a free loopback port")?;
     Ok(listener.local_addr()?.port())
+}
+
+/// An external controller's command line (`bench lockstep --client`, `handsim conformance`):
+/// the program and its arguments, with [`ControllerCommand::PLACEHOLDERS`] in them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerCommand {
+    pub argv: Vec<String>,
+}
+
+/// What the placeholders of a [`ControllerCommand`] stand for, in one run.
+#[derive(Debug, Clone)]
+pub struct BusPlaceholders {
+    /// `{port}`; `{endpoint}` is `tcp/127.0.0.1:{port}`.
+    pub port: u16,
+    pub session: String,
+    pub credentials: std::path::PathBuf,
+    pub scenario: std::path::PathBuf,
+}
+
+impl ControllerCommand {
+    /// What a command line may name, replaced for each run.
+    pub const PLACEHOLDERS: [&'static str; 5] = ["{endpoint}", "{port}", "{session}", "{credentials}", "{scenario}"];
+
+    /// A command given as one string, split at white space (use a script for quoting).
+    pub fn split(command: &str) -> Option<Self> {
+        let argv: Vec<String> = command.split_whitespace().map(String::from).collect();
+        (!argv.is_empty()).then_some(Self { argv })
+    }
+
+    /// The command line with the placeholders of one run replaced.
+    pub fn resolve(&self, values: &BusPlaceholders) -> Vec<String> {
+        let values = [
+            format!("tcp/127.0.0.1:{}", values.port),
+            values.port.to_string(),
+            values.session.clone(),
+            values.credentials.display().to_string(),
+            values.scenario.display().to_string(),
+        ];
+        self.argv
+            .iter()
+            .map(|arg| {
+                Self::PLACEHOLDERS
+                    .iter()
+                    .zip(&values)
+                    .fold(arg.clone(), |arg, (key, value)| arg.replace(key, value))
+            })
+            .collect()
+    }
+
+    /// Starts it for one run (stdout and stderr captured), as a [`Process`] named `name`.
+    pub fn start(&self, name: &str, values: &BusPlaceholders, wait: WaitStrategy) -> anyhow::Result<Process> {
+        let argv = self.resolve(values);
+        Process::start(name, Path::new(&argv[0]), &argv[1..], wait)
+    }
 }
 
 /// A `handsim` child: its stdout and stderr read by threads of their own (a full pipe would
@@ -97,6 +152,13 @@ impl Process {
     /// Its exit status if it has ended.
     pub fn try_status(&mut self) -> anyhow::Result<Option<ExitStatus>> {
         Ok(self.child.try_wait()?)
+    }
+
+    /// Kills it (SIGKILL) ⇒ how it ended.
+    pub fn kill(mut self) -> anyhow::Result<Ended> {
+        let _ = self.child.kill();
+        let status = self.child.wait()?;
+        Ok(self.collect(status))
     }
 
     /// Waits up to `timeout` (then kills it and says so) ⇒ how it ended.
