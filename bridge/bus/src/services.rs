@@ -274,17 +274,106 @@ pub enum SwapAnswer {
     Refused { k: u64, detail: String },
 }
 
-/// What the swap requester listens to for the plant's answer.
-enum Heard {
+/// What a [`Watch`] hears.
+#[derive(Debug, Clone)]
+pub enum Heard {
     Event(Event),
     /// The `k` and addressee of a state (the rest is not decoded).
     State(StateAddress),
 }
 
-#[derive(serde::Deserialize)]
-struct StateAddress {
-    k: u64,
-    active_controller: String,
+/// The `k` and addressee of a state.
+#[derive(Debug, Clone, serde::Deserialize)]
+pub struct StateAddress {
+    pub k: u64,
+    pub active_controller: String,
+}
+
+/// An observer of a session on a session of its own: the events and the states' `k` and
+/// addressee, in arrival order (`handsim swap` waiting for the plant's answer, `handsim
+/// conformance` watching a run's progress). It publishes nothing.
+pub struct Watch {
+    hear: std::sync::mpsc::Receiver<Heard>,
+    _subscribers: [zenoh::pubsub::Subscriber<()>; 2],
+    session: zenoh::Session,
+}
+
+impl Watch {
+    /// Opens a session on `bus` (as a controller would) and subscribes to the events and
+    /// states of `session_name`.
+    pub fn open(bus: &BusConfig, session_name: &str) -> Result<Self, BusError> {
+        let session = bus.open(Role::Controller)?;
+        let (heard, hear) = std::sync::mpsc::channel();
+        let event_sub = {
+            let heard = heard.clone();
+            session
+                .declare_subscriber(keys::event(session_name))
+                .callback(move |sample| {
+                    if let Ok(event) = decode::<Event>(&sample.payload().to_bytes()) {
+                        let _ = heard.send(Heard::Event(event));
+                    }
+                })
+                .wait()
+                .map_err(BusError::zenoh)?
+        };
+        let state_sub = session
+            .declare_subscriber(keys::state(session_name))
+            .callback(move |sample| {
+                if let Ok(state) = decode::<StateAddress>(&sample.payload().to_bytes()) {
+                    let _ = heard.send(Heard::State(state));
+                }
+            })
+            .wait()
+            .map_err(BusError::zenoh)?;
+        Ok(Self {
+            hear,
+            _subscribers: [event_sub, state_sub],
+            session,
+        })
+    }
+
+    /// The next thing heard within `timeout`.
+    pub fn next(&self, timeout: Duration) -> Option<Heard> {
+        self.hear.recv_timeout(timeout).ok()
+    }
+
+    /// Forgets what was heard so far.
+    pub fn drain(&self) {
+        while self.hear.try_recv().is_ok() {}
+    }
+
+    /// Waits up to `timeout` for a state with `k ≥ at_least` ⇒ its `k`; a `run_finished` first
+    /// is an error naming its step.
+    pub fn state_at_least(&self, at_least: u64, timeout: Duration) -> Result<u64, BusError> {
+        let give_up = Instant::now() + timeout;
+        loop {
+            match self.next(give_up.saturating_duration_since(Instant::now())) {
+                Some(Heard::State(StateAddress { k, .. })) if k >= at_least => return Ok(k),
+                Some(Heard::Event(Event::RunFinished { k, .. })) => {
+                    return Err(BusError::Protocol(format!(
+                        "the run finished at step {k}, before state {at_least}"
+                    )))
+                }
+                Some(_) => {}
+                None => {
+                    return Err(BusError::Timeout(format!(
+                        "no state {at_least} or later within {timeout:?}"
+                    )))
+                }
+            }
+        }
+    }
+
+    /// Its session (e.g. to publish a request whose answer it hears).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+}
+
+impl Drop for Watch {
+    fn drop(&mut self) {
+        let _ = self.session.close().wait();
+    }
 }
 
 /// Asks the plant of `session_name` to make `controller_id` active at the next step boundary
@@ -299,30 +388,10 @@ pub fn request_swap(
     connect_timeout: Duration,
     answer_timeout: Duration,
 ) -> Result<SwapAnswer, ServiceError> {
-    let session = bus.open(Role::Controller)?;
+    let watch = Watch::open(bus, session_name)?;
+    let session = watch.session();
     let result = (|| {
-        let (heard, hear) = std::sync::mpsc::channel();
-        let _event_sub = {
-            let heard = heard.clone();
-            session
-                .declare_subscriber(keys::event(session_name))
-                .callback(move |sample| {
-                    if let Ok(event) = decode::<Event>(&sample.payload().to_bytes()) {
-                        let _ = heard.send(Heard::Event(event));
-                    }
-                })
-                .wait()
-                .map_err(BusError::zenoh)?
-        };
-        let _state_sub = session
-            .declare_subscriber(keys::state(session_name))
-            .callback(move |sample| {
-                if let Ok(state) = decode::<StateAddress>(&sample.payload().to_bytes()) {
-                    let _ = heard.send(Heard::State(state));
-                }
-            })
-            .wait()
-            .map_err(BusError::zenoh)?;
+        // Declared after the subscribers, so the answer cannot be missed.
         let publisher = session
             .declare_publisher(keys::control_active(session_name))
             .encoding(ENCODING)
@@ -340,7 +409,7 @@ pub fn request_swap(
             std::thread::sleep(Duration::from_millis(10));
         }
         // What was heard before the request is no answer to it.
-        while hear.try_recv().is_ok() {}
+        watch.drain();
         let request = ActivateRequest {
             controller_id: controller_id.into(),
         };
@@ -348,7 +417,7 @@ pub fn request_swap(
         let give_up = Instant::now() + answer_timeout;
         loop {
             let left = give_up.saturating_duration_since(Instant::now());
-            let Ok(heard) = hear.recv_timeout(left) else {
+            let Some(heard) = watch.next(left) else {
                 return Err(BusError::Timeout(format!(
                     "the plant of session {session_name:?} did not answer the swap to {controller_id:?} within \
                      {answer_timeout:?} (neither controller_activated nor swap_refused)"
@@ -370,6 +439,5 @@ pub fn request_swap(
             }
         }
     })();
-    let _ = session.close().wait();
     Ok(result?)
 }
