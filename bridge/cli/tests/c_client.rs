@@ -13,66 +13,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use common::clients::{self, JOINT_PD_GAINS};
 use common::{free_port, scenarios_dir, sim_trajectory, temp_dir, Guard};
 
 const HANDSIM: &str = env!("CARGO_BIN_EXE_handsim");
-
-fn clients_c() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../clients/c")
-}
-
-/// The directory of the `libhandsim_c.so` built with this test: cargo builds a dependency's
-/// cdylib beside the test executable, in `target/debug/deps`.
-fn library_dir() -> PathBuf {
-    let deps = std::env::current_exe().unwrap().parent().unwrap().to_path_buf();
-    assert!(
-        deps.join("libhandsim_c.so").is_file(),
-        "no libhandsim_c.so in {} (handsim-c is a dev-dependency of this crate: cargo builds it there)",
-        deps.display()
-    );
-    deps
-}
-
-/// The gains of `scenarios/demo-disc-grasp-hold.toml`, as `joint_pd.c` takes them.
-const JOINT_PD_GAINS: [&str; 2] = ["5.0", "0.02"];
 
 /// `examples/joint_pd.c` compiled into a fresh directory for `test` ⇒ (the directory, the
 /// executable), or `None` without a C compiler outside CI.
 fn joint_pd(test: &str) -> Option<(PathBuf, PathBuf)> {
     let dir = temp_dir(test);
-    compile("cc", "joint_pd.c", "c11", &dir).map(|exe| (dir, exe))
-}
-
-/// `compiler` with `-Wall -Werror` and no floating-point contraction, `source` ⇒ an executable
-/// linked to libhandsim_c.so, or `None` (said on stderr) when there is no such compiler outside
-/// CI.
-fn compile(compiler: &str, source: &str, standard: &str, out: &Path) -> Option<PathBuf> {
-    if Command::new(compiler).arg("--version").output().is_err() {
-        let why = format!("no C/C++ compiler `{compiler}` on PATH: the C library's examples cannot be built");
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI: {why}");
-        eprintln!("SKIPPED: {why}");
-        return None;
-    }
-    let lib = library_dir();
-    let exe = out.join(Path::new(source).file_stem().unwrap());
-    let output = Command::new(compiler)
-        .arg(format!("-std={standard}"))
-        .args(["-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off", "-I"])
-        .arg(clients_c().join("include"))
-        .arg(clients_c().join("examples").join(source))
-        .arg("-L")
-        .arg(&lib)
-        .arg(format!("-Wl,-rpath,{}", lib.display()))
-        .args(["-lhandsim_c", "-o"])
-        .arg(&exe)
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "{compiler} {source}:\n{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    Some(exe)
+    clients::joint_pd(&dir).map(|exe| (dir, exe))
 }
 
 const SESSION: &str = "c-client";
@@ -202,7 +152,7 @@ fn the_c_joint_pd_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
 #[test]
 fn the_cpp_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
     let dir = temp_dir("cpp-paper000");
-    let Some(exe) = compile("c++", "paper000_orientation.cpp", "c++17", &dir) else {
+    let Some(exe) = clients::compile("c++", "paper000_orientation.cpp", "c++17", &dir) else {
         return;
     };
     // Figs. 8–9's run, 0.5 s (2 000 steps of 0.25 ms): the law's signals are columns too.
@@ -217,61 +167,25 @@ fn the_cpp_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_
     assert_same_trajectory(&bus, &sim, "paper000_orientation.cpp");
 }
 
-/// `clients/matlab/handsim_mex.c` built with Octave's `mkoctfile --mex` into `dir` against
-/// libhandsim_c.so, or `None` (said on stderr) without Octave outside CI.
-fn octave_mex(dir: &Path) -> Option<()> {
-    let missing = ["octave", "mkoctfile"]
-        .into_iter()
-        .find(|tool| Command::new(tool).arg("--version").output().is_err());
-    if let Some(tool) = missing {
-        let why = format!("no `{tool}` on PATH (Debian: octave, liboctave-dev): the Octave client cannot be built");
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI: {why}");
-        eprintln!("SKIPPED: {why}");
-        return None;
-    }
-    std::fs::create_dir_all(dir).unwrap();
-    let lib = library_dir();
-    let output = Command::new("mkoctfile")
-        .arg("--mex")
-        .env("CFLAGS", "-Wall -Wextra -Werror -O2 -ffp-contract=off -fPIC")
-        .arg(format!("-I{}", clients_c().join("include").display()))
-        .arg(clients_c().join("../matlab/handsim_mex.c"))
-        .arg(format!("-L{}", lib.display()))
-        .arg(format!("-Wl,-rpath,{}", lib.display()))
-        .args(["-lhandsim_c", "-o"])
-        .arg(dir.join("handsim_mex.mex"))
-        .output()
-        .unwrap();
-    assert!(
-        output.status.success(),
-        "mkoctfile --mex handsim_mex.c:\n{}{}",
-        String::from_utf8_lossy(&output.stdout),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    Some(())
-}
-
 #[test]
 fn the_octave_paper000_orientation_law_gives_the_trajectory_of_handsim_sim_bit_for_bit() {
     let dir = temp_dir("octave-paper000");
-    let Some(()) = octave_mex(&dir.join("mex")) else {
+    let Some(()) = clients::octave_mex(&dir.join("mex")) else {
         return;
     };
     // Figs. 8–9's run, 0.1 s (400 steps of 0.25 ms): the Octave interpreter is the slow part.
     let scenario = shortened(&dir, "paper000-fig08-09-orientation", "15.0", "0.1");
     let plant = Plant::start(&scenario, &dir);
-    let matlab = clients_c().join("../matlab");
-    let script = format!(
-        "addpath('{}', '{}', '{}'); run_paper000_orientation('{}', '{SESSION}', 'controller', '{}')",
-        matlab.display(),
-        matlab.join("examples").display(),
-        dir.join("mex").display(),
-        plant.endpoint,
-        plant.credentials.display()
+    let argv = clients::octave_paper000(
+        &dir.join("mex"),
+        &plant.endpoint,
+        SESSION,
+        "controller",
+        &plant.credentials.display().to_string(),
     );
     let octave = Guard(
-        Command::new("octave")
-            .args(["--no-gui", "--no-window-system", "--norc", "--quiet", "--eval", &script])
+        Command::new(&argv[0])
+            .args(&argv[1..])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()

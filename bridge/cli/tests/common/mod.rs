@@ -6,6 +6,8 @@ use std::path::PathBuf;
 
 use handsim_bus::zenoh;
 
+pub mod clients;
+
 pub const BASE: &str = r#"description = "test grasp"
 
 [model]
