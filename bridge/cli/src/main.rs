@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod args;
 mod commands;
+mod conformance;
 mod exit;
 mod lockstep;
 mod recording;
@@ -43,6 +44,7 @@ enum Command {
     Schema(schema::Args),
     Protocol(protocol::Args),
     Bench(bench::Args),
+    Conformance(commands::conformance::Args),
     Swap(swap::Args),
     Router(router::Args),
     List(list::Args),
@@ -75,6 +77,7 @@ fn main() -> ExitCode {
         Command::Schema(a) => schema::run(a),
         Command::Protocol(a) => protocol::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Conformance(a) => commands::conformance::run(a),
         Command::Swap(a) => swap::run(a),
         Command::Router(a) => router::run(a),
         Command::List(a) => list::run(a),

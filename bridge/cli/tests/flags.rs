@@ -78,7 +78,30 @@ fn cases() -> Vec<(Vec<&'static str>, &'static str, [Outcome; 5])> {
         (vec!["bench", "soak"], "--steps", positive_integer),
         (vec!["bench", "soak"], "--sample-s", [Refused; 5]),
         (vec!["bench", "soak"], "--record-every", positive_integer),
+        (
+            vec!["conformance", "--scenario", "missing.toml"],
+            "--steps",
+            [Refused; 5],
+        ), // ≥ 10
+        (
+            vec!["conformance", "--scenario", "missing.toml"],
+            "--deadline-ms",
+            positive_integer,
+        ),
+        (
+            vec!["conformance", "--scenario", "missing.toml"],
+            "--start-timeout-s",
+            seconds,
+        ),
     ]
+}
+
+/// What comes after the option: `conformance` takes the controller under test last.
+fn trailing(command: &[&str]) -> &'static [&'static str] {
+    match command.first() {
+        Some(&"conformance") => &["--", "true"],
+        _ => &[],
+    }
 }
 
 #[test]
@@ -88,6 +111,7 @@ fn every_numeric_option_refuses_or_accepts_each_extreme_value_as_documented_and_
         for (value, expected) in VALUES.iter().zip(outcomes) {
             let mut args: Vec<&str> = command.clone();
             args.extend([option, value]);
+            args.extend(trailing(&command));
             let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
                 .args(&args)
                 .current_dir(std::env::temp_dir())

@@ -8,6 +8,7 @@ use handsim_scenario::AnyScenario;
 use crate::exit::Exit;
 
 pub mod bench;
+pub mod conformance;
 pub mod controller;
 pub mod export;
 pub mod list;
