@@ -19,8 +19,8 @@
 //!
 //! The `swap` run's other controller is `handsim controller` with the same law. Every run but
 //! `restart` uses fault policy `abort` with `--deadline-ms`, so that a controller that stops
-//! answering ends its run instead of pausing it; when the first run does not complete, the
-//! later runs are not made. The verdicts ([`rules`]) come from what the plant saw — its
+//! answering ends its run instead of pausing it; when the first run (the scenario's own sensors)
+//! does not complete, the others are not made. The verdicts ([`rules`]) come from what the plant saw — its
 //! summary: rejections by reason, bus events — and from how the processes ended, never from
 //! the trajectory, except for `law-reference` and `reset-on-takeover` (with `--law-reference`):
 //! each run's `trajectory.csv` against the in-process run of the same variant ([`run_any`],
@@ -56,6 +56,10 @@ const PACED_RUN: Duration = Duration::from_secs(3);
 const PLANT_GONE_RUN: Duration = Duration::from_secs(60);
 /// The plant-gone run's plant is killed after this state.
 const PLANT_GONE_AFTER: u64 = 5;
+
+/// Why a run was not made: once the first fails, the others would tell nothing new (and a
+/// controller that never joins would cost each of them the start timeout).
+const NOT_RUN: &str = "not run: the first run did not complete (see the rules above)";
 
 /// The four `[sensors]` configurations (joint angles and velocities are always measured).
 const SENSOR_CONFIGS: [Sensors; 4] = [
@@ -581,7 +585,11 @@ impl<'a> Checker<'a> {
                 sensors: (config != own).then_some(config),
                 swap: None,
             };
+            let first_failed = sensors
+                .first()
+                .is_some_and(|s: &SensorRun| !s.run.as_ref().is_ok_and(Run::completed));
             let run = match self.variant(name, &variant)? {
+                Ok(_) if first_failed => Err(NOT_RUN.into()),
                 Ok(path) => {
                     let run = self.plain_run(name, &path, false)?;
                     if config == own {
@@ -601,10 +609,12 @@ impl<'a> Checker<'a> {
                 Ok(self.duplicate_run(own, main.startup())?),
                 Ok(self.plant_gone_run(own)?),
             ),
-            _ => {
-                let why = || "not run: the first run did not complete (see the rules above)".to_string();
-                (Err(why()), Err(why()), Err(why()), Err(why()))
-            }
+            _ => (
+                Err(NOT_RUN.into()),
+                Err(NOT_RUN.into()),
+                Err(NOT_RUN.into()),
+                Err(NOT_RUN.into()),
+            ),
         };
         Ok(Runs {
             steps,
@@ -715,5 +725,92 @@ impl<'a> Checker<'a> {
             ended,
             after,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The built-in demo grasp (0.5 ms periods, no schedule, no sensors) as a [`Base`].
+    fn demo() -> Base {
+        let table: toml::Table = toml::from_str(crate::lockstep::SCENARIO).unwrap();
+        Base {
+            table,
+            period_ns: 500_000,
+            sensors: Sensors::default(),
+        }
+    }
+
+    fn load(text: String) -> AnyScenario {
+        AnyScenario::from_source(text, "variant.toml").unwrap()
+    }
+
+    #[test]
+    fn a_variant_is_cut_to_its_steps_without_expectations_and_with_its_sensors() {
+        let variant = Variant {
+            steps: 30,
+            sensors: Some(SENSOR_CONFIGS[1]),
+            swap: None,
+        };
+        let text = demo().variant(&variant).unwrap();
+        let scenario = load(text.clone());
+        assert_eq!(scenario.timing().steps, 30);
+        assert_eq!(
+            scenario.visit(SensorsOf),
+            Sensors {
+                object_position: true,
+                object_angle: false
+            }
+        );
+        assert!(!text.contains("[[expect]]"), "{text}");
+        // The scenario's own sensors: no [sensors] table written.
+        let own = demo()
+            .variant(&Variant {
+                sensors: None,
+                ..variant
+            })
+            .unwrap();
+        assert!(!own.contains("[sensors]"), "{own}");
+    }
+
+    /// What the in-process run of a swap variant makes of its schedule.
+    struct Schedule;
+
+    impl KindVisitor for Schedule {
+        type Output = (Vec<(u64, String)>, Vec<String>);
+        fn visit<K: PlantKind>(self, scenario: &Scenario<K>) -> Self::Output {
+            let entries = scenario
+                .schedule
+                .iter()
+                .map(|e| (e.at_ns, e.controller.clone()))
+                .collect();
+            (entries, scenario.controller_ids())
+        }
+    }
+
+    #[test]
+    fn a_swap_variant_schedules_the_reference_and_back_at_those_steps() {
+        let variant = Variant {
+            steps: 30,
+            sensors: None,
+            swap: Some(SwapSteps { away: 10, back: 20 }),
+        };
+        let (schedule, ids) = load(demo().variant(&variant).unwrap()).visit(Schedule);
+        // 0.5 ms a step: steps 10 and 20 are at 5 ms and 10 ms.
+        assert_eq!(
+            schedule,
+            [
+                (5_000_000, "reference".to_string()),
+                (10_000_000, "controller".to_string())
+            ]
+        );
+        assert_eq!(ids, ["controller", "reference"]);
+    }
+
+    #[test]
+    fn the_pace_makes_the_run_last_the_wall_time_asked() {
+        // 200 steps of 0.5 ms (0.1 s) in 2 s: a twentieth of real time.
+        assert_eq!(pace(200, 500_000, Duration::from_secs(2)), 0.05);
     }
 }

@@ -202,3 +202,35 @@ impl Drop for Process {
         let _ = self.child.wait();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{BusPlaceholders, ControllerCommand};
+
+    #[test]
+    fn a_command_line_has_every_placeholder_replaced_and_nothing_else() {
+        let command =
+            ControllerCommand::split("./pd {endpoint} --port={port} {session} {credentials} {scenario} {id} 5.0")
+                .unwrap();
+        let values = BusPlaceholders {
+            port: 7501,
+            session: "s1".into(),
+            credentials: "/tmp/c.toml".into(),
+            scenario: "/tmp/v.toml".into(),
+        };
+        assert_eq!(
+            command.resolve(&values),
+            [
+                "./pd",
+                "tcp/127.0.0.1:7501",
+                "--port=7501",
+                "s1",
+                "/tmp/c.toml",
+                "/tmp/v.toml",
+                "{id}",
+                "5.0"
+            ]
+        );
+        assert_eq!(ControllerCommand::split("  \t "), None);
+    }
+}

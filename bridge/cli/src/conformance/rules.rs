@@ -554,7 +554,7 @@ fn law_reference(runs: &Runs) -> Verdict {
     pass(
         rule,
         format!(
-            "trajectory.csv of {} sensor runs is the in-process run's, byte for byte",
+            "trajectory.csv of every sensor run ({}) is the in-process run's, byte for byte",
             ran.len()
         ),
     )
