@@ -25,6 +25,9 @@
 //! the trajectory, except for `law-reference` and `reset-on-takeover` (with `--law-reference`):
 //! each run's `trajectory.csv` against the in-process run of the same variant ([`run_any`],
 //! what `handsim sim` writes), byte for byte.
+//!
+//! Not exercised: states of another instance on the key, description replies to skip, a plant
+//! of another schema version, hung (not killed) peers.
 
 mod rules;
 
