@@ -174,7 +174,7 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
 pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision, ws: &mut Workspace) {
     let outline = ObjectOutline::from_model(model.object(), &ws.object);
     let first = match precision {
-        link_contact::Precision::Dynamics => 0,
+        link_contact::Precision::Dynamics | link_contact::Precision::Rows => 0,
         link_contact::Precision::Report => model.contacts().len(),
     };
     for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
@@ -182,7 +182,7 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
         let out = &mut ws.contacts[c];
         // A rigid contact's rows may be enforced at any gap: always computed.
         let precision = match contact.law {
-            ContactLaw::Rigid => link_contact::Precision::Report,
+            ContactLaw::Rigid => link_contact::Precision::Rows,
             ContactLaw::Soft { .. } => precision,
         };
         match (contact.kind, &outline) {

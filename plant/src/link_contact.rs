@@ -50,7 +50,7 @@
 //! Most links are far from the object most of the time: [`Precision::Dynamics`] settles those
 //! with squared distances (no square root; the farthest without a division either, from the
 //! link's bounding circle), marks them apart and skips their rows, since an apart contact adds
-//! no force; [`Precision::Report`] computes every gap exactly.
+//! no force; [`Precision::Report`] computes every gap exactly, [`Precision::Rows`] every row too.
 
 use nalgebra::Vector2;
 
@@ -72,8 +72,11 @@ pub enum Precision {
     /// What the dynamics needs: whether it touches, and its rows when it does. A link that
     /// clears a disc is only marked apart (`deformation_m = −∞`, the rest stale).
     Dynamics,
-    /// Everything, exactly (reports).
+    /// The geometry exactly (reports), rows only when it touches.
     Report,
+    /// The geometry exactly and both rows whatever the gap: a rigid contact's, which may be
+    /// enforced at zero gap, and the shifted evaluations of the biases.
+    Rows,
 }
 
 /// Object outline, link `link` (radius `radius_m`; `far_end_shared`: another contact owns
@@ -141,7 +144,7 @@ pub fn evaluate_geometry(
     };
     out.along_link_m = proximity.along_m;
     out.owns_point = owned;
-    if proximity.gap_m < 0.0 || precision == Precision::Report {
+    if proximity.gap_m < 0.0 || precision == Precision::Rows {
         point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
         point_row(kin, link, point, state.position_in_world, t, &mut out.rolling);
     }
@@ -247,7 +250,7 @@ pub fn evaluate_rates(
         let state = shifted(sign * epsilon_s);
         let outline = ObjectOutline::from_model(object, &state).expect("link contacts exist only with an object");
         // Ownership changes the deformation, never the rows.
-        evaluate_geometry(&outline, link, radius_m, false, &kin, &state, Precision::Report, &mut k);
+        evaluate_geometry(&outline, link, radius_m, false, &kin, &state, Precision::Rows, &mut k);
         (rate(&k.normal), rate(&k.rolling))
     };
     let ((normal_ahead, rolling_ahead), (normal_behind, rolling_behind)) = (at(1.0), at(-1.0));

@@ -111,7 +111,7 @@ fn evaluate(model: &Model, link: usize, nu: &[f64]) -> ContactKinematics {
         far_end_shared,
         &kin,
         &state,
-        Precision::Report,
+        Precision::Rows,
         &mut out,
     );
     out
