@@ -122,6 +122,15 @@ fn the_mcap_log_holds_every_bus_message_with_schemas_and_metadata() {
     assert_eq!(meta["control_period_ns"], "500000");
     assert_eq!(meta["handsim_version"], env!("CARGO_PKG_VERSION"));
     assert!(meta["git_commit"].as_str().is_some_and(|c| !c.is_empty()), "{meta}");
+    // The run's wall-clock start, where the Foxglove copy anchors its log times: before every
+    // message's receipt time, within the run's few seconds of it.
+    let start_ns: u64 = meta["wall_clock_start_unix_ns"].as_str().unwrap().parse().unwrap();
+    let log = mcap_log::read(&path).unwrap();
+    let first_receipt_ns = log.messages.iter().map(|m| m.publish_time_ns).min().unwrap();
+    assert!(
+        start_ns <= first_receipt_ns && first_receipt_ns - start_ns < 30_000_000_000,
+        "start {start_ns}, first receipt {first_receipt_ns}"
+    );
     let scenario_size = std::fs::metadata(repo(&format!("scenarios/{SCENARIO}.toml")))
         .unwrap()
         .len();
@@ -243,7 +252,23 @@ fn export_writes_one_csv_per_topic_and_a_foxglove_copy() {
     let mut reader = csv::Reader::from_path(dir.join("csv/state.csv")).unwrap();
     let headers = reader.headers().unwrap().clone();
     assert_eq!(&headers[0], "log_time_ns");
-    assert!(headers.iter().any(|h| h == "q_rad.7"), "{headers:?}");
+    // Joints named by the scenario's fingers and their links (`q_rad.<finger>.q<j>`), not by index.
+    let scenario: toml::Table = std::fs::read_to_string(repo(&format!("scenarios/{SCENARIO}.toml")))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let mut joints = Vec::new();
+    for finger in scenario["model"]["fingers"].as_array().unwrap() {
+        let name = finger["name"].as_str().unwrap();
+        let links = finger["links"].as_array().unwrap().len();
+        joints.extend((1..=links).map(|j| format!("{name}.q{j}")));
+    }
+    assert_eq!(joints.len(), 8);
+    for field in ["q_rad", "qdot_rad_per_s"] {
+        let named: Vec<String> = joints.iter().map(|j| format!("{field}.{j}")).collect();
+        let columns: Vec<&str> = headers.iter().filter(|h| h.starts_with(&format!("{field}."))).collect();
+        assert_eq!(columns, named, "{headers:?}");
+    }
     let rows: Vec<csv::StringRecord> = reader.records().map(Result::unwrap).collect();
     assert_eq!(rows.len() as u64, STEPS + 1);
     let k = headers.iter().position(|h| h == "k").unwrap();

@@ -11,7 +11,7 @@
 //! * log time = simulation time in ns (`time_ns`, else `k · control_period_ns`, else the last
 //!   one seen), publish time = wall-clock receipt time (ns since the Unix epoch);
 //! * a metadata record [`METADATA_NAME`] (scenario name, session, handsim version, git commit,
-//!   schema version, control period) and the scenario file as an attachment, both written
+//!   schema version, control period, the wall-clock start [`WALL_CLOCK_START_KEY`]) and the scenario file as an attachment, both written
 //!   first so that they survive a crash;
 //! * zstd chunks closed at least every [`FLUSH_PERIOD`] (a crash loses the open chunk and the
 //!   recorder's short backlog: less than the last second), and the summary written by [`LogWriter::finish`] on every clean stop.
@@ -39,6 +39,11 @@ pub const MESSAGE_ENCODING: &str = "msgpack";
 pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// Name of the metadata record.
 pub const METADATA_NAME: &str = "handsim";
+/// Metadata key of the wall-clock time the log was created at, ns since the Unix epoch: for a
+/// plant's own log (`handsim run`, `handsim plant`), the run's start, where the Foxglove copy
+/// anchors its log times (a recorder attached mid-run writes its own start). Not reproducible,
+/// so `replay --verify` never compares it.
+pub const WALL_CLOCK_START_KEY: &str = "wall_clock_start_unix_ns";
 pub const SCENARIO_MEDIA_TYPE: &str = "application/toml";
 /// A chunk is closed (and so readable after a crash) at least this often.
 pub const FLUSH_PERIOD: Duration = Duration::from_millis(500);
@@ -122,6 +127,7 @@ impl LogWriter {
             .profile("handsim")
             .library(format!("handsim {HANDSIM_VERSION}"));
         let mut writer = options.create(BufWriter::new(file)).map_err(&mcap_err)?;
+        let now_ns = unix_time_ns();
         let metadata = BTreeMap::from([
             ("session".to_string(), header.session.clone()),
             ("scenario".to_string(), header.scenario_name.clone()),
@@ -130,6 +136,7 @@ impl LogWriter {
             ("git_commit".to_string(), GIT_COMMIT.to_string()),
             ("schema_version".to_string(), SCHEMA_VERSION.to_string()),
             ("control_period_ns".to_string(), header.control_period_ns.to_string()),
+            (WALL_CLOCK_START_KEY.to_string(), now_ns.to_string()),
         ]);
         writer
             .write_metadata(&mcap::records::Metadata {
@@ -137,7 +144,6 @@ impl LogWriter {
                 metadata,
             })
             .map_err(&mcap_err)?;
-        let now_ns = unix_time_ns();
         writer
             .attach(&mcap::Attachment {
                 log_time: 0,

@@ -6,8 +6,9 @@ use handsim_log::{export, mcap_log};
 
 use crate::exit::Exit;
 
-/// Export a recorded run (run.mcap): one CSV per topic, and/or a JSON copy for Foxglove
-/// (which cannot decode MessagePack).
+/// Export a recorded run (run.mcap): one CSV per topic (joints named `q_rad.<finger>.<joint>`),
+/// and/or a JSON copy for Foxglove (which cannot decode MessagePack): log times at the run's
+/// wall clock, signals as a map, and a 3-D scene of the hand on /scene (foxglove.SceneUpdate).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The log.
@@ -15,7 +16,7 @@ pub struct Args {
     /// Write DIR/<topic>.csv (state.csv, command.csv, ground_truth.csv, event.csv, …).
     #[arg(long, value_name = "DIR", required_unless_present = "foxglove")]
     pub csv: Option<PathBuf>,
-    /// Write FILE.mcap with JSON messages (message encoding `json`, JSON Schemas).
+    /// Write FILE.mcap with JSON messages (message encoding `json`, JSON Schemas) and the scene.
     #[arg(long, value_name = "FILE")]
     pub foxglove: Option<PathBuf>,
 }
@@ -30,8 +31,20 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         println!("{} CSV files in {}", files.len(), dir.display());
     }
     if let Some(out) = &args.foxglove {
-        let n = export::foxglove(&log, out)?;
-        println!("{n} messages as JSON in {}", out.display());
+        let copy = export::foxglove(&log, out)?;
+        println!(
+            "{} messages as JSON and {} scene updates ({}) in {}",
+            copy.messages,
+            copy.scene_updates,
+            handsim_log::scene::TOPIC,
+            out.display()
+        );
+        if copy.scene_updates == 0 {
+            eprintln!(
+                "warning: {}: no description or ground truth: no scene",
+                args.log.display()
+            );
+        }
     }
     Ok(Exit::Success)
 }

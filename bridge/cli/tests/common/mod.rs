@@ -283,3 +283,15 @@ pub fn children_with(parent: u32, word: &str) -> Vec<u32> {
         .map(|(pid, _)| pid)
         .collect()
 }
+
+/// `scenarios/<name>.toml` cut to `duration_s` without its expectations (they hold over the
+/// full run), written into `dir`.
+pub fn shortened(name: &str, dir: &std::path::Path, duration_s: f64) -> PathBuf {
+    let text = std::fs::read_to_string(scenarios_dir().join(format!("{name}.toml"))).unwrap();
+    let body = text.split("[[expect]]").next().unwrap();
+    let (before, after) = body.split_once("duration_s = ").expect("a [timing] duration_s");
+    let rest = after.split_once('\n').map_or("", |(_, rest)| rest);
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, format!("{before}duration_s = {duration_s:?}\n{rest}")).unwrap();
+    path
+}
