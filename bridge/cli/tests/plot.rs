@@ -1,7 +1,10 @@
 //! `write_figures` on synthetic runs (two fingers `left`/`right` on a disc: forces converging to
 //! their desired values, α to 0, θ to a target; the left tip slips twice, the right one is off
 //! once; a link contact with outlandish values that the figures must ignore), checked by decoding
-//! the PNGs it writes.
+//! the PNGs it writes and reading the SVGs' text; and the angle convention of the figures of a
+//! real `handsim run` of paper 000's orientation law, from the series they plot.
+
+mod common;
 
 use std::collections::HashSet;
 use std::f64::consts::PI;
@@ -12,7 +15,7 @@ use handsim_schemas::{
     ContactMode, ContactTruth, Description, EnergyTruth, FingerDescription, GroundTruth, ObjectGeometry, ObjectKind,
     ObjectTruth, Sensors,
 };
-use handsim_view::plot::{write_figures, PlotError, SERIES_COLOURS_RGB};
+use handsim_view::plot::{self, write_figures, Format, PlotError, SERIES_COLOURS_RGB};
 
 const PERIOD_NS: u64 = 1_000_000;
 const THETA_TARGET_RAD: f64 = -0.2;
@@ -113,7 +116,9 @@ fn run(steps: u64, with_object: bool) -> Vec<GroundTruth> {
                 time_ns: k * PERIOD_NS,
                 object: with_object.then_some(ObjectTruth {
                     position_m: [0.075 + 0.01 * decay(0.5), 0.155 - 0.005 * decay(0.3)],
-                    angle_rad: theta_rad,
+                    // The plant's angle is counter-clockwise; θ, θ̂ and the target are the
+                    // papers' clockwise ones.
+                    angle_rad: -theta_rad,
                     ..ObjectTruth::default()
                 }),
                 contacts: vec![
@@ -198,6 +203,23 @@ impl Image {
         }
         (columns.len(), lines.len())
     }
+
+    /// Columns a dashed curve of this colour spans in the rows `rows`: its columns with the
+    /// gaps between dashes (up to 8 px) counted in, a longer gap left out.
+    fn dashed_columns(&self, (r, g, b): (u8, u8, u8), rows: std::ops::Range<u32>) -> usize {
+        let columns: Vec<u32> = (0..self.width)
+            .filter(|&x| {
+                rows.clone()
+                    .any(|y| self.rgb[(y * self.width + x) as usize] == [r, g, b])
+            })
+            .collect();
+        let gaps_filled: u32 = columns
+            .windows(2)
+            .map(|w| w[1] - w[0] - 1)
+            .filter(|&gap| gap <= 8)
+            .sum();
+        columns.len() + gaps_filled as usize
+    }
 }
 
 /// The first series of the top panel is drawn across the time axis and over most of the panel's
@@ -214,7 +236,7 @@ fn assert_top_series_fills_its_panel(image: &Image, panels: u32, what: &str) {
 #[test]
 fn a_grasp_run_gives_every_figure_with_its_curves() {
     let dir = fresh_dir("grasp");
-    let figures = write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir).unwrap();
+    let figures = write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir, Format::Png).unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
     assert_eq!(names, ["forces", "alpha", "object", "theta", "energy", "slip"]);
     for figure in &figures {
@@ -248,14 +270,14 @@ fn a_grasp_run_gives_every_figure_with_its_curves() {
 #[test]
 fn an_empty_run_is_a_typed_error_and_writes_nothing() {
     let dir = fresh_dir("empty");
-    let err = write_figures(&description(ObjectKind::Disc), &[], &dir).unwrap_err();
+    let err = write_figures(&description(ObjectKind::Disc), &[], &dir, Format::Png).unwrap_err();
     assert!(matches!(err, PlotError::EmptyRun), "{err}");
     assert!(!dir.exists());
     let spatial = Description {
         space: handsim_schemas::Space::Spatial,
         ..description(ObjectKind::Sphere)
     };
-    let err = write_figures(&spatial, &[], &dir).unwrap_err();
+    let err = write_figures(&spatial, &[], &dir, Format::Png).unwrap_err();
     assert!(matches!(err, PlotError::Spatial), "{err}");
     assert!(!dir.exists());
 }
@@ -267,7 +289,7 @@ fn a_run_without_object_has_no_object_figure() {
     for t in &mut truths {
         t.signals.retain(|(name, _)| !name.contains("theta"));
     }
-    let figures = write_figures(&description(ObjectKind::None), &truths, &dir).unwrap();
+    let figures = write_figures(&description(ObjectKind::None), &truths, &dir, Format::Png).unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
     assert_eq!(names, ["forces", "alpha", "energy", "slip"]);
     assert!(!dir.join("object.png").exists());
@@ -281,7 +303,7 @@ fn a_run_without_contacts_has_no_contact_figures() {
     for t in &mut truths {
         t.contacts.clear();
     }
-    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap();
+    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir, Format::Png).unwrap();
     let names: Vec<&str> = figures.iter().map(|f| f.name).collect();
     assert_eq!(names, ["object", "theta", "energy"]);
     assert!(!dir.join("slip.png").exists());
@@ -297,7 +319,7 @@ fn is_left_shade(p: [u8; 3]) -> bool {
 #[test]
 fn the_slip_figure_shades_the_slip_intervals_and_draws_the_cone_limit() {
     let dir = fresh_dir("slip");
-    write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir).unwrap();
+    write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir, Format::Png).unwrap();
     let path = dir.join("slip.png");
     let size = std::fs::metadata(&path).unwrap().len();
     assert!(size > 10_000, "slip.png: {size} bytes");
@@ -319,16 +341,16 @@ fn the_slip_figure_shades_the_slip_intervals_and_draws_the_cone_limit() {
             "{panel} panel: {shaded_columns} shaded columns"
         );
     }
-    // Both tips' curves (apart in the cone-ratio panel; at 0 m/s the right one covers the left
-    // one outside the slips); the right one has a gap (0.3 s off: ≈ 88 columns).
+    // Both tips' curves (apart in the cone-ratio panel; at 0 m/s the right one, dashed, lies on
+    // the left one outside the slips); the right one has a gap (0.3 s off: ≈ 88 columns).
     let (left, _) = image.extent_px(SERIES_COLOURS_RGB[0], bottom.clone());
-    let (right, _) = image.extent_px(SERIES_COLOURS_RGB[1], bottom.clone());
+    let right = image.dashed_columns(SERIES_COLOURS_RGB[1], bottom.clone());
     assert!(left > 800, "left tip spans {left} columns");
     assert!(
         right > 600 && right + 60 < left,
         "right tip spans {right} columns, left {left}"
     );
-    let (right, _) = image.extent_px(SERIES_COLOURS_RGB[1], top.clone());
+    let right = image.dashed_columns(SERIES_COLOURS_RGB[1], top.clone());
     assert!(
         right > 600 && right < 820,
         "right tip's slip velocity spans {right} columns"
@@ -368,7 +390,14 @@ fn non_finite_samples_are_skipped_and_leave_the_axis_ranges_alone() {
     // plotters loops forever on an infinite axis range: a hang here must fail, not stall CI.
     let (done, outcome) = std::sync::mpsc::channel();
     let out_dir = dir.clone();
-    std::thread::spawn(move || done.send(write_figures(&description(ObjectKind::Disc), &truths, &out_dir)));
+    std::thread::spawn(move || {
+        done.send(write_figures(
+            &description(ObjectKind::Disc),
+            &truths,
+            &out_dir,
+            Format::Png,
+        ))
+    });
     let figures = outcome
         .recv_timeout(Duration::from_secs(60))
         .expect("write_figures hung")
@@ -391,7 +420,7 @@ fn a_series_without_any_finite_sample_is_a_typed_error() {
             }
         }
     }
-    let err = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap_err();
+    let err = write_figures(&description(ObjectKind::Disc), &truths, &dir, Format::Png).unwrap_err();
     match &err {
         PlotError::NoFiniteSample { figure, series, .. } => {
             assert_eq!(*figure, "theta");
@@ -407,7 +436,7 @@ fn a_write_failure_names_the_file() {
     let dir = fresh_dir("unwritable");
     let blocker = dir.join("alpha.png");
     std::fs::create_dir_all(&blocker).unwrap();
-    let err = write_figures(&description(ObjectKind::Disc), &run(100, true), &dir).unwrap_err();
+    let err = write_figures(&description(ObjectKind::Disc), &run(100, true), &dir, Format::Png).unwrap_err();
     match &err {
         PlotError::Write { path, .. } => assert_eq!(path, &blocker),
         other => panic!("unexpected error: {other}"),
@@ -421,7 +450,7 @@ fn a_long_run_keeps_a_one_step_spike() {
     let mut truths = run(80_000, true);
     // One step of 80 000, after the transient: decimation by stride would likely drop it.
     truths[54_333].contacts[LEFT_TIP].normal_force_n += 3.0;
-    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir).unwrap();
+    let figures = write_figures(&description(ObjectKind::Disc), &truths, &dir, Format::Png).unwrap();
     assert_eq!(figures.len(), 6);
     let forces = Image::decode(&dir.join("forces.png"));
     forces.assert_not_blank("forces");
@@ -437,4 +466,132 @@ fn a_long_run_keeps_a_one_step_spike() {
         .max()
         .unwrap();
     assert!(tallest_px > 50, "tallest stroke of the left finger: {tallest_px} px");
+}
+
+/// The contents of an SVG's `<text>` elements, trimmed.
+fn svg_texts(svg: &str) -> Vec<&str> {
+    svg.split("<text")
+        .skip(1)
+        .filter_map(|element| {
+            let (_, rest) = element.split_once('>')?;
+            Some(rest.split_once("</text>")?.0.trim())
+        })
+        .collect()
+}
+
+#[test]
+fn svg_figures_are_vector_files_whose_axes_state_units_and_the_angle_convention() {
+    let dir = fresh_dir("svg");
+    let figures = write_figures(&description(ObjectKind::Disc), &run(3000, true), &dir, Format::Svg).unwrap();
+    assert_eq!(figures.len(), 6);
+    let text = |name: &str| std::fs::read_to_string(dir.join(format!("{name}.svg"))).unwrap();
+    for figure in &figures {
+        assert_eq!(figure.path, dir.join(format!("{}.svg", figure.name)));
+        let svg = text(figure.name);
+        assert!(
+            svg.trim_start().starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{}",
+            figure.name
+        );
+        assert!(
+            svg_texts(&svg).contains(&"t [s]"),
+            "{}: no time axis label",
+            figure.name
+        );
+        // Curves are paths, not a pasted raster.
+        assert!(svg.matches("<polyline").count() > 100, "{}", figure.name);
+        assert!(!svg.contains("<image"), "{}", figure.name);
+    }
+    assert!(!dir.join("forces.png").exists());
+    // One convention per figure, stated on the axis.
+    let labels = |name: &str| {
+        svg_texts(&text(name))
+            .into_iter()
+            .map(str::to_owned)
+            .collect::<Vec<_>>()
+    };
+    let has = |name: &str, label: &str| {
+        let found = labels(name);
+        assert!(
+            found.iter().any(|l| l == label),
+            "{name}.svg: no {label:?} in {found:?}"
+        );
+    };
+    has("object", "θ (clockwise, paper) [rad]");
+    has("theta", "θ, θ_hat (clockwise, paper) [rad]");
+    has("theta", "Δθ_bar (clockwise, paper) [rad]");
+    has("forces", "f_i − f_d,i [N]");
+    has("energy", "E [J]");
+}
+
+/// Pearson's correlation of two equally long series.
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (ma, mb) = (mean(a), mean(b));
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let var = |v: &[f64], m: f64| v.iter().map(|x| (x - m).powi(2)).sum::<f64>();
+    cov / (var(a, ma) * var(b, mb)).sqrt()
+}
+
+#[test]
+fn the_angles_of_a_real_run_share_one_convention_in_and_across_figures() {
+    // Paper 000's orientation law for 1 s: the object turns, θ̂ follows it.
+    let dir = common::temp_dir("plot-orientation");
+    let scenario = common::shortened("paper000-fig08-09-orientation", &dir, 1.0);
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .arg("run")
+        .arg(&scenario)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("--quiet")
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "handsim run: {status}");
+    let log = handsim_log::read(&dir.join("out/run.mcap")).unwrap();
+    let (description, truths) = handsim_log::replay::ground_truths(&log).unwrap();
+    let plotted = plot::plotted_series(&description, &truths).unwrap();
+    let find = |figure: &str, label: &str| {
+        plotted
+            .iter()
+            .find(|s| s.figure == figure && s.label == label)
+            .unwrap_or_else(|| panic!("{figure}: no series {label}"))
+    };
+    let (theta, theta_hat) = (find("theta", "θ"), find("theta", "θ_hat (estimate)"));
+    assert_eq!(theta.y_label, "θ, θ_hat (clockwise, paper) [rad]");
+    // θ̂ starts with the law's first command (step 1): compare from there, as changes from
+    // their first common sample (θ̂ is the tips' line, θ the object's: offset, not opposite).
+    let theta_by_time: std::collections::HashMap<u64, f64> = theta
+        .points
+        .iter()
+        .map(|&(t, v)| ((t * 1e9).round() as u64, v))
+        .collect();
+    let pairs: Vec<(f64, f64)> = theta_hat
+        .points
+        .iter()
+        .filter_map(|&(t, v)| Some((*theta_by_time.get(&((t * 1e9).round() as u64))?, v)))
+        .collect();
+    assert!(pairs.len() > 1000, "{} common samples", pairs.len());
+    let (theta0, hat0) = pairs[0];
+    let swing = pairs.iter().map(|(a, _)| (a - theta0).abs()).fold(0.0, f64::max);
+    assert!(
+        swing > 0.02,
+        "the object hardly turns ({swing} rad): the test shows nothing"
+    );
+    let d_theta: Vec<f64> = pairs.iter().map(|(a, _)| a - theta0).collect();
+    let d_hat: Vec<f64> = pairs.iter().map(|(_, b)| b - hat0).collect();
+    let r = correlation(&d_theta, &d_hat);
+    assert!(
+        r > 0.9,
+        "θ and θ̂ turn apart: correlation {r} (opposite conventions give ≈ −1)"
+    );
+    // Δθ̄ = θ̂ − θ_d in the same convention as θ̂ (θ_d constant).
+    let delta = find("theta", "Δθ_bar");
+    let hat: Vec<f64> = theta_hat.points.iter().map(|p| p.1).collect();
+    let del: Vec<f64> = delta.points.iter().map(|p| p.1).collect();
+    assert!(correlation(&hat, &del) > 0.999, "Δθ̄ against θ̂");
+    // The object figure's θ is the theta figure's, on an axis saying so.
+    let object_theta = find("object", "θ");
+    assert_eq!(object_theta.y_label, "θ (clockwise, paper) [rad]");
+    assert_eq!(object_theta.points, theta.points);
 }

@@ -1,5 +1,5 @@
-//! `handsim plot`: PNG figures of a run, laid out like the papers' figures (paper 000 §4,
-//! Figs. 6–14: force errors `f_i − f_d,i` and `λ_i − λ_d,i`, internal angles `α_i`, object
+//! `handsim plot`: figures of a run (PNG or SVG), laid out like the papers' figures (paper 000
+//! §4, Figs. 6–14: force errors `f_i − f_d,i` and `λ_i − λ_d,i`, internal angles `α_i`, object
 //! coordinates, `θ` against `θ̂`, `Δθ̄`; paper 001 Fig. 4 for raw `f` and `λ`), from the run's
 //! recorded ground truths; and the tip contacts' Coulomb friction, `slip.png`: the slip velocity
 //! and the friction-cone ratio `|λ|/(μs·f)` of each tip contact over time, the cone's limit 1
@@ -14,23 +14,33 @@
 //!
 //! Contacts are the fingertips' (`ContactTruth::link` = `nil`); link contacts are not plotted.
 //!
+//! - **Angles**: one convention per figure, stated on the axis: the papers' clockwise `θ`
+//!   (`θ (clockwise, paper)`), the laws' `θ̂` and `Δθ̄` as they are, the plant's
+//!   counter-clockwise `angle_rad` negated.
 //! - **Non-finite samples** (an infinite friction-cone ratio, a NaN signal) are skipped: the line
 //!   joins the finite samples around them, and they never reach the axis ranges. A series with
 //!   no finite sample at all is an error ([`PlotError::NoFiniteSample`]), raised before any file
 //!   is written.
-//! - **Long runs** are decimated to at most `2·MAX_BUCKETS` points per series: consecutive
-//!   samples are grouped into `MAX_BUCKETS` buckets and each keeps its minimum and maximum (in
-//!   time order), so spikes (impacts, contact loss) survive where a plain stride could drop them.
-//!   A series with gaps (`slip.png`, where a contact is off) is bucketed alike, run by run.
+//! - **Long runs**: a series of up to `ENVELOPE_COLUMNS` samples is a line through every sample;
+//!   a longer one is its envelope over as many columns of the time axis (about a pixel each):
+//!   per column the band from its smallest to its largest sample, filled, with both edges drawn.
+//!   Every sample lies in its column's band, so spikes (impacts, contact loss) stay, and there
+//!   are no zigzags between thinned points to band the curve. A series with gaps (`slip.png`,
+//!   where a contact is off) is enveloped run by run on the same columns.
+//! - **Overlaps**: a panel's first series is drawn first and widest, the others narrower on top,
+//!   every second one dashed, so a curve under another (left force under right, elastic energy
+//!   under total) shows beside it or between its dashes.
 //! - **Round-off**: the slip-velocity axis spans at least ±1 mm/s, so that a sticking contact's
 //!   ~1e-13 m/s stays a flat line at 0; ticks finer than 1e-6 are written `1.5e-9`.
 //! - **Text** uses DejaVu Sans embedded from `assets/` (licence beside it) through plotters'
 //!   `ab_glyph` renderer: no system font discovery, so figures render alike on every machine.
+//!   SVG figures keep text as `<text>` (family `sans-serif`): the viewer's fonts draw it.
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use handsim_schemas::{ContactMode, ContactTruth, Description, GroundTruth, ObjectTruth, Space};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -54,7 +64,11 @@ const FONT_FAMILY: &str = "sans-serif";
 const WIDTH_PX: u32 = 1000;
 const PANEL_HEIGHT_PX: u32 = 280;
 const TITLE_HEIGHT_PX: u32 = 40;
-const MAX_BUCKETS: usize = 2000;
+/// Series with more samples than this are drawn as envelopes over as many columns of the time
+/// axis: a little more than the plot area's pixel columns, so a column is at most a pixel.
+const ENVELOPE_COLUMNS: usize = WIDTH_PX as usize;
+/// Opacity of an envelope's band between its min and max edges.
+const ENVELOPE_ALPHA: f64 = 0.45;
 /// Shaded intervals closer than this fraction of the run's span are merged (about a pixel).
 const MERGE_GAP_FRACTION: f64 = 1.0 / WIDTH_PX as f64;
 /// Opacity of a shaded interval.
@@ -98,14 +112,81 @@ pub enum PlotError {
     Font,
 }
 
-/// Writes one PNG per figure whose data exist in `truths` (in step order) into `out_dir`
-/// (created if missing): `forces`, `alpha`, `object`, `theta`, `energy`, `slip`. Time is `time_ns` in
-/// seconds. Every series is checked before the first file is written.
+/// The figures' file format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Format {
+    #[default]
+    Png,
+    /// Vector: text stays text (searchable, scalable), curves are paths.
+    Svg,
+}
+
+impl Format {
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Png => "png",
+            Format::Svg => "svg",
+        }
+    }
+}
+
+/// One series as a figure plots it: its figure, panel axis label, legend label and every
+/// finite `(time_s, value)` sample, in the convention its axis states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlottedSeries {
+    pub figure: &'static str,
+    pub y_label: String,
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// What [`write_figures`] plots, series by series (gaps closed), without drawing anything.
+pub fn plotted_series(description: &Description, truths: &[GroundTruth]) -> Result<Vec<PlottedSeries>, PlotError> {
+    Ok(checked_specs(description, truths)?
+        .into_iter()
+        .flat_map(|spec| {
+            spec.panels.into_iter().flat_map(move |panel| {
+                panel.series.into_iter().map(move |series| PlottedSeries {
+                    figure: spec.name,
+                    y_label: panel.y_label.clone(),
+                    points: series.points().copied().collect(),
+                    label: series.label,
+                })
+            })
+        })
+        .collect())
+}
+
+/// Writes one file per figure whose data exist in `truths` (in step order) into `out_dir`
+/// (created if missing): `forces`, `alpha`, `object`, `theta`, `energy`, `slip`, `.png` or
+/// `.svg`. Time is `time_ns` in seconds. Every series is checked before the first file is
+/// written.
 pub fn write_figures(
     description: &Description,
     truths: &[GroundTruth],
     out_dir: &Path,
+    format: Format,
 ) -> Result<Vec<Figure>, PlotError> {
+    let specs = checked_specs(description, truths)?;
+    register_font(FONT_FAMILY, FontStyle::Normal, FONT_TTF).map_err(|_| PlotError::Font)?;
+    std::fs::create_dir_all(out_dir).map_err(|source| PlotError::OutputDir {
+        path: out_dir.to_owned(),
+        source,
+    })?;
+    let time_range_s = time_range_s(description, truths);
+    specs
+        .iter()
+        .map(|spec| {
+            let path = out_dir.join(format!("{}.{}", spec.name, format.extension()));
+            let title = format!("{} — {} ({})", spec.title, description.scenario, description.session);
+            render(spec, &title, time_range_s.clone(), &path, format)?;
+            Ok(Figure { name: spec.name, path })
+        })
+        .collect()
+}
+
+/// The figures of a planar run, every series checked to have a finite sample.
+fn checked_specs(description: &Description, truths: &[GroundTruth]) -> Result<Vec<FigureSpec>, PlotError> {
     if description.space == Space::Spatial {
         return Err(PlotError::Spatial);
     }
@@ -124,24 +205,10 @@ pub fn write_figures(
             }
         }
     }
-    register_font(FONT_FAMILY, FontStyle::Normal, FONT_TTF).map_err(|_| PlotError::Font)?;
-    std::fs::create_dir_all(out_dir).map_err(|source| PlotError::OutputDir {
-        path: out_dir.to_owned(),
-        source,
-    })?;
-    let time_range_s = time_range_s(description, truths);
-    specs
-        .iter()
-        .map(|spec| {
-            let path = out_dir.join(format!("{}.png", spec.name));
-            let title = format!("{} — {} ({})", spec.title, description.scenario, description.session);
-            render(spec, &title, time_range_s.clone(), &path)?;
-            Ok(Figure { name: spec.name, path })
-        })
-        .collect()
+    Ok(specs)
 }
 
-/// A curve: its legend label and its finite `(time_s, value)` points, decimated, in runs drawn
+/// A curve: its legend label and its finite `(time_s, value)` samples, every one, in runs drawn
 /// apart (one run unless the curve has gaps); optionally time intervals shaded in its colour.
 struct Series {
     label: String,
@@ -201,6 +268,14 @@ struct FigureSpec {
     panels: Vec<Panel>,
 }
 
+/// The object-angle axis: the papers' clockwise `θ`, in which the laws' `θ̂` and `Δθ̄` are.
+const THETA_AXIS: &str = "θ (clockwise, paper) [rad]";
+
+/// The papers' clockwise `θ` of the plant's counter-clockwise `angle_rad`.
+fn clockwise_angle_rad(object: &ObjectTruth) -> f64 {
+    -object.angle_rad
+}
+
 /// The figures as tables of panels; figures (and panels) without data are dropped.
 fn figure_specs(description: &Description, truths: &[GroundTruth]) -> Vec<FigureSpec> {
     let fingers: Vec<&str> = description.fingers.iter().map(|f| f.name.as_str()).collect();
@@ -233,7 +308,11 @@ fn figure_specs(description: &Description, truths: &[GroundTruth]) -> Vec<Figure
             panels: vec![
                 Panel::new("centre x", "x [m]", [series("x", truths, object(|o| o.position_m[0]))]),
                 Panel::new("centre y", "y [m]", [series("y", truths, object(|o| o.position_m[1]))]),
-                Panel::new("angle θ", "θ [rad]", [series("θ", truths, object(|o| o.angle_rad))]),
+                Panel::new(
+                    "angle θ",
+                    THETA_AXIS,
+                    [series("θ", truths, object(clockwise_angle_rad))],
+                ),
             ],
         },
         FigureSpec {
@@ -242,15 +321,15 @@ fn figure_specs(description: &Description, truths: &[GroundTruth]) -> Vec<Figure
             panels: vec![
                 Panel::new(
                     "object angle θ and its estimate θ_hat",
-                    "θ, θ_hat [rad]",
+                    "θ, θ_hat (clockwise, paper) [rad]",
                     [
-                        series("θ", truths, object(|o| o.angle_rad)),
+                        series("θ", truths, object(clockwise_angle_rad)),
                         series("θ_hat (estimate)", truths, named("theta_hat_rad")),
                     ],
                 ),
                 Panel::new(
                     "orientation error",
-                    "Δθ_bar [rad]",
+                    "Δθ_bar (clockwise, paper) [rad]",
                     [series("Δθ_bar", truths, named("delta_theta_bar_rad"))],
                 ),
             ],
@@ -423,8 +502,8 @@ fn contact<'t>(truth: &'t GroundTruth, finger: &str) -> Option<&'t ContactTruth>
     truth.contacts.iter().find(|c| c.finger == finger && c.link.is_none())
 }
 
-/// `None` when no step has a value; otherwise the finite samples (possibly none), decimated, in
-/// one run (the line joins across steps without a value).
+/// `None` when no step has a value; otherwise the finite samples (possibly none), in one run
+/// (the line joins across steps without a value).
 fn series(label: &str, truths: &[GroundTruth], value: impl Fn(&GroundTruth) -> Option<f64>) -> Option<Series> {
     let mut present = false;
     let points: Vec<(f64, f64)> = truths
@@ -438,14 +517,13 @@ fn series(label: &str, truths: &[GroundTruth], value: impl Fn(&GroundTruth) -> O
         .collect();
     present.then(|| Series {
         label: label.to_owned(),
-        runs: vec![decimate(points)],
+        runs: vec![points],
         shaded: None,
     })
 }
 
 /// As [`series`], but a step without a value ends a run: the line has a gap there (non-finite
-/// samples are still skipped and joined across). Decimated as one series: the buckets are as
-/// long as for [`series`], and never straddle a gap.
+/// samples are still skipped and joined across).
 fn series_with_gaps(
     label: &str,
     truths: &[GroundTruth],
@@ -466,11 +544,9 @@ fn series_with_gaps(
         }
     }
     runs.retain(|r| !r.is_empty());
-    let samples: usize = runs.iter().map(Vec::len).sum();
-    let bucket_len = bucket_len(samples);
     present.then(|| Series {
         label: label.to_owned(),
-        runs: runs.into_iter().map(|r| decimate_by(r, bucket_len)).collect(),
+        runs,
         shaded: None,
     })
 }
@@ -479,43 +555,54 @@ fn seconds(time_ns: u64) -> f64 {
     time_ns as f64 * 1e-9
 }
 
-/// Min/max per bucket (see the module docs): at most `2·MAX_BUCKETS` points, extremes kept.
-fn decimate(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
-    let bucket_len = bucket_len(points.len());
-    decimate_by(points, bucket_len)
+/// A run as drawn: every sample while there are few enough for the figure's width, else its
+/// envelope per column of the time axis.
+#[derive(Debug, Clone, PartialEq)]
+enum Trace {
+    Samples(Vec<(f64, f64)>),
+    Envelope(Vec<Column>),
 }
 
-/// Samples per bucket for a series of `samples` samples: 1 (no decimation) up to
-/// `2·MAX_BUCKETS` samples.
-fn bucket_len(samples: usize) -> usize {
-    if samples <= 2 * MAX_BUCKETS {
-        1
-    } else {
-        samples.div_ceil(MAX_BUCKETS)
-    }
+/// The samples of a run that fall in one of [`ENVELOPE_COLUMNS`] equal slices of the time
+/// axis (about a pixel column): their time span and their smallest and largest values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Column {
+    start_s: f64,
+    end_s: f64,
+    min: f64,
+    max: f64,
 }
 
-/// Min/max per bucket of `bucket_len` samples (all of them for `bucket_len` 1).
-fn decimate_by(points: Vec<(f64, f64)>, bucket_len: usize) -> Vec<(f64, f64)> {
-    if bucket_len <= 1 {
-        return points;
+/// `run` as drawn over `time_range_s`: its samples when the series (`series_samples` of them,
+/// all runs) has no more than [`ENVELOPE_COLUMNS`], else per column its min and max, so that
+/// every sample's value is inside its column's band and a one-step spike stays.
+fn trace(run: &[(f64, f64)], series_samples: usize, time_range_s: &Range<f64>) -> Trace {
+    if series_samples <= ENVELOPE_COLUMNS {
+        return Trace::Samples(run.to_vec());
     }
-    points
-        .chunks(bucket_len)
-        .flat_map(|bucket| {
-            let (mut low, mut high) = (0, 0);
-            for (i, p) in bucket.iter().enumerate() {
-                if p.1 < bucket[low].1 {
-                    low = i;
-                }
-                if p.1 > bucket[high].1 {
-                    high = i;
-                }
+    let span_s = time_range_s.end - time_range_s.start;
+    let column_of = |t: f64| ((t - time_range_s.start) / span_s * ENVELOPE_COLUMNS as f64).floor() as i64;
+    let mut columns: Vec<(i64, Column)> = Vec::new();
+    for &(t, v) in run {
+        let index = column_of(t);
+        match columns.last_mut() {
+            Some((i, c)) if *i == index => {
+                c.end_s = t;
+                c.min = c.min.min(v);
+                c.max = c.max.max(v);
             }
-            let (first, last) = (low.min(high), low.max(high));
-            std::iter::once(bucket[first]).chain((last != first).then_some(bucket[last]))
-        })
-        .collect()
+            _ => columns.push((
+                index,
+                Column {
+                    start_s: t,
+                    end_s: t,
+                    min: v,
+                    max: v,
+                },
+            )),
+        }
+    }
+    Trace::Envelope(columns.into_iter().map(|(_, c)| c).collect())
 }
 
 /// The run's span; a one-step run gets one control period so the axis is not degenerate.
@@ -572,10 +659,40 @@ fn tick_label(range: &Range<f64>) -> impl Fn(&f64) -> String {
     }
 }
 
-fn render(spec: &FigureSpec, title: &str, time_range_s: Range<f64>, path: &Path) -> Result<(), PlotError> {
-    let height_px = TITLE_HEIGHT_PX + PANEL_HEIGHT_PX * spec.panels.len() as u32;
-    let root = BitMapBackend::new(path, (WIDTH_PX, height_px)).into_drawing_area();
-    let draw_error = |e: DrawingAreaErrorKind<_>| PlotError::Draw {
+fn render(
+    spec: &FigureSpec,
+    title: &str,
+    time_range_s: Range<f64>,
+    path: &Path,
+    format: Format,
+) -> Result<(), PlotError> {
+    let size_px = (WIDTH_PX, TITLE_HEIGHT_PX + PANEL_HEIGHT_PX * spec.panels.len() as u32);
+    match format {
+        Format::Png => draw_figure(
+            BitMapBackend::new(path, size_px).into_drawing_area(),
+            spec,
+            title,
+            time_range_s,
+            path,
+        ),
+        Format::Svg => draw_figure(
+            SVGBackend::new(path, size_px).into_drawing_area(),
+            spec,
+            title,
+            time_range_s,
+            path,
+        ),
+    }
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    spec: &FigureSpec,
+    title: &str,
+    time_range_s: Range<f64>,
+    path: &Path,
+) -> Result<(), PlotError> {
+    let draw_error = |e: DrawingAreaErrorKind<DB::ErrorType>| PlotError::Draw {
         path: path.to_owned(),
         reason: e.to_string(),
     };
@@ -590,6 +707,48 @@ fn render(spec: &FigureSpec, title: &str, time_range_s: Range<f64>, path: &Path)
         path: path.to_owned(),
         reason: e.to_string(),
     })
+}
+
+/// How the `index`-th series of a panel is drawn, so that overlapping curves stay apart: the
+/// first one widest, underneath (drawn first); the others narrower on top, every second one
+/// dashed, so that the curve under a dashed one shows between its dashes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LineStyle {
+    width_px: u32,
+    dashed: bool,
+}
+
+fn line_style(index: usize) -> LineStyle {
+    LineStyle {
+        width_px: if index == 0 { 3 } else { 2 },
+        dashed: index % 2 == 1,
+    }
+}
+
+/// Dash and gap lengths of a dashed series.
+const DASH_PX: u32 = 9;
+const DASH_GAP_PX: u32 = 5;
+
+/// Draws `points` as one line in `style` (`dashed` or solid).
+fn draw_line<DB: DrawingBackend>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    points: &[(f64, f64)],
+    style: ShapeStyle,
+    dashed: bool,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    if dashed {
+        chart.draw_series([DashedPathElement::new(
+            points.iter().copied(),
+            DASH_PX,
+            DASH_GAP_PX,
+            style,
+        )])?;
+    } else {
+        // Segment by segment: plotters polygonises a wide polyline as a whole, and that polygon
+        // collapses at a one-sample spike.
+        chart.draw_series(points.windows(2).map(|pair| PathElement::new(pair, style)))?;
+    }
+    Ok(())
 }
 
 fn draw_panel<DB: DrawingBackend>(
@@ -646,21 +805,48 @@ fn draw_panel<DB: DrawingBackend>(
             .legend(move |(x, y)| DashedPathElement::new([(x, y), (x + 24, y)], 5, 3, style));
         legend_entries += 1;
     }
-    for (series, &(r, g, b)) in colours() {
-        let style = RGBColor(r, g, b).stroke_width(2);
-        // Segment by segment: plotters polygonises a wide polyline as a whole, and that polygon
-        // collapses at a one-sample spike (which decimation keeps on purpose). A run of one
-        // point is a dot.
-        let segments = series.runs.iter().flat_map(|run| run.windows(2));
+    for (index, (series, &(r, g, b))) in colours().enumerate() {
+        let LineStyle { width_px, dashed } = line_style(index);
+        let colour = RGBColor(r, g, b);
+        let style = colour.stroke_width(width_px);
+        let samples = series.runs.iter().map(Vec::len).sum();
+        for run in &series.runs {
+            match trace(run, samples, &time_range_s) {
+                // A run of one sample is a dot.
+                Trace::Samples(points) if points.len() == 1 => {
+                    chart.draw_series([Circle::new(points[0], 3, style.filled())])?;
+                }
+                Trace::Samples(points) => draw_line(&mut chart, &points, style, dashed)?,
+                Trace::Envelope(columns) => {
+                    // The band between the edges, then both edges as lines: where the curve
+                    // is smooth (min ≈ max) they coincide into one line.
+                    let upper: Vec<(f64, f64)> = columns
+                        .iter()
+                        .flat_map(|c| [(c.start_s, c.max), (c.end_s, c.max)])
+                        .collect();
+                    let lower: Vec<(f64, f64)> = columns
+                        .iter()
+                        .flat_map(|c| [(c.start_s, c.min), (c.end_s, c.min)])
+                        .collect();
+                    let band = upper.iter().chain(lower.iter().rev()).copied().collect::<Vec<_>>();
+                    chart.draw_series([Polygon::new(band, colour.mix(ENVELOPE_ALPHA).filled())])?;
+                    let edge = colour.stroke_width(width_px.min(2));
+                    draw_line(&mut chart, &upper, edge, dashed)?;
+                    draw_line(&mut chart, &lower, edge, dashed)?;
+                }
+            }
+        }
+        // The legend entry alone: an empty series carries it.
         chart
-            .draw_series(segments.map(|pair| PathElement::new(pair, style)))?
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
             .label(series.label.as_str())
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], style));
-        let dots = series.runs.iter().filter_map(|run| match run[..] {
-            [point] => Some(Circle::new(point, 3, style.filled())),
-            _ => None,
-        });
-        chart.draw_series(dots)?;
+            .legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                if dashed {
+                    DashedPathElement::new(vec![(x, y), (x + 24, y)], 7, 4, style).into_dyn()
+                } else {
+                    PathElement::new(vec![(x, y), (x + 24, y)], style).into_dyn()
+                }
+            });
         legend_entries += 1;
     }
     // A lone series is named by the axis label already.
@@ -681,27 +867,68 @@ mod tests {
     use super::*;
 
     #[test]
-    fn decimation_bounds_the_points_and_keeps_the_extremes() {
+    fn the_envelope_keeps_every_samples_min_and_max() {
         let spike_at = 54_321;
         let points: Vec<(f64, f64)> = (0..80_000)
             .map(|i| {
-                (
-                    i as f64,
-                    if i == spike_at {
-                        50.0
-                    } else if i == 7 {
-                        -50.0
-                    } else {
-                        (i as f64).sin()
-                    },
-                )
+                let v = if i == spike_at {
+                    50.0
+                } else if i == 7 {
+                    -50.0
+                } else {
+                    (i as f64).sin()
+                };
+                (i as f64, v)
             })
             .collect();
-        let kept = decimate(points);
-        assert!(kept.len() <= 2 * MAX_BUCKETS, "{} points", kept.len());
-        assert!(kept.contains(&(spike_at as f64, 50.0)));
-        assert!(kept.contains(&(7.0, -50.0)));
-        assert!(kept.windows(2).all(|w| w[0].0 < w[1].0), "time order lost");
+        // A stride as wide as a column skips the one-sample spikes.
+        let stride = points.len() / ENVELOPE_COLUMNS;
+        let thinned_max = points.iter().step_by(stride).map(|p| p.1).fold(f64::MIN, f64::max);
+        assert!(
+            thinned_max < 50.0,
+            "naive thinning kept the spike: the test shows nothing"
+        );
+        let range = 0.0..80_000.0;
+        let Trace::Envelope(columns) = trace(&points, points.len(), &range) else {
+            panic!("80 000 samples are enveloped")
+        };
+        assert!(columns.len() <= ENVELOPE_COLUMNS, "{} columns", columns.len());
+        assert!(
+            columns.windows(2).all(|w| w[0].end_s < w[1].start_s),
+            "columns out of time order or overlapping"
+        );
+        // Each sample is inside the band of the column that spans its time, and each column's
+        // edges are samples of it.
+        for &(t, v) in &points {
+            let c = columns.iter().find(|c| (c.start_s..=c.end_s).contains(&t)).unwrap();
+            assert!(c.min <= v && v <= c.max, "sample ({t}, {v}) outside {c:?}");
+        }
+        for c in &columns {
+            let inside = points.iter().filter(|p| (c.start_s..=c.end_s).contains(&p.0));
+            let (lo, hi) = extent(inside.map(|p| p.1));
+            assert_eq!((c.min, c.max), (lo, hi));
+        }
+        assert!(columns.iter().any(|c| c.max == 50.0) && columns.iter().any(|c| c.min == -50.0));
+        // Few samples: every one drawn.
+        assert_eq!(
+            trace(&points[..500], 500, &range),
+            Trace::Samples(points[..500].to_vec())
+        );
+    }
+
+    #[test]
+    fn overlapping_series_differ_in_width_or_dashes() {
+        let styles: Vec<LineStyle> = (0..6).map(line_style).collect();
+        for (i, a) in styles.iter().enumerate() {
+            // Neighbours in a panel (left/right, elastic/total) never share a style.
+            if let Some(b) = styles.get(i + 1) {
+                assert_ne!(a, b, "series {i} and {}", i + 1);
+            }
+        }
+        assert!(
+            styles[0].width_px > styles[1].width_px,
+            "the first series is widest, underneath"
+        );
     }
 
     #[test]
