@@ -293,8 +293,9 @@ pub fn foxglove(log: &Log, out: &Path) -> Result<FoxgloveCopy, ExportError> {
         metadata: log.metadata.clone(),
     })
     .map_err(mcap_err)?;
+    let start_ns = wall_clock_start_ns(log);
     w.attach(&mcap::Attachment {
-        log_time: 0,
+        log_time: start_ns,
         create_time: handsim_wire::unix_time_ns(),
         name: log.header.scenario_file.clone(),
         media_type: mcap_log::SCENARIO_MEDIA_TYPE.into(),
@@ -312,7 +313,6 @@ pub fn foxglove(log: &Log, out: &Path) -> Result<FoxgloveCopy, ExportError> {
             )
         })
         .collect();
-    let start_ns = wall_clock_start_ns(log);
     let description = description(log)?;
     let mut scene_channel = None;
     let mut next_scene_ns = 0;

@@ -29,9 +29,9 @@ pub enum Format {
 #[cfg(feature = "view")]
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     use handsim_log::{mcap_log, replay};
+    use handsim_view::plot;
     let log = mcap_log::read(&args.log)?;
     let (description, truths) = replay::ground_truths(&log)?;
-    use handsim_view::plot;
     let format = match args.format {
         Format::Png => plot::Format::Png,
         Format::Svg => plot::Format::Svg,
