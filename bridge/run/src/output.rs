@@ -11,7 +11,7 @@ use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
 
 use handsim_scenario::any::Header;
-use handsim_scenario::expect::Outcome;
+use handsim_scenario::expect::{Outcome, Role};
 use handsim_scenario::kind::is_absent;
 use handsim_scenario::{ExpectationResult, InitialProjection, ResidualMax};
 
@@ -142,6 +142,8 @@ pub struct ExpectationCounts {
     pub deviates: usize,
     /// Not as declared (a bound not met, or a stale declared deviation).
     pub fail: usize,
+    /// Of `pass`, the papers' claims (REPRODUCED).
+    pub reproduced: usize,
 }
 
 impl ExpectationCounts {
@@ -152,12 +154,16 @@ impl ExpectationCounts {
             pass: count(Outcome::Pass),
             deviates: count(Outcome::Deviates),
             fail: count(Outcome::Fail),
+            reproduced: results.iter().filter(|r| r.label() == "REPRODUCED").count(),
         }
     }
 
     /// `"27/29 expectations passed, 2 deviate as declared"` (the deviations only when there are).
     pub fn line(&self) -> String {
         let mut out = format!("{}/{} expectations passed", self.pass, self.total);
+        if self.reproduced > 0 {
+            let _ = write!(out, " ({} of them papers' claims, REPRODUCED)", self.reproduced);
+        }
         if self.deviates > 0 {
             let _ = write!(out, ", {} deviate as declared", self.deviates);
         }
@@ -353,12 +359,15 @@ impl Summary {
                 let _ = writeln!(
                     out,
                     "  {}  {} {} {:e}: {}",
-                    x.outcome.label(),
+                    x.label(),
                     x.signal,
                     x.criterion,
                     x.bound,
                     x.message
                 );
+                if let Role::Claim { claim, source } = &x.role {
+                    let _ = writeln!(out, "      claim ({source}): “{claim}”");
+                }
                 if let (Outcome::Deviates, Some(deviation)) = (x.outcome, &x.deviation) {
                     let _ = writeln!(out, "      deviation: {deviation}");
                 }

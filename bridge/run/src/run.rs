@@ -429,7 +429,7 @@ max_abs = 1e-12
         assert_eq!(json["passed"], true);
         assert_eq!(
             json["expectation_counts"],
-            serde_json::json!({"total": 2, "pass": 1, "deviates": 1, "fail": 0})
+            serde_json::json!({"total": 2, "pass": 1, "deviates": 1, "fail": 0, "reproduced": 0})
         );
         let [ok, deviating] = json["expectations"].as_array().unwrap().as_slice() else {
             panic!("{json}")

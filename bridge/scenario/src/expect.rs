@@ -54,6 +54,16 @@ pub struct ExpectFile {
     monotone: Option<Direction>,
     #[serde(default)]
     note: Option<String>,
+    /// A sentence of a paper that this entry checks, quoted (with `source`).
+    #[serde(default)]
+    claim: Option<String>,
+    /// Where the claim is: paper, section, figure or equation.
+    #[serde(default)]
+    source: Option<String>,
+    /// The entry guards handsim's own behaviour (a residual, the energy balance, a band centred
+    /// on handsim's own output), not a statement of a paper.
+    #[serde(default)]
+    guard: bool,
     #[serde(default)]
     outcome: DeclaredOutcome,
     #[serde(default)]
@@ -71,6 +81,19 @@ pub enum DeclaredOutcome {
     /// (e.g. an idealised plant that lets a link pass through the object). The entry is
     /// checked to keep failing its bounds, so that the declaration stays true.
     Deviates,
+}
+
+/// What an `[[expect]]` entry stands for.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case", tag = "role")]
+pub enum Role {
+    /// A physical expectation of the scenario (the default).
+    #[default]
+    Check,
+    /// A sentence of a paper (`claim`, `source`): met, it is REPRODUCED.
+    Claim { claim: String, source: String },
+    /// handsim's own behaviour (`guard = true`): residuals, energy, bands on its own output.
+    Guard,
 }
 
 /// The verdict on one criterion of an `[[expect]]` entry, against the entry's declared
@@ -187,6 +210,8 @@ pub struct Expectation {
     /// rate_at_least, outside_until_s, monotone.
     pub criteria: Vec<Criterion>,
     pub note: Option<String>,
+    /// A paper's claim, a guard of handsim's own behaviour, or a check.
+    pub role: Role,
     /// `outcome`: whether the bounds are declared to hold.
     pub outcome: DeclaredOutcome,
     /// `deviation`: how and why the result deviates (`Some`, non-empty, iff `outcome` is
@@ -285,6 +310,7 @@ pub fn validate_expectation(
         }
     }
     criteria.extend(shape_criteria(&key, e, from_s, to_s)?);
+    let role = role(&key, e)?;
     if criteria.is_empty() {
         return Err(SpecError::NoCriterion { key });
     }
@@ -317,9 +343,42 @@ pub fn validate_expectation(
         to_ns,
         criteria,
         note: e.note.clone(),
+        role,
         outcome: e.outcome,
         deviation,
     })
+}
+
+/// An entry's `claim`, `source` and `guard` keys ⇒ its role.
+fn role(key: &str, e: &ExpectFile) -> Result<Role, SpecError> {
+    let text = |field: &str, v: &Option<String>| match v.as_deref().map(str::trim) {
+        Some("") => Err(SpecError::NotApplicable {
+            key: format!("{key}.{field}"),
+            applies: "a non-empty text",
+            chosen: "an empty one",
+        }),
+        other => Ok(other.map(str::to_string)),
+    };
+    match (text("claim", &e.claim)?, text("source", &e.source)?, e.guard) {
+        (None, None, false) => Ok(Role::Check),
+        (None, None, true) => Ok(Role::Guard),
+        (Some(claim), Some(source), false) => Ok(Role::Claim { claim, source }),
+        (Some(_), Some(_), true) => Err(SpecError::NotApplicable {
+            key: format!("{key}.guard"),
+            applies: "an entry that is no paper's claim",
+            chosen: "claim = \"…\" (a claim is the paper's statement, not a guard of handsim's behaviour)",
+        }),
+        (Some(_), None, _) => Err(SpecError::NotApplicable {
+            key: format!("{key}.claim"),
+            applies: "source = \"…\" (the paper, figure or equation the sentence is from)",
+            chosen: "no source",
+        }),
+        (None, Some(_), _) => Err(SpecError::NotApplicable {
+            key: format!("{key}.source"),
+            applies: "claim = \"…\" (the sentence it is the source of)",
+            chosen: "no claim",
+        }),
+    }
 }
 
 /// An entry's order-and-shape keys (`band` and what uses it, `rate_at_least`, `monotone`),
@@ -430,9 +489,22 @@ pub struct ExpectationResult {
     pub note: Option<String>,
     /// The entry's `deviation` note (with `outcome = "deviates"`).
     pub deviation: Option<String>,
+    /// The entry's role (`"role": "check" | "claim" | "guard"`, a claim with its text and source).
+    #[serde(flatten)]
+    pub role: Role,
     /// The samples could judge the bound (complete window, no NaN, at least one sample).
     #[serde(skip)]
     judged: bool,
+}
+
+impl ExpectationResult {
+    /// `PASS`, `FAIL` or `DEVIATES`; a claim that holds is `REPRODUCED`.
+    pub fn label(&self) -> &'static str {
+        match (&self.role, self.outcome) {
+            (Role::Claim { .. }, Outcome::Pass) => "REPRODUCED",
+            (_, outcome) => outcome.label(),
+        }
+    }
 }
 
 /// Streaming evaluation of one criterion.
@@ -446,6 +518,7 @@ pub struct Tracker {
     to_ns: u64,
     criterion: Criterion,
     note: Option<String>,
+    role: Role,
     declared: DeclaredOutcome,
     deviation: Option<String>,
     /// Worst `(value, time)`: lowest (min), highest (max), largest |x| (max_abs).
@@ -538,6 +611,7 @@ impl Tracker {
             to_ns: expectation.to_ns,
             criterion,
             note: expectation.note.clone(),
+            role: expectation.role.clone(),
             declared: expectation.outcome,
             deviation: expectation.deviation.clone(),
             worst: None,
@@ -659,6 +733,7 @@ impl Tracker {
             message: String::new(),
             note: self.note.clone(),
             deviation: self.deviation.clone(),
+            role: self.role.clone(),
             judged: false,
         };
         let window = format!("over [{}, {}] s", out.from_s, out.to_s);
@@ -941,6 +1016,7 @@ mod tests {
             to_ns,
             criteria,
             note: None,
+            role: Role::Check,
             outcome: DeclaredOutcome::Pass,
             deviation: None,
         }
@@ -1040,6 +1116,7 @@ mod outcome_tests {
             to_ns: 4,
             criteria: criteria.to_vec(),
             note: None,
+            role: Role::Check,
             outcome: declared,
             deviation: (declared == DeclaredOutcome::Deviates).then(|| "the link passes through the disc".into()),
         }
@@ -1330,6 +1407,78 @@ max_abs = 1e-12
     }
 
     #[test]
+    fn a_claim_that_holds_is_reproduced_and_one_declared_to_deviate_deviates() {
+        let claim = Role::Claim {
+            claim: "the angle converges to zero".into(),
+            source: "paper 000, Fig. 9".into(),
+        };
+        for (declared, criterion, label) in [
+            (DeclaredOutcome::Pass, Criterion::MaxAbs(1.0), "REPRODUCED"),
+            (DeclaredOutcome::Pass, Criterion::Max(0.0), "FAIL"),
+            (DeclaredOutcome::Deviates, Criterion::Max(0.0), "DEVIATES"),
+            (DeclaredOutcome::Deviates, Criterion::MaxAbs(1.0), "FAIL"),
+        ] {
+            let e = Expectation {
+                role: claim.clone(),
+                ..expectation(&[criterion], declared)
+            };
+            let mut all = trackers(&[e], &["x".to_string()]).unwrap();
+            for (t, v) in SWING {
+                all[0].observe(t, v);
+            }
+            let [r] = &results(&all)[..] else { panic!() };
+            assert_eq!(r.label(), label, "{declared:?} {criterion:?}: {r:?}");
+            let json = serde_json::to_value(r).unwrap();
+            assert_eq!(json["role"], "claim");
+            assert_eq!(json["source"], "paper 000, Fig. 9");
+        }
+        // Checks and guards keep PASS.
+        let [r] = &entry(&[Criterion::MaxAbs(1.0)], DeclaredOutcome::Pass, &SWING)[..] else {
+            panic!()
+        };
+        assert_eq!(
+            (r.label(), serde_json::to_value(r).unwrap()["role"].clone()),
+            ("PASS", "check".into())
+        );
+    }
+
+    #[test]
+    fn claim_source_and_guard_are_read_and_checked() {
+        let s = PlanarScenario::from_source(
+            with_entry("claim = \" the angle converges \"\nsource = \"paper 000, Fig. 9\""),
+            "s.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            s.expectations[1].role,
+            Role::Claim {
+                claim: "the angle converges".into(),
+                source: "paper 000, Fig. 9".into()
+            }
+        );
+        let s = PlanarScenario::from_source(with_entry("guard = true"), "s.toml").unwrap();
+        assert_eq!(
+            (s.expectations[0].role.clone(), s.expectations[1].role.clone()),
+            (Role::Check, Role::Guard)
+        );
+        for (keys, key, says) in [
+            ("claim = \"it converges\"", "expect[1].claim", "source = \"…\""),
+            ("source = \"Fig. 9\"", "expect[1].source", "claim = \"…\""),
+            ("claim = \" \"\nsource = \"Fig. 9\"", "expect[1].claim", "non-empty"),
+            (
+                "claim = \"it converges\"\nsource = \"Fig. 9\"\nguard = true",
+                "expect[1].guard",
+                "no paper's claim",
+            ),
+        ] {
+            let e = load_err(&with_entry(keys));
+            let text = e.to_string();
+            assert_eq!(e.key.as_deref(), Some(key), "{keys}: {text}");
+            assert!(text.contains(says), "{keys}: {text}");
+        }
+    }
+
+    #[test]
     fn an_unknown_outcome_is_an_error_naming_the_key_and_the_values() {
         let src = with_entry("outcome = \"deviate\"\ndeviation = \"why\"");
         let e = load_err(&src);
@@ -1360,6 +1509,7 @@ mod shape_tests {
             to_ns,
             criteria: criteria.to_vec(),
             note: None,
+            role: Role::Check,
             outcome: DeclaredOutcome::Pass,
             deviation: None,
         }
