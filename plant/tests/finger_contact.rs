@@ -8,7 +8,7 @@ mod common;
 use handsim_plant::finger_contact::{self, FingerTouch};
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::spec::{CollisionSpec, FingerSpec, ObjectSpec};
-use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
+use handsim_plant::{InitialSpec, Model, ModelSpec, Plant};
 
 use common::{link, Rng};
 
@@ -93,13 +93,7 @@ fn the_force_is_minus_the_gradient_of_the_potential() {
 /// back instead of passing through; `f = k·δ²` at the reported gap; the energy balance holds.
 #[test]
 fn fingers_swung_into_each_other_stop_on_each_other() {
-    let solver = SolverSpec {
-        integrator: IntegratorSpec::Adaptive {
-            relative_tolerance: 1e-10,
-            absolute_tolerance: 1e-12,
-        },
-        stabilization: Stabilization::Projection,
-    };
+    let solver = common::adaptive(1e-10);
     let initial = InitialSpec {
         q_rad: Some(vec![vec![0.0; 3], vec![0.0; 3]]),
         ..InitialSpec::default()

@@ -16,7 +16,7 @@ use handsim_plant::report::{Mode, PlantEvent};
 use handsim_plant::spec::{
     CollisionSpec, ContactModelSpec, ContactSpec, FingerSpec, FrictionSpec, ObjectSpec, RollingForm,
 };
-use handsim_plant::{InitialSpec, IntegratorSpec, Model, ModelSpec, Plant, SolverSpec, Stabilization};
+use handsim_plant::{InitialSpec, Model, ModelSpec, Plant};
 use nalgebra::Vector2;
 
 fn model(object: ObjectSpec, mirrored: bool) -> Model {
@@ -295,50 +295,20 @@ fn the_tip_owns_the_end_of_the_last_link_when_it_has_a_contact() {
 #[test]
 fn a_link_contact_pushes_with_k_delta_squared_and_keeps_the_balance() {
     let stiffness = 1e6;
-    let spec = ModelSpec {
-        gravity_m_per_s2: 0.0,
-        fingers: vec![FingerSpec {
-            name: "finger".into(),
-            base_m: [0.0, 0.0],
-            base_angle_rad: 0.0,
-            mirrored: false,
-            tip_radius_m: 0.01,
-            links: vec![link(0.08), link(0.05)],
-        }],
-        object: ObjectSpec::Disc {
-            mass_kg: 0.05,
-            inertia_kgm2: 5.6e-6,
-            radius_m: 0.015,
-        },
-        contacts: vec![],
-        collisions: CollisionSpec {
-            link_radius_m: 0.004,
-            stiffness_n_per_m2: stiffness,
-            friction: FrictionSpec::Coulomb,
-            friction_coefficient: 0.5,
-            kinetic_friction_coefficient: Some(0.4),
-            ..CollisionSpec::default()
-        },
+    let collisions = CollisionSpec {
+        stiffness_n_per_m2: stiffness,
+        friction: FrictionSpec::Coulomb,
+        friction_coefficient: 0.5,
+        kinetic_friction_coefficient: Some(0.4),
+        ..CollisionSpec::default()
     };
-    let model = Model::new(&spec).expect("model");
+    let mut plant = finger_under_disc(collisions, [0.0, 0.0]);
+    let model = plant.model();
     assert_eq!(model.contacts().len(), 0, "no tip contacts");
     assert!(matches!(
         model.all_contacts()[0].kind,
         ContactKind::Link { link: 0, .. }
     ));
-    let solver = SolverSpec {
-        integrator: IntegratorSpec::Adaptive {
-            relative_tolerance: 1e-10,
-            absolute_tolerance: 1e-12,
-        },
-        stabilization: Stabilization::Projection,
-    };
-    let initial = InitialSpec {
-        q_rad: Some(vec![vec![0.0, 0.0]]),
-        object_position_m: Some([0.05, 0.03]),
-        ..InitialSpec::default()
-    };
-    let mut plant = Plant::new(model, solver, &initial).expect("plant");
     let (mut touching, mut started) = (0, false);
     for _ in 0..150 {
         let r = plant.step(1_000_000, &[0.02, 0.0]).expect("step");
@@ -403,13 +373,7 @@ fn a_finger_swung_onto_a_pivoted_face_turns_it_through_a_link_contact() {
     };
     let model = Model::new(&spec).expect("model");
     assert_eq!(model.all_contacts().len(), 2, "one contact per link");
-    let solver = SolverSpec {
-        integrator: IntegratorSpec::Adaptive {
-            relative_tolerance: 1e-10,
-            absolute_tolerance: 1e-12,
-        },
-        stabilization: Stabilization::Projection,
-    };
+    let solver = common::adaptive(1e-10);
     let initial = InitialSpec {
         q_rad: Some(vec![vec![0.0, 0.0]]),
         object_angle_rad: Some(0.0),
@@ -464,13 +428,7 @@ fn finger_under_disc(collisions: CollisionSpec, object_velocity_m_per_s: [f64; 2
             ..collisions
         },
     };
-    let solver = SolverSpec {
-        integrator: IntegratorSpec::Adaptive {
-            relative_tolerance: 1e-10,
-            absolute_tolerance: 1e-12,
-        },
-        stabilization: Stabilization::Projection,
-    };
+    let solver = common::adaptive(1e-10);
     let initial = InitialSpec {
         q_rad: Some(vec![vec![0.0, 0.0]]),
         object_position_m: Some([0.05, 0.03]),
