@@ -387,6 +387,34 @@ max_abs = 1e-12
     }
 
     #[test]
+    fn a_claim_that_holds_is_printed_reproduced_with_its_sentence_and_counted() {
+        let claim = "[[expect]]\nsignal = \"finger.q1_rad\"\nmax = 1.0\n\
+                     claim = \"the joint stays below one radian\"\nsource = \"a test, Fig. 0\"\n";
+        let r = run(claim);
+        let s = &r.summary;
+        assert!(r.passed() && s.passed, "{}", s.table());
+        let counts = s.expectation_counts;
+        assert_eq!((counts.total, counts.pass, counts.reproduced), (2, 2, 1));
+        let table = s.table();
+        assert!(table.contains("  REPRODUCED  finger.q1_rad max 1e0: "), "{table}");
+        assert!(
+            table.contains("\n      claim (a test, Fig. 0): “the joint stays below one radian”\n"),
+            "{table}"
+        );
+        assert!(
+            table.contains("PASSED: 2/2 expectations passed (1 of them papers' claims, REPRODUCED)\n"),
+            "{table}"
+        );
+        // The same claim declared to deviate, with its bound violated: DEVIATES, not reproduced.
+        let r = run(&format!(
+            "{}claim = \"q1 stays at or below zero\"\nsource = \"a test\"\n",
+            violated(&deviates())
+        ));
+        assert_eq!(r.summary.expectation_counts.reproduced, 0);
+        assert!(r.summary.table().contains("  DEVIATES  finger.q1_rad max 0e0: "));
+    }
+
+    #[test]
     fn a_stale_declared_deviation_fails_the_scenario() {
         let stale = format!(
             "[[expect]]\nsignal = \"finger.q1_rad\"\nmin = -10.0\nmax = 10.0\n{}\n",
