@@ -345,14 +345,7 @@ fn a_finger_swung_onto_a_pivoted_face_turns_it_through_a_link_contact() {
     let stiffness = 1e6;
     let spec = ModelSpec {
         gravity_m_per_s2: 0.0,
-        fingers: vec![FingerSpec {
-            name: "finger".into(),
-            base_m: [0.0, 0.0],
-            base_angle_rad: 0.0,
-            mirrored: false,
-            tip_radius_m: 0.01,
-            links: vec![link(0.08), link(0.05)],
-        }],
+        fingers: vec![two_link_finger()],
         // The face is the line y = 0.02 (outward normal −y), the body above it.
         object: ObjectSpec::Pivoted {
             pivot_m: [0.05, 0.05],
@@ -404,19 +397,24 @@ fn a_finger_swung_onto_a_pivoted_face_turns_it_through_a_link_contact() {
     assert!(deepest_m < 5e-3, "the link went {deepest_m} m into the face");
 }
 
+/// A finger of two links (0.08 m, 0.05 m) along +x from the origin, tip radius 10 mm.
+fn two_link_finger() -> FingerSpec {
+    FingerSpec {
+        name: "finger".into(),
+        base_m: [0.0, 0.0],
+        base_angle_rad: 0.0,
+        mirrored: false,
+        tip_radius_m: 0.01,
+        links: vec![link(0.08), link(0.05)],
+    }
+}
+
 /// One two-link finger along +x, a free disc above its proximal link, no gravity, link
 /// contacts with the given collision spec (`link_object_model`, friction) and no tip contact.
 fn finger_under_disc(collisions: CollisionSpec, object_velocity_m_per_s: [f64; 2]) -> Plant {
     let spec = ModelSpec {
         gravity_m_per_s2: 0.0,
-        fingers: vec![FingerSpec {
-            name: "finger".into(),
-            base_m: [0.0, 0.0],
-            base_angle_rad: 0.0,
-            mirrored: false,
-            tip_radius_m: 0.01,
-            links: vec![link(0.08), link(0.05)],
-        }],
+        fingers: vec![two_link_finger()],
         object: ObjectSpec::Disc {
             mass_kg: 0.05,
             inertia_kgm2: 5.6e-6,
