@@ -39,11 +39,17 @@ pub struct ExpectFile {
     band: Option<f64>,
     #[serde(default)]
     settles_within_s: Option<f64>,
+    /// The last entry into the band comes later than this ("slower than").
+    #[serde(default)]
+    settles_after_s: Option<f64>,
     /// Another column that must settle later than this one (into `other_band`, default `band`).
     #[serde(default)]
     settles_before: Option<String>,
     #[serde(default)]
     other_band: Option<f64>,
+    /// A column subtracted from the `settles_before` column (as `minus` is from `signal`).
+    #[serde(default)]
+    other_minus: Option<String>,
     /// Least rate (1/s) of the exponential fitted to `|x|` over the window.
     #[serde(default)]
     rate_at_least: Option<f64>,
@@ -136,6 +142,9 @@ pub enum Criterion {
     /// The signal enters the band `|x| ≤ band` for the last time (it stays in it to the
     /// window's end) at most `within_s` after the window starts.
     SettlesWithin { within_s: f64, band: f64 },
+    /// The signal settles into `|x| ≤ band` (as for `SettlesWithin`) more than `after_s`
+    /// after the window starts, or never: it is slower than that.
+    SettlesAfter { after_s: f64, band: f64 },
     /// The signal settles into `|x| ≤ band` (as for `SettlesWithin`) before the entry's
     /// `settles_before` column settles into `|y| ≤ other_band` (a column that never settles in
     /// the window settles after any that does).
@@ -167,6 +176,7 @@ impl Criterion {
             Criterion::MaxAbs(_) => "max_abs",
             Criterion::DecayFactor(_) => "decay_factor",
             Criterion::SettlesWithin { .. } => "settles_within_s",
+            Criterion::SettlesAfter { .. } => "settles_after_s",
             Criterion::SettlesBefore { .. } => "settles_before",
             Criterion::RateAtLeast(_) => "rate_at_least",
             Criterion::OutsideUntil { .. } => "outside_until_s",
@@ -185,6 +195,7 @@ impl Criterion {
             | Criterion::DecayFactor(v)
             | Criterion::RateAtLeast(v)
             | Criterion::SettlesWithin { within_s: v, .. }
+            | Criterion::SettlesAfter { after_s: v, .. }
             | Criterion::OutsideUntil { until_s: v, .. } => v,
             Criterion::SettlesBefore { .. } | Criterion::Monotone(_) => 0.0,
         }
@@ -203,6 +214,8 @@ pub struct Expectation {
     pub minus: Option<String>,
     /// The column of [`Criterion::SettlesBefore`].
     pub settles_before: Option<String>,
+    /// A column subtracted from `settles_before`.
+    pub other_minus: Option<String>,
     pub from_ns: u64,
     /// Window end (default, or clipped to, the end of the run).
     pub to_ns: u64,
@@ -244,6 +257,7 @@ pub fn validate_expectation(
         ("signal", Some(&e.signal)),
         ("minus", e.minus.as_ref()),
         ("settles_before", e.settles_before.as_ref()),
+        ("other_minus", e.other_minus.as_ref()),
     ] {
         let Some(name) = name else { continue };
         if !columns.iter().any(|c| c == name) {
@@ -339,6 +353,7 @@ pub fn validate_expectation(
         signal: e.signal.clone(),
         minus: e.minus.clone(),
         settles_before: e.settles_before.clone(),
+        other_minus: e.other_minus.clone(),
         from_ns: ((from_s * 1e9).round() as u64).min(to_ns),
         to_ns,
         criteria,
@@ -396,18 +411,27 @@ fn shape_criteria(key: &str, e: &ExpectFile, from_s: f64, to_s: f64) -> Result<V
             chosen: "no band",
         }),
     };
-    let mut out = Vec::new();
-    if let Some(v) = e.settles_within_s {
-        let within_s = finite(&format!("{key}.settles_within_s"), v)?;
-        if within_s < 0.0 {
+    let duration = |name: &str, v: f64| {
+        let d = finite(&format!("{key}.{name}"), v)?;
+        if d < 0.0 {
             return Err(SpecError::Negative {
-                key: format!("{key}.settles_within_s"),
-                value: within_s,
+                key: format!("{key}.{name}"),
+                value: d,
             });
         }
+        Ok(d)
+    };
+    let mut out = Vec::new();
+    if let Some(v) = e.settles_within_s {
         out.push(Criterion::SettlesWithin {
-            within_s,
+            within_s: duration("settles_within_s", v)?,
             band: band("band", e.band, "settles_within_s")?,
+        });
+    }
+    if let Some(v) = e.settles_after_s {
+        out.push(Criterion::SettlesAfter {
+            after_s: duration("settles_after_s", v)?,
+            band: band("band", e.band, "settles_after_s")?,
         });
     }
     if e.settles_before.is_some() {
@@ -416,9 +440,12 @@ fn shape_criteria(key: &str, e: &ExpectFile, from_s: f64, to_s: f64) -> Result<V
             band: own,
             other_band: band("other_band", e.other_band.or(Some(own)), "settles_before")?,
         });
-    } else if e.other_band.is_some() {
+    } else if let Some(other_key) = [("other_band", e.other_band.is_some()), ("other_minus", e.other_minus.is_some())]
+        .into_iter()
+        .find_map(|(k, set)| set.then_some(k))
+    {
         return Err(SpecError::NotApplicable {
-            key: format!("{key}.other_band"),
+            key: format!("{key}.{other_key}"),
             applies: "settles_before = \"column\"",
             chosen: "no settles_before",
         });
@@ -449,11 +476,14 @@ fn shape_criteria(key: &str, e: &ExpectFile, from_s: f64, to_s: f64) -> Result<V
     if let Some(direction) = e.monotone {
         out.push(Criterion::Monotone(direction));
     }
-    let uses_band = e.settles_within_s.is_some() || e.settles_before.is_some() || e.outside_until_s.is_some();
+    let uses_band = e.settles_within_s.is_some()
+        || e.settles_after_s.is_some()
+        || e.settles_before.is_some()
+        || e.outside_until_s.is_some();
     if e.band.is_some() && !uses_band {
         return Err(SpecError::NotApplicable {
             key: format!("{key}.band"),
-            applies: "settles_within_s, settles_before or outside_until_s",
+            applies: "settles_within_s, settles_after_s, settles_before or outside_until_s",
             chosen: "none of them",
         });
     }
@@ -527,8 +557,9 @@ pub struct Tracker {
     last: Option<(f64, u64)>,
     nan_at: Option<u64>,
     last_seen_ns: Option<u64>,
-    /// The column of `settles_before`, and its name.
+    /// The column of `settles_before`, the column subtracted from it, and its name.
     other_column: Option<usize>,
+    other_minus_column: Option<usize>,
     other_name: Option<String>,
     settling: Settling,
     other_settling: Settling,
@@ -620,7 +651,11 @@ impl Tracker {
             nan_at: None,
             last_seen_ns: None,
             other_column: None,
-            other_name: expectation.settles_before.clone(),
+            other_minus_column: None,
+            other_name: expectation.settles_before.as_ref().map(|other| match &expectation.other_minus {
+                Some(minus) => format!("{other} − {minus}"),
+                None => other.clone(),
+            }),
             settling: Settling::default(),
             other_settling: Settling::default(),
             fit: LogFit::default(),
@@ -637,7 +672,10 @@ impl Tracker {
 
     /// One recorded row at `time_ns` (the signal, and the `settles_before` column).
     pub fn observe_row(&mut self, time_ns: u64, row: &[f64]) {
-        self.observe_with(time_ns, self.value(row), self.other_column.map(|c| row[c]));
+        let other = self
+            .other_column
+            .map(|c| row[c] - self.other_minus_column.map_or(0.0, |m| row[m]));
+        self.observe_with(time_ns, self.value(row), other);
     }
 
     /// One sample of the signal at `time_ns` (a tracker without another column).
@@ -673,7 +711,9 @@ impl Tracker {
     /// A sample in the window ⇒ the state of an order-and-shape criterion.
     fn observe_shape(&mut self, time_ns: u64, value: f64, other: Option<f64>) {
         match self.criterion {
-            Criterion::SettlesWithin { band, .. } => self.settling.observe(time_ns, value, band),
+            Criterion::SettlesWithin { band, .. } | Criterion::SettlesAfter { band, .. } => {
+                self.settling.observe(time_ns, value, band)
+            }
             Criterion::SettlesBefore { band, other_band } => {
                 self.settling.observe(time_ns, value, band);
                 self.other_settling
@@ -798,6 +838,23 @@ impl Tracker {
                 out.bounds_met = settle_s <= within_s;
                 out.message = format!(
                     "settles into |x| ≤ {band:e} at t = {} s, {settle_s} s into the window, needed within {within_s} s",
+                    s(entered)
+                );
+            }
+            Criterion::SettlesAfter { after_s, band } => {
+                out.judged = true;
+                let Some(entered) = self.settling.entered_ns else {
+                    out.measured = f64::INFINITY;
+                    out.bounds_met = true;
+                    out.message = format!("never settles into |x| ≤ {band:e} {window}: outside it at the end");
+                    return out;
+                };
+                let settle_s = (entered - self.from_ns) as f64 / 1e9;
+                out.measured = settle_s;
+                out.at_s = Some(s(entered));
+                out.bounds_met = settle_s > after_s;
+                out.message = format!(
+                    "settles into |x| ≤ {band:e} at t = {} s, {settle_s} s into the window, needed later than {after_s} s",
                     s(entered)
                 );
             }
@@ -946,8 +1003,10 @@ pub fn trackers(expectations: &[Expectation], columns: &[String]) -> Result<Vec<
         let column = find(&e.signal)?;
         let minus = e.minus.as_ref().map(find).transpose()?;
         let other = e.settles_before.as_ref().map(find).transpose()?;
+        let other_minus = e.other_minus.as_ref().map(find).transpose()?;
         out.extend(e.criteria.iter().map(|&c| Tracker {
             other_column: other,
+            other_minus_column: other_minus,
             ..Tracker::new(e, c, column, minus)
         }));
     }
@@ -1012,6 +1071,7 @@ mod tests {
             signal: "x".into(),
             minus: None,
             settles_before: None,
+            other_minus: None,
             from_ns,
             to_ns,
             criteria,
@@ -1112,6 +1172,7 @@ mod outcome_tests {
             signal: "x".into(),
             minus: None,
             settles_before: None,
+            other_minus: None,
             from_ns: 0,
             to_ns: 4,
             criteria: criteria.to_vec(),
@@ -1364,10 +1425,11 @@ max_abs = 1e-12
             (
                 "band = 0.1",
                 "expect[1].band",
-                "settles_within_s, settles_before or outside_until_s",
+                "settles_within_s, settles_after_s, settles_before or outside_until_s",
             ),
             ("band = -0.1\nsettles_within_s = 0.5", "expect[1].band", "-0.1"),
             ("other_band = 0.1", "expect[1].other_band", "settles_before"),
+            ("other_minus = \"finger.q1_rad\"", "expect[1].other_minus", "settles_before"),
             (
                 "band = 0.1\nsettles_before = \"finger.q1_radd\"",
                 "expect[1].settles_before",
@@ -1505,6 +1567,7 @@ mod shape_tests {
             signal: "x".into(),
             minus: None,
             settles_before: before.map(str::to_string),
+            other_minus: None,
             from_ns,
             to_ns,
             criteria: criteria.to_vec(),
@@ -1595,6 +1658,26 @@ mod shape_tests {
     }
 
     #[test]
+    fn settles_after_is_met_by_a_late_or_no_settling_and_sees_through_crossings() {
+        // e^{−5t} enters |x| ≤ 0.01 at ln(100)/5 = 0.921 s; a cosine decaying as e^{−t/2}
+        // crosses the band every half period long before it stays in (ln(100)·2 ≈ 9.2 s).
+        let band = 0.01;
+        let judge_after = |after_s, f: &dyn Fn(f64) -> f64| judge(Criterion::SettlesAfter { after_s, band }, 12_000, f, None);
+        let decay = |t: f64| (-5.0 * t).exp();
+        let r = judge_after(0.9, &decay);
+        assert!(r.passed && (r.measured - 0.921).abs() < 2e-3, "{}", r.message);
+        let r = judge_after(1.0, &decay);
+        assert!(!r.passed, "{}", r.message);
+        assert!(r.message.contains("needed later than 1 s"), "{}", r.message);
+        let ringing = |t: f64| (-0.5 * t).exp() * (10.0 * t).cos();
+        let r = judge_after(8.0, &ringing);
+        assert!(r.passed && r.measured > 8.0, "{}", r.message);
+        // Never settling is slower than any bound.
+        let r = judge_after(100.0, &|_| 1.0);
+        assert!(r.passed && r.measured.is_infinite(), "{}", r.message);
+    }
+
+    #[test]
     fn settles_before_compares_two_settling_times() {
         let fast = |t: f64| (-10.0 * t).exp();
         let slow = |t: f64| (-2.0 * t).exp();
@@ -1614,6 +1697,36 @@ mod shape_tests {
         assert!(r.passed, "{}", r.message);
         // This one never settles: not first, even if neither does.
         let r = judge(c, 3000, |_| 1.0, Some(&|_| 1.0));
+        assert!(!r.passed, "{}", r.message);
+    }
+
+    #[test]
+    fn settles_before_subtracts_other_minus_from_the_other_column() {
+        // y = 1 + e^{−2t} settles to 1 only after the shift: y − 1 settles later than e^{−10t}
+        // (pass); y alone never enters |y| ≤ 0.01, which settles_before counts as later still.
+        let c = Criterion::SettlesBefore {
+            band: 0.01,
+            other_band: 0.01,
+        };
+        let columns = ["x".to_string(), "y".to_string(), "one".to_string()];
+        let e = Expectation {
+            other_minus: Some("one".into()),
+            ..expectation(&[c], 0, 3000 * MS, Some("y"))
+        };
+        let run = |e: Expectation, x: &dyn Fn(f64) -> f64| {
+            let mut all = trackers(&[e], &columns).unwrap();
+            for k in 0..=3000u64 {
+                let t_s = k as f64 * 1e-3;
+                all[0].observe_row(k * MS, &[x(t_s), 1.0 + (-2.0 * t_s).exp(), 1.0]);
+            }
+            all[0].result()
+        };
+        let r = run(e.clone(), &|t| (-10.0 * t).exp());
+        assert!(r.passed, "{}", r.message);
+        assert!((r.measured - 100f64.ln() * (0.1 - 0.5)).abs() < 2e-3, "{}", r.message);
+        assert!(r.message.contains("y − one into"), "{}", r.message);
+        // x settles at ln(100)/1 = 4.6 s, never within the window: not first.
+        let r = run(e, &|t| (-1.0 * t).exp());
         assert!(!r.passed, "{}", r.message);
     }
 
