@@ -7,11 +7,10 @@
 //! them, the declaration is stale: FAIL, and the scenario fails.
 
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
-use handsim_run::RunOptions;
+use handsim_run::batch::{run_files, FileRun};
+use handsim_run::RunError;
 use handsim_scenario::expect::Outcome;
-use handsim_scenario::AnyScenario;
 
 fn scenario_files() -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
@@ -24,21 +23,10 @@ fn scenario_files() -> Vec<PathBuf> {
     files
 }
 
-/// Runs one scenario ⇒ a line for the report and whether it passed.
-fn check(path: &Path) -> (String, bool) {
-    let name = path.file_stem().unwrap().to_string_lossy().to_string();
-    let scenario = match AnyScenario::load(path) {
-        Ok(s) => s,
-        Err(e) => return (format!("{name}: INVALID {e}"), false),
-    };
-    match handsim_run::run_any(
-        &scenario,
-        &RunOptions {
-            out_dir: None,
-            record_every: 1,
-        },
-        |_| {},
-    ) {
+/// One scenario's run ⇒ a line for the report and whether it passed.
+fn check(run: &FileRun) -> (String, bool) {
+    let name = run.path.file_stem().unwrap().to_string_lossy().to_string();
+    match &run.outcome {
         Ok(result) => {
             let s = &result.summary;
             let count = |o: Outcome| s.expectations.iter().filter(|e| e.outcome == o).count();
@@ -73,6 +61,7 @@ fn check(path: &Path) -> (String, bool) {
                 s.passed && !s.expectations.is_empty() && s.expectations.iter().all(|e| e.outcome != Outcome::Fail);
             (line, ok)
         }
+        Err(RunError::Scenario(e)) => (format!("{name}: INVALID {e}"), false),
         Err(e) => (format!("{name}: ERROR {e}"), false),
     }
 }
@@ -81,27 +70,12 @@ fn check(path: &Path) -> (String, bool) {
 fn every_scenario_meets_its_expectations() {
     let files = scenario_files();
     assert!(!files.is_empty(), "no scenarios found");
-    let queue = Mutex::new(files.clone());
-    let results = Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..2 {
-            s.spawn(|| loop {
-                let Some(path) = queue.lock().unwrap().pop() else { break };
-                let outcome = check(&path);
-                results.lock().unwrap().push((path, outcome));
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap();
-    results.sort();
-    for (_, (line, _)) in &results {
+    let runs = run_files(&files, 2, |_, _| {});
+    let results: Vec<(String, bool)> = runs.iter().map(check).collect();
+    for (line, _) in &results {
         eprintln!("{line}");
     }
-    let failed: Vec<&String> = results
-        .iter()
-        .filter(|(_, (_, ok))| !ok)
-        .map(|(_, (line, _))| line)
-        .collect();
+    let failed: Vec<&String> = results.iter().filter(|(_, ok)| !ok).map(|(line, _)| line).collect();
     assert!(
         failed.is_empty(),
         "{} of {} scenarios failed:\n{}",

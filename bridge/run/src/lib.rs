@@ -7,8 +7,10 @@
 //! * [`record`] — reports ⇒ rows of named signals, run statistics and expectation trackers
 //!   (fed by the in-process loop here, by the plant service on the bus);
 //! * [`output`] — `trajectory.csv`, `summary.json` and the text summary;
-//! * [`digest`] — events in bounded memory: counted by kind, the first and last of each kept.
+//! * [`digest`] — events in bounded memory: counted by kind, the first and last of each kept;
+//! * [`batch`] — many scenario files run in process on a few threads, results in file order.
 
+pub mod batch;
 pub mod digest;
 pub mod output;
 pub mod record;
