@@ -8,12 +8,15 @@
 //!   (fed by the in-process loop here, by the plant service on the bus);
 //! * [`output`] — `trajectory.csv`, `summary.json` and the text summary;
 //! * [`digest`] — events in bounded memory: counted by kind, the first and last of each kept;
-//! * [`batch`] — many scenario files run in process on a few threads, results in file order.
+//! * [`batch`] — many scenario files run in process on a few threads, results in file order;
+//! * [`report`] — the reproduction report (`REPRODUCTION.md`): the papers' claims, as the paper
+//!   scenarios' runs judged them.
 
 pub mod batch;
 pub mod digest;
 pub mod output;
 pub mod record;
+pub mod report;
 pub mod run;
 
 pub use output::{ExpectationCounts, Summary};
