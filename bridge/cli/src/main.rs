@@ -48,6 +48,7 @@ enum Command {
     Swap(swap::Args),
     Router(router::Args),
     List(list::Args),
+    Report(report::Args),
 }
 
 fn main() -> ExitCode {
@@ -81,6 +82,7 @@ fn main() -> ExitCode {
         Command::Swap(a) => swap::run(a),
         Command::Router(a) => router::run(a),
         Command::List(a) => list::run(a),
+        Command::Report(a) => report::run(a),
     };
     match outcome {
         Ok(exit) => exit.into(),

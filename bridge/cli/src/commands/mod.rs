@@ -17,6 +17,7 @@ pub mod plot;
 pub mod protocol;
 pub mod record;
 pub mod replay;
+pub mod report;
 pub mod router;
 pub mod run;
 pub mod schema;
