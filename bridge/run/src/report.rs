@@ -23,7 +23,7 @@ use crate::batch::FileRun;
 pub const REPORT_FILE: &str = "REPRODUCTION.md";
 
 /// A paper scenario: a `paper*.toml` file.
-pub fn is_paper_scenario(path: &Path) -> bool {
+fn is_paper_scenario(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "toml")
         && path
             .file_name()
@@ -297,14 +297,6 @@ impl Report {
             .collect()
     }
 
-    /// Every claim came out as declared and every scenario ran.
-    pub fn as_declared(&self) -> bool {
-        self.papers
-            .values()
-            .flatten()
-            .all(|s| s.counts.fail == 0 && s.error.is_none())
-    }
-
     /// The Markdown text.
     pub fn render(&self, invocation: &Invocation) -> String {
         let mut out = String::new();
@@ -435,7 +427,7 @@ fn cells(texts: &[String]) -> String {
 /// (blank lines between) by `<br>`; `|` escaped (it would end the cell), `<` as `&lt;` (it
 /// could open an HTML tag), and a backslash before ASCII punctuation doubled (Markdown would
 /// read it as an escape and drop it).
-pub fn cell(text: &str) -> String {
+fn cell(text: &str) -> String {
     let mut paragraphs: Vec<Vec<&str>> = vec![Vec::new()];
     for line in text.lines().map(str::trim) {
         match (line.is_empty(), paragraphs.last_mut()) {
@@ -638,7 +630,6 @@ mod tests {
             "| Fig. 4 | “stops” | paper001-fig04 (expect[0]) | FAIL | x: max 0.5 over [0, 1] s \
              | max over [0, 1] s = 1.0000e0 at t = 0 s, needed ≤ 5e-1 |  |"
         );
-        assert!(!report.as_declared());
         assert_eq!(
             report
                 .counts()
@@ -685,8 +676,6 @@ mod tests {
                 "| paper002-cases | 0 | 0 | 0 | 0 | 1 | 0 |",
             ]
         );
-        assert!(!report.as_declared());
-        assert!(Report::new([scenario(&path, &guards)]).as_declared());
     }
 
     #[test]
