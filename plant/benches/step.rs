@@ -403,7 +403,9 @@ fn ratios(integrator: IntegratorSpec, batches: usize, batch: Duration) -> Vec<Ti
 /// The ratio table, after criterion's groups (a short smoke run unless `cargo bench`).
 fn print_ratios() {
     let args: Vec<String> = std::env::args().collect();
-    if args.iter().any(|a| a == "--list") {
+    // Listing prints names only; profiling (`--profile-time`) should sample criterion's
+    // selected benchmark alone.
+    if args.iter().any(|a| a == "--list" || a == "--profile-time") {
         return;
     }
     let full = args.iter().any(|a| a == "--bench") && !args.iter().any(|a| a == "--test");
