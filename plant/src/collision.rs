@@ -44,6 +44,9 @@ pub const PARALLEL_SINE: f64 = 1e-9;
 pub struct Proximity {
     /// Signed: surface-to-surface distance when apart, minus the penetration depth when overlapping.
     pub gap_m: f64,
+    /// `gap_m` of the bare axis (capsule radius 0), bit for bit: a link's clearance, which the
+    /// report needs beside its contact's gap.
+    pub axis_gap_m: f64,
     /// Arc length from the segment's first endpoint `a` to `point_on_segment_in_world`.
     pub along_m: f64,
     /// The nearest (deepest) point of the link's axis.
@@ -196,8 +199,10 @@ pub fn segment_disc(
         // Every direction is as deep; the segment's normal keeps the point where it is.
         fallback_normal(ab, length_m)
     };
+    let axis_gap_m = distance_m - disc_radius_m;
     Proximity {
-        gap_m: distance_m - disc_radius_m - capsule_radius_m,
+        gap_m: axis_gap_m - capsule_radius_m,
+        axis_gap_m,
         along_m: t * length_m,
         point_on_segment_in_world: point,
         point_on_object_in_world: center_in_world - disc_radius_m * normal,
@@ -231,6 +236,7 @@ pub fn segment_face(
     let height = height_m(point);
     Proximity {
         gap_m: height - capsule_radius_m,
+        axis_gap_m: height,
         along_m,
         point_on_segment_in_world: point,
         point_on_object_in_world: point - height * normal_in_world,
@@ -271,10 +277,15 @@ pub fn segment_strip(
         -right_normal_in_world,
         left_offset_m,
     );
-    if left.gap_m > right.gap_m {
-        left
+    // The bare axis picks its face by its own gaps (with a radius, rounding may tie them).
+    let axis_gap_m = if left.axis_gap_m > right.axis_gap_m {
+        left.axis_gap_m
     } else {
-        right
+        right.axis_gap_m
+    };
+    Proximity {
+        axis_gap_m,
+        ..if left.gap_m > right.gap_m { left } else { right }
     }
 }
 
@@ -534,6 +545,52 @@ pub fn finger_finger(a: &FingerBodies, b: &FingerBodies, seed: (usize, usize)) -
         }
     }
     best
+}
+
+/// Finger kinematics, its bodies' radii ⇒ an axis-aligned box around all its bodies: the
+/// extremes of its joints and tip centre (every axis lies in their hull), widened by its
+/// largest radius.
+fn finger_box(kin: &FingerKinematics, body_radii_m: &[f64]) -> (Vector2<f64>, Vector2<f64>) {
+    let tip = kin.tip_center_in_world;
+    let (mut low, mut high) = (tip, tip);
+    // Plain comparisons (a NaN joint is left out; its exact gap would be NaN, no force either).
+    for p in &kin.joint_in_world {
+        if p.x < low.x {
+            low.x = p.x;
+        }
+        if p.x > high.x {
+            high.x = p.x;
+        }
+        if p.y < low.y {
+            low.y = p.y;
+        }
+        if p.y > high.y {
+            high.y = p.y;
+        }
+    }
+    let radius_m = body_radii_m.iter().copied().fold(0.0, f64::max);
+    (low.add_scalar(-radius_m), high.add_scalar(radius_m))
+}
+
+/// Two fingers' kinematics and bodies' radii (each link's, then the tip's) ⇒ whether some pair
+/// of their bodies may overlap: false only when boxes around all of each finger's bodies are
+/// apart by more than [`finger_finger`]'s rounding margin, so that every gap it would compute
+/// is positive. Decided without building the bodies (the common case: fingers on both sides
+/// of an object).
+pub fn fingers_may_touch(
+    kin_a: &FingerKinematics,
+    radii_a_m: &[f64],
+    kin_b: &FingerKinematics,
+    radii_b_m: &[f64],
+) -> bool {
+    let ((low_a, high_a), (low_b, high_b)) = (finger_box(kin_a, radii_a_m), finger_box(kin_b, radii_b_m));
+    let scale_m = [low_a, high_a, low_b, high_b].iter().fold(0.0, |m, v| v.amax().max(m));
+    let margin_m = BROAD_PHASE_MARGIN * scale_m;
+    let apart = low_b.x - high_a.x > margin_m
+        || low_a.x - high_b.x > margin_m
+        || low_b.y - high_a.y > margin_m
+        || low_a.y - high_b.y > margin_m;
+    !apart
 }
 
 /// `u, v` ⇒ `u × v = u_x·v_y − u_y·v_x`.

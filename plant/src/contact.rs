@@ -97,6 +97,10 @@ pub struct ContactKinematics {
     pub slip_velocity_m_per_s: f64,
     /// A link contact's distance along its link from the link's joint (0 for a tip).
     pub along_link_m: f64,
+    /// A link contact's link clearance: the gap of the link's bare axis (radius 0) to the
+    /// object, whenever its geometry is exact (not for an apart link under
+    /// `Precision::Dynamics`); 0 for a tip.
+    pub link_axis_gap_m: f64,
     /// Whether the contact point is this contact's (`link_contact.rs`: a link's shared end may
     /// be its neighbour's); always for a tip.
     pub owns_point: bool,
@@ -120,6 +124,7 @@ impl ContactKinematics {
             rolling: Row::new(finger_dof),
             slip_velocity_m_per_s: 0.0,
             along_link_m: 0.0,
+            link_axis_gap_m: 0.0,
             owns_point: true,
         }
     }

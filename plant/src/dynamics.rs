@@ -158,14 +158,25 @@ pub fn update_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: 
     update_rate_kinematics(model, position, velocity, ws);
 }
 
-/// `ν` (and `ν̇` for the object state) ⇒ finger positions, object state and contact geometry
-/// in `ws`; finger rates and contact biases are left stale (see [`update_rate_kinematics`]).
+/// `ν` (and `ν̇` for the object state) ⇒ finger positions, object state, contact geometry and
+/// finger touches in `ws`, as far as the forces need them ([`complete_geometry`] does the
+/// rest); finger rates and contact biases are left stale (see [`update_rate_kinematics`]).
 pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f64], ws: &mut Workspace) {
     for (finger, kin) in model.fingers().iter().zip(ws.fingers.iter_mut()) {
         kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
     update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
+    finger_contact::update_touch_forces(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
+}
+
+/// Finger and object positions in `ws` ⇒ what the dynamics only bounded (apart link contacts,
+/// apart fingers) computed exactly, for a report; no force changes, so an evaluation held in
+/// `ws` stays valid.
+pub fn complete_geometry(model: &Model, ws: &mut Workspace) {
+    if model.all_contacts().len() > model.contacts().len() {
+        update_contact_geometry(model, link_contact::Precision::Report, ws);
+    }
     finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
 }
 
@@ -229,6 +240,10 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         let out = &mut ws.contacts[c];
         match contact.kind {
             ContactKind::Tip => contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, out),
+            ContactKind::Link { .. } if link_contact::is_apart(matches!(contact.law, ContactLaw::Rigid), out) => {
+                // Most links, most of the time: settled before the shifted evaluations are set up.
+                link_contact::clear_rates(out);
+            }
             ContactKind::Link { link, radius_m, .. } => {
                 let shifted = |tau_s: f64| ObjectState {
                     position_in_world: o.position_in_world + tau_s * o.velocity_in_world,

@@ -57,21 +57,59 @@ pub fn update_touches(
     bodies: &mut Vec<FingerBodies>,
     out: &mut Vec<FingerTouch>,
 ) {
+    update(model, fingers, bodies, out, true);
+}
+
+/// As [`update_touches`], for the dynamics, which needs the forces only: a pair of fingers
+/// whose bodies are boxed apart ([`collision::fingers_may_touch`]) is only
+/// marked apart (gap +∞, no force), its nearest pair left to [`update_touches`] for a report;
+/// the bodies are built only when some pair may touch.
+pub fn update_touch_forces(
+    model: &Model,
+    fingers: &[FingerKinematics],
+    bodies: &mut Vec<FingerBodies>,
+    out: &mut Vec<FingerTouch>,
+) {
+    update(model, fingers, bodies, out, false);
+}
+
+/// [`update_touches`] (`exact`) or [`update_touch_forces`].
+fn update(
+    model: &Model,
+    fingers: &[FingerKinematics],
+    bodies: &mut Vec<FingerBodies>,
+    out: &mut Vec<FingerTouch>,
+    exact: bool,
+) {
     let Some(ff) = model.finger_finger() else {
         out.clear();
         return;
     };
-    bodies.resize_with(fingers.len(), FingerBodies::default);
-    for ((b, kin), radii) in bodies.iter_mut().zip(fingers).zip(&ff.body_radii_m) {
-        b.update(kin, radii);
-    }
+    let mut bodies_built = false;
     let mut k = 0;
     for a in 0..fingers.len() {
         for b in a + 1..fingers.len() {
-            let seed = out
-                .get(k)
-                .filter(|t| (t.finger_a, t.finger_b) == (a, b))
+            let previous = out.get_mut(k).filter(|t| (t.finger_a, t.finger_b) == (a, b));
+            let seed = previous
+                .as_ref()
                 .map_or((usize::MAX, usize::MAX), |t| (t.pair.body_a, t.pair.body_b));
+            if let Some(apart) = previous.filter(|_| {
+                !exact
+                    && !collision::fingers_may_touch(&fingers[a], &ff.body_radii_m[a], &fingers[b], &ff.body_radii_m[b])
+            }) {
+                // Its bodies stay the next search's seed; the rest is stale.
+                apart.pair.gap_m = f64::INFINITY;
+                apart.normal_force_n = 0.0;
+                k += 1;
+                continue;
+            }
+            if !bodies_built {
+                bodies.resize_with(fingers.len(), FingerBodies::default);
+                for ((b, kin), radii) in bodies.iter_mut().zip(fingers).zip(&ff.body_radii_m) {
+                    b.update(kin, radii);
+                }
+                bodies_built = true;
+            }
             let pair = collision::finger_finger(&bodies[a], &bodies[b], seed);
             let deformation_m = -pair.gap_m;
             let touch = FingerTouch {

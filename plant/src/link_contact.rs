@@ -85,6 +85,7 @@ pub enum Precision {
 /// link from its joint. A point the link does not own ([`owns_nearest_point`]) presses
 /// nothing: its deformation is at most 0.
 #[allow(clippy::too_many_arguments)]
+#[inline] // the apart test, run for most links at every evaluation, belongs in the caller's loop
 pub fn evaluate_geometry(
     outline: &ObjectOutline,
     link: usize,
@@ -96,34 +97,63 @@ pub fn evaluate_geometry(
     out: &mut ContactKinematics,
 ) {
     let (a, b) = collision::link_segment_in_world(kin, link);
-    if let (
-        Precision::Dynamics,
-        ObjectOutline::Disc {
-            center_in_world,
-            radius_m: disc_m,
-        },
-    ) = (precision, *outline)
-    {
-        let (ab, ac) = (b - a, center_in_world - a);
-        let (reach_m, length_squared) = (radius_m + disc_m, ab.norm_squared());
-        // First without a division: every point of the axis is within `|ab|₁/2 ≥ |ab|/2` of its
-        // middle, so a centre farther than that plus the reach (and a margin far above the
-        // rounding) is also farther than the reach from the axis, as the exact test below
-        // finds for any axis of nonzero length.
-        let bound_m = reach_m + 0.5 * (ab.x.abs() + ab.y.abs());
-        let margin_m = PREFILTER_MARGIN * (bound_m + center_in_world.amax() + a.amax());
-        let (bound_m, to_middle) = (bound_m + margin_m, ac - 0.5 * ab);
-        if length_squared > 0.0 && to_middle.norm_squared() > bound_m * bound_m {
-            out.deformation_m = f64::NEG_INFINITY;
-            return;
-        }
-        // Squared distance of the centre from the axis.
-        let t = (ac.dot(&ab) / length_squared).clamp(0.0, 1.0);
-        if (ac - t * ab).norm_squared() > reach_m * reach_m {
-            out.deformation_m = f64::NEG_INFINITY;
-            return;
-        }
+    if precision == Precision::Dynamics && clears_disc(outline, a, b, radius_m) {
+        out.deformation_m = f64::NEG_INFINITY;
+        return;
     }
+    evaluate_exact_geometry(
+        outline,
+        link,
+        radius_m,
+        far_end_shared,
+        kin,
+        state,
+        precision,
+        (a, b),
+        out,
+    );
+}
+
+/// Object outline, link axis `[a, b]`, capsule radius ⇒ whether the capsule clearly misses a
+/// disc outline, from squared distances only (false for other outlines, or when in doubt).
+fn clears_disc(outline: &ObjectOutline, a: Vector2<f64>, b: Vector2<f64>, radius_m: f64) -> bool {
+    let ObjectOutline::Disc {
+        center_in_world,
+        radius_m: disc_m,
+    } = *outline
+    else {
+        return false;
+    };
+    let (ab, ac) = (b - a, center_in_world - a);
+    let (reach_m, length_squared) = (radius_m + disc_m, ab.norm_squared());
+    // First without a division: every point of the axis is within `|ab|₁/2 ≥ |ab|/2` of its
+    // middle, so a centre farther than that plus the reach (and a margin far above the
+    // rounding) is also farther than the reach from the axis, as the exact test below
+    // finds for any axis of nonzero length.
+    let bound_m = reach_m + 0.5 * (ab.x.abs() + ab.y.abs());
+    let margin_m = PREFILTER_MARGIN * (bound_m + center_in_world.amax() + a.amax());
+    let (bound_m, to_middle) = (bound_m + margin_m, ac - 0.5 * ab);
+    if length_squared > 0.0 && to_middle.norm_squared() > bound_m * bound_m {
+        return true;
+    }
+    // Squared distance of the centre from the axis.
+    let t = (ac.dot(&ab) / length_squared).clamp(0.0, 1.0);
+    (ac - t * ab).norm_squared() > reach_m * reach_m
+}
+
+/// [`evaluate_geometry`] past the apart test, for the link's axis `(a, b)`.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_exact_geometry(
+    outline: &ObjectOutline,
+    link: usize,
+    radius_m: f64,
+    far_end_shared: bool,
+    kin: &FingerKinematics,
+    state: &ObjectState,
+    precision: Precision,
+    (a, b): (Vector2<f64>, Vector2<f64>),
+    out: &mut ContactKinematics,
+) {
     let proximity = outline.capsule_proximity(a, b, radius_m);
     let owned = owns_nearest_point(outline, kin, link, far_end_shared, &proximity, (b - a).norm());
     if precision == Precision::Dynamics && !owned {
@@ -143,6 +173,7 @@ pub fn evaluate_geometry(
         (-proximity.gap_m).min(0.0)
     };
     out.along_link_m = proximity.along_m;
+    out.link_axis_gap_m = proximity.axis_gap_m;
     out.owns_point = owned;
     if proximity.gap_m < 0.0 || precision == Precision::Rows {
         point_row(kin, link, point, state.position_in_world, n, &mut out.normal);
@@ -201,6 +232,19 @@ fn point_row(
     row.object = [direction.x, direction.y, direction.dot(&perp(point - object_reference))];
 }
 
+/// Whether a link contact (`rigid` or soft) with this geometry is apart: no force, no slip,
+/// its rows possibly stale (a rigid contact's rows are kept whatever the gap).
+pub fn is_apart(rigid: bool, geometry: &ContactKinematics) -> bool {
+    geometry.deformation_m <= 0.0 && !rigid
+}
+
+/// An apart link contact ⇒ its rates: no slip, no biases.
+pub fn clear_rates(out: &mut ContactKinematics) {
+    out.slip_velocity_m_per_s = 0.0;
+    out.normal.bias = 0.0;
+    out.rolling.bias = 0.0;
+}
+
 /// The finger's `q, q̇`, the object's state at `ν` and `ν ± ε·ν̇` (`shifted`), geometry from
 /// [`evaluate_geometry`] ⇒ the tangential row's bias and the slip velocity (0 when apart); for
 /// a `rigid` contact, whose rows may be enforced at any gap, both rows' biases whatever the gap.
@@ -217,11 +261,8 @@ pub fn evaluate_rates(
     shifted: impl Fn(f64) -> ObjectState,
     out: &mut ContactKinematics,
 ) {
-    if out.deformation_m <= 0.0 && !rigid {
-        // Apart: no force, no slip (and rows possibly stale).
-        out.slip_velocity_m_per_s = 0.0;
-        out.normal.bias = 0.0;
-        out.rolling.bias = 0.0;
+    if is_apart(rigid, out) {
+        clear_rates(out);
         return;
     }
     let rate = |row: &Row| {

@@ -627,6 +627,15 @@ impl Model {
         &self.contacts
     }
 
+    /// Finger `finger`'s link `link` ⇒ the index of its link contact in
+    /// [`Model::all_contacts`], if it has one.
+    pub fn link_contact(&self, finger: usize, link: usize) -> Option<usize> {
+        let is_it =
+            |c: &Contact| c.finger == finger && matches!(c.kind, ContactKind::Link { link: l, .. } if l == link);
+        let tips = self.tip_contacts;
+        self.contacts[tips..].iter().position(is_it).map(|i| tips + i)
+    }
+
     /// Number of joints of all fingers, which is also the index of the object's first
     /// coordinate in `ν`.
     pub fn joint_count(&self) -> usize {

@@ -17,7 +17,6 @@ use crate::contact::{self, RollingReference};
 use crate::dynamics::{self, Workspace};
 use crate::friction::{self, ContactMode};
 use crate::integrate;
-use crate::link_contact;
 use crate::model::{ContactKind, ContactLaw, Friction, Model};
 use crate::report::{ContactReport, EnergyReport, ObjectReport, PlantEvent, ResidualReport, StepReport, TipReport};
 
@@ -696,11 +695,8 @@ impl Plant {
                 })
                 .collect();
         }
-        if model.all_contacts().len() > model.contacts().len() {
-            // Apart links were only bounded during the evaluation: the report has exact gaps
-            // (their rows do not enter the dynamics, so the held evaluation stays valid).
-            dynamics::update_contact_geometry(model, link_contact::Precision::Report, &mut data.ws);
-        }
+        // Apart links and fingers were only bounded during the evaluation: the report has exact gaps.
+        dynamics::complete_geometry(model, &mut data.ws);
         let ws = &data.ws;
         let mut residuals = ResidualReport::default();
         for (c, contact) in model.all_contacts().iter().enumerate() {
@@ -794,11 +790,15 @@ impl Plant {
         report.object = object;
         report.tips.clear();
         let outline = ObjectOutline::from_model(model.object(), &ws.object);
-        let clearance = |k: &crate::kinematics::FingerKinematics| match &outline {
+        // A link with a contact has its axis gap already (exact for the report, above).
+        let clearance = |f: usize, k: &crate::kinematics::FingerKinematics| match &outline {
             Some(outline) => (0..k.dof())
-                .map(|j| {
-                    let (a, b) = collision::link_segment_in_world(k, j);
-                    outline.capsule_proximity(a, b, 0.0).gap_m
+                .map(|j| match model.link_contact(f, j) {
+                    Some(c) => ws.contacts[c].link_axis_gap_m,
+                    None => {
+                        let (a, b) = collision::link_segment_in_world(k, j);
+                        outline.capsule_proximity(a, b, 0.0).axis_gap_m
+                    }
                 })
                 .fold(f64::INFINITY, f64::min),
             None => f64::INFINITY,
@@ -813,7 +813,7 @@ impl Plant {
             .extend(ws.fingers.iter().enumerate().map(|(f, k)| TipReport {
                 tip_center_in_world_m: k.tip_center_in_world.into(),
                 tip_angle_rad: k.tip_angle_rad(),
-                link_clearance_m: clearance(k),
+                link_clearance_m: clearance(f, k),
                 finger_clearance_m: touching(f).map(|t| t.pair.gap_m).fold(f64::INFINITY, f64::min),
                 finger_force_n: touching(f).map(|t| t.normal_force_n).sum(),
             }));

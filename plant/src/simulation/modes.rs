@@ -147,7 +147,10 @@ impl Plant {
     /// Contacts whose mode no longer holds at the evaluated current state (allocates only
     /// when there are some).
     fn broken_modes(&self) -> Vec<usize> {
-        let broken = |c: &usize| self.switching_values(*c).min() < -SWITCH_TOLERANCE;
+        // An apart contact's only switching value is its gap (≥ 0): links far from the object
+        // are skipped without evaluating their values.
+        let apart = |c: usize| self.data.modes[c] == ContactMode::Off && self.data.ws.contacts[c].deformation_m <= 0.0;
+        let broken = |c: &usize| !apart(*c) && self.switching_values(*c).min() < -SWITCH_TOLERANCE;
         let contacts = 0..self.model.all_contacts().len();
         if !contacts.clone().any(|c| broken(&c)) {
             return Vec::new();
