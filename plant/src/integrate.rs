@@ -1,7 +1,12 @@
-//! Explicit Runge–Kutta schemes over a state vector `y` with derivative `f(y)` (autonomous:
-//! the torques are held over a control period, so time does not appear).
+//! Runge–Kutta schemes over a state vector `y` with derivative `f(y)` (autonomous: the torques
+//! are held over a control period, so time does not appear): explicit RK4 and Dormand–Prince
+//! 5(4), and the implicit TR-BDF2 ([`trbdf2`]); the two embedded pairs share the step-size
+//! control of [`adaptive_period`].
 
 use nalgebra::DVector;
+
+mod trbdf2;
+pub use trbdf2::TrBdf2;
 
 /// Stage buffers of RK4, kept between steps so that a step allocates nothing.
 #[derive(Debug, Clone, Default)]
@@ -137,10 +142,67 @@ fn offset_state(out: &mut DVector<f64>, y: &DVector<f64>, h: f64, increment: imp
     }
 }
 
+/// The embedded pairs [`adaptive_period`] can drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pair {
+    /// [`Dopri5`]: explicit, error O(h⁵).
+    DormandPrince,
+    /// [`TrBdf2`]: implicit (stiff problems), error O(h³).
+    TrBdf2,
+}
+
+impl Pair {
+    /// The exponent of the step-size update: 1 / (order of the local error estimate).
+    fn error_exponent(self) -> f64 {
+        match self {
+            Pair::DormandPrince => 1.0 / 5.0,
+            Pair::TrBdf2 => 1.0 / 3.0,
+        }
+    }
+}
+
+/// An embedded pair and its tolerances: what an adaptive integrator spec says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EmbeddedSpec {
+    pub pair: Pair,
+    pub relative_tolerance: f64,
+    pub absolute_tolerance: f64,
+}
+
+/// The buffers of every embedded pair, so that a plant holds one field whichever it runs.
+#[derive(Debug, Clone, Default)]
+pub struct Embedded {
+    dopri5: Dopri5,
+    trbdf2: TrBdf2,
+}
+
+impl Embedded {
+    /// One attempt of `spec`'s pair of size `h` from `y` ⇒ candidate, scaled error norm.
+    pub fn attempt<E>(
+        &mut self,
+        spec: EmbeddedSpec,
+        y: &DVector<f64>,
+        h: f64,
+        f: &mut impl FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), E>,
+    ) -> Result<(DVector<f64>, f64), E> {
+        let EmbeddedSpec {
+            pair,
+            relative_tolerance,
+            absolute_tolerance,
+        } = spec;
+        match pair {
+            Pair::DormandPrince => self.dopri5.attempt(y, h, relative_tolerance, absolute_tolerance, f),
+            Pair::TrBdf2 => self.trbdf2.attempt(y, h, relative_tolerance, absolute_tolerance, f),
+        }
+    }
+}
+
 /// A system that [`adaptive_period`] integrates over one control period.
 pub trait AdaptiveSystem {
     type Error;
-    /// One Dormand–Prince attempt of size `h` from the current state ⇒ candidate, error norm.
+    /// The pair its attempts use (it sets the step-size update).
+    fn pair(&self) -> Pair;
+    /// One attempt of size `h` from the current state ⇒ candidate, error norm.
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), Self::Error>;
     /// An accepted candidate `h` ahead ⇒ the current state (projection, contact set, …);
     /// returns the time actually advanced (less than `h` when an event cut the step short).
@@ -162,7 +224,7 @@ pub fn adaptive_period<S: AdaptiveSystem>(system: &mut S, dt_s: f64) -> Result<(
         let step_s = *system.step_s();
         let h = step_s.min(dt_s - done_s);
         let (next, err) = system.attempt(h)?;
-        let proposal = next_step_size(h, err);
+        let proposal = next_step_size(h, err, system.pair().error_exponent());
         if err <= 1.0 {
             done_s += system.accept(next, h)?;
             // Clipping to the period end must not shrink the step for the next period.
@@ -179,12 +241,13 @@ pub fn adaptive_period<S: AdaptiveSystem>(system: &mut S, dt_s: f64) -> Result<(
     Ok(())
 }
 
-/// Step-size update for a 5(4) pair after an attempt with error norm `err`.
-fn next_step_size(h: f64, err: f64) -> f64 {
+/// Step-size update after an attempt with error norm `err` (`∞`: a failed attempt, the
+/// largest cut), for a local error of order `1/exponent`.
+fn next_step_size(h: f64, err: f64, exponent: f64) -> f64 {
     let factor = if err == 0.0 {
         5.0
     } else {
-        (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+        (0.9 * err.powf(-exponent)).clamp(0.2, 5.0)
     };
     h * factor
 }

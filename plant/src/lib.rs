@@ -12,7 +12,7 @@
 //! * [`kinematics`], [`contact`], [`dynamics`] — the stages of one evaluation;
 //! * [`friction`], [`collision`], [`link_contact`], [`finger_contact`] — stick–slip, link and
 //!   finger–finger contacts of the physical plant;
-//! * [`integrate`] — RK4 and Dormand–Prince 5(4);
+//! * [`integrate`] — RK4, Dormand–Prince 5(4) and TR-BDF2;
 //! * [`simulation`] — [`Plant`]: model + data, one control period per [`Plant::step`];
 //! * [`report`] — what every step reports.
 

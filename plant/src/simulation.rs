@@ -150,7 +150,7 @@ pub struct Data {
     /// Friction switching bookkeeping (Coulomb contacts only).
     switching: modes::Switching,
     rk4: integrate::Rk4,
-    dopri5: integrate::Dopri5,
+    embedded: integrate::Embedded,
     ws: Workspace,
     report: StepReport,
 }
@@ -200,7 +200,7 @@ impl Plant {
                 held: Held::Nothing,
                 switching: modes::Switching::new(&model),
                 rk4: integrate::Rk4::default(),
-                dopri5: integrate::Dopri5::default(),
+                embedded: integrate::Embedded::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -273,33 +273,42 @@ impl Plant {
         torques_nm: &[f64],
         events: &mut Vec<PlantEvent>,
     ) -> Result<(), StepError> {
-        match self.solver.integrator {
-            IntegratorSpec::Rk4 { substeps } => {
-                let h = dt_s / f64::from(substeps.max(1));
-                for _ in 0..substeps.max(1) {
-                    // A friction switch inside the substep splits it at the switch.
-                    let mut left_s = h;
-                    while left_s > h * 1e-12 {
-                        let y = self.rk4_step(left_s, torques_nm)?;
-                        left_s -= self.accept(y, left_s, torques_nm, events)?;
-                    }
+        if let IntegratorSpec::Rk4 { substeps } = self.solver.integrator {
+            let h = dt_s / f64::from(substeps.max(1));
+            for _ in 0..substeps.max(1) {
+                // A friction switch inside the substep splits it at the switch.
+                let mut left_s = h;
+                while left_s > h * 1e-12 {
+                    let y = self.rk4_step(left_s, torques_nm)?;
+                    left_s -= self.accept(y, left_s, torques_nm, events)?;
                 }
             }
-            IntegratorSpec::Adaptive {
-                relative_tolerance,
-                absolute_tolerance,
-            } => integrate::adaptive_period(
+        } else if let Some(spec) = self.solver.integrator.embedded() {
+            integrate::adaptive_period(
                 &mut AdaptivePeriod {
                     plant: self,
                     torques_nm,
                     events,
-                    relative_tolerance,
-                    absolute_tolerance,
+                    spec,
                 },
                 dt_s,
-            )?,
+            )?;
         }
         Ok(())
+    }
+
+    /// `y` ⇒ one attempt of the embedded pair of `spec` of size `h` (candidate, error norm).
+    fn embedded_attempt(
+        &mut self,
+        spec: integrate::EmbeddedSpec,
+        y: &DVector<f64>,
+        h: f64,
+        torques_nm: &[f64],
+    ) -> Result<(DVector<f64>, f64), StepError> {
+        let mut embedded = std::mem::take(&mut self.data.embedded);
+        let attempt = embedded.attempt(spec, y, h, &mut self.derivative_fn(torques_nm));
+        self.data.embedded = embedded;
+        attempt
     }
 
     /// Current state ⇒ the candidate one RK4 step of `h` later (the start is remembered when
@@ -978,30 +987,27 @@ fn fill_initial_state(model: &Model, initial: &InitialSpec, state: &mut DVector<
     Ok(())
 }
 
-/// One control period of the planar plant under the adaptive pair.
+/// One control period of the planar plant under an embedded pair.
 struct AdaptivePeriod<'a> {
     plant: &'a mut Plant,
     torques_nm: &'a [f64],
     events: &'a mut Vec<PlantEvent>,
-    relative_tolerance: f64,
-    absolute_tolerance: f64,
+    spec: integrate::EmbeddedSpec,
 }
 
 impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
     type Error = StepError;
+
+    fn pair(&self) -> integrate::Pair {
+        self.spec.pair
+    }
 
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
         if self.plant.model.switches_modes() {
             self.plant.data.switching.remember_start(&self.plant.data.state);
         }
         let y = self.plant.data.state.clone();
-        let mut dopri5 = std::mem::take(&mut self.plant.data.dopri5);
-        let attempt = {
-            let mut f = self.plant.derivative_fn(self.torques_nm);
-            dopri5.attempt(&y, h, self.relative_tolerance, self.absolute_tolerance, &mut f)
-        };
-        self.plant.data.dopri5 = dopri5;
-        attempt
+        self.plant.embedded_attempt(self.spec, &y, h, self.torques_nm)
     }
 
     fn accept(&mut self, next: DVector<f64>, h: f64) -> Result<f64, StepError> {

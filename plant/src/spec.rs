@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::integrate::{EmbeddedSpec, Pair};
+
 /// The whole mechanical model: fingers, object, contacts, gravity.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -318,6 +320,33 @@ pub enum IntegratorSpec {
         relative_tolerance: f64,
         absolute_tolerance: f64,
     },
+    /// TR-BDF2 (Matlab's `ode23tb`): implicit, L-stable, with step-size control.
+    TrBdf2 {
+        relative_tolerance: f64,
+        absolute_tolerance: f64,
+    },
+}
+
+impl IntegratorSpec {
+    /// The embedded pair and tolerances of an adaptive integrator (`None`: RK4).
+    pub fn embedded(self) -> Option<EmbeddedSpec> {
+        let (pair, relative_tolerance, absolute_tolerance) = match self {
+            IntegratorSpec::Rk4 { .. } => return None,
+            IntegratorSpec::Adaptive {
+                relative_tolerance,
+                absolute_tolerance,
+            } => (Pair::DormandPrince, relative_tolerance, absolute_tolerance),
+            IntegratorSpec::TrBdf2 {
+                relative_tolerance,
+                absolute_tolerance,
+            } => (Pair::TrBdf2, relative_tolerance, absolute_tolerance),
+        };
+        Some(EmbeddedSpec {
+            pair,
+            relative_tolerance,
+            absolute_tolerance,
+        })
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -29,10 +29,11 @@
 //! [timing]
 //! control_period_s = 0.001      # required, > 0, a whole number of ns (≥ 1 ns)
 //! duration_s = 1.0              # required, > 0; steps = round(duration / period) ≥ 1
-//! integrator = "rk4"            # "rk4" (default) | "adaptive"
+//! integrator = "rk4"            # "rk4" (default) | "adaptive" (Dormand–Prince 5(4))
+//!                               #   | "trbdf2" (implicit TR-BDF2, Matlab's ode23tb)
 //! substeps = 4                  # rk4 only, ≥ 1, default 1
-//! relative_tolerance = 1e-9     # adaptive only, > 0, default 1e-9
-//! absolute_tolerance = 1e-12    # adaptive only, > 0, default 1e-12
+//! relative_tolerance = 1e-9     # adaptive and trbdf2, > 0, default 1e-9 (trbdf2: 1e-3)
+//! absolute_tolerance = 1e-12    # adaptive and trbdf2, > 0, default 1e-12 (trbdf2: 1e-6)
 //! stabilization = "projection"  # "projection" (default) | "baumgarte" | "none"
 //! baumgarte_alpha_per_s = 10.0  # required iff baumgarte, > 0
 //! baumgarte_beta_per_s = 10.0   # required iff baumgarte, > 0

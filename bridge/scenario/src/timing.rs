@@ -11,6 +11,7 @@ enum IntegratorKind {
     #[default]
     Rk4,
     Adaptive,
+    Trbdf2,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -57,6 +58,10 @@ pub const MAX_SUBSTEPS: u32 = 1_000;
 pub const DEFAULT_RELATIVE_TOLERANCE: f64 = 1e-9;
 /// Default absolute tolerance of the adaptive integrator.
 pub const DEFAULT_ABSOLUTE_TOLERANCE: f64 = 1e-12;
+/// Default relative tolerance of TR-BDF2: Matlab's `ode23tb` default.
+pub const DEFAULT_TRBDF2_RELATIVE_TOLERANCE: f64 = 1e-3;
+/// Default absolute tolerance of TR-BDF2: Matlab's `ode23tb` default.
+pub const DEFAULT_TRBDF2_ABSOLUTE_TOLERANCE: f64 = 1e-6;
 
 /// `[timing]`, validated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,7 +145,11 @@ pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
                 ("absolute_tolerance", t.absolute_tolerance.is_some()),
             ] {
                 if given {
-                    return Err(not_applicable(key, "integrator = \"adaptive\"", "integrator = \"rk4\""));
+                    return Err(not_applicable(
+                        key,
+                        "integrator = \"adaptive\" or \"trbdf2\"",
+                        "integrator = \"rk4\"",
+                    ));
                 }
             }
             let substeps = t.substeps.unwrap_or(1);
@@ -158,23 +167,41 @@ pub fn validate_timing(t: &TimingFile) -> Result<Timing, SpecError> {
             }
             IntegratorSpec::Rk4 { substeps }
         }
-        IntegratorKind::Adaptive => {
-            if t.substeps.is_some() {
-                return Err(not_applicable(
-                    "substeps",
-                    "integrator = \"rk4\"",
+        kind @ (IntegratorKind::Adaptive | IntegratorKind::Trbdf2) => {
+            let (chosen, default_relative, default_absolute) = if kind == IntegratorKind::Adaptive {
+                (
                     "integrator = \"adaptive\"",
-                ));
+                    DEFAULT_RELATIVE_TOLERANCE,
+                    DEFAULT_ABSOLUTE_TOLERANCE,
+                )
+            } else {
+                (
+                    "integrator = \"trbdf2\"",
+                    DEFAULT_TRBDF2_RELATIVE_TOLERANCE,
+                    DEFAULT_TRBDF2_ABSOLUTE_TOLERANCE,
+                )
+            };
+            if t.substeps.is_some() {
+                return Err(not_applicable("substeps", "integrator = \"rk4\"", chosen));
             }
-            IntegratorSpec::Adaptive {
-                relative_tolerance: positive(
-                    "timing.relative_tolerance",
-                    t.relative_tolerance.unwrap_or(DEFAULT_RELATIVE_TOLERANCE),
-                )?,
-                absolute_tolerance: positive(
-                    "timing.absolute_tolerance",
-                    t.absolute_tolerance.unwrap_or(DEFAULT_ABSOLUTE_TOLERANCE),
-                )?,
+            let relative_tolerance = positive(
+                "timing.relative_tolerance",
+                t.relative_tolerance.unwrap_or(default_relative),
+            )?;
+            let absolute_tolerance = positive(
+                "timing.absolute_tolerance",
+                t.absolute_tolerance.unwrap_or(default_absolute),
+            )?;
+            if kind == IntegratorKind::Adaptive {
+                IntegratorSpec::Adaptive {
+                    relative_tolerance,
+                    absolute_tolerance,
+                }
+            } else {
+                IntegratorSpec::TrBdf2 {
+                    relative_tolerance,
+                    absolute_tolerance,
+                }
             }
         }
     };
@@ -256,6 +283,31 @@ mod tests {
     }
 
     #[test]
+    fn trbdf2_takes_the_tolerance_keys_with_ode23tb_defaults() {
+        assert_eq!(
+            timing("integrator = \"trbdf2\"").unwrap().solver.integrator,
+            IntegratorSpec::TrBdf2 {
+                relative_tolerance: 1e-3,
+                absolute_tolerance: 1e-6
+            }
+        );
+        assert_eq!(
+            timing("integrator = \"trbdf2\"\nabsolute_tolerance = 1e-4\nrelative_tolerance = 1e-5")
+                .unwrap()
+                .solver
+                .integrator,
+            IntegratorSpec::TrBdf2 {
+                relative_tolerance: 1e-5,
+                absolute_tolerance: 1e-4
+            }
+        );
+        assert!(matches!(
+            timing("integrator = \"trbdf2\"\nabsolute_tolerance = -1.0"),
+            Err(SpecError::NotPositive { key, value }) if key == "timing.absolute_tolerance" && value == -1.0
+        ));
+    }
+
+    #[test]
     fn runs_past_the_limits_need_long_run_and_an_end_that_fits_in_nanoseconds() {
         let too_long = |e: Result<Timing, SpecError>, key: &str| {
             assert!(
@@ -304,10 +356,13 @@ mod tests {
             timing("relative_tolerance = 1e-6"),
             Err(SpecError::NotApplicable { key, .. }) if key == "timing.relative_tolerance"
         ));
-        assert!(matches!(
-            timing("integrator = \"adaptive\"\nsubsteps = 2"),
-            Err(SpecError::NotApplicable { key, .. }) if key == "timing.substeps"
-        ));
+        for integrator in ["adaptive", "trbdf2"] {
+            assert!(matches!(
+                timing(&format!("integrator = \"{integrator}\"\nsubsteps = 2")),
+                Err(SpecError::NotApplicable { key, chosen, .. })
+                    if key == "timing.substeps" && chosen.contains(integrator)
+            ));
+        }
         assert!(matches!(
             timing("stabilization = \"baumgarte\"\nbaumgarte_alpha_per_s = 1.0"),
             Err(SpecError::MissingBaumgarte { key }) if key == "timing.baumgarte_beta_per_s"

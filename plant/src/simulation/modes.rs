@@ -11,7 +11,6 @@ use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
 use crate::model::{Contact, ContactKind, ContactLaw, Friction, Model};
 use crate::report::PlantEvent;
-use crate::spec::IntegratorSpec;
 use crate::StepError;
 
 /// A switching value below `−SWITCH_TOLERANCE` means the mode no longer holds (values are
@@ -255,20 +254,9 @@ impl Plant {
         self.data.state.copy_from(&start);
         self.data.held = Held::Nothing;
         if tau > 0.0 {
-            let next = match self.solver.integrator {
-                IntegratorSpec::Rk4 { .. } => self.rk4_step(tau, torques_nm)?,
-                IntegratorSpec::Adaptive {
-                    relative_tolerance,
-                    absolute_tolerance,
-                } => {
-                    let mut dopri5 = std::mem::take(&mut self.data.dopri5);
-                    let attempt = {
-                        let mut f = self.derivative_fn(torques_nm);
-                        dopri5.attempt(&start, tau, relative_tolerance, absolute_tolerance, &mut f)
-                    };
-                    self.data.dopri5 = dopri5;
-                    attempt?.0
-                }
+            let next = match self.solver.integrator.embedded() {
+                None => self.rk4_step(tau, torques_nm)?,
+                Some(spec) => self.embedded_attempt(spec, &start, tau, torques_nm)?.0,
             };
             // `rk4_step` remembered its own start: the same state.
             self.data.state = next;

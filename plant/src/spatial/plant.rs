@@ -75,7 +75,7 @@ pub struct Data {
     pub adaptive_step_s: f64,
     pub initial_adjustment: InitialAdjustment,
     rk4: integrate::Rk4,
-    dopri5: integrate::Dopri5,
+    embedded: integrate::Embedded,
     ws: Workspace,
     report: StepReport,
 }
@@ -100,7 +100,7 @@ impl Plant {
                 adaptive_step_s: 0.0,
                 initial_adjustment: InitialAdjustment::default(),
                 rk4: integrate::Rk4::default(),
-                dopri5: integrate::Dopri5::default(),
+                embedded: integrate::Embedded::default(),
                 ws: Workspace::new(&model),
                 report: StepReport::default(),
             },
@@ -168,33 +168,28 @@ impl Plant {
         let time_ns = self.data.time_ns;
         let model = &self.model;
         let data = &mut self.data;
-        match self.integrator {
-            IntegratorSpec::Rk4 { substeps } => {
-                let h = dt_s / f64::from(substeps.max(1));
-                for _ in 0..substeps.max(1) {
-                    let mut y = data.state.clone();
-                    let ws = &mut data.ws;
-                    data.rk4.step(&mut y, h, &mut |y, dy| {
-                        derivative(model, ws, torques_nm, y, dy, time_ns)
-                    })?;
-                    accept(model, ws, &mut y, time_ns)?;
-                    data.state = y;
-                }
+        if let IntegratorSpec::Rk4 { substeps } = self.integrator {
+            let h = dt_s / f64::from(substeps.max(1));
+            for _ in 0..substeps.max(1) {
+                let mut y = data.state.clone();
+                let ws = &mut data.ws;
+                data.rk4.step(&mut y, h, &mut |y, dy| {
+                    derivative(model, ws, torques_nm, y, dy, time_ns)
+                })?;
+                accept(model, ws, &mut y, time_ns)?;
+                data.state = y;
             }
-            IntegratorSpec::Adaptive {
-                relative_tolerance,
-                absolute_tolerance,
-            } => integrate::adaptive_period(
+        } else if let Some(spec) = self.integrator.embedded() {
+            integrate::adaptive_period(
                 &mut AdaptivePeriod {
                     model,
                     data,
                     torques_nm,
                     time_ns,
-                    relative_tolerance,
-                    absolute_tolerance,
+                    spec,
                 },
                 dt_s,
-            )?,
+            )?;
         }
         Ok(())
     }
@@ -502,29 +497,30 @@ fn initial_state(model: &Model, initial: &InitialSpec) -> Result<DVector<f64>, I
     Ok(y)
 }
 
-/// One control period of the spatial plant under the adaptive pair.
+/// One control period of the spatial plant under an embedded pair.
 struct AdaptivePeriod<'a> {
     model: &'a Model,
     data: &'a mut Data,
     torques_nm: &'a [f64],
     time_ns: u64,
-    relative_tolerance: f64,
-    absolute_tolerance: f64,
+    spec: integrate::EmbeddedSpec,
 }
 
 impl integrate::AdaptiveSystem for AdaptivePeriod<'_> {
     type Error = StepError;
 
+    fn pair(&self) -> integrate::Pair {
+        self.spec.pair
+    }
+
     fn attempt(&mut self, h: f64) -> Result<(DVector<f64>, f64), StepError> {
         let (model, torques_nm, time_ns) = (self.model, self.torques_nm, self.time_ns);
         let ws = &mut self.data.ws;
-        self.data.dopri5.attempt(
-            &self.data.state,
-            h,
-            self.relative_tolerance,
-            self.absolute_tolerance,
-            &mut |y, dy| derivative(model, ws, torques_nm, y, dy, time_ns),
-        )
+        self.data
+            .embedded
+            .attempt(self.spec, &self.data.state, h, &mut |y, dy| {
+                derivative(model, ws, torques_nm, y, dy, time_ns)
+            })
     }
 
     fn accept(&mut self, mut next: DVector<f64>, h: f64) -> Result<f64, StepError> {
