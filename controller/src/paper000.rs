@@ -80,7 +80,8 @@
 //!   signs used here, each finger's feed-forward — `(−1)^i·½Mg·s_i` along its normal and
 //!   `−½·(D_i/r_i)·Mg·c_i` tangentially, which the object feels scaled by `r_i/D_i` (eq. 9) — adds
 //!   exactly `(0, +½·M·g)` to the force on the object for *any* `α_1, α_2`: the fingers carry the
-//!   weight.
+//!   weight. `gravity_signs = "printed"` (gravity and synergy laws) gives the printed signs, to
+//!   test that reading (`scenarios/experiments/`).
 //! * **The grasp target: `Δα` and `β_d`.** For `θ_d ≠ 0` the paper offsets both targets,
 //!   `Δα = α_1 − α_2 + θ_d` and `β_d = π − θ_d` (§3.1, §4.2). At that target `λ_di → 0` and
 //!   `F_di → f_d`, so the object feels two equal normal forces that are *not* opposite (the
@@ -168,6 +169,17 @@ pub enum GraspTarget {
     Printed,
 }
 
+/// The signs of the gravity terms of (28)–(29) (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GravitySigns {
+    /// `+(−1)^i·½Mg·s_i` and `−½·(D_i/r_i)·Mg·c_i`: the fingers carry the weight (default).
+    #[default]
+    Carrying,
+    /// `−(−1)^i·½Mg·s_i` and `+½·(D_i/r_i)·Mg·c_i` as printed (a weight pointing up, eq. 9).
+    Printed,
+}
+
 fn default_f_d_n() -> f64 {
     2.5
 }
@@ -242,6 +254,9 @@ pub struct OrientationGains {
     /// `β_θ` (N·m/rad), stiffness of `β_θ/2·Δθ̄²`, ≥ 0 (paper: 0.5).
     #[serde(default = "default_beta_theta")]
     pub beta_theta_nm_per_rad: f64,
+    /// The signs of (28)–(29)'s gravity terms (`paper000_gravity` only).
+    #[serde(default)]
+    pub gravity_signs: GravitySigns,
 }
 
 impl Default for OrientationGains {
@@ -254,6 +269,7 @@ impl Default for OrientationGains {
             theta_d_rad: 0.0,
             grasp_target: GraspTarget::default(),
             beta_theta_nm_per_rad: default_beta_theta(),
+            gravity_signs: GravitySigns::default(),
         }
     }
 }
@@ -289,6 +305,9 @@ pub struct SynergyGains {
     pub x_d_m: f64,
     /// `y_d` (m), desired `ȳ` (required).
     pub y_d_m: f64,
+    /// The signs of (28)–(29)'s gravity terms.
+    #[serde(default)]
+    pub gravity_signs: GravitySigns,
 }
 
 /// Gains of `paper000_measured_angle` (Fig. 10's comparison law; see the module docs).
@@ -368,8 +387,8 @@ struct Config {
     delta_alpha_offset: f64,
     beta_d: f64,
     orientation: Orientation,
-    /// Eq. (30): `+g_i(q_i)` and the gravity terms of (28)–(29).
-    gravity: bool,
+    /// Eq. (30): `+g_i(q_i)` and the gravity terms of (28)–(29), with these signs.
+    gravity: Option<GravitySigns>,
     position: Option<Position>,
 }
 
@@ -405,7 +424,7 @@ fn base_config(
         delta_alpha_offset: offset,
         beta_d: PI - offset,
         orientation: Orientation::None,
-        gravity: false,
+        gravity: None,
         position: None,
     })
 }
@@ -439,7 +458,16 @@ impl OrientationGains {
         c.orientation = Orientation::Estimated {
             beta_theta: self.beta_theta_nm_per_rad,
         };
-        c.gravity = gravity;
+        c.gravity = match (gravity, self.gravity_signs) {
+            (true, signs) => Some(signs),
+            (false, GravitySigns::Carrying) => None,
+            (false, GravitySigns::Printed) => {
+                return Err(ControllerError::Gains {
+                    key: "gravity_signs".into(),
+                    problem: format!("applies to paper000_gravity only ({law} has no gravity terms)"),
+                })
+            }
+        };
         Ok(c)
     }
 }
@@ -465,7 +493,7 @@ impl SynergyGains {
         c.orientation = Orientation::Estimated {
             beta_theta: self.beta_theta_nm_per_rad,
         };
-        c.gravity = true;
+        c.gravity = Some(self.gravity_signs);
         c.position = Some(Position {
             gamma_x: self.gamma_x_n_per_m,
             gamma_y: self.gamma_y_n_per_m,
@@ -683,9 +711,13 @@ impl Controller for Paper000 {
             let sign_i = if i == 0 { -1.0 } else { 1.0 }; // (−1)^i, paper i = 1, 2
             f_d[i] = cfg.f_d / 2.0 * (1.0 + delta_alpha.cos());
             lambda_d[i] = -cfg.f_d / 2.0 * (d[i] / r[i]) * delta_alpha.sin() - f_beta;
-            if cfg.gravity {
-                f_d[i] += sign_i * 0.5 * mg * s[i];
-                lambda_d[i] -= 0.5 * (d[i] / r[i]) * mg * c[i];
+            if let Some(signs) = cfg.gravity {
+                let carrying = match signs {
+                    GravitySigns::Carrying => 1.0,
+                    GravitySigns::Printed => -1.0,
+                };
+                f_d[i] += carrying * sign_i * 0.5 * mg * s[i];
+                lambda_d[i] -= carrying * 0.5 * (d[i] / r[i]) * mg * c[i];
             }
         }
 
@@ -711,7 +743,7 @@ impl Controller for Paper000 {
         }
 
         let mut gravity = DVector::zeros(self.model.joint_count());
-        if cfg.gravity {
+        if cfg.gravity.is_some() {
             for (f, k) in self.model.fingers().iter().zip(&kin) {
                 k.gravity(f, self.model.gravity_m_per_s2(), &mut gravity, f.first_dof);
             }
@@ -1008,6 +1040,7 @@ mod tests {
             theta_d_rad: g.theta_d_rad,
             grasp_target: g.grasp_target,
             beta_theta_nm_per_rad: k.beta_theta.unwrap(),
+            gravity_signs: GravitySigns::Carrying,
         }
     }
 
@@ -1075,6 +1108,7 @@ mod tests {
             gamma_y_n_per_m: 7.0,
             x_d_m: 0.09,
             y_d_m: 0.22,
+            gravity_signs: GravitySigns::Carrying,
         };
         let mut c = law(&ControllerSpec::Paper000Synergy(g), 9.81);
         let tau = run(c.as_mut(), None).unwrap();
@@ -1155,7 +1189,7 @@ mod tests {
     }
 
     #[test]
-    fn gravity_feedforward_carries_the_weight() {
+    fn gravity_feedforward_carries_the_weight_unless_printed() {
         // Δα = 0 and F_β = 0 isolate (28)–(29): each finger's feed-forward force on the object,
         // normal F_d·n_i plus tangential (r/D)·λ_d·t_i with t_i = −[s_i; c_i] (eq. 9), must be
         // (0, ½·M·g) more than without gravity, whatever α_i.
@@ -1165,8 +1199,21 @@ mod tests {
             k_bv: 0.0,
             ..BASE
         };
-        let mut with = law(&ControllerSpec::Paper000Gravity(orientation_gains(k)), 9.81);
-        let mut without = law(&ControllerSpec::Paper000Gravity(orientation_gains(k)), 0.0);
+        // As printed, (28)–(29) push the other way: (0, −½·M·g) (the weight taken as pointing up).
+        for (signs, expected_y) in [(GravitySigns::Carrying, 1.0), (GravitySigns::Printed, -1.0)] {
+            let gains = OrientationGains {
+                gravity_signs: signs,
+                ..orientation_gains(k)
+            };
+            gravity_feedforward_force_is(&gains, expected_y * 0.5 * MASS * 9.81);
+        }
+    }
+
+    /// The feed-forward of `gains` under gravity minus that without, as a force on the object
+    /// ⇒ `(0, y_n)` for each finger.
+    fn gravity_feedforward_force_is(gains: &OrientationGains, y_n: f64) {
+        let mut with = law(&ControllerSpec::Paper000Gravity(gains.clone()), 9.81);
+        let mut without = law(&ControllerSpec::Paper000Gravity(gains.clone()), 0.0);
         run(with.as_mut(), None).unwrap();
         run(without.as_mut(), None).unwrap();
         for side in ["left", "right"] {
@@ -1181,7 +1228,7 @@ mod tests {
                 - signal(without.as_ref(), &format!("lambda_d_{side}_n"));
             let force = [df * n[0] + R_TIP / d * dl * t[0], df * n[1] + R_TIP / d * dl * t[1]];
             assert!(force[0].abs() < 1e-12, "{side}: {force:?}");
-            assert!((force[1] - 0.5 * MASS * 9.81).abs() < 1e-12, "{side}: {force:?}");
+            assert!((force[1] - y_n).abs() < 1e-12, "{side}: {force:?}");
         }
     }
 
@@ -1202,6 +1249,7 @@ mod tests {
                 gamma_y_n_per_m: 10.0,
                 x_d_m: 0.09,
                 y_d_m: 0.22,
+                gravity_signs: GravitySigns::Carrying,
             }),
             ControllerSpec::Paper000MeasuredAngle(Default::default()),
         ]
@@ -1333,6 +1381,13 @@ mod tests {
                     ..Default::default()
                 }),
                 "beta_theta_nm_per_rad",
+            ),
+            (
+                ControllerSpec::Paper000Orientation(OrientationGains {
+                    gravity_signs: GravitySigns::Printed,
+                    ..Default::default()
+                }),
+                "gravity_signs",
             ),
             (
                 ControllerSpec::Paper000MeasuredAngle(MeasuredAngleGains {
