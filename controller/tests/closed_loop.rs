@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use handsim_controller::paper000::{GraspTarget, MeasuredAngleGains, OrientationGains, SynergyGains};
+use handsim_controller::paper000::{GraspTarget, GravitySigns, MeasuredAngleGains, OrientationGains, SynergyGains};
 use handsim_controller::ControllerSpec;
 use handsim_plant::spec::RollingForm;
 
@@ -260,6 +260,7 @@ fn paper000_synergy_moves_the_tips_to_the_desired_position() {
         gamma_y_n_per_m: 10.0,
         x_d_m: 0.09,
         y_d_m: 0.22,
+        gravity_signs: GravitySigns::Carrying,
     });
     let run = run(&model, &initial, &spec, 5e-4, 30.0, 1000).unwrap();
     let last = run.last().unwrap();

@@ -70,9 +70,12 @@ fn stable_and_accurate_far_beyond_the_explicit_limit() {
     }
 }
 
+/// A derivative `f(y, out)` that cannot fail.
+type Rhs = Box<dyn FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), ()>>;
+
 /// The Prothero–Robinson problem under [`adaptive_period`], the plants' step-size control.
 struct Adaptive {
-    f: Box<dyn FnMut(&DVector<f64>, &mut DVector<f64>) -> Result<(), ()>>,
+    f: Rhs,
     y: DVector<f64>,
     method: TrBdf2,
     step_s: f64,
