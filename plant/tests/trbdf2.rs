@@ -119,8 +119,9 @@ impl AdaptiveSystem for Adaptive {
     fn underflow(&self, _: f64) {}
 }
 
-/// `lambda`, tolerance ⇒ (|u(1) − exact|, accepted steps, rejected steps, Jacobians).
-fn adaptive_run(lambda: f64, tolerance: f64) -> (f64, usize, usize, u64) {
+/// `lambda`, tolerance ⇒ (|u(1) − exact|, accepted steps, rejected steps, Jacobians,
+/// derivative evaluations).
+fn adaptive_run(lambda: f64, tolerance: f64) -> (f64, usize, usize, u64, u64) {
     let mut system = Adaptive {
         f: Box::new(prothero_robinson(lambda)),
         y: DVector::from_vec(vec![1.0, 0.0]),
@@ -135,7 +136,14 @@ fn adaptive_run(lambda: f64, tolerance: f64) -> (f64, usize, usize, u64) {
     adaptive_period(&mut system, 1.0).unwrap();
     assert!((system.y[1] - 1.0).abs() < 1e-12, "ended at t = {}", system.y[1]);
     let error = (system.y[0] - exact(lambda, 1.0, 1.0)).abs();
-    (error, system.accepted, system.rejected, system.method.jacobians)
+    let method = &system.method;
+    (
+        error,
+        system.accepted,
+        system.rejected,
+        method.jacobians,
+        method.evaluations,
+    )
 }
 
 #[test]
@@ -143,7 +151,7 @@ fn step_size_control_meets_the_tolerance_and_takes_few_steps_when_stiff() {
     for lambda in [-1.0, -1e6] {
         let mut previous = (f64::INFINITY, 0);
         for tolerance in [1e-4, 1e-6, 1e-8] {
-            let (error, accepted, rejected, jacobians) = adaptive_run(lambda, tolerance);
+            let (error, accepted, rejected, jacobians, _) = adaptive_run(lambda, tolerance);
             eprintln!("λ = {lambda:e}, tol {tolerance:e}: error {error:.2e}, {accepted} steps, {rejected} rejected, {jacobians} Jacobians");
             // Error per step: each accepted step's local error is within the tolerance, so the
             // global error (on a contracting problem) is within their sum; falling with it.
@@ -164,8 +172,13 @@ fn step_size_control_meets_the_tolerance_and_takes_few_steps_when_stiff() {
         }
     }
     // The initial layer of the stiff problem costs rejections at first, and then no more.
-    let (_, _, rejected, _) = adaptive_run(-1e6, 1e-6);
+    let (_, accepted, rejected, jacobians, evaluations) = adaptive_run(-1e6, 1e-6);
     assert!((1..20).contains(&rejected), "{rejected} rejections");
+    // A linear problem with its exact Jacobian: each stage's Newton iteration converges in two
+    // evaluations (the correction, then its confirmation), so an attempt takes 1 + 2 + 2.
+    let attempts = (accepted + rejected) as u64;
+    let newton = evaluations - 2 * jacobians; // a Jacobian of 2 components: 2 evaluations
+    assert!(newton <= 5 * attempts, "{newton} evaluations for {attempts} attempts");
 }
 
 fn trbdf2(relative_tolerance: f64, absolute_tolerance: f64, stabilization: Stabilization) -> SolverSpec {

@@ -51,7 +51,7 @@ pub struct TrBdf2 {
     f_start: DVector<f64>,
     f_stage: DVector<f64>,
     residual: DVector<f64>,
-    /// Derivative evaluations and Jacobian evaluations so far (for tests and the curious).
+    /// Derivative evaluations (Jacobians' included) and Jacobians so far: the method's cost.
     pub evaluations: u64,
     pub jacobians: u64,
 }
