@@ -152,44 +152,8 @@ def claim(signal, source, text, *, minus=None, band, frm=None, to=None, within=N
     if note: s += f'note = "{note}"\n'
     return s + '\n'
 
-FIG6 = "the tangential forces converge a bit later than the contact forces, which represents the necessary time to reach the optimal grasping conditions, α1 = α2"
-entries = ''
-for side in ['left', 'right']:
-    entries += claim(f'{side}.normal_force_n', 'paper 000 §4.2.1, Fig. 6', FIG6, minus=f'controller.f_d_{side}_n', band=0.05, within=2.5,
-                     note=f'Δf_{side} settles into 0.05 N within 2.5 s (measured 2.05-2.07 s) ...')
-    entries += claim(f'{side}.tangential_force_n', 'paper 000 §4.2.1, Fig. 6', FIG6, minus=f'controller.lambda_d_{side}_n', band=0.05, frm=2.5, outside_until=4.0,
-                     note=f'... while Δλ_{side} is still outside 0.05 N until 4 s (it settles at 4.62 s) ...')
-    entries += claim(f'{side}.tangential_force_n', 'paper 000 §4.2.1, Fig. 6', "Figure 6 shows that contact and tangential forces converge to the desired values in a few seconds", minus=f'controller.lambda_d_{side}_n', band=0.05, within=6.0,
-                     note=f'... and settles within 6 s.')
-entries += claim('left.alpha_rad', 'paper 000 §4.2.1, Fig. 7b', FIG6, minus='right.alpha_rad', band=0.01, within=8.0,
-                 note='α1 − α2 settles into 0.01 rad (at 6.3 s).')
-claim_file('paper000-fig06-07-optimal-grasping.toml', 'paper000-fig06-tangential-later-exact-rolling',
-    'Paper 000 Fig. 6 under exact rolling: the tangential force errors converge after the contact force errors (claims)',
-    'The claim of Fig. 6 that the paper-rolling twin does not reproduce (paper000-fig06-07-optimal-grasping-paper-rolling:\n'
-    'there Δλ settles at 1.3-1.4 s, before Δf at 1.6-1.7 s) holds under exact rolling: Δf settles into 0.05 N at\n'
-    '2.05-2.07 s, Δλ at 4.62 s. The paper\'s numerics (TR-BDF2 at atol 1e-4 with Baumgarte) change neither ordering\n'
-    '(scenarios/experiments/README.md, Fig. 6). Same plant, law and timing as paper000-fig06-07-optimal-grasping.toml;\n'
-    'only the claims are encoded here.',
-    entries)
-
-FIG13 = "Optimal grasping under gravity effect"
-entries = claim('left.alpha_rad', 'paper 000 §4.2.3, Fig. 13 (caption); optimal grasping: α1 = α2 (§4.2.1)', FIG13, minus='right.alpha_rad', band=0.01, within=3.0,
-                note='α1 − α2 settles into 0.01 rad within 3 s (measured 1.08 s) ...')
-entries += claim('left.alpha_rad', 'paper 000 §4.2.3, Fig. 13 (caption); optimal grasping: α1 = α2 (§4.2.1)', FIG13, minus='right.alpha_rad', band=1e-4, frm=15.0, to=20.0, within=0.0,
-                note='... and stays within 1e-4 rad from 15 s (8e-6 measured).')
-entries += claim('left.normal_force_n', 'paper 000 §4.2.3, Fig. 13a', "there is a transition period in the first few seconds where the controller tries to compensate the gravity force", minus='controller.f_d_left_n', band=0.05, within=5.0,
-                note='Δf_left settles into 0.05 N within a few seconds ...')
-entries += claim('right.normal_force_n', 'paper 000 §4.2.3, Fig. 13a', "there is a transition period in the first few seconds where the controller tries to compensate the gravity force", minus='controller.f_d_right_n', band=0.05, within=5.0,
-                note='... both fingers.')
-claim_file('paper000-fig13-gravity-paper-rolling.toml', 'paper000-fig13-optimal-grasp-paper-rolling',
-    'Paper 000 Fig. 13 under the paper\'s rolling form: the optimal grasp α1 = α2 is reached under gravity (claims)',
-    'The exact-rolling run (paper000-fig13-gravity) does not reach α1 = α2 (|α1 − α2| = 0.35 rad at 20 s); with the\n'
-    'paper\'s literal rolling constraint (eqs. 3-4) it settles into 0.01 rad at 1.08 s and to 8e-6 rad. The printed\n'
-    'gravity signs of (28)-(29) drop the object in both rolling forms (α1 = α2 there only as the tips lose the\n'
-    'disc), and the paper\'s numerics change nothing (scenarios/experiments/README.md, Fig. 13): Fig. 13 reflects\n'
-    'the paper\'s rolling form. Same plant, law and timing as paper000-fig13-gravity-paper-rolling.toml; only the\n'
-    'claims are encoded here.',
-    entries)
+# Figs. 6 and 13: their claims are in paper000-fig06-07-optimal-grasping.toml (exact rolling) and
+# paper000-fig13-gravity-paper-rolling.toml, REPRODUCED there; no copy of those plants is needed.
 
 FIG10B = "Using [43], unlike the proposed approach, the convergence of internal angles is slower such that the convergence of Δθ is slow, too"
 FIG10A = "convergence to zero of the internal angles is reached in few seconds, and thus the convergence of Δθ is reached rapidly"
