@@ -440,9 +440,12 @@ fn shape_criteria(key: &str, e: &ExpectFile, from_s: f64, to_s: f64) -> Result<V
             band: own,
             other_band: band("other_band", e.other_band.or(Some(own)), "settles_before")?,
         });
-    } else if let Some(other_key) = [("other_band", e.other_band.is_some()), ("other_minus", e.other_minus.is_some())]
-        .into_iter()
-        .find_map(|(k, set)| set.then_some(k))
+    } else if let Some(other_key) = [
+        ("other_band", e.other_band.is_some()),
+        ("other_minus", e.other_minus.is_some()),
+    ]
+    .into_iter()
+    .find_map(|(k, set)| set.then_some(k))
     {
         return Err(SpecError::NotApplicable {
             key: format!("{key}.{other_key}"),
@@ -652,10 +655,13 @@ impl Tracker {
             last_seen_ns: None,
             other_column: None,
             other_minus_column: None,
-            other_name: expectation.settles_before.as_ref().map(|other| match &expectation.other_minus {
-                Some(minus) => format!("{other} − {minus}"),
-                None => other.clone(),
-            }),
+            other_name: expectation
+                .settles_before
+                .as_ref()
+                .map(|other| match &expectation.other_minus {
+                    Some(minus) => format!("{other} − {minus}"),
+                    None => other.clone(),
+                }),
             settling: Settling::default(),
             other_settling: Settling::default(),
             fit: LogFit::default(),
@@ -1429,7 +1435,11 @@ max_abs = 1e-12
             ),
             ("band = -0.1\nsettles_within_s = 0.5", "expect[1].band", "-0.1"),
             ("other_band = 0.1", "expect[1].other_band", "settles_before"),
-            ("other_minus = \"finger.q1_rad\"", "expect[1].other_minus", "settles_before"),
+            (
+                "other_minus = \"finger.q1_rad\"",
+                "expect[1].other_minus",
+                "settles_before",
+            ),
             (
                 "band = 0.1\nsettles_before = \"finger.q1_radd\"",
                 "expect[1].settles_before",
@@ -1662,7 +1672,8 @@ mod shape_tests {
         // e^{−5t} enters |x| ≤ 0.01 at ln(100)/5 = 0.921 s; a cosine decaying as e^{−t/2}
         // crosses the band every half period long before it stays in (ln(100)·2 ≈ 9.2 s).
         let band = 0.01;
-        let judge_after = |after_s, f: &dyn Fn(f64) -> f64| judge(Criterion::SettlesAfter { after_s, band }, 12_000, f, None);
+        let judge_after =
+            |after_s, f: &dyn Fn(f64) -> f64| judge(Criterion::SettlesAfter { after_s, band }, 12_000, f, None);
         let decay = |t: f64| (-5.0 * t).exp();
         let r = judge_after(0.9, &decay);
         assert!(r.passed && (r.measured - 0.921).abs() < 2e-3, "{}", r.message);
