@@ -472,6 +472,7 @@ mod tests {
             signal: "x".into(),
             minus: None,
             settles_before: None,
+            other_minus: None,
             from_ns: 0,
             to_ns: 1_000_000_000,
             criteria: criteria.to_vec(),

@@ -1737,7 +1737,7 @@ mod shape_tests {
         assert!((r.measured - 100f64.ln() * (0.1 - 0.5)).abs() < 2e-3, "{}", r.message);
         assert!(r.message.contains("y − one into"), "{}", r.message);
         // x settles at ln(100)/1 = 4.6 s, never within the window: not first.
-        let r = run(e, &|t| (-1.0 * t).exp());
+        let r = run(e, &|t| (-t).exp());
         assert!(!r.passed, "{}", r.message);
     }
 
