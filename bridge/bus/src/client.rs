@@ -41,6 +41,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::{Session, Wait};
 
+use crate::breakdown::{Breakdown, Stage};
 use crate::inbox::{Inbox, WaitStrategy};
 use crate::BusError;
 
@@ -55,6 +56,8 @@ pub struct ClientOptions {
     pub start_timeout: Duration,
     /// Publish without batching (Zenoh `express`).
     pub express: bool,
+    /// Time the controller's stages ([`ControllerSummary::breakdown_us`]).
+    pub breakdown: bool,
 }
 
 impl Default for ClientOptions {
@@ -65,6 +68,7 @@ impl Default for ClientOptions {
             wait: WaitStrategy::Block,
             start_timeout: Duration::from_secs(30),
             express: true,
+            breakdown: false,
         }
     }
 }
@@ -92,6 +96,8 @@ pub struct ControllerSummary {
     pub skipped_descriptions: Vec<String>,
     /// How the run ended, when the plant said so.
     pub finished: Option<FinishReason>,
+    /// With [`ClientOptions::breakdown`]: the mean time of each of the controller's stages, µs.
+    pub breakdown_us: std::collections::BTreeMap<String, f64>,
 }
 
 impl ControllerSummary {
@@ -144,6 +150,8 @@ pub struct ControllerClient {
     id: String,
     description: Description,
     inbox: Arc<Inbox<Input>>,
+    /// The stages' timing (off unless [`ClientOptions::breakdown`]).
+    breakdown: Arc<Breakdown>,
     /// Held for their callbacks (undeclared when dropped).
     _subscribers: [Subscriber<()>; 3],
     command_pub: Publisher<'static>,
@@ -175,12 +183,18 @@ impl ControllerClient {
         let FetchedDescription { description, skipped } = fetch_description(session, s, options.start_timeout, fits)?;
         let instance = session.zid().to_string();
 
-        let inbox = Arc::new(Inbox::new(options.wait));
+        let breakdown = Arc::new(Breakdown::new(options.breakdown));
+        let inbox = Arc::new(Inbox::stamped(options.wait, options.breakdown));
         let state_sub = {
-            let inbox = inbox.clone();
+            let (inbox, breakdown) = (inbox.clone(), breakdown.clone());
             session
                 .declare_subscriber(keys::state(s))
-                .callback(move |sample| inbox.push(Input::State(decode(&sample.payload().to_bytes()).map(Box::new))))
+                .callback(move |sample| {
+                    let start = breakdown.now();
+                    let state = decode(&sample.payload().to_bytes()).map(Box::new);
+                    breakdown.lap(Stage::Decode, start);
+                    inbox.push(Input::State(state))
+                })
                 .wait()
                 .map_err(BusError::zenoh)?
         };
@@ -232,6 +246,7 @@ impl ControllerClient {
             session_name: s.clone(),
             id: options.id.clone(),
             inbox,
+            breakdown,
             _subscribers: [state_sub, event_sub, plant_sub],
             command_pub,
             token: Some(token),
@@ -251,6 +266,11 @@ impl ControllerClient {
             },
             description,
         })
+    }
+
+    /// The timing of this controller's stages (a law's caller adds [`Stage::Law`]).
+    pub fn breakdown(&self) -> &Breakdown {
+        &self.breakdown
     }
 
     /// The plant's description.
@@ -279,7 +299,7 @@ impl ControllerClient {
         self.pending_k = None;
         loop {
             let deadline = timeout.map(|t| Instant::now() + t);
-            let Some(input) = self.inbox.pop(deadline) else {
+            let Some((input, pushed)) = self.inbox.pop_stamped(deadline) else {
                 return Err(BusError::Timeout(format!("no state for {timeout:?}")));
             };
             let state = match input {
@@ -336,6 +356,7 @@ impl ControllerClient {
                 self.was_active = true;
             }
             self.pending_k = Some(state.k);
+            self.breakdown.lap(Stage::InboxHandoff, pushed);
             return Ok(Next::State { state, takeover });
         }
     }
@@ -363,10 +384,12 @@ impl ControllerClient {
         self.command.signals.extend_from_slice(signals);
         self.pending_k = None;
         self.order.answered(k);
+        let sending = self.breakdown.now();
         self.command_pub
             .put(encode(&self.command)?)
             .wait()
             .map_err(BusError::zenoh)?;
+        self.breakdown.lap(Stage::SendCommand, sending);
         self.summary.answered += 1;
         self.summary.first_k.get_or_insert(k);
         self.summary.last_k = Some(k);
@@ -378,6 +401,7 @@ impl ControllerClient {
         if let Some(token) = self.token.take() {
             token.undeclare().wait().map_err(BusError::zenoh)?;
         }
+        self.summary.breakdown_us = self.breakdown.means_us();
         Ok(std::mem::take(&mut self.summary))
     }
 }

@@ -18,6 +18,13 @@
 //! Latency knobs (DESIGN-NOTES §3): `transport/unicast/lowlatency = true` needs
 //! `transport/unicast/qos/enabled = false` (the session fails to open otherwise), and both
 //! peers must agree on them. [`BusConfig::low_latency`] sets both.
+//!
+//! Same-host transports ([`Transport`]): a loopback bus runs over TCP by default; `unix` puts
+//! it on a Unix stream socket in [`private_dir`] (`port-P.sock`: the port still names the bus),
+//! and `shm` adds Zenoh's shared memory on that socket, with the size threshold of Zenoh's
+//! implicit copy into shared memory lowered to [`SHM_THRESHOLD_BYTES`] (Zenoh's default, 3 KiB,
+//! is larger than a State). Every other transport keeps shared memory off, so that a TCP bus
+//! behaves as it did before Zenoh's shared memory was compiled in.
 
 use std::fs;
 use std::io::Write;
@@ -36,6 +43,54 @@ pub const DEFAULT_PORT: u16 = 7447;
 /// How long a connecting session waits for the plant: for its credentials file, then (Zenoh's
 /// `connect/timeout_ms`) for its endpoint.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Messages of at least this many bytes go through shared memory on a `shm` bus (Zenoh's
+/// `transport_optimization/message_size_threshold`): every State and Command does.
+pub const SHM_THRESHOLD_BYTES: usize = 1;
+
+/// How the two ends of a loopback bus are linked (both must agree).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Transport {
+    /// `tcp/127.0.0.1:PORT`.
+    #[default]
+    Tcp,
+    /// `unixsock-stream/DIR/port-PORT.sock`, `DIR` this user's [`private_dir`].
+    Unix,
+    /// The Unix socket carrying descriptors of messages in Zenoh's shared memory.
+    Shm,
+}
+
+impl Transport {
+    /// Every transport, in the order the bench measures them.
+    pub const ALL: [Transport; 3] = [Transport::Tcp, Transport::Unix, Transport::Shm];
+
+    /// The command-line name (what [`str::parse`] reads back).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tcp => "tcp",
+            Self::Unix => "unix",
+            Self::Shm => "shm",
+        }
+    }
+
+    /// The plant's endpoint of the loopback bus on `port`.
+    pub fn endpoint(self, port: u16) -> Result<String, BusError> {
+        match self {
+            Self::Tcp => Ok(format!("tcp/127.0.0.1:{port}")),
+            Self::Unix | Self::Shm => Ok(format!("unixsock-stream/{}", unix_socket_path(port)?.display())),
+        }
+    }
+}
+
+impl std::str::FromStr for Transport {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| format!("unknown transport {s:?} (tcp, unix, shm)"))
+    }
+}
 
 /// Which side of the lockstep a session is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -68,7 +123,8 @@ impl CredentialsFile {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct BusConfig {
-    /// `tcp/127.0.0.1:PORT`: the plant listens there, controllers connect there.
+    /// `tcp/127.0.0.1:PORT` (or the port's Unix socket, [`Transport`]): the plant listens
+    /// there, controllers connect there.
     pub endpoint: String,
     /// The user and password of the loopback bus.
     pub credentials: CredentialsFile,
@@ -79,6 +135,10 @@ pub struct BusConfig {
     pub link_lease_ms: Option<u64>,
     /// A Zenoh JSON5 config file used verbatim instead of all of the above.
     pub user_file: Option<PathBuf>,
+    /// Zenoh's shared memory for messages of [`SHM_THRESHOLD_BYTES`] or more
+    /// ([`Transport::Shm`]), between sessions that both enable it (with one that does not,
+    /// messages go over the link). Off: shared memory is disabled.
+    pub shared_memory: bool,
 }
 
 impl Default for BusConfig {
@@ -96,7 +156,18 @@ impl BusConfig {
             low_latency: false,
             link_lease_ms: None,
             user_file: None,
+            shared_memory: false,
         }
+    }
+
+    /// The loopback bus on `port` over `transport`, with the credentials file `credentials`
+    /// (`None`: this user's file of the port).
+    pub fn loopback_over(transport: Transport, port: u16, credentials: Option<PathBuf>) -> Result<Self, BusError> {
+        Ok(Self {
+            endpoint: transport.endpoint(port)?,
+            shared_memory: transport == Transport::Shm,
+            ..Self::loopback_with(port, credentials)
+        })
     }
 
     /// Loopback endpoint on `port`, with the credentials file `credentials` (`None`: this user's
@@ -113,8 +184,21 @@ impl BusConfig {
     }
 
     /// The plant's endpoint `PROTOCOL/HOST:PORT` (e.g. `tcp/127.0.0.1:7447`), with the credentials
-    /// file `credentials` (`None`: this user's file of the endpoint's port).
+    /// file `credentials` (`None`: this user's file of the endpoint's port); or its Unix socket
+    /// `unixsock-stream/PATH` (`handsim plant --transport unix|shm`), whose credentials file
+    /// must be given.
     pub fn at_endpoint(endpoint: &str, credentials: Option<PathBuf>) -> Result<Self, BusError> {
+        if let Some(path) = endpoint.strip_prefix("unixsock-stream/").filter(|p| !p.is_empty()) {
+            let credentials = credentials.ok_or_else(|| {
+                BusError::Config(format!(
+                    "endpoint {endpoint:?}: a Unix socket has no port to find the credentials file by: give it"
+                ))
+            })?;
+            return Ok(Self {
+                endpoint: format!("unixsock-stream/{path}"),
+                ..Self::loopback_with(DEFAULT_PORT, Some(credentials))
+            });
+        }
         let port = endpoint
             .split_once('/')
             .filter(|(protocol, _)| !protocol.is_empty())
@@ -200,6 +284,15 @@ impl BusConfig {
         }
         if let Some(ms) = self.link_lease_ms {
             set("transport/link/tx/lease", &ms.to_string())?;
+        }
+        set("transport/shared_memory/enabled", &self.shared_memory.to_string())?;
+        if self.shared_memory {
+            // Initialised at open, not at the first message: the first steps are not slower.
+            set("transport/shared_memory/mode", "\"init\"")?;
+            set(
+                "transport/shared_memory/transport_optimization/message_size_threshold",
+                &SHM_THRESHOLD_BYTES.to_string(),
+            )?;
         }
         Ok(c)
     }
@@ -429,6 +522,12 @@ pub fn port_credentials_path(port: u16) -> Result<PathBuf, BusError> {
     Ok(private_dir()?.join(format!("port-{port}.toml")))
 }
 
+/// This user's Unix socket of the loopback `port` ([`Transport::Unix`], [`Transport::Shm`]):
+/// `private_dir()/port-PORT.sock`, where no other user can connect to it.
+pub fn unix_socket_path(port: u16) -> Result<PathBuf, BusError> {
+    Ok(private_dir()?.join(format!("port-{port}.sock")))
+}
+
 /// Where the Zenoh config of a router (`handsim router`) comes from.
 #[derive(Debug, Clone, Copy)]
 pub enum RouterConfig<'a> {
@@ -511,6 +610,8 @@ mod tests {
                 let z = cfg.loopback_config(auth).unwrap();
                 assert_eq!(z.get_json("scouting/gossip/enabled").unwrap(), "false");
                 assert_eq!(z.get_json("scouting/multicast/enabled").unwrap(), "false");
+                // Shared memory only where asked for (Zenoh enables it by default).
+                assert_eq!(z.get_json("transport/shared_memory/enabled").unwrap(), "false");
                 assert!(format!("{z}").contains("17447"));
                 let usrpwd = |key: &str| z.get_json(&format!("transport/auth/usrpwd/{key}")).unwrap();
                 match auth {
@@ -528,8 +629,66 @@ mod tests {
         }
     }
 
+    /// Over each transport, a message from the plant's session reaches a controller's: through
+    /// shared memory exactly on `shm`, and on `unix` and `shm` over the port's Unix socket with
+    /// nothing listening on the TCP port.
+    #[test]
+    fn each_transport_links_a_plant_and_a_controller_as_it_says() {
+        use zenoh::Wait;
+        let dir = temp_dir("transports");
+        for transport in Transport::ALL {
+            let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+            let credentials = dir.join(format!("{}.toml", transport.name()));
+            let cfg = BusConfig::loopback_over(transport, port, Some(credentials)).unwrap();
+            assert_eq!(cfg.endpoint, transport.endpoint(port).unwrap());
+            let plant = cfg.open(Role::Plant).unwrap();
+            let controller = cfg.open(Role::Controller).unwrap();
+            let socket = unix_socket_path(port).unwrap();
+            let over_unix = transport != Transport::Tcp;
+            assert_eq!(socket.exists(), over_unix, "{transport:?}: {}", socket.display());
+            assert_eq!(
+                std::net::TcpStream::connect(("127.0.0.1", port)).is_ok(),
+                !over_unix,
+                "{transport:?}: TCP port {port}"
+            );
+            let (tx, rx) = std::sync::mpsc::channel();
+            let _sub = controller
+                .declare_subscriber("handsim-test/transport")
+                .callback(move |s| {
+                    let _ = tx.send((s.payload().len(), s.payload().as_shm().is_some()));
+                })
+                .wait()
+                .unwrap();
+            let publisher = plant.declare_publisher("handsim-test/transport").wait().unwrap();
+            let give_up = Instant::now() + Duration::from_secs(10);
+            while !publisher.matching_status().wait().unwrap().matching() {
+                assert!(Instant::now() < give_up, "{transport:?}: no subscriber matched");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            // About a State's size (the bench prints it): under Zenoh's default threshold.
+            publisher.put(vec![7u8; 600]).wait().unwrap();
+            let (len, in_shm) = rx.recv_timeout(Duration::from_secs(10)).unwrap();
+            assert_eq!((len, in_shm), (600, transport == Transport::Shm), "{transport:?}");
+            plant.close().wait().unwrap();
+            controller.close().wait().unwrap();
+        }
+    }
+
+    #[test]
+    fn transports_parse_back_their_names() {
+        for transport in Transport::ALL {
+            assert_eq!(transport.name().parse::<Transport>(), Ok(transport));
+        }
+        assert!("udp".parse::<Transport>().unwrap_err().contains("tcp, unix, shm"));
+    }
+
     #[test]
     fn an_endpoint_names_its_port_and_default_credentials() {
+        let socket = BusConfig::at_endpoint("unixsock-stream/run/p.sock", Some("c.toml".into())).unwrap();
+        assert_eq!(socket.endpoint, "unixsock-stream/run/p.sock");
+        assert_eq!(socket.credentials, CredentialsFile::Path("c.toml".into()));
+        let error = BusConfig::at_endpoint("unixsock-stream/run/p.sock", None).unwrap_err().to_string();
+        assert!(error.contains("run/p.sock") && error.contains("credentials file"), "{error}");
         let at = BusConfig::at_endpoint("tcp/10.0.0.2:7450", None).unwrap();
         assert_eq!(at.endpoint, "tcp/10.0.0.2:7450");
         assert_eq!(at.credentials, CredentialsFile::PortDefault(7450));

@@ -12,6 +12,7 @@ use handsim_scenario::Law;
 use handsim_schemas::Description;
 use zenoh::Session;
 
+use crate::breakdown::Stage;
 use crate::client::{check_description, ClientOptions, ControllerClient, ControllerSummary, Next};
 use crate::BusError;
 
@@ -58,9 +59,11 @@ pub fn run(
             law.reset();
         }
         std::thread::sleep(options.answer_delay);
+        let answering = client.breakdown().now();
         if let Err(e) = law.answer(&state, &mut torques_nm, &mut signals) {
             break Err(BusError::Law(e));
         }
+        client.breakdown().lap(Stage::Law, answering);
         if let Err(e) = client.send(state.k, &torques_nm, &signals) {
             break Err(e);
         }

@@ -55,25 +55,34 @@ const LONG_WAIT: Duration = Duration::from_millis(20);
 /// How long [`WaitStrategy::Adaptive`] spins before it sleeps.
 pub const ADAPTIVE_SPIN: Duration = Duration::from_micros(50);
 
-/// A multi-producer, single-consumer queue with a choice of wait.
+/// A multi-producer, single-consumer queue with a choice of wait; optionally each item stamped
+/// with the time it was pushed (the lockstep's timing breakdown).
 pub struct Inbox<T> {
-    queue: Mutex<VecDeque<T>>,
+    queue: Mutex<VecDeque<(T, Option<Instant>)>>,
     ready: Condvar,
     /// Items pushed and not yet popped (the spinner's flag).
     pending: AtomicUsize,
     /// An `Adaptive` waiter sleeps on `ready` (set and cleared under the queue's lock).
     parked: AtomicBool,
     strategy: WaitStrategy,
+    /// Stamp each push with the clock.
+    stamped: bool,
 }
 
 impl<T> Inbox<T> {
     pub fn new(strategy: WaitStrategy) -> Self {
+        Self::stamped(strategy, false)
+    }
+
+    /// With `stamped`, [`Self::pop_stamped`] tells when each item was pushed.
+    pub fn stamped(strategy: WaitStrategy, stamped: bool) -> Self {
         Self {
             queue: Mutex::new(VecDeque::new()),
             ready: Condvar::new(),
             pending: AtomicUsize::new(0),
             parked: AtomicBool::new(false),
             strategy,
+            stamped,
         }
     }
 
@@ -83,8 +92,9 @@ impl<T> Inbox<T> {
 
     /// Called from Zenoh callbacks: never blocks beyond the queue's short lock.
     pub fn push(&self, item: T) {
+        let stamp = self.stamped.then(Instant::now);
         let mut q = self.queue.lock().unwrap_or_else(|e| e.into_inner());
-        q.push_back(item);
+        q.push_back((item, stamp));
         self.pending.fetch_add(1, Ordering::Release);
         drop(q);
         let notify = match self.strategy {
@@ -99,6 +109,11 @@ impl<T> Inbox<T> {
 
     /// The next item, waiting until `deadline` (`None`: for ever). `None` on timeout.
     pub fn pop(&self, deadline: Option<Instant>) -> Option<T> {
+        self.pop_stamped(deadline).map(|(item, _)| item)
+    }
+
+    /// [`Self::pop`], with the time the item was pushed if the inbox is [`Self::stamped`].
+    pub fn pop_stamped(&self, deadline: Option<Instant>) -> Option<(T, Option<Instant>)> {
         match self.strategy {
             WaitStrategy::Block => self.pop_blocking(deadline),
             WaitStrategy::Spin => self.pop_spinning(deadline),
@@ -107,7 +122,7 @@ impl<T> Inbox<T> {
     }
 
     /// The next item if one is there.
-    pub fn try_pop(&self) -> Option<T> {
+    fn try_pop(&self) -> Option<(T, Option<Instant>)> {
         if self.pending.load(Ordering::Acquire) == 0 {
             return None;
         }
@@ -119,7 +134,7 @@ impl<T> Inbox<T> {
         item
     }
 
-    fn pop_blocking(&self, deadline: Option<Instant>) -> Option<T> {
+    fn pop_blocking(&self, deadline: Option<Instant>) -> Option<(T, Option<Instant>)> {
         let mut q = self.queue.lock().unwrap_or_else(|e| e.into_inner());
         loop {
             if let Some(item) = q.pop_front() {
@@ -139,7 +154,7 @@ impl<T> Inbox<T> {
         }
     }
 
-    fn pop_adaptive(&self, deadline: Option<Instant>) -> Option<T> {
+    fn pop_adaptive(&self, deadline: Option<Instant>) -> Option<(T, Option<Instant>)> {
         let until = Instant::now() + ADAPTIVE_SPIN;
         let until = deadline.map_or(until, |d| d.min(until));
         let mut spins: u32 = 0;
@@ -177,7 +192,7 @@ impl<T> Inbox<T> {
         item
     }
 
-    fn pop_spinning(&self, deadline: Option<Instant>) -> Option<T> {
+    fn pop_spinning(&self, deadline: Option<Instant>) -> Option<(T, Option<Instant>)> {
         let mut spins: u32 = 0;
         let mut started: Option<Instant> = None;
         loop {
@@ -231,6 +246,21 @@ mod tests {
             let t = Instant::now();
             assert_eq!(inbox.pop(Some(t + Duration::from_millis(20))), None);
             assert!(t.elapsed() >= Duration::from_millis(20));
+        }
+    }
+
+    #[test]
+    fn a_stamped_inbox_tells_when_an_item_was_pushed() {
+        for stamped in [false, true] {
+            let inbox = Inbox::stamped(WaitStrategy::Block, stamped);
+            let before = Instant::now();
+            inbox.push(1u8);
+            let (item, at) = inbox.pop_stamped(Some(Instant::now())).unwrap();
+            assert_eq!(item, 1);
+            match at {
+                Some(at) => assert!(stamped && before <= at && at <= Instant::now()),
+                None => assert!(!stamped),
+            }
         }
     }
 }

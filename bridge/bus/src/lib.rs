@@ -18,11 +18,13 @@
 //! * [`ping`] — the raw Zenoh ping-pong that `handsim bench lockstep` measures the lockstep
 //!   against;
 //! * [`flood`] — bad commands at a steady rate, for the soak under a flood;
-//! * [`stats`] — round-trip percentiles.
+//! * [`stats`] — round-trip percentiles;
+//! * [`breakdown`] — the lockstep's per-stage timing (`handsim bench lockstep --breakdown`).
 
 use std::path::PathBuf;
 
 pub mod attach;
+pub mod breakdown;
 pub mod client;
 pub mod config;
 pub mod controller_service;
@@ -36,7 +38,7 @@ pub mod services;
 pub mod stats;
 pub mod tap;
 
-pub use config::{open_router, BusConfig, Credentials, CredentialsFile, Role, RouterConfig};
+pub use config::{open_router, BusConfig, Credentials, CredentialsFile, Role, RouterConfig, Transport};
 pub use inbox::WaitStrategy;
 /// Zenoh itself, for tools and tests that speak to the bus as a raw peer (impostors, observers):
 /// so that this crate stays the only one that depends on it.

@@ -77,6 +77,7 @@ use handsim_run::digest::{kind_of, EventDigest};
 use handsim_scenario::{RecordedReport, SimPlant};
 use handsim_wire::codec::{decode, encode, ENCODING};
 
+use crate::breakdown::{Breakdown, Stage};
 use crate::inbox::{Inbox, WaitStrategy};
 use crate::membership::{Membership, Token};
 use crate::pacing::{Pacer, PacingSummary};
@@ -178,6 +179,8 @@ pub struct PlantOptions {
     /// Hold each period to its wall-clock slot at this multiple of real time ([`Pacer`]);
     /// `None`: as fast as possible.
     pub real_time_factor: Option<f64>,
+    /// Time the lockstep's stages ([`RunSummary::breakdown_us`]).
+    pub breakdown: bool,
 }
 
 impl Default for PlantOptions {
@@ -200,6 +203,7 @@ impl Default for PlantOptions {
             schedule: Vec::new(),
             wait_for: Vec::new(),
             real_time_factor: None,
+            breakdown: false,
         }
     }
 }
@@ -225,6 +229,8 @@ pub struct RunSummary {
     /// The bus events published (joins, activations, pauses, rejections…): counted by kind,
     /// the first and last of each kept — a flood of bad commands cannot grow it.
     pub bus_events: EventDigest<Event>,
+    /// With [`PlantOptions::breakdown`]: the mean time of each lockstep stage, µs.
+    pub breakdown_us: BTreeMap<String, f64>,
 }
 
 impl RunSummary {
@@ -306,6 +312,8 @@ pub struct PlantService {
     options: PlantOptions,
     description: Description,
     inbox: Arc<Inbox<Input>>,
+    /// The stages' timing (off unless [`PlantOptions::breakdown`]).
+    breakdown: Arc<Breakdown>,
     state_pub: Publisher<'static>,
     ground_truth_pub: Publisher<'static>,
     /// Someone subscribes to the ground truth (kept by a matching listener): without one, it
@@ -356,7 +364,8 @@ impl PlantService {
             )));
         }
         let s = &options.session;
-        let inbox = Arc::new(Inbox::new(options.wait));
+        let breakdown = Arc::new(Breakdown::new(options.breakdown));
+        let inbox = Arc::new(Inbox::stamped(options.wait, options.breakdown));
         let publisher = |key: String| {
             session
                 .declare_publisher(key)
@@ -382,10 +391,15 @@ impl PlantService {
         let description_pub = publisher(keys::description(s))?;
 
         let subscriber = |key: String, to_input: fn(&[u8]) -> Input| {
-            let inbox = inbox.clone();
+            let (inbox, breakdown) = (inbox.clone(), breakdown.clone());
             session
                 .declare_subscriber(key)
-                .callback(move |sample| inbox.push(to_input(&sample.payload().to_bytes())))
+                .callback(move |sample| {
+                    let start = breakdown.now();
+                    let input = to_input(&sample.payload().to_bytes());
+                    breakdown.lap(Stage::Decode, start);
+                    inbox.push(input)
+                })
                 .wait()
                 .map_err(BusError::zenoh)
         };
@@ -454,6 +468,7 @@ impl PlantService {
             options,
             description,
             inbox,
+            breakdown,
             _plant_token: plant_token,
             state_pub,
             ground_truth_pub,
@@ -483,6 +498,7 @@ impl PlantService {
                 round_trips: LatencyRecord::default(),
                 lockstep_wall: Duration::ZERO,
                 bus_events: EventDigest::default(),
+                breakdown_us: BTreeMap::new(),
             },
         })
     }
@@ -551,8 +567,12 @@ impl PlantService {
                 let active = self.active.clone().expect("a controller is active in lockstep");
                 let published = Instant::now();
                 self.put_state(plant, &active)?;
+                let by_products = self.breakdown.now();
                 self.step_outputs(plant, previous.take(), &mut on_step)?;
-                self.await_command(k, published, Some(published + self.options.deadline))?
+                let waiting = self.breakdown.lap(Stage::ByProducts, by_products);
+                let outcome = self.await_command(k, published, Some(published + self.options.deadline))?;
+                self.breakdown.lap(Stage::AwaitCommand, waiting);
+                outcome
             };
             let command = match outcome {
                 Ok(command) => command,
@@ -576,7 +596,10 @@ impl PlantService {
             }
             torques.copy_from_slice(&command.torques_nm);
             let report = plant.report().clone();
-            match plant.advance(self.options.control_period_ns, &torques) {
+            let stepping = self.breakdown.now();
+            let advanced = plant.advance(self.options.control_period_ns, &torques);
+            self.breakdown.lap(Stage::PlantStep, stepping);
+            match advanced {
                 Ok(()) => k = plant.report().step(),
                 Err(detail) => {
                     on_step(&report, &command);
@@ -590,6 +613,7 @@ impl PlantService {
         self.summary.reason = reason.clone();
         self.summary.intrusions = self.intrusions.counts();
         self.summary.pacing = pacer.map(|p| p.summary());
+        self.summary.breakdown_us = self.breakdown.means_us();
         self.publish_event(Event::RunFinished { k, reason })?;
         self.linger();
         Ok(self.summary)
@@ -620,11 +644,14 @@ impl PlantService {
     /// Publishes State k of `plant`, addressed to `active_controller`, stamped with this run's
     /// instance.
     fn put_state(&mut self, plant: &impl SimPlant, active_controller: &str) -> Result<(), BusError> {
+        let encoding = self.breakdown.now();
         let mut state = plant.state(self.options.sensors, active_controller);
         state.instance.clone_from(&self.description.instance);
         // Reference-counted: keeping it for a re-publication copies nothing.
         let bytes = ZBytes::from(encode(&state)?);
+        let publishing = self.breakdown.lap(Stage::EncodeState, encoding);
         self.state_pub.put(bytes.clone()).wait().map_err(BusError::zenoh)?;
+        self.breakdown.lap(Stage::PublishState, publishing);
         self.last_state = Some((state.k, bytes));
         Ok(())
     }
@@ -766,7 +793,7 @@ impl PlantService {
         deadline: Option<Instant>,
     ) -> Result<Result<Command, Fault>, BusError> {
         loop {
-            let Some(input) = self.inbox.pop(deadline) else {
+            let Some((input, pushed)) = self.inbox.pop_stamped(deadline) else {
                 let controller_id = self.active.clone().unwrap_or_default();
                 let waited_ns = published.elapsed().as_nanos() as u64;
                 self.summary.deadline_misses += 1;
@@ -781,6 +808,7 @@ impl PlantService {
                 Input::Command(Ok(command)) => match self.check(&command, k) {
                     None => {
                         self.summary.round_trips.record(published.elapsed().as_nanos() as u64);
+                        self.breakdown.lap(Stage::InboxHandoff, pushed);
                         self.bind(&command);
                         return Ok(Ok(command));
                     }

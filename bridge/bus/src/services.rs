@@ -71,6 +71,8 @@ pub struct PlantRunOptions {
     /// Hold each period to its wall-clock slot at this multiple of real time (`None`: as fast
     /// as possible).
     pub real_time_factor: Option<f64>,
+    /// Time the lockstep's stages (`summary.json`: `lockstep.breakdown_us`).
+    pub breakdown: bool,
 }
 
 impl Default for PlantRunOptions {
@@ -86,6 +88,7 @@ impl Default for PlantRunOptions {
             out_dir: None,
             record_every: 1,
             real_time_factor: None,
+            breakdown: false,
         }
     }
 }
@@ -139,6 +142,7 @@ pub fn run_plant<K: PlantKind>(
             .collect(),
         wait_for: scheduled,
         real_time_factor: options.real_time_factor,
+        breakdown: options.breakdown,
         ..PlantOptions::default()
     };
     let run_options = RunOptions {
@@ -218,6 +222,7 @@ pub fn run_plant<K: PlantKind>(
         }),
         bus_events: bus_summary.bus_events.examples(),
         bus_event_counts: bus_summary.bus_events.counts(),
+        breakdown_us: bus_summary.breakdown_us.clone(),
     });
     if let Some(dir) = &run_options.out_dir {
         output::write_summary(dir, &summary).map_err(|source| ServiceError::Output {

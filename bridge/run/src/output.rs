@@ -204,6 +204,10 @@ pub struct Lockstep {
     /// kept as `events` are (`bus_event_counts` has them all, rejections by reason).
     pub bus_events: Vec<handsim_schemas::Event>,
     pub bus_event_counts: EventCounts,
+    /// With `--breakdown`: the mean wall time of each lockstep stage of the plant, µs
+    /// (`handsim bench lockstep --breakdown`).
+    #[serde(skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub breakdown_us: std::collections::BTreeMap<String, f64>,
 }
 
 /// How a paced lockstep kept its wall-clock slots.
