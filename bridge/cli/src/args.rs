@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use handsim_bus::plant_service::FaultPolicy;
-use handsim_bus::{BusConfig, WaitStrategy};
+use handsim_bus::{BusConfig, Transport, WaitStrategy};
 #[cfg(feature = "view")]
 use handsim_view::ViewerOptions;
 
@@ -128,15 +128,22 @@ pub struct BusArgs {
     /// `transport/unicast/qos/enabled = false` (plant and controllers must agree).
     #[arg(long, conflicts_with = "zenoh_config")]
     pub low_latency: bool,
+    /// How the plant and the processes on its host are linked (all must agree): tcp
+    /// (tcp/127.0.0.1:P), unix (a Unix socket, port-P.sock in the credentials directory) or
+    /// shm (that socket carrying Zenoh shared-memory buffers: the fastest; see README,
+    /// Performance).
+    #[arg(long, value_name = "tcp|unix|shm", default_value = "tcp", conflicts_with = "zenoh_config")]
+    pub transport: Transport,
 }
 
 impl BusArgs {
-    pub fn config(&self) -> BusConfig {
-        BusConfig {
+    /// The bus these options name (the Unix socket's directory is created or checked).
+    pub fn config(&self) -> anyhow::Result<BusConfig> {
+        Ok(BusConfig {
             user_file: self.zenoh_config.clone(),
             low_latency: self.low_latency,
-            ..BusConfig::loopback_with(self.port, self.credentials.clone())
-        }
+            ..BusConfig::loopback_over(self.transport, self.port, self.credentials.clone())?
+        })
     }
 }
 

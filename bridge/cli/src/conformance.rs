@@ -269,7 +269,9 @@ impl Bus {
 
     fn placeholders(&self, scenario: &Path) -> BusPlaceholders {
         BusPlaceholders {
+            endpoint: self.config().endpoint,
             port: self.port,
+            transport: handsim_bus::Transport::Tcp,
             session: self.session.clone(),
             credentials: self.credentials.clone(),
             scenario: scenario.to_path_buf(),
@@ -474,6 +476,7 @@ impl<'a> Checker<'a> {
             out_dir: Some(bus.dir.join("plant")),
             record_every: 1,
             real_time_factor: wall.map(|w| pace(self.steps, self.base.period_ns, w)),
+            breakdown: false,
         }
     }
 

@@ -1,30 +1,45 @@
 //! `handsim bench lockstep`: the co-simulation's rate beside a raw Zenoh ping-pong of the
 //! same payload, measured in the same run.
 //!
-//! Per wait strategy (block, spin): a raw pub/sub ping-pong of a State-sized payload between
-//! two processes (`handsim bench ping` listens and measures, `handsim bench pong` connects
-//! and echoes; same transport settings and wait strategy as the lockstep), then a lockstep run
+//! Per transport (tcp, unix, shm) and wait strategy (block, spin): a raw pub/sub ping-pong of a
+//! State-sized payload between two processes (`handsim bench ping` listens and measures,
+//! `handsim bench pong` connects and echoes; same transport settings and wait strategy as the
+//! lockstep), then a lockstep run
 //! of the demo grasp (`scenarios/demo-disc-grasp-hold.toml`, built in, lengthened to the
 //! requested number of steps) as `handsim plant` + `handsim controller` processes; the figures
 //! come from the plant's `summary.json`. With `--scenario FILE` that scenario runs as it is; each
 //! `--client NAME=COMMAND` is run after `handsim controller` against the same plant options, a
 //! row of its own (C, C++, Octave or Python controllers, measured in the same run). Every child
 //! runs on its own free loopback port, with a credentials file of its own, and is killed if
-//! anything fails.
+//! anything fails. With `--repeat N` the lockstep runs without and with recording alternate N
+//! times (so that a drift of the machine's load falls on both alike): a row gives the median
+//! run, and the recording's cost is the median, min and max of the N paired costs.
 //!
 //! With `spin`, every child gets [`crate::spawn::SINGLE_WORKER_RUNTIME`] in `ZENOH_RUNTIME`
 //! unless the user set that variable (a spinning waiter and two Zenoh RX workers do not fit on two cores).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 
 use anyhow::Context;
 use handsim_bus::ping::{PingPercentiles, PingResult};
-use handsim_bus::WaitStrategy;
+use handsim_bus::{Transport, WaitStrategy};
 use handsim_scenario::{AnyScenario, KindVisitor, PlantKind, Scenario, SimPlant, PRIMARY_CONTROLLER};
 use handsim_wire::codec::encode;
 
 use crate::spawn::{child_env, free_port, BusPlaceholders, ControllerCommand, Process};
+
+/// What starts the line `handsim controller --breakdown` prints on stderr (the JSON of its
+/// stages' means follows).
+pub const BREAKDOWN_LINE: &str = "controller breakdown_us: ";
+
+/// The Python client's joint PD (the demo grasp's law), which `--python` runs; written into the
+/// work directory, so that the bench needs only the installed `handsim_client` package.
+pub const PYTHON_JOINT_PD: &str = include_str!("../../../clients/python/examples/joint_pd.py");
+
+/// The row name of the `--python` controller.
+pub const PYTHON: &str = "python";
 
 /// The built-in benchmark scenario (the demo grasp).
 pub const SCENARIO: &str = include_str!("../../../scenarios/demo-disc-grasp-hold.toml");
@@ -63,26 +78,47 @@ pub struct BenchOptions {
     pub clients: Vec<Client>,
     pub steps: u64,
     pub pings: u64,
+    pub transports: Vec<Transport>,
     pub waits: Vec<WaitStrategy>,
     pub low_latency: bool,
     /// Lockstep runs per wait strategy: without (`false`) and/or with (`true`) the bus
     /// recorder (run.mcap + run.rrd), to measure what recording costs the lockstep rate.
     pub recording: Vec<bool>,
+    /// How many times the runs of `recording` alternate (≥ 1).
+    pub repeat: u64,
+    /// Time the stages of `handsim plant` and `handsim controller` (`--breakdown`).
+    pub breakdown: bool,
+    /// Also run the shipped Python client's joint PD ([`PYTHON_JOINT_PD`]) with `python3`.
+    pub python: bool,
 }
 
-/// One row of the table: one wait strategy.
+/// One row of the table: one controller, transport, wait strategy and recording.
 #[derive(Debug, Clone)]
 pub struct BenchRow {
     /// `handsim-controller` or a client's name.
     pub controller: String,
+    pub transport: Transport,
     pub wait: WaitStrategy,
     /// The plant recorded run.mcap and run.rrd.
     pub recording: bool,
     pub raw: PingResult,
+    /// The median run (by steps/s) of the repeats.
+    pub run: LockstepRun,
+    /// Steps/s of every repeat, in the order they ran.
+    pub steps_per_s_runs: Vec<f64>,
+}
+
+/// The figures of one lockstep run, from the plant's summary.json.
+#[derive(Debug, Clone)]
+pub struct LockstepRun {
     pub steps: u64,
     pub steps_per_s: f64,
     pub round_trip_us: PingPercentiles,
     pub rejected: u64,
+    /// With `--breakdown`: the mean time of each stage (µs) of the plant and of `handsim
+    /// controller` (empty for another controller).
+    pub plant_stages_us: BTreeMap<String, f64>,
+    pub controller_stages_us: BTreeMap<String, f64>,
 }
 
 /// The whole benchmark.
@@ -105,11 +141,166 @@ pub fn lengthened_scenario(work: &Path, steps: u64) -> anyhow::Result<std::path:
     Ok(path)
 }
 
+/// Where one measurement runs: the `handsim` executable, the work directory, and the options
+/// every child of one transport and wait strategy gets.
+struct Bench<'a> {
+    exe: &'a Path,
+    work: &'a Path,
+    scenario: &'a Path,
+    transport: Transport,
+    wait: WaitStrategy,
+    /// `--transport T --wait W [--low-latency]`.
+    link: Vec<String>,
+    breakdown: bool,
+}
+
+impl Bench<'_> {
+    fn start(&self, name: &str, args: Vec<String>) -> anyhow::Result<Process> {
+        Process::start(name, self.exe, &args, self.wait)
+    }
+
+    /// `handsim bench ping` + `handsim bench pong` on a free port ⇒ the raw round trips.
+    fn raw(&self, state_bytes: usize, pings: u64) -> anyhow::Result<PingResult> {
+        let port = free_port()?.to_string();
+        let mut args = vec!["bench".into(), "ping".into(), "--port".into(), port.clone()];
+        args.extend(self.link.clone());
+        args.extend([
+            "--size".into(),
+            state_bytes.to_string(),
+            "--count".into(),
+            pings.to_string(),
+        ]);
+        let ping = self.start("bench ping", args)?;
+        let mut args = vec!["bench".into(), "pong".into(), "--port".into(), port];
+        args.extend(self.link.clone());
+        let pong = self.start("bench pong", args)?;
+        let ended = ping.wait(Some(Duration::from_secs(120)))?;
+        anyhow::ensure!(
+            ended.status.success(),
+            "handsim bench ping ({}, {}) failed: {}\n{}",
+            self.transport.name(),
+            self.wait.name(),
+            ended.status,
+            ended.stderr_block()
+        );
+        let out = &ended.stdout;
+        let raw: PingResult = serde_json::from_str(out.lines().last().unwrap_or(""))
+            .with_context(|| format!("reading the ping result {out:?}"))?;
+        let _ = pong.wait(Some(Duration::from_secs(10)));
+        Ok(raw)
+    }
+
+    /// One lockstep run, `handsim plant` + `client` (`None`: `handsim controller`), named `tag`
+    /// in the work directory ⇒ its figures.
+    fn lockstep(&self, client: Option<&Client>, recording: bool, tag: &str) -> anyhow::Result<LockstepRun> {
+        let (transport, wait) = (self.transport.name(), self.wait.name());
+        let port = free_port()?;
+        let session = format!("bench{}{transport}{wait}{tag}", std::process::id());
+        let out_dir = self.work.join(format!("out-{transport}-{wait}-{tag}"));
+        let credentials = self.work.join(format!("credentials-{transport}-{wait}-{tag}.toml"));
+        let scenario = self.scenario.display().to_string();
+        let mut bus = vec![
+            "--port".to_string(),
+            port.to_string(),
+            "--session".into(),
+            session.clone(),
+            "--credentials".into(),
+            credentials.display().to_string(),
+        ];
+        bus.extend(self.link.clone());
+        let mut args = vec!["plant".into(), scenario.clone()];
+        args.extend(bus.clone());
+        args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
+        args.extend(["--out".into(), out_dir.display().to_string()]);
+        if !recording {
+            args.push("--no-record".into());
+        }
+        if self.breakdown {
+            args.push("--breakdown".into());
+        }
+        let plant = self.start("plant", args)?;
+        let (name, controller) = match client {
+            None => {
+                let mut args = vec!["controller".into(), "--scenario".into(), scenario];
+                args.extend(bus);
+                if self.breakdown {
+                    args.push("--breakdown".into());
+                }
+                ("handsim-controller", self.start("controller", args)?)
+            }
+            Some(client) => {
+                // The plant writes the credentials file; the client may read it at once.
+                let values = BusPlaceholders {
+                    endpoint: self.transport.endpoint(port)?,
+                    port,
+                    transport: self.transport,
+                    session,
+                    credentials,
+                    scenario: self.scenario.to_path_buf(),
+                };
+                (client.name.as_str(), client.command.start(&client.name, &values, self.wait)?)
+            }
+        };
+        let ended = plant.wait(Some(Duration::from_secs(600)))?;
+        // 2: the expectations of the shortened scenario failed; the lockstep ran.
+        anyhow::ensure!(
+            matches!(ended.status.code(), Some(0 | 2)),
+            "handsim plant ({transport}, {wait}, {name}) failed: {}\n{}",
+            ended.status,
+            ended.stderr_block()
+        );
+        let ended = controller.wait(Some(Duration::from_secs(10)))?;
+        anyhow::ensure!(
+            ended.status.success(),
+            "the controller {name} ({transport}, {wait}) failed: {}\n{}",
+            ended.status,
+            ended.stderr_block()
+        );
+        let controller_stages_us = match ended.stderr.lines().find_map(|l| l.strip_prefix(BREAKDOWN_LINE)) {
+            Some(json) => serde_json::from_str(json).with_context(|| format!("reading {json:?}"))?,
+            None => BTreeMap::new(),
+        };
+        let run = LockstepRun::of_plant(&out_dir, controller_stages_us);
+        let _ = std::fs::remove_dir_all(&out_dir);
+        run
+    }
+}
+
+impl LockstepRun {
+    /// The figures of the plant's `out_dir/summary.json`, with the controller's stages.
+    pub fn of_plant(out_dir: &Path, controller_stages_us: BTreeMap<String, f64>) -> anyhow::Result<Self> {
+        let path = out_dir.join("summary.json");
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let summary: serde_json::Value = serde_json::from_str(&text)?;
+        let lockstep = &summary["lockstep"];
+        let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+        let rt = &lockstep["round_trip_us"];
+        Ok(LockstepRun {
+            steps: summary["steps"].as_u64().unwrap_or(0),
+            steps_per_s: number(&lockstep["steps_per_s"]),
+            round_trip_us: PingPercentiles {
+                mean_us: number(&rt["mean_us"]),
+                p50_us: number(&rt["p50_us"]),
+                p90_us: number(&rt["p90_us"]),
+                p99_us: number(&rt["p99_us"]),
+            },
+            rejected: lockstep["rejected"]
+                .as_object()
+                .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
+            plant_stages_us: match lockstep.get("breakdown_us") {
+                Some(stages) => serde_json::from_value(stages.clone())?,
+                None => BTreeMap::new(),
+            },
+            controller_stages_us,
+        })
+    }
+}
+
 /// Runs the benchmark with the `handsim` executable `exe`, temporary files under `work`.
 pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<BenchReport> {
     anyhow::ensure!(
-        options.steps >= 1 && options.pings >= 1,
-        "--steps and --pings must be ≥ 1"
+        options.steps >= 1 && options.pings >= 1 && options.repeat >= 1,
+        "--steps, --pings and --repeat must be ≥ 1"
     );
     std::fs::create_dir_all(work).with_context(|| format!("creating {}", work.display()))?;
     let scenario_path = match &options.scenario {
@@ -119,126 +310,68 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
     let state_bytes = AnyScenario::load(&scenario_path)
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .visit(StateBytes)?;
+    let python_script = work.join("joint_pd.py");
+    if options.python {
+        std::fs::write(&python_script, PYTHON_JOINT_PD)?;
+    }
     let mut rows = Vec::new();
-    for &wait in &options.waits {
-        let name = wait.name();
-        let mut common = vec!["--wait".to_string(), name.into()];
-        if options.low_latency {
-            common.push("--low-latency".into());
-        }
-        let start = |name: &str, args: Vec<String>| Process::start(name, exe, &args, wait);
-        // Raw ping-pong.
-        let port = free_port()?.to_string();
-        let mut args = vec!["bench".into(), "ping".into(), "--port".into(), port.clone()];
-        args.extend(common.clone());
-        args.extend([
-            "--size".into(),
-            state_bytes.to_string(),
-            "--count".into(),
-            options.pings.to_string(),
-        ]);
-        let ping = start("bench ping", args)?;
-        let mut args = vec!["bench".into(), "pong".into(), "--port".into(), port];
-        args.extend(common.clone());
-        let pong = start("bench pong", args)?;
-        let ended = ping.wait(Some(Duration::from_secs(120)))?;
-        anyhow::ensure!(
-            ended.status.success(),
-            "handsim bench ping ({name}) failed: {}\n{}",
-            ended.status,
-            ended.stderr_block()
-        );
-        let out = &ended.stdout;
-        let raw: PingResult = serde_json::from_str(out.lines().last().unwrap_or(""))
-            .with_context(|| format!("reading the ping result {out:?}"))?;
-        let _ = pong.wait(Some(Duration::from_secs(10)));
-
-        // Lockstep: plant and controller processes, without and/or with recording; then each
-        // client, with the same plant options.
-        for &recording in &options.recording {
-            let controllers = std::iter::once(None).chain(options.clients.iter().map(Some));
+    for &transport in &options.transports {
+        for &wait in &options.waits {
+            let mut link = vec![
+                "--transport".to_string(),
+                transport.name().into(),
+                "--wait".into(),
+                wait.name().into(),
+            ];
+            if options.low_latency {
+                link.push("--low-latency".into());
+            }
+            let bench = Bench {
+                exe,
+                work,
+                scenario: &scenario_path,
+                transport,
+                wait,
+                link,
+                breakdown: options.breakdown,
+            };
+            let raw = bench.raw(state_bytes, options.pings)?;
+            let python = options.python.then(|| Client {
+                name: PYTHON.into(),
+                command: ControllerCommand {
+                    argv: ["python3", &python_script.display().to_string(), "{scenario}"]
+                        .into_iter()
+                        .chain(["--endpoint", "{endpoint}", "--session", "{session}"])
+                        .chain(["--credentials", "{credentials}", "--wait", wait.name()])
+                        .map(String::from)
+                        .collect(),
+                },
+            });
+            // Each controller, its recording settings alternating `repeat` times.
+            let controllers = std::iter::once(None)
+                .chain(python.as_ref().map(Some))
+                .chain(options.clients.iter().map(Some));
             for (n, client) in controllers.enumerate() {
-                let port = free_port()?.to_string();
-                let session = format!("bench{}{name}{recording}{n}", std::process::id());
-                let out_dir = work.join(format!("out-{name}-{recording}-{n}"));
-                let credentials = work.join(format!("credentials-{name}-{recording}-{n}.toml"));
-                let bus = vec![
-                    "--port".to_string(),
-                    port.clone(),
-                    "--session".into(),
-                    session.clone(),
-                    "--credentials".into(),
-                    credentials.display().to_string(),
-                ];
-                let mut args = vec!["plant".into(), scenario_path.display().to_string()];
-                args.extend(bus.clone());
-                args.extend(common.clone());
-                args.extend(["--quiet".into(), "--start-timeout-s".into(), "30".into()]);
-                args.extend(["--out".into(), out_dir.display().to_string()]);
-                if !recording {
-                    args.push("--no-record".into());
+                let mut runs: Vec<Vec<LockstepRun>> = vec![Vec::new(); options.recording.len()];
+                for i in 0..options.repeat {
+                    for (runs, &recording) in runs.iter_mut().zip(&options.recording) {
+                        runs.push(bench.lockstep(client, recording, &format!("{n}-{recording}-{i}"))?);
+                    }
                 }
-                let plant = start("plant", args)?;
-                let (controller_name, controller) = match client {
-                    None => {
-                        let mut args = vec![
-                            "controller".into(),
-                            "--scenario".into(),
-                            scenario_path.display().to_string(),
-                        ];
-                        args.extend(bus);
-                        args.extend(common.clone());
-                        ("handsim-controller".to_string(), start("controller", args)?)
-                    }
-                    Some(client) => {
-                        // The plant writes the credentials file; the client may read it at once.
-                        let values = BusPlaceholders {
-                            port: port.parse()?,
-                            session,
-                            credentials,
-                            scenario: scenario_path.clone(),
-                        };
-                        let process = client.command.start(&client.name, &values, wait)?;
-                        (client.name.clone(), process)
-                    }
-                };
-                let ended = plant.wait(Some(Duration::from_secs(600)))?;
-                // 2: the expectations of the shortened scenario failed; the lockstep ran.
-                anyhow::ensure!(
-                    matches!(ended.status.code(), Some(0 | 2)),
-                    "handsim plant ({name}, {controller_name}) failed: {}\n{}",
-                    ended.status,
-                    ended.stderr_block()
-                );
-                let ended = controller.wait(Some(Duration::from_secs(10)))?;
-                anyhow::ensure!(
-                    ended.status.success(),
-                    "the controller {controller_name} ({name}) failed: {}\n{}",
-                    ended.status,
-                    ended.stderr_block()
-                );
-                let summary: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json"))?)?;
-                let lockstep = &summary["lockstep"];
-                let number = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
-                let rt = &lockstep["round_trip_us"];
-                rows.push(BenchRow {
-                    controller: controller_name,
-                    wait,
-                    recording,
-                    raw: raw.clone(),
-                    steps: summary["steps"].as_u64().unwrap_or(0),
-                    steps_per_s: number(&lockstep["steps_per_s"]),
-                    round_trip_us: PingPercentiles {
-                        mean_us: number(&rt["mean_us"]),
-                        p50_us: number(&rt["p50_us"]),
-                        p90_us: number(&rt["p90_us"]),
-                        p99_us: number(&rt["p99_us"]),
-                    },
-                    rejected: lockstep["rejected"]
-                        .as_object()
-                        .map_or(0, |m| m.values().filter_map(|v| v.as_u64()).sum()),
-                });
+                for (runs, &recording) in runs.into_iter().zip(&options.recording) {
+                    let steps_per_s_runs: Vec<f64> = runs.iter().map(|r| r.steps_per_s).collect();
+                    let mut by_rate = runs;
+                    by_rate.sort_by(|a, b| a.steps_per_s.total_cmp(&b.steps_per_s));
+                    rows.push(BenchRow {
+                        controller: client.map_or("handsim-controller", |c| c.name.as_str()).into(),
+                        transport,
+                        wait,
+                        recording,
+                        raw: raw.clone(),
+                        run: by_rate.swap_remove(by_rate.len() / 2),
+                        steps_per_s_runs,
+                    });
+                }
             }
         }
     }
@@ -247,6 +380,13 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
         low_latency: options.low_latency,
         rows,
     })
+}
+
+/// The median of `values` (the upper one of an even count) with the min and max; `None` if empty.
+pub fn median_min_max(values: &[f64]) -> Option<(f64, f64, f64)> {
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    Some((*sorted.get(sorted.len() / 2)?, sorted[0], sorted[sorted.len() - 1]))
 }
 
 impl BenchReport {
@@ -258,7 +398,7 @@ impl BenchReport {
             (None, Err(_)) => "(default)".into(),
         };
         let mut s = format!(
-            "state message: {} bytes; transport: {}\n",
+            "state message: {} bytes; zenoh: {}\n",
             self.state_bytes,
             if self.low_latency {
                 "low-latency (lowlatency, qos off)"
@@ -267,8 +407,9 @@ impl BenchReport {
             }
         );
         s += &format!(
-            "{:<20} {:<6} {:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>8}  {}\n",
+            "{:<20} {:<9} {:<6} {:<6} {:>10} {:>10} {:>10} {:>10} {:>10} | {:>7} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8}  {}\n",
             "controller",
+            "transport",
             "wait",
             "record",
             "raw_p50_us",
@@ -282,16 +423,17 @@ impl BenchReport {
             "rt_p90_us",
             "rt_p99_us",
             "rt_mean_us",
-            "p50_ratio",
+            "rate_ratio",
             "rejected",
             "zenoh_runtime",
         );
         for r in &self.rows {
             let raw = &r.raw.round_trip_us;
-            let rt = &r.round_trip_us;
+            let rt = &r.run.round_trip_us;
             s += &format!(
-                "{:<20} {:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>9.2} {:>8}  {}\n",
+                "{:<20} {:<9} {:<6} {:<6} {:>10.1} {:>10.1} {:>10.1} {:>11.1} {:>10.0} | {:>7} {:>11.0} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.2} {:>8}  {}\n",
                 r.controller,
+                r.transport.name(),
                 r.wait.name(),
                 if r.recording { "on" } else { "off" },
                 raw.p50_us,
@@ -299,31 +441,87 @@ impl BenchReport {
                 raw.p99_us,
                 raw.mean_us,
                 r.raw.per_s,
-                r.steps,
-                r.steps_per_s,
+                r.run.steps,
+                r.run.steps_per_s,
                 rt.p50_us,
                 rt.p90_us,
                 rt.p99_us,
                 rt.mean_us,
-                rt.p50_us / raw.p50_us,
-                r.rejected,
+                r.run.steps_per_s / r.raw.per_s,
+                r.run.rejected,
                 runtime(r.wait),
             );
         }
         for on in self.rows.iter().filter(|r| r.recording) {
-            let off = self
-                .rows
+            let off = self.rows.iter().find(|r| {
+                !r.recording && r.controller == on.controller && r.transport == on.transport && r.wait == on.wait
+            });
+            let Some(off) = off else { continue };
+            // Run i with recording beside run i without: the pairs ran one after the other.
+            let costs: Vec<f64> = on
+                .steps_per_s_runs
                 .iter()
-                .find(|r| r.wait == on.wait && !r.recording && r.controller == on.controller);
-            if let Some(off) = off {
+                .zip(&off.steps_per_s_runs)
+                .map(|(on, off)| 100.0 * (1.0 - on / off))
+                .collect();
+            if let Some((median, min, max)) = median_min_max(&costs) {
+                // (Pairs in the order they ran.)
                 s += &format!(
-                    "recording cost ({}, {}): {:.1} % of the lockstep rate ({:.0} vs {:.0} steps/s)\n",
+                    "recording cost ({}, {}, {}): {median:.1} % of the lockstep rate (median of {} runs; min {min:.1} %, max {max:.1} %; {:.0} vs {:.0} steps/s)\n",
                     on.controller,
+                    on.transport.name(),
                     on.wait.name(),
-                    100.0 * (1.0 - on.steps_per_s / off.steps_per_s),
-                    on.steps_per_s,
-                    off.steps_per_s
+                    costs.len(),
+                    on.run.steps_per_s,
+                    off.run.steps_per_s
                 );
+            }
+        }
+        for py in self.rows.iter().filter(|r| r.controller == PYTHON) {
+            let rust = self.rows.iter().find(|r| {
+                r.controller == "handsim-controller"
+                    && (r.transport, r.wait, r.recording) == (py.transport, py.wait, py.recording)
+            });
+            if let Some(rust) = rust {
+                s += &format!(
+                    "python / rust ({}, {}, recording {}): {:.2} of the Rust controller's rate ({:.0} vs {:.0} steps/s)\n",
+                    py.transport.name(),
+                    py.wait.name(),
+                    if py.recording { "on" } else { "off" },
+                    py.run.steps_per_s / rust.run.steps_per_s,
+                    py.run.steps_per_s,
+                    rust.run.steps_per_s
+                );
+            }
+        }
+        for r in self.rows.iter().filter(|r| !r.run.plant_stages_us.is_empty()) {
+            s += &r.breakdown();
+        }
+        s
+    }
+}
+
+impl BenchRow {
+    /// `--breakdown`: what one step of this row's median run spent where, beside the raw
+    /// ping-pong's round trip.
+    fn breakdown(&self) -> String {
+        let period_us = 1e6 / self.run.steps_per_s;
+        let raw_us = 1e6 / self.raw.per_s;
+        let mut s = format!(
+            "breakdown ({}, {}, {}, recording {}): mean µs per step\n  {:<34} {:>8.1}\n  {:<34} {:>8.1}  (+{:.1} over the raw round trip)\n",
+            self.controller,
+            self.transport.name(),
+            self.wait.name(),
+            if self.recording { "on" } else { "off" },
+            "raw round trip (1 / raw_per_s)",
+            raw_us,
+            "lockstep period (1 / steps_per_s)",
+            period_us,
+            period_us - raw_us,
+        );
+        for (side, stages) in [("plant", &self.run.plant_stages_us), ("controller", &self.run.controller_stages_us)] {
+            for (stage, us) in stages {
+                s += &format!("  {:<34} {us:>8.2}\n", format!("{side} {stage}"));
             }
         }
         s

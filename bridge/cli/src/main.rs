@@ -12,6 +12,7 @@ mod conformance;
 mod exit;
 mod lockstep;
 mod recording;
+mod sessions;
 mod soak;
 mod spawn;
 

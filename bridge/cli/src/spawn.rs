@@ -44,8 +44,13 @@ pub struct ControllerCommand {
 /// What the placeholders of a [`ControllerCommand`] stand for, in one run.
 #[derive(Debug, Clone)]
 pub struct BusPlaceholders {
-    /// `{port}`; `{endpoint}` is `tcp/127.0.0.1:{port}`.
+    /// `{endpoint}`: the plant's (`tcp/127.0.0.1:{port}`, or its Unix socket on `--transport
+    /// unix|shm`).
+    pub endpoint: String,
+    /// `{port}`.
     pub port: u16,
+    /// `{transport}`: `tcp`, `unix` or `shm` (what `handsim controller --transport` takes).
+    pub transport: handsim_bus::Transport,
     pub session: String,
     pub credentials: std::path::PathBuf,
     pub scenario: std::path::PathBuf,
@@ -53,7 +58,14 @@ pub struct BusPlaceholders {
 
 impl ControllerCommand {
     /// What a command line may name, replaced for each run.
-    pub const PLACEHOLDERS: [&'static str; 5] = ["{endpoint}", "{port}", "{session}", "{credentials}", "{scenario}"];
+    pub const PLACEHOLDERS: [&'static str; 6] = [
+        "{endpoint}",
+        "{port}",
+        "{transport}",
+        "{session}",
+        "{credentials}",
+        "{scenario}",
+    ];
 
     /// A command given as one string, split at white space (use a script for quoting).
     pub fn split(command: &str) -> Option<Self> {
@@ -64,8 +76,9 @@ impl ControllerCommand {
     /// The command line with the placeholders of one run replaced.
     pub fn resolve(&self, values: &BusPlaceholders) -> Vec<String> {
         let values = [
-            format!("tcp/127.0.0.1:{}", values.port),
+            values.endpoint.clone(),
             values.port.to_string(),
+            values.transport.name().to_string(),
             values.session.clone(),
             values.credentials.display().to_string(),
             values.scenario.display().to_string(),
@@ -210,10 +223,12 @@ mod tests {
     #[test]
     fn a_command_line_has_every_placeholder_replaced_and_nothing_else() {
         let command =
-            ControllerCommand::split("./pd {endpoint} --port={port} {session} {credentials} {scenario} {id} 5.0")
+            ControllerCommand::split("./pd {endpoint} --port={port} {transport} {session} {credentials} {scenario} {id} 5.0")
                 .unwrap();
         let values = BusPlaceholders {
+            endpoint: "tcp/127.0.0.1:7501".into(),
             port: 7501,
+            transport: handsim_bus::Transport::Unix,
             session: "s1".into(),
             credentials: "/tmp/c.toml".into(),
             scenario: "/tmp/v.toml".into(),
@@ -224,6 +239,7 @@ mod tests {
                 "./pd",
                 "tcp/127.0.0.1:7501",
                 "--port=7501",
+                "unix",
                 "s1",
                 "/tmp/c.toml",
                 "/tmp/v.toml",

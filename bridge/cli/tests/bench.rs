@@ -1,29 +1,57 @@
 //! Smoke test of `handsim bench lockstep`: the table's fields, not its timings.
-//! Per wait strategy, one lockstep run without and one with the bus recorder, then one line
-//! per strategy with the recording's cost.
+//! Per transport and wait strategy, one lockstep run without and one with the bus recorder,
+//! then one line per transport and strategy with the recording's cost.
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-#[test]
-fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
+const HEADER: [&str; 18] = [
+    "controller",
+    "transport",
+    "wait",
+    "record",
+    "raw_p50_us",
+    "raw_p90_us",
+    "raw_p99_us",
+    "raw_mean_us",
+    "raw_per_s",
+    "steps",
+    "steps_per_s",
+    "rt_p50_us",
+    "rt_p90_us",
+    "rt_p99_us",
+    "rt_mean_us",
+    "rate_ratio",
+    "rejected",
+    "zenoh_runtime",
+];
+
+/// `handsim bench lockstep --steps 200 --pings 200 ARGS…`, which must succeed within 300 s ⇒ its stdout.
+fn bench_lockstep(args: &[&str]) -> String {
     let mut child = Command::new(env!("CARGO_BIN_EXE_handsim"))
         .args(["bench", "lockstep", "--steps", "200", "--pings", "200"])
+        .args(args)
         .stdout(Stdio::piped())
         .spawn()
         .expect("spawn handsim bench");
-    let give_up = Instant::now() + Duration::from_secs(180);
+    let give_up = Instant::now() + Duration::from_secs(300);
     while child.try_wait().unwrap().is_none() {
         if Instant::now() > give_up {
             let _ = child.kill();
             let _ = child.wait();
-            panic!("handsim bench lockstep took more than 180 s");
+            panic!("handsim bench lockstep {args:?} took more than 300 s");
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{:?}", out.status);
     let text = String::from_utf8(out.stdout).unwrap();
+    assert!(out.status.success(), "{:?}: {text}", out.status);
+    text
+}
+
+/// The table's rows (fields split at white space, without the `|`) and the recording-cost
+/// lines after them.
+fn rows_and_rest(text: &str) -> (Vec<Vec<&str>>, Vec<&str>) {
     let mut lines = text.lines();
     let first = lines.next().unwrap();
     assert!(
@@ -31,56 +59,151 @@ fn bench_lockstep_prints_raw_and_lockstep_figures_for_block_and_spin() {
         "{text}"
     );
     let header: Vec<&str> = lines.next().unwrap().split_whitespace().filter(|f| *f != "|").collect();
-    let expected = [
-        "controller",
-        "wait",
-        "record",
-        "raw_p50_us",
-        "raw_p90_us",
-        "raw_p99_us",
-        "raw_mean_us",
-        "raw_per_s",
-        "steps",
-        "steps_per_s",
-        "rt_p50_us",
-        "rt_p90_us",
-        "rt_p99_us",
-        "rt_mean_us",
-        "p50_ratio",
-        "rejected",
-        "zenoh_runtime",
-    ];
-    assert_eq!(header, expected, "{text}");
+    assert_eq!(header, HEADER, "{text}");
     let lines: Vec<&str> = lines.collect();
-    let (rows, costs) = lines.split_at(4.min(lines.len()));
-    let rows: Vec<Vec<&str>> = rows
+    // The rows, then the lines that sum them up: recording costs, Python's ratio, breakdowns.
+    let trailer = ["recording cost", "python / rust", "breakdown ", "  "];
+    let end = lines
+        .iter()
+        .position(|l| trailer.iter().any(|t| l.starts_with(t)))
+        .unwrap_or(lines.len());
+    let rows = lines[..end]
         .iter()
         .map(|l| l.split_whitespace().filter(|f| *f != "|").collect())
         .collect();
-    assert_eq!(rows.len(), 4, "{text}");
-    let runs = [("block", "off"), ("block", "on"), ("spin", "off"), ("spin", "on")];
-    for (row, (wait, record)) in rows.iter().zip(runs) {
-        assert_row(row, "handsim-controller", wait, record, &text);
+    let costs = lines[end..]
+        .iter()
+        .copied()
+        .filter(|l| l.starts_with("recording cost"))
+        .collect();
+    (rows, costs)
+}
+
+/// `--breakdown --python`: a Python row beside each Rust one, its rate as a fraction of the
+/// Rust controller's, and, for the plant and `handsim controller`, the mean of every stage
+/// beside the raw round trip.
+#[test]
+fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
+    let python = Command::new("python3")
+        .args(["-c", "import handsim_client"])
+        .status()
+        .is_ok_and(|s| s.success());
+    let mut args = vec!["--transport", "unix", "--wait", "block", "--recording", "off", "--breakdown"];
+    if python {
+        args.push("--python");
+    } else {
+        eprintln!("handsim_client is not installed (pip install ./clients/python): --python not run");
     }
-    assert_eq!(costs.len(), 2, "{text}");
-    for (line, wait) in costs.iter().zip(["block", "spin"]) {
+    let text = bench_lockstep(&args);
+    let (rows, _) = rows_and_rest(&text);
+    let controllers: Vec<&str> = rows.iter().map(|r| r[0]).collect();
+    let expected: &[&str] = if python {
+        &["handsim-controller", "python"]
+    } else {
+        &["handsim-controller"]
+    };
+    assert_eq!(controllers, expected, "{text}");
+    for (row, name) in rows.iter().zip(expected) {
+        assert_row(row, name, "unix", "block", "off", &text);
+    }
+    if python {
+        let ratio = text
+            .lines()
+            .find_map(|l| l.strip_prefix("python / rust (unix, block, recording off): "))
+            .unwrap_or_else(|| panic!("no python ratio: {text}"));
+        let ratio: f64 = ratio.split_whitespace().next().unwrap().parse().unwrap();
+        assert!(ratio > 0.0 && ratio.is_finite(), "{text}");
+    }
+    let block = text
+        .split("breakdown (handsim-controller, unix, block, recording off): mean µs per step\n")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no breakdown: {text}"));
+    let stages: Vec<(&str, f64)> = block
+        .lines()
+        .take_while(|l| l.starts_with("  "))
+        .filter(|l| l.trim_start().starts_with("plant ") || l.trim_start().starts_with("controller "))
+        .map(|l| {
+            let (name, value) = l.trim().rsplit_once(' ').unwrap();
+            let value = value.trim().parse().unwrap_or_else(|_| panic!("{l:?} in {text}"));
+            (name.trim(), value)
+        })
+        .collect();
+    let names: Vec<&str> = stages.iter().map(|(n, _)| *n).collect();
+    for stage in [
+        "plant await_command",
+        "plant by_products",
+        "plant decode",
+        "plant encode_state",
+        "plant inbox_handoff",
+        "plant plant_step",
+        "plant publish_state",
+        "controller decode",
+        "controller inbox_handoff",
+        "controller law",
+        "controller send_command",
+    ] {
+        assert!(names.contains(&stage), "{stage} missing: {text}");
+    }
+    assert!(stages.iter().all(|(_, us)| us.is_finite() && *us >= 0.0), "{text}");
+    // A step waits for its command longer than the controller computes its answer.
+    let us = |name: &str| stages.iter().find(|(n, _)| *n == name).unwrap().1;
+    assert!(us("plant await_command") > us("controller law"), "{text}");
+}
+
+#[test]
+fn bench_lockstep_prints_raw_and_lockstep_figures_for_each_transport_and_wait() {
+    let text = bench_lockstep(&[]);
+    let (rows, costs) = rows_and_rest(&text);
+    let mut runs = Vec::new();
+    for transport in ["tcp", "unix", "shm"] {
+        for wait in ["block", "spin"] {
+            runs.extend([(transport, wait, "off"), (transport, wait, "on")]);
+        }
+    }
+    assert_eq!(rows.len(), runs.len(), "{text}");
+    for (row, (transport, wait, record)) in rows.iter().zip(&runs) {
+        assert_row(row, "handsim-controller", transport, wait, record, &text);
+    }
+    assert_eq!(costs.len(), runs.len() / 2, "{text}");
+    for (line, (transport, wait, _)) in costs.iter().zip(runs.iter().step_by(2)) {
         assert!(
-            line.starts_with(&format!("recording cost (handsim-controller, {wait}): ")),
+            line.starts_with(&format!("recording cost (handsim-controller, {transport}, {wait}): ")),
             "{text}"
         );
+        assert!(line.contains("median of 1 runs"), "{text}");
     }
 }
 
-/// A lockstep row of the table: its controller, wait and recording, finite non-negative
-/// figures, 200 steps and no rejection.
-fn assert_row(row: &[&str], controller: &str, wait: &str, record: &str, text: &str) {
-    assert_eq!((row[0], row[1], row[2]), (controller, wait, record), "{text}");
-    for value in &row[3..16] {
+#[test]
+fn bench_lockstep_repeats_alternate_and_the_cost_is_a_median_of_pairs() {
+    let text = bench_lockstep(&["--transport", "shm", "--wait", "block", "--repeat", "3"]);
+    let (rows, costs) = rows_and_rest(&text);
+    assert_eq!(rows.len(), 2, "{text}");
+    assert_row(&rows[0], "handsim-controller", "shm", "block", "off", &text);
+    assert_row(&rows[1], "handsim-controller", "shm", "block", "on", &text);
+    assert_eq!(costs.len(), 1, "{text}");
+    let cost = costs[0];
+    assert!(cost.contains("median of 3 runs; min "), "{text}");
+    // The median lies between the min and the max it prints.
+    let percent = |after: &str| -> f64 {
+        let rest = &cost[cost.find(after).unwrap() + after.len()..];
+        rest[..rest.find(" %").unwrap()].trim().parse().unwrap()
+    };
+    let (median, min, max) = (percent("): "), percent("min "), percent("max "));
+    assert!(min <= median && median <= max, "{text}");
+}
+
+/// A lockstep row of the table: its controller, transport, wait and recording, finite
+/// non-negative figures, 200 steps and no rejection.
+fn assert_row(row: &[&str], controller: &str, transport: &str, wait: &str, record: &str, text: &str) {
+    assert_eq!(row.len(), HEADER.len(), "{text}");
+    assert_eq!((row[0], row[1], row[2], row[3]), (controller, transport, wait, record), "{text}");
+    for value in &row[4..17] {
         let v: f64 = value.parse().unwrap_or_else(|_| panic!("{value:?} in {text}"));
         assert!(v.is_finite() && v >= 0.0, "{v} in {text}");
     }
-    assert_eq!(row[8], "200", "steps: {text}");
-    assert_eq!(row[15], "0", "rejected: {text}");
+    assert_eq!(row[9], "200", "steps: {text}");
+    assert_eq!(row[16], "0", "rejected: {text}");
 }
 
 #[test]
@@ -88,26 +211,25 @@ fn bench_lockstep_runs_an_external_client_beside_the_rust_controller() {
     // The client is `handsim controller` again, through the placeholders a C, Octave or Python
     // client's command line gets.
     let client = format!(
-        "again={} controller --scenario {{scenario}} --port {{port}} --session {{session}} --credentials {{credentials}}",
+        "again={} controller --scenario {{scenario}} --port {{port}} --transport {{transport}} --session {{session}} --credentials {{credentials}}",
         env!("CARGO_BIN_EXE_handsim")
     );
-    let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
-        .args([
-            "bench", "lockstep", "--steps", "200", "--pings", "200", "--wait", "block",
-        ])
-        .args(["--recording", "off", "--client", &client])
-        .output()
-        .expect("run handsim bench");
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
-    let rows: Vec<Vec<&str>> = text
-        .lines()
-        .skip(2)
-        .map(|l| l.split_whitespace().filter(|f| *f != "|").collect())
-        .collect();
-    assert_eq!(rows.len(), 2, "{text}");
-    assert_row(&rows[0], "handsim-controller", "block", "off", &text);
-    assert_row(&rows[1], "again", "block", "off", &text);
+    let text = bench_lockstep(&[
+        "--wait",
+        "block",
+        "--transport",
+        "tcp,unix",
+        "--recording",
+        "off",
+        "--client",
+        &client,
+    ]);
+    let (rows, _) = rows_and_rest(&text);
+    assert_eq!(rows.len(), 4, "{text}");
+    assert_row(&rows[0], "handsim-controller", "tcp", "block", "off", &text);
+    assert_row(&rows[1], "again", "tcp", "block", "off", &text);
+    assert_row(&rows[2], "handsim-controller", "unix", "block", "off", &text);
+    assert_row(&rows[3], "again", "unix", "block", "off", &text);
     // A malformed --client is a usage error naming it.
     let bad = Command::new(env!("CARGO_BIN_EXE_handsim"))
         .args(["bench", "lockstep", "--client", "no-command"])

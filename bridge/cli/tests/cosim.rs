@@ -73,17 +73,26 @@ fn handsim(args: &[&str], out: &Path, timeout: Duration) -> ExitStatus {
 
 /// `handsim sim` and `handsim run` of `name` ⇒ their output directories (both runs passed).
 fn sim_and_run(name: &str) -> (PathBuf, PathBuf) {
+    sim_and_run_with(name, &[])
+}
+
+/// `handsim sim` and `handsim run RUN_ARGS…` of `name` ⇒ their output directories (both runs
+/// passed, their trajectories the same bytes).
+fn sim_and_run_with(name: &str, run_args: &[&str]) -> (PathBuf, PathBuf) {
     let path = scenario_path(name);
     let path = path.to_str().unwrap();
-    let sim = temp_dir(&format!("{name}-sim"));
-    let run = temp_dir(&format!("{name}-run"));
+    let tag = run_args.join("");
+    let sim = temp_dir(&format!("{name}-sim{tag}"));
+    let run = temp_dir(&format!("{name}-run{tag}"));
     assert!(
         handsim(&["sim", path], &sim, Duration::from_secs(20)).success(),
         "sim {name}"
     );
+    let mut args = vec!["run", path];
+    args.extend(run_args);
     assert!(
-        handsim(&["run", path], &run, Duration::from_secs(40)).success(),
-        "run {name}"
+        handsim(&args, &run, Duration::from_secs(40)).success(),
+        "run {name} {run_args:?}"
     );
     let a = std::fs::read(sim.join("trajectory.csv")).unwrap();
     let b = std::fs::read(run.join("trajectory.csv")).unwrap();
@@ -111,6 +120,20 @@ fn run_of_a_paper001_scenario_and_the_demo_grasp_is_byte_identical_to_sim() {
         assert!(lockstep_of(&sim).is_null(), "sim has no lockstep figures");
         let _ = std::fs::remove_dir_all(sim);
         let _ = std::fs::remove_dir_all(run);
+    }
+}
+
+#[test]
+fn runs_over_the_unix_socket_and_shared_memory_are_byte_identical_to_sim() {
+    for transport in ["unix", "shm"] {
+        for wait in ["block", "spin"] {
+            let (sim, run) = sim_and_run_with("demo-disc-grasp-hold", &["--transport", transport, "--wait", wait]);
+            let lockstep = lockstep_of(&run);
+            assert!(lockstep["steps_per_s"].as_f64().unwrap() > 0.0, "{lockstep}");
+            assert_eq!(lockstep["rejected"], serde_json::json!({}), "{lockstep}");
+            let _ = std::fs::remove_dir_all(sim);
+            let _ = std::fs::remove_dir_all(run);
+        }
     }
 }
 

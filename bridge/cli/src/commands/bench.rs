@@ -4,11 +4,11 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use handsim_bus::{flood, ping, BusConfig, WaitStrategy};
+use handsim_bus::{flood, ping, BusConfig, Transport, WaitStrategy};
 
 use crate::args::MAX_WAIT_S;
 use crate::exit::Exit;
-use crate::{lockstep, soak};
+use crate::{lockstep, sessions, soak};
 
 /// The most steps (and round trips) a bench takes: the scenario limit of `timing`.
 const MAX_BENCH_STEPS: u64 = handsim_scenario::timing::MAX_STEPS;
@@ -24,7 +24,7 @@ fn sample_seconds(text: &str) -> Result<f64, String> {
     })
 }
 
-/// Benchmarks (`handsim bench lockstep`, `handsim bench soak`).
+/// Benchmarks (`handsim bench lockstep`, `handsim bench sessions`, `handsim bench soak`).
 #[derive(clap::Args, Debug)]
 pub struct Args {
     #[command(subcommand)]
@@ -55,9 +55,26 @@ pub enum BenchCommand {
         /// Zenoh low-latency transport (lowlatency, qos off) for every process.
         #[arg(long)]
         low_latency: bool,
+        /// The transports to measure, each with its own raw ping-pong (comma-separated).
+        #[arg(long, value_name = "tcp,unix,shm", value_delimiter = ',', default_value = "tcp,unix,shm")]
+        transport: Vec<Transport>,
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]
         recording: RecordingArg,
+        /// Alternate the runs without and with recording N times: each row is the median run,
+        /// the recording's cost the median (min, max) of the N pairs.
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        repeat: u64,
+        /// Time the stages of the plant and of `handsim controller` (encoding, publishing,
+        /// the by-products and recording hook, the wait, the thread hand-offs, decoding, the
+        /// plant step, the law) and print, per row, the mean of each beside the raw round trip.
+        #[arg(long)]
+        breakdown: bool,
+        /// Also run the shipped Python client's joint PD (clients/python/examples/joint_pd.py,
+        /// with `python3`; `pip install ./clients/python`) on the demo grasp: rows of its own
+        /// and its rate beside the Rust controller's.
+        #[arg(long)]
+        python: bool,
         /// Run this scenario as it is (e.g. a paper's, cut short), not the built-in demo grasp
         /// lengthened to --steps.
         #[arg(long, value_name = "FILE")]
@@ -68,6 +85,21 @@ pub enum BenchCommand {
         /// {endpoint} {session} controller {credentials}`). Repeatable.
         #[arg(long, value_name = "NAME=COMMAND", value_parser = lockstep::Client::parse)]
         client: Vec<lockstep::Client>,
+    },
+    /// N independent plant/controller pairs at once, each in a session of its own, for each N
+    /// of --n: through one `handsim router` (every process its client), then peer to peer
+    /// (each pair on a loopback bus of its own); prints the aggregate steps/s and the
+    /// sessions' p99 round trips. Recording off. Use a release build.
+    Sessions {
+        /// The numbers of pairs (comma-separated).
+        #[arg(long, value_name = "N,…", value_delimiter = ',', default_value = "1,2,4,8", value_parser = clap::value_parser!(u64).range(1..=64))]
+        n: Vec<u64>,
+        /// Lockstep steps per pair.
+        #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..=MAX_BENCH_STEPS))]
+        steps: u64,
+        /// Wait strategy of every process (spin: N pairs busy-poll 2·N cores).
+        #[arg(long, value_name = "block|spin", default_value = "block")]
+        wait: WaitStrategy,
     },
     /// A long co-simulated run (the demo grasp as `handsim plant`, recording, + `handsim
     /// controller`) that samples both processes' resident memory and checks the MCAP log:
@@ -112,6 +144,8 @@ pub enum BenchCommand {
         wait: WaitStrategy,
         #[arg(long)]
         low_latency: bool,
+        #[arg(long, default_value = "tcp")]
+        transport: Transport,
         #[arg(long, allow_negative_numbers = true, default_value_t = 200)]
         size: usize,
         #[arg(long, allow_negative_numbers = true, default_value_t = 20_000)]
@@ -126,6 +160,8 @@ pub enum BenchCommand {
         wait: WaitStrategy,
         #[arg(long)]
         low_latency: bool,
+        #[arg(long, default_value = "tcp")]
+        transport: Transport,
     },
 }
 
@@ -144,7 +180,11 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             pings,
             wait,
             low_latency,
+            transport,
             recording,
+            repeat,
+            breakdown,
+            python,
             scenario,
             client,
         } => {
@@ -157,15 +197,32 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
                 pings,
                 waits: wait.map_or_else(|| vec![WaitStrategy::Block, WaitStrategy::Spin], |w| vec![w]),
                 low_latency,
+                transports: transport,
                 recording: match recording {
                     RecordingArg::Off => vec![false],
                     RecordingArg::On => vec![true],
                     RecordingArg::Both => vec![false, true],
                 },
+                repeat,
+                breakdown,
+                python,
             };
             let report = lockstep::run(&exe, &work, &options);
             let _ = std::fs::remove_dir_all(&work);
             print!("{}", report?.table());
+            Ok(Exit::Success)
+        }
+        BenchCommand::Sessions { n, steps, wait } => {
+            let exe = std::env::current_exe().context("locating the handsim executable")?;
+            let work = std::env::temp_dir().join(format!("handsim-sessions-{}", std::process::id()));
+            let options = sessions::SessionsOptions {
+                counts: n.into_iter().map(|n| n as usize).collect(),
+                steps,
+                wait,
+            };
+            let rows = sessions::run(&exe, &work, &options);
+            let _ = std::fs::remove_dir_all(&work);
+            print!("{}", sessions::table(&rows?));
             Ok(Exit::Success)
         }
         BenchCommand::Soak {
@@ -200,7 +257,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         }
         BenchCommand::Flood { bus, per_s } => {
             // Until the soak that started it kills it.
-            let sent = flood::flood(&bus.config(), &bus.session, per_s, Duration::from_secs_f64(MAX_WAIT_S))?;
+            let sent = flood::flood(&bus.config()?, &bus.session, per_s, Duration::from_secs_f64(MAX_WAIT_S))?;
             eprintln!("flood: {sent} bad commands sent");
             Ok(Exit::Success)
         }
@@ -208,12 +265,13 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             port,
             wait,
             low_latency,
+            transport,
             size,
             count,
         } => {
             let config = BusConfig {
                 low_latency,
-                ..BusConfig::loopback(port)
+                ..BusConfig::loopback_over(transport, port, None)?
             };
             let result = ping::ping(&config, wait, size, count)?;
             println!("{}", serde_json::to_string(&result)?);
@@ -223,10 +281,11 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             port,
             wait,
             low_latency,
+            transport,
         } => {
             let config = BusConfig {
                 low_latency,
-                ..BusConfig::loopback(port)
+                ..BusConfig::loopback_over(transport, port, None)?
             };
             ping::pong(&config, wait)?;
             Ok(Exit::Success)

@@ -48,6 +48,10 @@ pub struct Args {
     /// plant's --deadline-ms and --on-fault policies.
     #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 0)]
     pub delay_ms: u64,
+    /// Time the controller's stages (decoding, hand-off, law, sending) and print their means
+    /// as one JSON line, `controller breakdown_us: {…}`, on stderr (`bench lockstep --breakdown`).
+    #[arg(long)]
+    pub breakdown: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<Exit> {
@@ -64,6 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
             session: args.bus.session.clone(),
             id: args.id.clone(),
             wait: args.wait,
+            breakdown: args.breakdown,
             ..ClientOptions::default()
         },
         answer_delay: Duration::from_millis(args.delay_ms),
@@ -72,13 +77,16 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     let summary = scenario.visit(Service {
         law: args.law.as_deref(),
         gains: gains.as_deref(),
-        bus: &args.bus.config(),
+        bus: &args.bus.config()?,
         options: &options,
     })?;
     eprintln!(
         "controller {}: answered {} states ({} takeovers), finished: {:?}",
         options.client.id, summary.answered, summary.takeovers, summary.finished
     );
+    if args.breakdown {
+        eprintln!("{}{}", crate::lockstep::BREAKDOWN_LINE, serde_json::to_string(&summary.breakdown_us)?);
+    }
     let ignored = summary.ignored();
     if !ignored.is_empty() {
         eprintln!("controller {}: ignored {ignored}", options.client.id);

@@ -38,6 +38,10 @@ pub struct Args {
     pub out: Option<PathBuf>,
     #[command(flatten)]
     pub observe: ObserveArgs,
+    /// Time the lockstep's stages (encoding, publishing, by-products, waiting, hand-off,
+    /// decoding, plant step): their means in summary.json, `lockstep.breakdown_us`.
+    #[arg(long)]
+    pub breakdown: bool,
     /// Print only the verdict line and errors.
     #[arg(long, short)]
     pub quiet: bool,
@@ -45,7 +49,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     let options = PlantRunOptions {
-        bus: args.bus.config(),
+        bus: args.bus.config()?,
         session: args.bus.session.clone(),
         wait: args.lockstep.wait,
         on_fault: args.lockstep.policy()?,
@@ -55,6 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         out_dir: None,
         record_every: args.observe.record_every,
         real_time_factor: args.lockstep.real_time_factor,
+        breakdown: args.breakdown,
     };
     let scenario = match load(&args.scenario) {
         Ok(s) => s,

@@ -59,7 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         rrd_footer: true,
         ..Plan::default()
     };
-    let attachment = Attachment::start(&args.bus.config(), &args.bus.session, Some(scenario.name()), &|d| {
+    let attachment = Attachment::start(&args.bus.config()?, &args.bus.session, Some(scenario.name()), &|d| {
         plan.sinks(d)
     })?;
     eprintln!(

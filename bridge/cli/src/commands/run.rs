@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
-use handsim_bus::Credentials;
+use handsim_bus::{Credentials, Transport};
 
 use super::{load, out_dir};
 use crate::args::{LockstepArgs, ObserveArgs};
@@ -38,6 +38,10 @@ pub struct Args {
     /// Zenoh low-latency transport (lowlatency, qos off) for every process.
     #[arg(long)]
     pub low_latency: bool,
+    /// How the processes are linked: tcp, unix (a Unix socket) or shm (that socket with
+    /// Zenoh's shared memory); the trajectory is the same.
+    #[arg(long, value_name = "tcp|unix|shm", default_value = "tcp")]
+    pub transport: Transport,
     #[command(flatten)]
     pub observe: ObserveArgs,
     /// Print only the verdict line and errors.
@@ -68,14 +72,13 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         &credentials.display().to_string(),
     ]
     .map(String::from);
-    let latency: Vec<String> = args
-        .low_latency
-        .then(|| "--low-latency".to_string())
-        .into_iter()
-        .collect();
+    let mut link = vec!["--transport".to_string(), args.transport.name().into()];
+    if args.low_latency {
+        link.push("--low-latency".into());
+    }
 
     let mut plant_args = vec!["plant".to_string()];
-    plant_args.extend(latency.iter().cloned());
+    plant_args.extend(link.iter().cloned());
     plant_args.push(path.clone());
     plant_args.extend(bus.iter().cloned());
     plant_args.extend(lockstep_args);
@@ -89,7 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
     let mut controllers = Vec::new();
     for id in scenario.controller_ids() {
         let mut controller_args = vec!["controller".to_string()];
-        controller_args.extend(latency.iter().cloned());
+        controller_args.extend(link.iter().cloned());
         controller_args.extend(["--scenario".to_string(), path.clone(), "--id".into(), id.clone()]);
         controller_args.extend(bus.iter().cloned());
         controller_args.extend(["--wait".to_string(), wait.name().into()]);

@@ -30,7 +30,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<Exit> {
     let answer_timeout = Duration::from_secs_f64(args.answer_timeout_s);
     match request_swap(
-        &args.bus.config(),
+        &args.bus.config()?,
         &args.bus.session,
         &args.to,
         CONNECT_TIMEOUT,

@@ -43,7 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         rrd_footer: true,
         ..Plan::default()
     };
-    let summary = Attachment::start(&args.bus.config(), &args.bus.session, None, &|d| plan.sinks(d))?
+    let summary = Attachment::start(&args.bus.config()?, &args.bus.session, None, &|d| plan.sinks(d))?
         .record_to_end(idle_timeout)?;
     eprintln!("view finished ({} steps dropped by the viewer)", summary.dropped);
     Ok(Exit::Success)
