@@ -637,7 +637,11 @@ mod tests {
         use zenoh::Wait;
         let dir = temp_dir("transports");
         for transport in Transport::ALL {
-            let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .unwrap()
+                .local_addr()
+                .unwrap()
+                .port();
             let credentials = dir.join(format!("{}.toml", transport.name()));
             let cfg = BusConfig::loopback_over(transport, port, Some(credentials)).unwrap();
             assert_eq!(cfg.endpoint, transport.endpoint(port).unwrap());
@@ -665,10 +669,21 @@ mod tests {
                 assert!(Instant::now() < give_up, "{transport:?}: no subscriber matched");
                 std::thread::sleep(Duration::from_millis(5));
             }
-            // About a State's size (the bench prints it): under Zenoh's default threshold.
-            publisher.put(vec![7u8; 600]).wait().unwrap();
-            let (len, in_shm) = rx.recv_timeout(Duration::from_secs(10)).unwrap();
-            assert_eq!((len, in_shm), (600, transport == Transport::Shm), "{transport:?}");
+            // About a State's size (the bench prints it: 303 bytes), under Zenoh's default
+            // threshold. Zenoh starts its shared-memory provider at the first message and
+            // sends over the link until it is ready: look at 200 messages.
+            let mut in_shm = 0;
+            for _ in 0..200 {
+                publisher.put(vec![7u8; 300]).wait().unwrap();
+                let (len, shm) = rx.recv_timeout(Duration::from_secs(10)).unwrap();
+                assert_eq!(len, 300, "{transport:?}");
+                in_shm += usize::from(shm);
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            match transport {
+                Transport::Shm => assert!(in_shm > 100, "{in_shm} of 200 in shared memory"),
+                _ => assert_eq!(in_shm, 0, "{transport:?}"),
+            }
             plant.close().wait().unwrap();
             controller.close().wait().unwrap();
         }
@@ -687,8 +702,13 @@ mod tests {
         let socket = BusConfig::at_endpoint("unixsock-stream/run/p.sock", Some("c.toml".into())).unwrap();
         assert_eq!(socket.endpoint, "unixsock-stream/run/p.sock");
         assert_eq!(socket.credentials, CredentialsFile::Path("c.toml".into()));
-        let error = BusConfig::at_endpoint("unixsock-stream/run/p.sock", None).unwrap_err().to_string();
-        assert!(error.contains("run/p.sock") && error.contains("credentials file"), "{error}");
+        let error = BusConfig::at_endpoint("unixsock-stream/run/p.sock", None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("run/p.sock") && error.contains("credentials file"),
+            "{error}"
+        );
         let at = BusConfig::at_endpoint("tcp/10.0.0.2:7450", None).unwrap();
         assert_eq!(at.endpoint, "tcp/10.0.0.2:7450");
         assert_eq!(at.credentials, CredentialsFile::PortDefault(7450));

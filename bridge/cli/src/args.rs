@@ -132,7 +132,12 @@ pub struct BusArgs {
     /// (tcp/127.0.0.1:P), unix (a Unix socket, port-P.sock in the credentials directory) or
     /// shm (that socket carrying Zenoh shared-memory buffers: the fastest; see README,
     /// Performance).
-    #[arg(long, value_name = "tcp|unix|shm", default_value = "tcp", conflicts_with = "zenoh_config")]
+    #[arg(
+        long,
+        value_name = "tcp|unix|shm",
+        default_value = "tcp",
+        conflicts_with = "zenoh_config"
+    )]
     pub transport: Transport,
 }
 

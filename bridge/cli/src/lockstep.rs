@@ -238,7 +238,10 @@ impl Bench<'_> {
                     credentials,
                     scenario: self.scenario.to_path_buf(),
                 };
-                (client.name.as_str(), client.command.start(&client.name, &values, self.wait)?)
+                (
+                    client.name.as_str(),
+                    client.command.start(&client.name, &values, self.wait)?,
+                )
             }
         };
         let ended = plant.wait(Some(Duration::from_secs(600)))?;
@@ -519,7 +522,10 @@ impl BenchRow {
             period_us,
             period_us - raw_us,
         );
-        for (side, stages) in [("plant", &self.run.plant_stages_us), ("controller", &self.run.controller_stages_us)] {
+        for (side, stages) in [
+            ("plant", &self.run.plant_stages_us),
+            ("controller", &self.run.controller_stages_us),
+        ] {
             for (stage, us) in stages {
                 s += &format!("  {:<34} {us:>8.2}\n", format!("{side} {stage}"));
             }

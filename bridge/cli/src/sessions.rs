@@ -134,8 +134,18 @@ impl Pairs<'_> {
             common.extend(["--session".into(), format!("s{i}")]);
             common.extend(wait.clone());
             let out = self.work.join(format!("out-{}-{i}", self.tag));
-            let mut args = vec!["plant".to_string(), scenario.clone(), "--quiet".into(), "--no-record".into()];
-            args.extend(["--start-timeout-s".into(), "60".into(), "--out".into(), out.display().to_string()]);
+            let mut args = vec![
+                "plant".to_string(),
+                scenario.clone(),
+                "--quiet".into(),
+                "--no-record".into(),
+            ];
+            args.extend([
+                "--start-timeout-s".into(),
+                "60".into(),
+                "--out".into(),
+                out.display().to_string(),
+            ]);
             args.extend(common.clone());
             plants.push(Process::start(format!("plant {i}"), self.exe, &args, self.wait)?);
             let mut args = vec!["controller".to_string(), "--scenario".into(), scenario.clone()];

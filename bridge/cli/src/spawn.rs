@@ -222,9 +222,10 @@ mod tests {
 
     #[test]
     fn a_command_line_has_every_placeholder_replaced_and_nothing_else() {
-        let command =
-            ControllerCommand::split("./pd {endpoint} --port={port} {transport} {session} {credentials} {scenario} {id} 5.0")
-                .unwrap();
+        let command = ControllerCommand::split(
+            "./pd {endpoint} --port={port} {transport} {session} {credentials} {scenario} {id} 5.0",
+        )
+        .unwrap();
         let values = BusPlaceholders {
             endpoint: "tcp/127.0.0.1:7501".into(),
             port: 7501,

@@ -88,7 +88,15 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
         .args(["-c", "import handsim_client"])
         .status()
         .is_ok_and(|s| s.success());
-    let mut args = vec!["--transport", "unix", "--wait", "block", "--recording", "off", "--breakdown"];
+    let mut args = vec![
+        "--transport",
+        "unix",
+        "--wait",
+        "block",
+        "--recording",
+        "off",
+        "--breakdown",
+    ];
     if python {
         args.push("--python");
     } else {
@@ -197,7 +205,11 @@ fn bench_lockstep_repeats_alternate_and_the_cost_is_a_median_of_pairs() {
 /// non-negative figures, 200 steps and no rejection.
 fn assert_row(row: &[&str], controller: &str, transport: &str, wait: &str, record: &str, text: &str) {
     assert_eq!(row.len(), HEADER.len(), "{text}");
-    assert_eq!((row[0], row[1], row[2], row[3]), (controller, transport, wait, record), "{text}");
+    assert_eq!(
+        (row[0], row[1], row[2], row[3]),
+        (controller, transport, wait, record),
+        "{text}"
+    );
     for value in &row[4..17] {
         let v: f64 = value.parse().unwrap_or_else(|_| panic!("{value:?} in {text}"));
         assert!(v.is_finite() && v >= 0.0, "{v} in {text}");

@@ -56,7 +56,12 @@ pub enum BenchCommand {
         #[arg(long)]
         low_latency: bool,
         /// The transports to measure, each with its own raw ping-pong (comma-separated).
-        #[arg(long, value_name = "tcp,unix,shm", value_delimiter = ',', default_value = "tcp,unix,shm")]
+        #[arg(
+            long,
+            value_name = "tcp,unix,shm",
+            value_delimiter = ',',
+            default_value = "tcp,unix,shm"
+        )]
         transport: Vec<Transport>,
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]

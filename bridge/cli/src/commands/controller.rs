@@ -85,7 +85,11 @@ pub fn run(args: Args) -> anyhow::Result<Exit> {
         options.client.id, summary.answered, summary.takeovers, summary.finished
     );
     if args.breakdown {
-        eprintln!("{}{}", crate::lockstep::BREAKDOWN_LINE, serde_json::to_string(&summary.breakdown_us)?);
+        eprintln!(
+            "{}{}",
+            crate::lockstep::BREAKDOWN_LINE,
+            serde_json::to_string(&summary.breakdown_us)?
+        );
     }
     let ignored = summary.ignored();
     if !ignored.is_empty() {
