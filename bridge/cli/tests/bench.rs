@@ -204,7 +204,8 @@ fn bench_lockstep_repeats_alternate_and_the_cost_is_a_median_of_pairs() {
 /// A lockstep row of the table: its controller, transport, wait and recording, finite
 /// non-negative figures, 200 steps and no rejection.
 fn assert_row(row: &[&str], controller: &str, transport: &str, wait: &str, record: &str, text: &str) {
-    assert_eq!(row.len(), HEADER.len(), "{text}");
+    // (The last column, the Zenoh runtime, may hold spaces.)
+    assert!(row.len() >= HEADER.len(), "{text}");
     assert_eq!(
         (row[0], row[1], row[2], row[3]),
         (controller, transport, wait, record),
@@ -249,6 +250,43 @@ fn bench_lockstep_runs_an_external_client_beside_the_rust_controller() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("is not NAME=COMMAND"));
+}
+
+/// `handsim bench sessions`: per N, a row through the router and one peer to peer, the
+/// aggregate rate the sum of the sessions' (so at least the fastest one's).
+#[test]
+fn bench_sessions_prints_a_row_per_topology_and_count() {
+    let out = Command::new(env!("CARGO_BIN_EXE_handsim"))
+        .args(["bench", "sessions", "--n", "1,2", "--steps", "200"])
+        .output()
+        .expect("run handsim bench sessions");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split_whitespace().collect();
+    assert_eq!(
+        header,
+        [
+            "topology",
+            "pairs",
+            "aggregate_steps_s",
+            "min_session_steps_s",
+            "max_session_steps_s",
+            "median_p99_rt_us",
+            "max_p99_rt_us"
+        ],
+        "{text}"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split_whitespace().collect()).collect();
+    let expected = [("router", "1"), ("peer", "1"), ("router", "2"), ("peer", "2")];
+    assert_eq!(rows.len(), expected.len(), "{text}");
+    for (row, (topology, pairs)) in rows.iter().zip(expected) {
+        assert_eq!((row[0], row[1]), (topology, pairs), "{text}");
+        let v: Vec<f64> = row[2..].iter().map(|x| x.parse().unwrap()).collect();
+        assert!(v.iter().all(|x| x.is_finite() && *x > 0.0), "{text}");
+        let (aggregate, min, max) = (v[0], v[1], v[2]);
+        assert!(min <= max && aggregate >= max, "{text}");
+    }
 }
 
 /// `handsim bench soak ARGS --keep DIR`, which must succeed ⇒ its report.
