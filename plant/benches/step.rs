@@ -15,7 +15,8 @@
 //! and the disc drops; the tips' static coefficient is therefore [`TIP_STATIC_MU`], far above
 //! that ratio (μk 0.8). While a contact sticks its cost does not depend on μs: the rows, the
 //! switching functions and their location are the same. The links stay clear of the disc
-//! (≥ 6 mm), so the link contacts are off: their geometry is evaluated every time, no row.
+//! (≥ 6 mm), so the link contacts are off: the evaluations inside a step settle them by the
+//! clearance bound (`clearance.rs`), the report computes their geometry exactly, no row.
 //! Before timing, the bench checks this: Coulomb tips, link contacts present, 1000 steps of
 //! both variants sticking throughout with the same joint angles.
 //!

@@ -12,6 +12,7 @@
 
 use nalgebra::{DMatrix, DVector, Dyn, LU};
 
+use crate::clearance::ClearanceBound;
 use crate::collision::{FingerBodies, ObjectOutline};
 use crate::contact::{self, ContactKinematics, ObjectState};
 use crate::finger_contact;
@@ -84,6 +85,9 @@ pub struct Workspace {
     pub finger_touches: Vec<finger_contact::FingerTouch>,
     /// Every finger's bodies at the current position (finger–finger collisions' broad phase).
     finger_bodies: Vec<FingerBodies>,
+    /// Gaps at the last report and the motion since: apart link contacts and fingers settled
+    /// without their geometry.
+    clearance: ClearanceBound,
     coriolis: DVector<f64>,
     gravity: DVector<f64>,
 }
@@ -122,6 +126,7 @@ impl Workspace {
             friction_power_w: vec![0.0; model.all_contacts().len()],
             finger_touches: Vec::new(),
             finger_bodies: Vec::new(),
+            clearance: ClearanceBound::default(),
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -166,18 +171,32 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
         kin.update_positions(finger, &position[finger.dofs()]);
     }
     ws.object = object_state(model, position, velocity);
+    ws.clearance.update_motion(&ws.fingers, &ws.object);
     update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
-    finger_contact::update_touch_forces(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
+    finger_contact::update_touch_forces(
+        model,
+        &ws.fingers,
+        &ws.clearance,
+        &mut ws.finger_bodies,
+        &mut ws.finger_touches,
+    );
 }
 
 /// Finger and object positions in `ws` ⇒ what the dynamics only bounded (apart link contacts,
-/// apart fingers) computed exactly, for a report; no force changes, so an evaluation held in
-/// `ws` stays valid.
+/// apart fingers) computed exactly, for a report, and taken as the reference of the next
+/// bounds; no force changes, so an evaluation held in `ws` stays valid.
 pub fn complete_geometry(model: &Model, ws: &mut Workspace) {
-    if model.all_contacts().len() > model.contacts().len() {
+    let links = model.all_contacts().len() > model.contacts().len();
+    if links {
         update_contact_geometry(model, link_contact::Precision::Report, ws);
     }
     finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
+    if !links && ws.finger_touches.is_empty() {
+        return; // nothing to bound
+    }
+    let pair_gaps_m = ws.finger_touches.iter().map(|t| t.pair.gap_m);
+    ws.clearance
+        .take_reference(model, &ws.fingers, &ws.object, &ws.contacts, pair_gaps_m);
 }
 
 /// Finger and object positions in `ws` ⇒ every contact's geometry, link contacts to
@@ -188,9 +207,27 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
         link_contact::Precision::Dynamics | link_contact::Precision::Rows => 0,
         link_contact::Precision::Report => model.contacts().len(),
     };
-    for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
+    let contacts = model.all_contacts();
+    let mut c = first;
+    while let Some(contact) = contacts.get(c) {
+        let dynamics = precision == link_contact::Precision::Dynamics;
+        // A finger far from the object: all its links settled apart at once (`clearance.rs`).
+        if let Some(links) = ws.clearance.settled_links(c, contact.finger).filter(|_| dynamics) {
+            for k in &mut ws.contacts[links.clone()] {
+                k.deformation_m = f64::NEG_INFINITY;
+            }
+            c = links.end;
+            continue;
+        }
+        let is_link = matches!(contact.kind, ContactKind::Link { .. });
+        if is_link && dynamics && ws.clearance.link_apart(c, contact.finger) {
+            ws.contacts[c].deformation_m = f64::NEG_INFINITY;
+            c += 1;
+            continue;
+        }
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
+        c += 1;
         // A rigid contact's rows may be enforced at any gap: always computed.
         let precision = match contact.law {
             ContactLaw::Rigid => link_contact::Precision::Rows,
@@ -573,6 +610,10 @@ pub fn contact_row_rate(model: &Model, finger: usize, row: &contact::Row, veloci
 /// Multipliers, modes and `ν̇` ⇒ every contact's slip force (rigid tips: from their normal
 /// multiplier) and the power friction sliding takes, `−λ·v_t`.
 pub fn update_friction_power(model: &Model, modes: &[ContactMode], velocity: &[f64], ws: &mut Workspace) {
+    if !modes.iter().any(|m| m.is_slip()) {
+        ws.friction_power_w.fill(0.0); // a held grasp, most of the time
+        return;
+    }
     for (c, contact) in model.all_contacts().iter().enumerate() {
         if !modes[c].is_slip() {
             ws.friction_power_w[c] = 0.0;

@@ -26,6 +26,7 @@
 
 use nalgebra::Vector2;
 
+use crate::clearance::ClearanceBound;
 use crate::collision::{self, BodyPair, FingerBodies};
 use crate::kinematics::{perp, FingerKinematics};
 use crate::model::{FingerFinger, Model};
@@ -57,29 +58,30 @@ pub fn update_touches(
     bodies: &mut Vec<FingerBodies>,
     out: &mut Vec<FingerTouch>,
 ) {
-    update(model, fingers, bodies, out, true);
+    update(model, fingers, None, bodies, out);
 }
 
 /// As [`update_touches`], for the dynamics, which needs the forces only: a pair of fingers
-/// whose bodies are boxed apart ([`collision::fingers_may_touch`]) is only
+/// proved apart (by `bound`, else by boxes: [`collision::fingers_may_touch`]) is only
 /// marked apart (gap +∞, no force), its nearest pair left to [`update_touches`] for a report;
 /// the bodies are built only when some pair may touch.
 pub fn update_touch_forces(
     model: &Model,
     fingers: &[FingerKinematics],
+    bound: &ClearanceBound,
     bodies: &mut Vec<FingerBodies>,
     out: &mut Vec<FingerTouch>,
 ) {
-    update(model, fingers, bodies, out, false);
+    update(model, fingers, Some(bound), bodies, out);
 }
 
-/// [`update_touches`] (`exact`) or [`update_touch_forces`].
+/// [`update_touches`] (exact: no `bound`) or [`update_touch_forces`].
 fn update(
     model: &Model,
     fingers: &[FingerKinematics],
+    bound: Option<&ClearanceBound>,
     bodies: &mut Vec<FingerBodies>,
     out: &mut Vec<FingerTouch>,
-    exact: bool,
 ) {
     let Some(ff) = model.finger_finger() else {
         out.clear();
@@ -94,8 +96,15 @@ fn update(
                 .as_ref()
                 .map_or((usize::MAX, usize::MAX), |t| (t.pair.body_a, t.pair.body_b));
             if let Some(apart) = previous.filter(|_| {
-                !exact
-                    && !collision::fingers_may_touch(&fingers[a], &ff.body_radii_m[a], &fingers[b], &ff.body_radii_m[b])
+                bound.is_some_and(|bound| {
+                    bound.pair_apart(k, a, b)
+                        || !collision::fingers_may_touch(
+                            &fingers[a],
+                            &ff.body_radii_m[a],
+                            &fingers[b],
+                            &ff.body_radii_m[b],
+                        )
+                })
             }) {
                 // Its bodies stay the next search's seed; the rest is stale.
                 apart.pair.gap_m = f64::INFINITY;

@@ -11,11 +11,13 @@
 //! * [`spec`] — what a scenario says (serde); [`model`] — the validated, immutable model;
 //! * [`kinematics`], [`contact`], [`dynamics`] — the stages of one evaluation;
 //! * [`friction`], [`collision`], [`link_contact`], [`finger_contact`] — stick–slip, link and
-//!   finger–finger contacts of the physical plant;
+//!   finger–finger contacts of the physical plant; [`clearance`] — the bound that settles
+//!   apart ones cheaply;
 //! * [`integrate`] — RK4, Dormand–Prince 5(4) and TR-BDF2;
 //! * [`simulation`] — [`Plant`]: model + data, one control period per [`Plant::step`];
 //! * [`report`] — what every step reports.
 
+pub mod clearance;
 pub mod collision;
 pub mod contact;
 pub mod dynamics;

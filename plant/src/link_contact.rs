@@ -47,8 +47,9 @@
 //! of them (the later link, or the tip) has the contact ([`owns_nearest_point`]); two contacts
 //! at one point would double the force and make the grasp singular.
 //!
-//! Most links are far from the object most of the time: [`Precision::Dynamics`] settles those
-//! with squared distances (no square root; the farthest without a division either, from the
+//! Most links are far from the object most of the time: the dynamics settles those by the
+//! clearance bound of `clearance.rs` (the gap at the last report minus how far the link can
+//! have moved since), and [`Precision::Dynamics`] the rest with squared distances (no square root; the farthest without a division either, from the
 //! link's bounding circle), marks them apart and skips their rows, since an apart contact adds
 //! no force; [`Precision::Report`] computes every gap exactly, [`Precision::Rows`] every row too.
 

@@ -162,6 +162,8 @@ enum Held {
     Factors,
     /// Also rate kinematics and passive forces of the current `ν̇`: only torques are missing.
     Evaluation,
+    /// Also the multipliers and friction powers for the current control period's torques.
+    Solved,
 }
 
 pub struct Plant {
@@ -237,6 +239,10 @@ impl Plant {
     pub fn step(&mut self, dt_ns: u64, torques_nm: &[f64]) -> Result<&StepReport, StepError> {
         self.check_torques(torques_nm)?;
         let end_ns = period_end_ns(self.data.time_ns, dt_ns)?;
+        // The multipliers held were solved for the previous period's torques.
+        if self.data.held == Held::Solved {
+            self.data.held = Held::Evaluation;
+        }
         let mut events = Vec::new();
         self.data.switching.period_start(self.data.time_ns);
         self.settle_modes(torques_nm, &mut events)?;
@@ -360,7 +366,7 @@ impl Plant {
             .map_err(|_| failure(time_ns, y.as_slice(), &data.ws))?;
             dynamics::solve_accelerations(model, &mut data.ws);
             if at_state {
-                data.held = Held::Evaluation;
+                data.held = Held::Solved;
             }
             dy.as_mut_slice()[..n].copy_from_slice(vel);
             dy.as_mut_slice()[n..2 * n].copy_from_slice(data.ws.acceleration.as_slice());
@@ -392,10 +398,10 @@ impl Plant {
         let time_ns = self.data.time_ns;
         self.factor_at_state()
             .map_err(|_| failure(time_ns, self.data.state.as_slice(), &self.data.ws))?;
-        let taken = if self.model.switches_modes() {
+        let (taken, projected) = if self.model.switches_modes() {
             self.locate_switches(h, torques_nm, events)?
         } else {
-            h
+            (h, false)
         };
         let singular = |_| StepError::SingularConstraints { time_ns };
         let (changed, regained) = self.update_contact_set(events);
@@ -422,11 +428,16 @@ impl Plant {
                 }
             }
         }
-        if self.solver.stabilization == Stabilization::Projection {
-            self.project_positions().map_err(singular)?;
-            self.project_velocities().map_err(singular)?;
+        if self.solver.stabilization == Stabilization::Projection && !projected {
+            self.project_states().map_err(singular)?;
         }
         Ok(taken)
+    }
+
+    /// `ν, ν̇` ⇒ both on the enforced rows (positions first: the velocities' rows depend on them).
+    fn project_states(&mut self) -> Result<(), dynamics::SingularConstraints> {
+        self.project_positions()?;
+        self.project_velocities()
     }
 
     /// Contact kinematics of the current state ⇒ soft contacts lost (δ ≤ 0) or regained
@@ -434,13 +445,10 @@ impl Plant {
     fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
         let (mut changed, mut regained) = (false, false);
         for (c, contact) in self.model.all_contacts().iter().enumerate() {
-            if !matches!(contact.law, ContactLaw::Soft { .. }) {
+            if !self.contact_set_changes(c) {
                 continue;
             }
             let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
-            if (self.data.modes[c] != ContactMode::Off) == pressed {
-                continue;
-            }
             changed = true;
             let finger = self.model.fingers()[contact.finger].name.clone();
             let time_ns = self.data.switching.event_time_ns();
@@ -488,6 +496,14 @@ impl Plant {
             }
         }
         (changed, regained)
+    }
+
+    /// Contact kinematics of the current state ⇒ whether soft contact `c` starts or stops
+    /// pressing here.
+    fn contact_set_changes(&self, c: usize) -> bool {
+        let soft = matches!(self.model.all_contacts()[c].law, ContactLaw::Soft { .. });
+        let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
+        soft && (self.data.modes[c] != ContactMode::Off) != pressed
     }
 
     /// Kinetic energy of the current state (needs the mass factored at this position).
@@ -673,7 +689,7 @@ impl Plant {
             &s[n..2 * n],
         )
         .map_err(|_| failure(time_ns, s, &data.ws))?;
-        data.held = Held::Evaluation;
+        data.held = Held::Solved;
         Ok(())
     }
 
@@ -710,8 +726,15 @@ impl Plant {
         let mut residuals = ResidualReport::default();
         for (c, contact) in model.all_contacts().iter().enumerate() {
             let k = &ws.contacts[c];
-            let (normal_force_n, tangential_force_n) = dynamics::contact_forces(model, ws, &data.modes, c);
-            for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.contact == c) {
+            // A soft contact that does not press has no rows and no forces (most links).
+            let pressless =
+                data.modes[c] == ContactMode::Off && dynamics::soft_normal_force_n(contact.law, k.deformation_m) == 0.0;
+            let (normal_force_n, tangential_force_n) = if pressless {
+                (0.0, 0.0)
+            } else {
+                dynamics::contact_forces(model, ws, &data.modes, c)
+            };
+            for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| !pressless && r.contact == c) {
                 let rate = dynamics::row_rate(ws, i, vel);
                 residuals.velocity_max_m_per_s = residuals.velocity_max_m_per_s.max(rate.abs());
                 if dynamics::row_is_holonomic(model, row) {
@@ -892,6 +915,7 @@ fn evaluate(
             dynamics::update_passive_forces(model, modes, velocity, ws);
         }
         Held::Evaluation => {}
+        Held::Solved => return Ok(()),
     }
     dynamics::apply_torques(model, torques_nm, velocity, ws);
     dynamics::solve_multipliers(model, ws, velocity, stabilization, references);

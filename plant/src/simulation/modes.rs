@@ -11,7 +11,7 @@ use crate::dynamics::{self, RowKind};
 use crate::friction::{self, ContactMode};
 use crate::model::{Contact, ContactKind, ContactLaw, Friction, Model};
 use crate::report::PlantEvent;
-use crate::StepError;
+use crate::{Stabilization, StepError};
 
 /// A switching value below `−SWITCH_TOLERANCE` means the mode no longer holds (values are
 /// dimensionless for stick, in m/s for slip, in N for a rigid tip's normal sign).
@@ -27,6 +27,8 @@ const MAX_SWITCHES_PER_PERIOD: u32 = 64;
 pub(super) struct Switching {
     /// The state at the start of the step being taken (to go back to a switch inside it).
     start: DVector<f64>,
+    /// The step's end as integrated, while [`Plant::keep_step`] checks it projected.
+    candidate: DVector<f64>,
     period_start_ns: u64,
     /// Time advanced in the current period.
     elapsed_s: f64,
@@ -38,6 +40,7 @@ impl Switching {
     pub(super) fn new(model: &Model) -> Self {
         Self {
             start: DVector::zeros(0),
+            candidate: DVector::zeros(0),
             period_start_ns: 0,
             elapsed_s: 0.0,
             switches: vec![0; model.all_contacts().len()],
@@ -55,8 +58,14 @@ impl Switching {
     pub(super) fn remember_start(&mut self, state: &DVector<f64>) {
         if self.start.len() != state.len() {
             self.start = DVector::zeros(state.len());
+            self.candidate = DVector::zeros(state.len());
         }
         self.start.copy_from(state);
+    }
+
+    /// The candidate kept before its projection ⇒ `state`.
+    fn state_from_candidate(&self, state: &mut DVector<f64>) {
+        state.copy_from(&self.candidate);
     }
 
     /// Time of an event at the current point of the period, in ns.
@@ -176,21 +185,19 @@ impl Plant {
     }
 
     /// The candidate `h` after the step's start is the current state (factored) ⇒ unchanged
-    /// when every mode holds there; else the state at the first switch inside the step, with
-    /// the new modes. Returns the time advanced.
+    /// (or projected) when every mode holds there; else the state at the first switch inside
+    /// the step, with the new modes. Returns the time advanced and whether the state is
+    /// projected already.
     pub(super) fn locate_switches(
         &mut self,
         h: f64,
         torques_nm: &[f64],
         events: &mut Vec<PlantEvent>,
-    ) -> Result<f64, StepError> {
-        self.evaluate_here(torques_nm)?;
-        let broken = self.broken_modes();
-        if broken.is_empty() {
-            self.check_painleve(torques_nm)?;
-            self.data.switching.elapsed_s += h;
-            return Ok(h);
+    ) -> Result<(f64, bool), StepError> {
+        if let Some(projected) = self.keep_step(h, torques_nm)? {
+            return Ok((h, projected));
         }
+        let broken = self.broken_modes();
         // φ(τ) = the smallest switching value of the broken contacts, τ after the start, plus
         // the tolerance: φ(0) ≥ 0, φ(h) < 0. The switch is where a value reaches −tolerance
         // (where it counts as broken), so a mode just switched into, whose value starts within
@@ -248,7 +255,38 @@ impl Plant {
             .filter(|&c| self.switching_values(c).min() < -SWITCH_TOLERANCE)
             .collect();
         self.switch_modes(&switching, torques_nm, events)?;
-        Ok(hi.0)
+        Ok((hi.0, false))
+    }
+
+    /// The candidate `h` after the step's start is the current state (factored) ⇒ `Some`
+    /// (whether it was projected) when every mode holds at the step's end, time advanced; else
+    /// `None`, the candidate as it was, evaluated. Most steps switch nothing: where the
+    /// contact set stays, the modes are checked on the state the step keeps, projected, so that
+    /// the report and the next step's first stage reuse that evaluation.
+    fn keep_step(&mut self, h: f64, torques_nm: &[f64]) -> Result<Option<bool>, StepError> {
+        let contacts = 0..self.model.all_contacts().len();
+        let projecting = self.solver.stabilization == Stabilization::Projection
+            && !contacts.clone().any(|c| self.contact_set_changes(c));
+        if projecting {
+            self.data.switching.candidate.copy_from(&self.data.state);
+            let time_ns = self.data.time_ns;
+            self.project_states()
+                .map_err(|_| StepError::SingularConstraints { time_ns })?;
+        }
+        self.evaluate_here(torques_nm)?;
+        if self.broken_modes().is_empty() {
+            self.check_painleve(torques_nm)?;
+            self.data.switching.elapsed_s += h;
+            return Ok(Some(projecting));
+        }
+        if projecting {
+            // A mode broke inside the step: locate it from the candidate as integrated.
+            self.data.switching.state_from_candidate(&mut self.data.state);
+            self.data.held = Held::Nothing;
+            self.factor_here()?;
+            self.evaluate_here(torques_nm)?;
+        }
+        Ok(None)
     }
 
     /// The step's start ⇒ the current state is the start advanced by `tau`, evaluated.
