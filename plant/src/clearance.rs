@@ -52,9 +52,10 @@ pub struct ClearanceBound {
     finger_gap_at_reference_m: Vec<f64>,
     /// Per finger pair, in the order of the finger touches, the gap at the reference.
     pair_gap_at_reference_m: Vec<f64>,
-    /// Per finger, `D_f` at the last update, and whether all its links are proved apart.
+    /// Per finger, `D_f` at the last update; per contact, whether it belongs to a finger whose
+    /// links are all proved apart.
     finger_motion_m: Vec<f64>,
-    finger_settled: Vec<bool>,
+    settled: Vec<bool>,
     object_motion_m: f64,
 }
 
@@ -108,7 +109,7 @@ impl ClearanceBound {
         let disc = matches!(model.object(), Object::Disc { .. });
         self.joints_at_reference_in_world = vec![Vec::new(); n];
         self.finger_motion_m = vec![f64::NAN; n];
-        self.finger_settled = vec![false; n];
+        self.settled = vec![false; model.all_contacts().len()];
         self.finger_links = vec![0..0; n];
         self.finger_applies = vec![disc; n];
         self.finger_gap_at_reference_m = vec![f64::NEG_INFINITY; n];
@@ -147,8 +148,8 @@ impl ClearanceBound {
             // A NaN position proves nothing (comparisons with NaN are false: never apart).
             let motion_m = if total_m.is_nan() { f64::NAN } else { largest_m };
             self.finger_motion_m[f] = motion_m;
-            self.finger_settled[f] =
-                self.proved(self.finger_gap_at_reference_m[f], 2.0 * motion_m + self.object_motion_m);
+            let settled = self.proved(self.finger_gap_at_reference_m[f], 2.0 * motion_m + self.object_motion_m);
+            self.settled[self.finger_links[f].clone()].fill(settled);
         }
     }
 
@@ -157,11 +158,9 @@ impl ClearanceBound {
         gap_m - moved_m > MARGIN * (gap_m.abs() + moved_m + self.scale_m)
     }
 
-    /// Contact `c` ⇒ when it is the first link contact of a finger whose links are all proved
-    /// apart, those contacts.
-    pub fn settled_links(&self, c: usize, finger: usize) -> Option<Range<usize>> {
-        let links = self.finger_links.get(finger)?;
-        (links.start == c && self.finger_settled[finger]).then(|| links.clone())
+    /// Whether contact `c` is a link of a finger whose links are all proved apart.
+    pub fn settled(&self, c: usize) -> bool {
+        self.settled.get(c).copied().unwrap_or(false)
     }
 
     /// Whether link contact `c` of finger `finger` is proved apart.

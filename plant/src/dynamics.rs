@@ -207,27 +207,16 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
         link_contact::Precision::Dynamics | link_contact::Precision::Rows => 0,
         link_contact::Precision::Report => model.contacts().len(),
     };
-    let contacts = model.all_contacts();
-    let mut c = first;
-    while let Some(contact) = contacts.get(c) {
-        let dynamics = precision == link_contact::Precision::Dynamics;
-        // A finger far from the object: all its links settled apart at once (`clearance.rs`).
-        if let Some(links) = ws.clearance.settled_links(c, contact.finger).filter(|_| dynamics) {
-            for k in &mut ws.contacts[links.clone()] {
-                k.deformation_m = f64::NEG_INFINITY;
-            }
-            c = links.end;
-            continue;
-        }
+    let dynamics = precision == link_contact::Precision::Dynamics;
+    for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
+        // Links proved apart by `clearance.rs`: a whole finger far from the object, or this link.
         let is_link = matches!(contact.kind, ContactKind::Link { .. });
-        if is_link && dynamics && ws.clearance.link_apart(c, contact.finger) {
+        if dynamics && (ws.clearance.settled(c) || is_link && ws.clearance.link_apart(c, contact.finger)) {
             ws.contacts[c].deformation_m = f64::NEG_INFINITY;
-            c += 1;
             continue;
         }
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
-        c += 1;
         // A rigid contact's rows may be enforced at any gap: always computed.
         let precision = match contact.law {
             ContactLaw::Rigid => link_contact::Precision::Rows,
@@ -273,6 +262,10 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         o.angular_velocity_rad_per_s,
     ];
     for (c, contact) in model.all_contacts().iter().enumerate() {
+        if ws.clearance.settled(c) {
+            link_contact::clear_rates(&mut ws.contacts[c]); // far from the object, no geometry
+            continue;
+        }
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
         match contact.kind {
@@ -542,6 +535,10 @@ pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f
         }
     }
     for (c, (contact, k)) in model.all_contacts().iter().zip(&ws.contacts).enumerate() {
+        if ws.clearance.settled(c) {
+            ws.slip_force_n[c] = 0.0; // a soft link far from the object
+            continue;
+        }
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
             add_row_force(model, contact.finger, &k.normal, f, force);

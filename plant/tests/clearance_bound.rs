@@ -80,15 +80,9 @@ fn what_the_bound_proves_apart_is_apart_and_it_proves_far_links_apart() {
             pair_gaps_m,
         );
         bound.update_motion(&now.fingers, &now.object);
-        let mut settled = vec![false; model.all_contacts().len()];
-        for &c in &links {
-            if let Some(range) = bound.settled_links(c, model.all_contacts()[c].finger) {
-                range.for_each(|k| settled[k] = true);
-            }
-        }
         for &c in &links {
             let finger = model.all_contacts()[c].finger;
-            let proved = bound.link_apart(c, finger) || settled[c];
+            let proved = bound.link_apart(c, finger) || bound.settled(c);
             let gap_m = now.contacts[c].distance_m;
             assert!(
                 !proved || gap_m > 0.0,
