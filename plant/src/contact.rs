@@ -58,20 +58,25 @@ pub struct ObjectState {
     pub angular_velocity_rad_per_s: f64,
 }
 
-/// One constraint (or force-direction) row: `rate = joints·q̇_finger + object·(ẋ, ẏ, θ̇)`, and
+/// One constraint (or force-direction) row over the contact's finger and its second body: the
+/// object, `rate = joints·q̇_finger + object·(ẋ, ẏ, θ̇)`, or for a finger–finger contact the
+/// other finger, `rate = joints·q̇_finger + other_joints·q̇_other` (`object` then zero); and
 /// `bias` = the rate's time derivative when all accelerations are zero.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Row {
     pub joints: Vec<f64>,
     pub object: [f64; 3],
+    /// A finger–finger contact's coefficients over the other finger's joints (else empty).
+    pub other_joints: Vec<f64>,
     pub bias: f64,
 }
 
 impl Row {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, other: usize) -> Self {
         Self {
             joints: vec![0.0; n],
             object: [0.0; 3],
+            other_joints: vec![0.0; other],
             bias: 0.0,
         }
     }
@@ -114,14 +119,20 @@ impl ContactKinematics {
     }
 
     pub fn new(finger_dof: usize) -> Self {
+        Self::between(finger_dof, 0)
+    }
+
+    /// A contact whose rows span a finger (`finger_dof` joints) and another finger
+    /// (`other_dof` joints; 0: the object).
+    pub fn between(finger_dof: usize, other_dof: usize) -> Self {
         Self {
             normal_in_world: Vector2::zeros(),
             tangent_in_world: Vector2::zeros(),
             contact_point_in_world: Vector2::zeros(),
             distance_m: 0.0,
             deformation_m: 0.0,
-            normal: Row::new(finger_dof),
-            rolling: Row::new(finger_dof),
+            normal: Row::new(finger_dof, other_dof),
+            rolling: Row::new(finger_dof, other_dof),
             slip_velocity_m_per_s: 0.0,
             along_link_m: 0.0,
             link_axis_gap_m: 0.0,

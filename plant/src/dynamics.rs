@@ -96,7 +96,10 @@ impl Workspace {
             contacts: model
                 .all_contacts()
                 .iter()
-                .map(|c| ContactKinematics::new(model.fingers()[c.finger].dof()))
+                .map(|c| {
+                    let other_dof = c.other_finger().map_or(0, |o| model.fingers()[o].dof());
+                    ContactKinematics::between(model.fingers()[c.finger].dof(), other_dof)
+                })
                 .collect(),
             object: ObjectState::default(),
             finger_factor: model
@@ -168,6 +171,15 @@ pub fn update_position_kinematics(model: &Model, position: &[f64], velocity: &[f
     ws.object = object_state(model, position, velocity);
     update_contact_geometry(model, link_contact::Precision::Dynamics, ws);
     finger_contact::update_touch_forces(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
+    update_finger_contact_geometry(model, ws);
+}
+
+/// Finger positions and touches in `ws` ⇒ the finger–finger contacts' geometry.
+fn update_finger_contact_geometry(model: &Model, ws: &mut Workspace) {
+    let first = model.first_finger_contact();
+    for (touch, out) in ws.finger_touches.iter().zip(&mut ws.contacts[first..]) {
+        finger_contact::evaluate_geometry(model, &ws.fingers, touch, out);
+    }
 }
 
 /// Finger and object positions in `ws` ⇒ what the dynamics only bounded (apart link contacts,
@@ -178,10 +190,12 @@ pub fn complete_geometry(model: &Model, ws: &mut Workspace) {
         update_contact_geometry(model, link_contact::Precision::Report, ws);
     }
     finger_contact::update_touches(model, &ws.fingers, &mut ws.finger_bodies, &mut ws.finger_touches);
+    update_finger_contact_geometry(model, ws);
 }
 
-/// Finger and object positions in `ws` ⇒ every contact's geometry, link contacts to
-/// `precision` (for a report: the link contacts alone, the rest being exact already).
+/// Finger and object positions in `ws` ⇒ every object contact's geometry, link contacts to
+/// `precision` (for a report: the link contacts alone, the rest being exact already); the
+/// finger–finger contacts' comes from the touches.
 pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision, ws: &mut Workspace) {
     let outline = ObjectOutline::from_model(model.object(), &ws.object);
     let first = match precision {
@@ -218,6 +232,7 @@ pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision
                 );
             }
             (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
+            (ContactKind::Finger { .. }, _) => {}
         }
     }
 }
@@ -240,6 +255,17 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         let out = &mut ws.contacts[c];
         match contact.kind {
             ContactKind::Tip => contact::evaluate_rates(contact, finger.tip_radius_m, kin, &ws.object, out),
+            ContactKind::Finger { other } => {
+                let touch = &ws.finger_touches[c - model.first_finger_contact()];
+                let dofs = (finger.dofs(), model.fingers()[other].dofs());
+                finger_contact::evaluate_rates(
+                    model,
+                    touch,
+                    (&position[dofs.0.clone()], &position[dofs.1.clone()]),
+                    (&velocity[dofs.0], &velocity[dofs.1]),
+                    out,
+                );
+            }
             ContactKind::Link { .. } if link_contact::is_apart(matches!(contact.law, ContactLaw::Rigid), out) => {
                 // Most links, most of the time: settled before the shifted evaluations are set up.
                 link_contact::clear_rates(out);
@@ -391,14 +417,14 @@ pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
             RowKind::Rolling => &k.rolling,
             RowKind::Normal => &k.normal,
         };
-        scatter_row(model, contact.finger, r, column_mut(&mut ws.jacobian_transpose, i));
+        scatter_row(model, contact, r, column_mut(&mut ws.jacobian_transpose, i));
     }
     ws.force_transpose = coupled.then(|| {
         let mut w = ws.jacobian_transpose.clone();
         let mut tangent = vec![0.0; n];
         for (i, row) in ws.rows.iter().enumerate().filter(|(_, r)| r.tangential_coupling != 0.0) {
             let contact = &model.all_contacts()[row.contact];
-            scatter_row(model, contact.finger, &ws.contacts[row.contact].rolling, &mut tangent);
+            scatter_row(model, contact, &ws.contacts[row.contact].rolling, &mut tangent);
             for (w_k, t_k) in column_mut(&mut w, i).iter_mut().zip(&tangent) {
                 *w_k += row.tangential_coupling * t_k;
             }
@@ -448,16 +474,46 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     (partial[0] + partial[1]) + (partial[2] + partial[3]) + tail
 }
 
-/// A contact row over one finger's joints and the object ⇒ the same row over `ν`.
-fn scatter_row(model: &Model, finger: usize, row: &contact::Row, out: &mut [f64]) {
-    let first = model.fingers()[finger].first_dof;
-    out[first..first + row.joints.len()].copy_from_slice(&row.joints);
-    let o = model.joint_count();
-    match *model.object() {
-        Object::None => {}
-        Object::Pivoted { .. } => out[o] = row.object[2],
-        Object::Disc { .. } | Object::Slab { .. } => out[o..o + 3].copy_from_slice(&row.object),
+/// The coordinates of `ν` a contact's rows span besides its finger's joints: the object's, or
+/// for a finger–finger contact the other finger's joints.
+enum SecondBlock {
+    Object(std::ops::Range<usize>),
+    Finger(std::ops::Range<usize>),
+}
+
+impl SecondBlock {
+    fn of(model: &Model, contact: &Contact) -> Self {
+        match contact.other_finger() {
+            Some(other) => SecondBlock::Finger(model.fingers()[other].dofs()),
+            None => {
+                let o = model.joint_count();
+                SecondBlock::Object(o..o + model.object().dof())
+            }
+        }
     }
+
+    /// A row ⇒ its coefficients over this block, in order (a pivoted object's one coordinate
+    /// is its angle, the row's third object entry).
+    fn coefficients<'r>(&self, row: &'r contact::Row) -> &'r [f64] {
+        match self {
+            SecondBlock::Finger(_) => &row.other_joints,
+            SecondBlock::Object(range) => &row.object[3 - range.len()..],
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<usize> {
+        match self {
+            SecondBlock::Object(range) | SecondBlock::Finger(range) => range.clone(),
+        }
+    }
+}
+
+/// A contact row over its finger's joints and second block ⇒ the same row over `ν`.
+fn scatter_row(model: &Model, contact: &Contact, row: &contact::Row, out: &mut [f64]) {
+    let first = model.fingers()[contact.finger].first_dof;
+    out[first..first + row.joints.len()].copy_from_slice(&row.joints);
+    let second = SecondBlock::of(model, contact);
+    out[second.range()].copy_from_slice(second.coefficients(row));
 }
 
 /// Soft-contact normal force `f = k·δ²` for `δ > 0`, else 0.
@@ -507,38 +563,31 @@ pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f
     for (c, (contact, k)) in model.all_contacts().iter().zip(&ws.contacts).enumerate() {
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
-            add_row_force(model, contact.finger, &k.normal, f, force);
+            add_row_force(model, contact, &k.normal, f, force);
             let lambda = match modes[c] {
                 ContactMode::Slip { direction, .. } => friction::slip_force_n(contact.friction, f, direction),
                 _ => 0.0,
             };
             ws.slip_force_n[c] = lambda;
             if lambda != 0.0 {
-                add_row_force(model, contact.finger, &k.rolling, lambda, force);
+                add_row_force(model, contact, &k.rolling, lambda, force);
             }
         } else if matches!(contact.law, ContactLaw::Soft { .. }) {
             ws.slip_force_n[c] = 0.0;
         }
     }
-    finger_contact::add_forces(model, &ws.fingers, &ws.finger_touches, force);
     ws.dissipated_power_w = dissipated;
 }
 
 /// A contact row, a force along it and the generalised forces ⇒ `force + f·rowᵀ`.
-fn add_row_force(model: &Model, finger: usize, row: &contact::Row, f: f64, force: &mut [f64]) {
-    let first = model.fingers()[finger].first_dof;
+fn add_row_force(model: &Model, contact: &Contact, row: &contact::Row, f: f64, force: &mut [f64]) {
+    let first = model.fingers()[contact.finger].first_dof;
     for (out, gc) in force[first..].iter_mut().zip(&row.joints) {
         *out += f * gc;
     }
-    let o = model.joint_count();
-    match *model.object() {
-        Object::None => {}
-        Object::Pivoted { .. } => force[o] += f * row.object[2],
-        Object::Disc { .. } | Object::Slab { .. } => {
-            for (out, gc) in force[o..o + 3].iter_mut().zip(&row.object) {
-                *out += f * gc;
-            }
-        }
+    let second = SecondBlock::of(model, contact);
+    for (out, gc) in force[second.range()].iter_mut().zip(second.coefficients(row)) {
+        *out += f * gc;
     }
 }
 
@@ -557,17 +606,12 @@ pub fn contact_forces(model: &Model, ws: &Workspace, modes: &[ContactMode], c: u
     (normal_force_n, tangential_force_n)
 }
 
-/// A contact row and `ν̇` ⇒ the row's rate.
-pub fn contact_row_rate(model: &Model, finger: usize, row: &contact::Row, velocity: &[f64]) -> f64 {
-    let first = model.fingers()[finger].first_dof;
+/// A contact's row and `ν̇` ⇒ the row's rate.
+pub fn contact_row_rate(model: &Model, contact: &Contact, row: &contact::Row, velocity: &[f64]) -> f64 {
+    let first = model.fingers()[contact.finger].first_dof;
     let joints = dot(&row.joints, &velocity[first..first + row.joints.len()]);
-    let o = model.joint_count();
-    let object = match *model.object() {
-        Object::None => 0.0,
-        Object::Pivoted { .. } => row.object[2] * velocity[o],
-        Object::Disc { .. } | Object::Slab { .. } => dot(&row.object, &velocity[o..o + 3]),
-    };
-    joints + object
+    let second = SecondBlock::of(model, contact);
+    joints + dot(second.coefficients(row), &velocity[second.range()])
 }
 
 /// Multipliers, modes and `ν̇` ⇒ every contact's slip force (rigid tips: from their normal
@@ -587,7 +631,7 @@ pub fn update_friction_power(model: &Model, modes: &[ContactMode], velocity: &[f
                 .expect("a rigid contact always has its normal row");
             ws.slip_force_n[c] = row.tangential_coupling * ws.multipliers[i];
         }
-        let rate = contact_row_rate(model, contact.finger, &ws.contacts[c].rolling, velocity);
+        let rate = contact_row_rate(model, contact, &ws.contacts[c].rolling, velocity);
         ws.friction_power_w[c] = -ws.slip_force_n[c] * rate;
     }
 }
@@ -649,10 +693,13 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
     let directions = ws.force_transpose.as_ref().unwrap_or(&ws.jacobian_transpose);
     ws.minv_gt.as_mut_slice().copy_from_slice(directions.as_slice());
     for (j, row) in ws.rows.iter().enumerate() {
-        // Row j touches one finger and the object: `H⁻¹` keeps the other fingers' zeros.
-        let finger = model.all_contacts()[row.contact].finger;
+        // Row j touches one finger and the object, or two fingers: `H⁻¹` (block diagonal) keeps
+        // the other blocks' zeros.
+        let contact = &model.all_contacts()[row.contact];
         let x = column_mut(&mut ws.minv_gt, j);
-        solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
+        for finger in std::iter::once(contact.finger).chain(contact.other_finger()) {
+            solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
+        }
         solve_object_mass(model, &ws.object_mass, x);
     }
     if ws.force_transpose.is_some() {
@@ -831,19 +878,15 @@ pub fn gravity_energy_j(model: &Model, ws: &Workspace) -> f64 {
 /// Elastic potential `Σ k·δ³/3` of the soft tip, link and finger–finger contacts (the
 /// potential of `f = k·δ²`).
 pub fn elastic_energy_j(model: &Model, ws: &Workspace) -> f64 {
-    let fingers = model
-        .finger_finger()
-        .map_or(0.0, |ff| finger_contact::elastic_energy_j(ff, &ws.finger_touches));
-    fingers
-        + model
-            .all_contacts()
-            .iter()
-            .zip(&ws.contacts)
-            .map(|(c, k)| match c.law {
-                ContactLaw::Soft { stiffness_n_per_m2 } if k.deformation_m > 0.0 => {
-                    stiffness_n_per_m2 * k.deformation_m.powi(3) / 3.0
-                }
-                _ => 0.0,
-            })
-            .sum::<f64>()
+    model
+        .all_contacts()
+        .iter()
+        .zip(&ws.contacts)
+        .map(|(c, k)| match c.law {
+            ContactLaw::Soft { stiffness_n_per_m2 } if k.deformation_m > 0.0 => {
+                stiffness_n_per_m2 * k.deformation_m.powi(3) / 3.0
+            }
+            _ => 0.0,
+        })
+        .sum::<f64>()
 }

@@ -1,34 +1,57 @@
 //! Contact of two fingers: planar fingers share one plane, so they cannot pass through each
-//! other.
+//! other, and where they press they rub with Coulomb friction.
 //!
 //! # Formulation
 //!
 //! A finger's bodies are its links' capsules and its tip's sphere ([`collision::finger_finger`]).
-//! Between two fingers `a` and `b` the plant takes the pair of bodies with the smallest gap:
-//! closest axis points `P_a`, `P_b`, unit normal `n` from `a` to `b`, gap
-//! `|P_b − P_a| − r_a − r_b`, penetration `δ = −gap`. While `δ > 0` a normal force
-//! `f = k·δ²` pushes `b` along `n` at `P_b` and `a` along `−n` at `P_a`:
+//! Between two fingers `a < b` the plant takes the pair of bodies with the smallest gap (body
+//! `i` of `a`, body `j` of `b`): closest axis points `P_a`, `P_b`, unit normal `n` from `a` to
+//! `b`, gap `|P_b − P_a| − r_a − r_b`, penetration `δ = −gap`. The pair is one contact of
+//! `Model::all_contacts()` (after the link contacts), with the same [`ContactKinematics`] as a
+//! tip's or a link's, so that the modes, rows, forces and friction of `dynamics.rs` and
+//! `friction.rs` apply unchanged; only its rows' second block is the other finger's joints
+//! instead of the object ([`crate::contact::Row::other_joints`]). Both rows are relative
+//! velocities of `b`'s and `a`'s material points at one world point `P`:
 //!
 //! ```text
-//! Q = f·(J_b(P_b)ᵀ·n − J_a(P_a)ᵀ·n),   J(P) q̇ = Σ_{m ≤ j} s·(P − p_m)⊥·q̇_m  (P on body j),
+//! ṡ = n·(v_b(P) − v_a(P)),   v_t = t·(v_b(P) − v_a(P)),   t = n⊥,
+//! v(P) = Σ_{m ≤ k} s·(P − p_m)⊥·q̇_m   (P carried by link k: body k, or the last link for the tip),
+//! P = ½·((P_a + r_a·n) + (P_b − r_b·n)),
 //! ```
 //!
-//! `J(P)` the velocity of the body's material point at `P`. The gap's rate is `n·(v_b − v_a)`
-//! at those points (the closest points' own motion does not change a distance to first
-//! order), so `Q` is minus the gradient of the potential `k·δ³/3`, which the elastic energy
-//! counts: the energy balance holds. The gap of the nearest pair is a minimum of continuous
-//! functions, so the potential is continuous where the nearest pair changes (its force turns
-//! there).
+//! `P` the middle of the two surfaces' points: it lies on the normal line through `P_a` and
+//! `P_b`, where `n·v(P)` is the same at every point (`(P' − P)⊥·n = 0`), so `ṡ` is the gap's
+//! rate (the closest points' own motion does not change a distance to first order) and the
+//! normal force `f = k·δ²` along it derives from the potential `k·δ³/3`, which the elastic
+//! energy counts; and it treats the two fingers alike (swapping them gives the same point),
+//! so the tangential forces `±λ·t` act at one point and make no couple. The gap of the nearest
+//! pair is a minimum of continuous functions, so the potential is continuous where the
+//! nearest pair changes (its force turns there).
 //!
-//! Left out: friction between fingers (a sticking contact would need a constraint row over
-//! two fingers' joints; the contact is frictionless), and a second contact between the same two
-//! fingers at the same time (only the deepest pair presses).
+//! Friction: `λ` is the tangential force of `a` on `b` along `t` (`−λ·t` on `a`), power
+//! `λ·v_t`, with the `[model.collisions]` keys of the link contacts (`friction`,
+//! `friction_coefficient`, `kinetic_friction_coefficient`) and their modes: **stick** enforces
+//! `v_t = 0` by a constraint row over both fingers' joints while `|λ| ≤ μs·f`; **slip** applies
+//! `λ = −μk·f·σ` to both fingers (equal and opposite); **off** while `δ ≤ 0`. The switches and
+//! their location in time are `friction.rs`'s, touching and leaving included. `friction =
+//! "ideal"` makes the contact stick whenever the fingers touch (rolling-like: a touch is a
+//! perfectly inelastic tangential impact, as an ideal tip's regained contact). The tangential
+//! row's bias (its rate at zero accelerations) is the central difference of `v_t` along `ν̇`
+//! with the pair of bodies held, as a link contact's (`link_contact.rs`).
+//!
+//! When the nearest pair changes while the contact sticks (or slips), the contact goes on in
+//! its mode with the new pair's rows: the new pair is the same contact, as a link contact's
+//! point passing along its link is; its sticking holds if the force it needs is inside the
+//! cone (else the located switch makes it slip). Only the deepest pair presses: a second
+//! contact between the same two fingers at the same time is left out.
 
 use nalgebra::Vector2;
 
 use crate::collision::{self, BodyPair, FingerBodies};
+use crate::contact::{ContactKinematics, Row};
 use crate::kinematics::{perp, FingerKinematics};
-use crate::model::{FingerFinger, Model};
+use crate::link_contact;
+use crate::model::Model;
 
 /// The nearest bodies of two fingers and the force between them.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -132,44 +155,156 @@ fn update(
     out.truncate(k);
 }
 
-/// Touches ⇒ their generalised forces added to `force` (over `ν`).
-pub fn add_forces(model: &Model, fingers: &[FingerKinematics], touches: &[FingerTouch], force: &mut [f64]) {
-    for t in touches.iter().filter(|t| t.normal_force_n > 0.0) {
-        let n = t.pair.segments.normal_in_world;
-        let sides = [
-            (t.finger_a, t.pair.body_a, t.pair.segments.point_on_first_in_world, -n),
-            (t.finger_b, t.pair.body_b, t.pair.segments.point_on_second_in_world, n),
-        ];
-        for (f, body, point, direction) in sides {
-            add_point_force(model, f, &fingers[f], body, point, t.normal_force_n * direction, force);
+/// Finger kinematics (positions), a touch from [`update_touches`] or [`update_touch_forces`] ⇒
+/// its contact's geometry in `out`: normal `n` (from `a` to `b`), tangent `t = n⊥`, contact
+/// point `P`, the bodies' axis distance, `δ`, and while they overlap both rows over the two
+/// fingers' joints (biases left untouched). A pair only boxed apart is marked apart
+/// (`δ = −∞`, the rest stale).
+pub fn evaluate_geometry(
+    model: &Model,
+    fingers: &[FingerKinematics],
+    touch: &FingerTouch,
+    out: &mut ContactKinematics,
+) {
+    out.deformation_m = touch.deformation_m();
+    if touch.pair.gap_m == f64::INFINITY {
+        return;
+    }
+    let Some(ff) = model.finger_finger() else {
+        return;
+    };
+    let (a, b) = (touch.finger_a, touch.finger_b);
+    let radii = (
+        ff.body_radii_m[a][touch.pair.body_a],
+        ff.body_radii_m[b][touch.pair.body_b],
+    );
+    let frame = Frame::of(&touch.pair.segments, radii);
+    out.normal_in_world = frame.normal;
+    out.tangent_in_world = frame.tangent;
+    out.contact_point_in_world = frame.point;
+    out.distance_m = touch.pair.segments.distance_m;
+    out.along_link_m = touch.pair.segments.along_first_m;
+    if touch.pair.gap_m < 0.0 {
+        let bodies = (touch.pair.body_a, touch.pair.body_b);
+        frame.rows(&fingers[a], &fingers[b], bodies, &mut out.normal, &mut out.rolling);
+    }
+}
+
+/// Normal, tangent and contact point of a pair of bodies.
+struct Frame {
+    normal: Vector2<f64>,
+    tangent: Vector2<f64>,
+    point: Vector2<f64>,
+}
+
+impl Frame {
+    /// The closest axis points of two bodies and their radii `(r_a, r_b)` ⇒ `n` (from `a` to
+    /// `b`), `t = n⊥` and `P`, the middle of the two surfaces' points `P_a + r_a·n`, `P_b − r_b·n`.
+    fn of(segments: &collision::SegmentPair, (radius_a_m, radius_b_m): (f64, f64)) -> Self {
+        let n = segments.normal_in_world;
+        let surface_a = segments.point_on_first_in_world + radius_a_m * n;
+        let surface_b = segments.point_on_second_in_world - radius_b_m * n;
+        Self {
+            normal: n,
+            tangent: perp(n),
+            point: 0.5 * (surface_a + surface_b),
+        }
+    }
+
+    /// Both fingers' kinematics and bodies ⇒ the rows `n·(v_b(P) − v_a(P))` and
+    /// `t·(v_b(P) − v_a(P))` (joints of `a`, then `other_joints` of `b`; no object).
+    fn rows(
+        &self,
+        kin_a: &FingerKinematics,
+        kin_b: &FingerKinematics,
+        (body_a, body_b): (usize, usize),
+        normal: &mut Row,
+        rolling: &mut Row,
+    ) {
+        for (row, direction) in [(normal, self.normal), (rolling, self.tangent)] {
+            point_velocity_row(kin_a, body_a, self.point, -direction, &mut row.joints);
+            point_velocity_row(kin_b, body_b, self.point, direction, &mut row.other_joints);
+            row.object = [0.0; 3];
         }
     }
 }
 
-/// A force `force_n` at `point` of body `body` (the tip is carried by the last link) of finger
-/// `f` ⇒ its generalised force added to the finger's joints.
-fn add_point_force(
-    model: &Model,
-    f: usize,
+/// Kinematics of a finger, one of its bodies (the tip is carried by the last link), a world
+/// point and a direction ⇒ `direction·v(P)` of that body's material point at `P` per joint rate.
+fn point_velocity_row(
     kin: &FingerKinematics,
     body: usize,
     point: Vector2<f64>,
-    force_n: Vector2<f64>,
+    direction: Vector2<f64>,
     out: &mut [f64],
 ) {
-    let finger = &model.fingers()[f];
-    let carrier = body.min(finger.dof() - 1);
-    for m in 0..=carrier {
-        out[finger.first_dof + m] += force_n.dot(&(kin.sign() * perp(point - kin.joint_in_world[m])));
+    let carrier = body.min(kin.dof() - 1);
+    let s = kin.sign();
+    for (m, g) in out.iter_mut().enumerate() {
+        *g = if m <= carrier {
+            direction.dot(&(s * perp(point - kin.joint_in_world[m])))
+        } else {
+            0.0
+        };
     }
 }
 
-/// Touches ⇒ their elastic potential `Σ k·δ³/3`.
-pub fn elastic_energy_j(ff: &FingerFinger, touches: &[FingerTouch]) -> f64 {
-    touches
+/// A finger–finger contact's geometry from [`evaluate_geometry`], its touch and both fingers'
+/// `q, q̇` ⇒ its slip velocity and the tangential row's bias (the central difference of `v_t`
+/// along `ν̇`, as a link contact's: `link_contact.rs`), or no rates while apart.
+pub fn evaluate_rates(
+    model: &Model,
+    touch: &FingerTouch,
+    (q_a_rad, q_b_rad): (&[f64], &[f64]),
+    (qdot_a_rad_per_s, qdot_b_rad_per_s): (&[f64], &[f64]),
+    out: &mut ContactKinematics,
+) {
+    if out.deformation_m <= 0.0 {
+        link_contact::clear_rates(out);
+        return;
+    }
+    let rate = |row: &Row| {
+        let a: f64 = row.joints.iter().zip(qdot_a_rad_per_s).map(|(g, v)| g * v).sum();
+        a + row
+            .other_joints
+            .iter()
+            .zip(qdot_b_rad_per_s)
+            .map(|(g, v)| g * v)
+            .sum::<f64>()
+    };
+    out.slip_velocity_m_per_s = rate(&out.rolling);
+    out.normal.bias = 0.0;
+    let speed = qdot_a_rad_per_s
         .iter()
-        .map(|t| t.deformation_m())
-        .filter(|&d| d > 0.0)
-        .map(|d| ff.stiffness_n_per_m2 * d.powi(3) / 3.0)
-        .sum()
+        .chain(qdot_b_rad_per_s)
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    if speed == 0.0 {
+        out.rolling.bias = 0.0;
+        return;
+    }
+    let Some(ff) = model.finger_finger() else {
+        return;
+    };
+    let epsilon_s = link_contact::BIAS_DISPLACEMENT / speed;
+    let (a, b) = (touch.finger_a, touch.finger_b);
+    let bodies = (touch.pair.body_a, touch.pair.body_b);
+    let radii = (ff.body_radii_m[a][bodies.0], ff.body_radii_m[b][bodies.1]);
+    let at = |sign: f64| {
+        let shifted = |finger: usize, q: &[f64], qdot: &[f64]| {
+            let q: Vec<f64> = q.iter().zip(qdot).map(|(q, v)| q + sign * epsilon_s * v).collect();
+            FingerKinematics::at(&model.fingers()[finger], &q, qdot)
+        };
+        let (kin_a, kin_b) = (
+            shifted(a, q_a_rad, qdot_a_rad_per_s),
+            shifted(b, q_b_rad, qdot_b_rad_per_s),
+        );
+        // The same pair of bodies: the row's derivative, not the nearest pair's.
+        let (a0, a1) = collision::body_segment_in_world(&kin_a, bodies.0);
+        let (b0, b1) = collision::body_segment_in_world(&kin_b, bodies.1);
+        let frame = Frame::of(&collision::segment_segment(a0, a1, b0, b1), radii);
+        let mut k = ContactKinematics::between(kin_a.dof(), kin_b.dof());
+        frame.rows(&kin_a, &kin_b, bodies, &mut k.normal, &mut k.rolling);
+        rate(&k.rolling)
+    };
+    out.rolling.bias = (at(1.0) - at(-1.0)) / (2.0 * epsilon_s);
 }

@@ -59,8 +59,9 @@ use crate::contact::{ContactKinematics, ObjectState, Row};
 use crate::kinematics::{perp, FingerKinematics};
 use crate::model::{Finger, Object};
 
-/// Displacement along `ν̇` of the tangential bias's central difference.
-const BIAS_DISPLACEMENT: f64 = 1e-6;
+/// Displacement along `ν̇` of the tangential bias's central difference (finger–finger
+/// contacts' too).
+pub(crate) const BIAS_DISPLACEMENT: f64 = 1e-6;
 
 /// Margin of the division-free apart test, relative to the lengths and coordinates involved:
 /// far above their rounding (≈ 1e-16 relative), far below any clearance that matters.

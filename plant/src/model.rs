@@ -347,12 +347,18 @@ pub enum ContactKind {
         radius_m: f64,
         far_end_shared: bool,
     },
+    /// The nearest bodies of finger `finger` and finger `other` (`finger < other`), one contact
+    /// per pair of fingers (`[model.collisions] finger_finger`, `finger_contact.rs`).
+    Finger { other: usize },
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
     pub kind: ContactKind,
+    /// The finger whose body touches (a finger–finger contact's first finger).
     pub finger: usize,
+    /// The object's surface a tip or link touches; a finger–finger contact has none and carries
+    /// `Disc { radius_m: 0 }`, which nothing reads (its rolling row is never holonomic).
     pub surface: Surface,
     pub law: ContactLaw,
     pub rolling: RollingForm,
@@ -366,6 +372,14 @@ impl Contact {
     /// `contact.rs`; a link's tangential row never is).
     pub fn rolling_is_holonomic(&self) -> bool {
         self.kind == ContactKind::Tip && (matches!(self.law, ContactLaw::Rigid) || self.rolling == RollingForm::Paper)
+    }
+
+    /// The second finger of a finger–finger contact (`None` for an object contact).
+    pub fn other_finger(&self) -> Option<usize> {
+        match self.kind {
+            ContactKind::Finger { other } => Some(other),
+            ContactKind::Tip | ContactKind::Link { .. } => None,
+        }
     }
 
     /// A rigid link contact: its normal row is a unilateral constraint (`link_contact.rs`).
@@ -393,6 +407,8 @@ pub struct Model {
     contacts: Vec<Contact>,
     /// Number of tip contacts at the head of `contacts`.
     tip_contacts: usize,
+    /// Index of the first finger–finger contact in `contacts` (its length without them).
+    finger_contacts: usize,
     /// Index of the object's first coordinate in `ν` (= number of joints).
     object_first_dof: usize,
     /// Length of `ν`.
@@ -441,8 +457,8 @@ impl Model {
         let tip_contacts = contacts.len();
         let links = Self::link_contacts_from_spec(&spec.collisions, &fingers, &object, &contacts)?;
         contacts.extend(links);
+        let finger_contacts = contacts.len();
         let dof = first_dof + object.dof();
-        let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
         let finger_finger = spec
             .collisions
             .finger_finger
@@ -454,10 +470,15 @@ impl Model {
                     .map(|f| f.links.iter().map(|l| l.radius_m).chain([f.tip_radius_m]).collect())
                     .collect(),
             });
+        if finger_finger.is_some() {
+            contacts.extend(Self::finger_contacts_from_spec(&spec.collisions, fingers.len())?);
+        }
+        let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
         Ok(Self {
             coulomb,
             finger_finger,
             tip_contacts,
+            finger_contacts,
             gravity_m_per_s2: spec.gravity_m_per_s2,
             fingers,
             object,
@@ -548,14 +569,7 @@ impl Model {
         object: &Object,
         tip_contacts: &[Contact],
     ) -> Result<Vec<Contact>, ModelError> {
-        let key = "model.collisions";
-        positive(&format!("{key}.stiffness_n_per_m2"), collisions.stiffness_n_per_m2)?;
-        let friction = friction_from_spec(
-            key,
-            collisions.friction,
-            collisions.friction_coefficient,
-            collisions.kinetic_friction_coefficient,
-        )?;
+        let friction = collision_friction(collisions)?;
         // On by default against a disc; a pivoted body's or a slab's faces are unbounded
         // lines, which a link far along them would cross where the real body has ended, so
         // there the scenario asks for them.
@@ -596,6 +610,26 @@ impl Model {
             .collect())
     }
 
+    /// `[model.collisions]`, the number of fingers ⇒ one soft contact per pair of fingers
+    /// `a < b`, in order, with the link contacts' friction law (`finger_contact.rs`).
+    fn finger_contacts_from_spec(collisions: &CollisionSpec, fingers: usize) -> Result<Vec<Contact>, ModelError> {
+        let friction = collision_friction(collisions)?;
+        Ok((0..fingers)
+            .flat_map(|a| (a + 1..fingers).map(move |b| (a, b)))
+            .map(|(finger, other)| Contact {
+                kind: ContactKind::Finger { other },
+                finger,
+                surface: Surface::Disc { radius_m: 0.0 },
+                law: ContactLaw::Soft {
+                    stiffness_n_per_m2: collisions.stiffness_n_per_m2,
+                },
+                rolling: RollingForm::Exact,
+                friction,
+                friction_coefficient: collisions.friction_coefficient,
+            })
+            .collect())
+    }
+
     /// Gravity along world `−y`, m/s² (0 or more).
     pub fn gravity_m_per_s2(&self) -> f64 {
         self.gravity_m_per_s2
@@ -622,9 +656,15 @@ impl Model {
     }
 
     /// Every contact the dynamics handles: the tips' (as [`Model::contacts`]), then each
-    /// link's with the object.
+    /// link's with the object, then one per pair of fingers (finger–finger collisions on).
     pub fn all_contacts(&self) -> &[Contact] {
         &self.contacts
+    }
+
+    /// Index in [`Model::all_contacts`] of the first finger–finger contact: the one of the
+    /// first touch of `finger_contact::update_touches` (the rest follow in the same order).
+    pub fn first_finger_contact(&self) -> usize {
+        self.finger_contacts
     }
 
     /// Finger `finger`'s link `link` ⇒ the index of its link contact in
@@ -663,10 +703,35 @@ impl Model {
         self.coulomb || self.contacts.iter().any(Contact::is_unilateral_rigid)
     }
 
+    /// Contact `c`'s name, as columns and errors give it: `<finger>` for a tip,
+    /// `<finger>.link<j>` for a link, `<finger>.<other finger>` for two fingers.
+    pub fn contact_name(&self, c: usize) -> String {
+        let contact = &self.contacts[c];
+        let finger = &self.fingers[contact.finger].name;
+        match contact.kind {
+            ContactKind::Tip => finger.clone(),
+            ContactKind::Link { link, .. } => format!("{finger}.link{link}"),
+            ContactKind::Finger { other } => format!("{finger}.{}", self.fingers[other].name),
+        }
+    }
+
     /// The contact made by finger `finger`, if any.
     pub fn contact_of(&self, finger: usize) -> Option<usize> {
         self.contacts().iter().position(|c| c.finger == finger)
     }
+}
+
+/// `[model.collisions]` ⇒ the friction law of the link and finger–finger contacts (their
+/// stiffness checked too), or the offending value.
+fn collision_friction(collisions: &CollisionSpec) -> Result<Friction, ModelError> {
+    let key = "model.collisions";
+    positive(&format!("{key}.stiffness_n_per_m2"), collisions.stiffness_n_per_m2)?;
+    friction_from_spec(
+        key,
+        collisions.friction,
+        collisions.friction_coefficient,
+        collisions.kinetic_friction_coefficient,
+    )
 }
 
 /// A contact's friction keys (under `key`) ⇒ its law, or the offending value.

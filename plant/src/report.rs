@@ -53,6 +53,13 @@ pub struct ContactReport {
     pub finger: String,
     /// `None` for the fingertip's contact; a link contact's link index on `finger`.
     pub link: Option<usize>,
+    /// A finger–finger contact's second finger (`finger_contact.rs`): `finger`'s nearest body
+    /// presses on it. Its forces are those of `finger` on `other_finger` (`f` along the normal
+    /// `n` from `finger` to `other_finger`, `λ` along `t = n⊥`); `alpha_rad` is the normal's
+    /// angle, `distance_m` the bodies' axis distance, `along_link_m` the contact's position
+    /// along `finger`'s body.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub other_finger: Option<String>,
     /// A link contact's position along its link from the proximal joint (0 for tips).
     pub along_link_m: f64,
     /// Rolling is enforced (a soft contact with δ ≤ 0 is lost; rigid contacts never are).
@@ -178,6 +185,9 @@ pub enum PlantEvent {
         finger: String,
         /// `None` for the tip's contact, else the link's index.
         link: Option<usize>,
+        /// A finger–finger contact's second finger (`link` is then `None`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        other_finger: Option<String>,
         time_ns: u64,
         /// `|λ|/(μs·|f|)` at the located instant (1 up to the location tolerance; above 1 when
         /// a torque jump pushed it out of the cone at a step start).
@@ -200,6 +210,9 @@ pub enum PlantEvent {
     SlipStopped {
         finger: String,
         link: Option<usize>,
+        /// A finger–finger contact's second finger (`link` is then `None`).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        other_finger: Option<String>,
         time_ns: u64,
     },
 }

@@ -27,6 +27,9 @@ use crate::spec::{InconsistentInitial, InitialSpec, IntegratorSpec, SolverSpec, 
 /// constraint velocities, beyond which the initial state is called inconsistent.
 const INITIAL_POSITION_TOLERANCE_M: f64 = 1e-9;
 const INITIAL_VELOCITY_TOLERANCE_M_PER_S: f64 = 1e-9;
+/// A sticking finger–finger contact whose slip velocity exceeds this at an accepted state has a
+/// new pair of bodies (a sticking row holds `v_t` to round-off, far below).
+const NEW_PAIR_SLIP_M_PER_S: f64 = 1e-9;
 /// Position projection stops below this residual (or after `PROJECTION_ITERATIONS`).
 const PROJECTION_TOLERANCE_M: f64 = 1e-15;
 const PROJECTION_ITERATIONS: usize = 4;
@@ -180,13 +183,13 @@ impl Plant {
                 step: 0,
                 time_ns: 0,
                 state,
-                // Tips start sticking, links apart (until the initial state says otherwise).
+                // Tips start sticking, links and fingers apart (until the initial state says otherwise).
                 modes: model
                     .all_contacts()
                     .iter()
                     .map(|c| match c.kind {
                         ContactKind::Tip => ContactMode::Stick,
-                        ContactKind::Link { .. } => ContactMode::Off,
+                        ContactKind::Link { .. } | ContactKind::Finger { .. } => ContactMode::Off,
                     })
                     .collect(),
                 references: vec![RollingReference::default(); model.all_contacts().len()],
@@ -430,7 +433,9 @@ impl Plant {
     }
 
     /// Contact kinematics of the current state ⇒ soft contacts lost (δ ≤ 0) or regained
-    /// (δ > 0, with a new rolling reference); returns (set changed, some contact regained).
+    /// (δ > 0, with a new rolling reference), and sticking finger–finger contacts whose new
+    /// pair of bodies slides ([`Self::new_pair_landing`]); returns (set changed, some contact
+    /// regained).
     fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
         let (mut changed, mut regained) = (false, false);
         for (c, contact) in self.model.all_contacts().iter().enumerate() {
@@ -438,6 +443,14 @@ impl Plant {
                 continue;
             }
             let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
+            if pressed && contact.other_finger().is_some() && self.data.modes[c].is_stick() {
+                match self.new_pair_landing(c) {
+                    None => {}
+                    Some(ContactMode::Stick) => (changed, regained) = (true, true),
+                    Some(mode) => (changed, self.data.modes[c]) = (true, mode),
+                }
+                continue;
+            }
             if (self.data.modes[c] != ContactMode::Off) == pressed {
                 continue;
             }
@@ -458,36 +471,61 @@ impl Plant {
                     Friction::Coulomb { .. } => {
                         let n = self.model.dof();
                         let velocity = &self.data.state.as_slice()[n..2 * n];
-                        let rate =
-                            dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, velocity);
+                        let rate = dynamics::contact_row_rate(&self.model, contact, &ws.contacts[c].rolling, velocity);
                         ContactMode::Slip {
                             direction: friction::sign(rate),
                             normal_sign: 1.0,
                         }
                     }
                 };
-                events.push(match contact.kind {
-                    ContactKind::Tip => PlantEvent::ContactRegained {
+                // Two fingers touching or leaving are seen in their clearance, as before they had
+                // friction: no event.
+                events.extend(match contact.kind {
+                    ContactKind::Tip => Some(PlantEvent::ContactRegained {
                         finger,
                         time_ns,
                         impact_loss_j: 0.0,
-                    },
-                    ContactKind::Link { link, .. } => PlantEvent::LinkContactStarted {
+                    }),
+                    ContactKind::Link { link, .. } => Some(PlantEvent::LinkContactStarted {
                         finger,
                         link,
                         time_ns,
                         along_link_m: ws.contacts[c].along_link_m,
-                    },
+                    }),
+                    ContactKind::Finger { .. } => None,
                 });
             } else {
                 self.data.modes[c] = ContactMode::Off;
-                events.push(match contact.kind {
-                    ContactKind::Tip => PlantEvent::ContactLost { finger, time_ns },
-                    ContactKind::Link { link, .. } => PlantEvent::LinkContactEnded { finger, link, time_ns },
+                events.extend(match contact.kind {
+                    ContactKind::Tip => Some(PlantEvent::ContactLost { finger, time_ns }),
+                    ContactKind::Link { link, .. } => Some(PlantEvent::LinkContactEnded { finger, link, time_ns }),
+                    ContactKind::Finger { .. } => None,
                 });
             }
         }
         (changed, regained)
+    }
+
+    /// A sticking finger–finger contact `c` at an accepted state ⇒ `None` unless its material
+    /// points slide (`|v_t|` above round-off, which a sticking row leaves only where the nearest
+    /// pair of bodies changed inside the step, `finger_contact.rs`); then the new pair lands as
+    /// a touch does: sliding the way it slides (Coulomb), or `Stick` by a perfectly inelastic
+    /// tangential impact (ideal: the caller projects the velocities and counts the loss).
+    fn new_pair_landing(&self, c: usize) -> Option<ContactMode> {
+        let contact = &self.model.all_contacts()[c];
+        let n = self.model.dof();
+        let velocity = &self.data.state.as_slice()[n..2 * n];
+        let rate = dynamics::contact_row_rate(&self.model, contact, &self.data.ws.contacts[c].rolling, velocity);
+        if rate.abs() <= NEW_PAIR_SLIP_M_PER_S {
+            return None;
+        }
+        Some(match contact.friction {
+            Friction::Ideal => ContactMode::Stick,
+            Friction::Coulomb { .. } => ContactMode::Slip {
+                direction: friction::sign(rate),
+                normal_sign: 1.0,
+            },
+        })
     }
 
     /// Kinetic energy of the current state (needs the mass factored at this position).
@@ -566,6 +604,12 @@ impl Plant {
         for (c, contact) in self.model.all_contacts().iter().enumerate() {
             let finger = self.model.fingers()[contact.finger].name.clone();
             let deformation_m = self.data.ws.contacts[c].deformation_m;
+            if let ContactKind::Finger { .. } = contact.kind {
+                if deformation_m > 0.0 {
+                    self.data.modes[c] = ContactMode::Stick;
+                }
+                continue;
+            }
             if let ContactKind::Link { link, .. } = contact.kind {
                 if contact.is_unilateral_rigid()
                     && deformation_m > INITIAL_POSITION_TOLERANCE_M
@@ -634,7 +678,7 @@ impl Plant {
                 continue;
             }
             let row = &self.data.ws.contacts[c].rolling;
-            let rate = dynamics::contact_row_rate(&self.model, contact.finger, row, velocity);
+            let rate = dynamics::contact_row_rate(&self.model, contact, row, velocity);
             if rate.abs() > INITIAL_VELOCITY_TOLERANCE_M_PER_S {
                 self.data.modes[c] = ContactMode::Slip {
                     direction: friction::sign(rate),
@@ -697,9 +741,10 @@ impl Plant {
                 .map(|c| ContactReport {
                     finger: model.fingers()[c.finger].name.clone(),
                     link: match c.kind {
-                        ContactKind::Tip => None,
+                        ContactKind::Tip | ContactKind::Finger { .. } => None,
                         ContactKind::Link { link, .. } => Some(link),
                     },
+                    other_finger: c.other_finger().map(|o| model.fingers()[o].name.clone()),
                     ..ContactReport::default()
                 })
                 .collect();

@@ -31,7 +31,8 @@ pub struct ModelSpec {
 /// with a radius), with the object, and of the fingers with each other. Link–object contacts
 /// are unilateral, soft (`f = k·δ²` on the penetration `δ`) or rigid (`link_contact.rs`),
 /// appear anywhere along a link and have stick–slip Coulomb friction like the tips'
-/// (`friction.rs`); finger–finger contacts are soft and frictionless (`finger_contact.rs`).
+/// (`friction.rs`); finger–finger contacts are soft, with the same friction keys
+/// (`finger_contact.rs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CollisionSpec {
@@ -58,9 +59,11 @@ pub struct CollisionSpec {
     /// contacts (which are soft whatever `link_object_model` says).
     #[serde(default = "default_link_stiffness")]
     pub stiffness_n_per_m2: f64,
+    /// The friction law of the link–object and the finger–finger contacts: `coulomb` (default,
+    /// stick–slip) or `ideal` (never slips: two fingers touching stick).
     #[serde(default)]
     pub friction: FrictionSpec,
-    /// Static coefficient μs of the link contacts.
+    /// Static coefficient μs of the link–object and finger–finger contacts.
     #[serde(default = "default_mu")]
     pub friction_coefficient: f64,
     /// Kinetic coefficient μk ≤ μs (default: μs).

@@ -5,6 +5,7 @@
 
 mod common;
 
+use handsim_plant::contact::ContactKinematics;
 use handsim_plant::finger_contact::{self, FingerTouch};
 use handsim_plant::kinematics::FingerKinematics;
 use handsim_plant::spec::{CollisionSpec, FingerSpec, ObjectSpec};
@@ -54,7 +55,7 @@ fn touch(model: &Model, q: &[f64]) -> (Vec<FingerKinematics>, FingerTouch) {
 
 fn potential_j(model: &Model, q: &[f64]) -> f64 {
     let (_, t) = touch(model, q);
-    finger_contact::elastic_energy_j(model.finger_finger().unwrap(), &[t])
+    STIFFNESS * t.deformation_m().max(0.0).powi(3) / 3.0
 }
 
 #[test]
@@ -70,8 +71,16 @@ fn the_force_is_minus_the_gradient_of_the_potential() {
         if !(t.deformation_m() > 1e-4 && t.deformation_m() < 4e-3) {
             continue;
         }
-        let mut force = vec![0.0; 6];
-        finger_contact::add_forces(&model, &kins, &[t], &mut force);
+        // The generalised force `f·G_nᵀ` along the contact's normal row (both fingers' joints).
+        let mut k = ContactKinematics::between(3, 3);
+        finger_contact::evaluate_geometry(&model, &kins, &t, &mut k);
+        let force: Vec<f64> = k
+            .normal
+            .joints
+            .iter()
+            .chain(&k.normal.other_joints)
+            .map(|g| t.normal_force_n * g)
+            .collect();
         let d: Vec<f64> = (0..6).map(|_| rng.uniform(-1.0, 1.0)).collect();
         let eps = 1e-7;
         let shifted = |s: f64| -> Vec<f64> { q.iter().zip(&d).map(|(x, v)| x + s * eps * v).collect() };

@@ -128,7 +128,7 @@ impl Plant {
         let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
         let n = model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
-        let rate = dynamics::contact_row_rate(model, contact.finger, &ws.contacts[c].rolling, velocity);
+        let rate = dynamics::contact_row_rate(model, contact, &ws.contacts[c].rolling, velocity);
         // A rigid tip's normal row is bilateral and its force may change sign; a rigid link's
         // leaves when its force reaches zero (`touching`).
         let rigid = matches!(contact.law, ContactLaw::Rigid) && !contact.is_unilateral_rigid();
@@ -301,9 +301,10 @@ impl Plant {
             };
             let finger = self.model.fingers()[contact.finger].name.clone();
             let link = match contact.kind {
-                ContactKind::Tip => None,
+                ContactKind::Tip | ContactKind::Finger { .. } => None,
                 ContactKind::Link { link, .. } => Some(link),
             };
+            let other_finger = contact.other_finger().map(|o| self.model.fingers()[o].name.clone());
             let values = self.switching_values(c);
             if !values.friction_broke() {
                 continue; // touching or leaving: the contact set update that follows switches it
@@ -319,6 +320,7 @@ impl Plant {
                     events.push(PlantEvent::SlipStarted {
                         finger,
                         link,
+                        other_finger,
                         time_ns,
                         friction_cone_ratio: lambda.abs() / (static_coefficient * f.abs()),
                         normal_force_n: f,
@@ -345,7 +347,12 @@ impl Plant {
                     self.evaluate_here(torques_nm)?;
                     let (f, lambda) = dynamics::contact_forces(&self.model, &self.data.ws, &self.data.modes, c);
                     if lambda.abs() <= static_coefficient * f.abs() {
-                        events.push(PlantEvent::SlipStopped { finger, link, time_ns });
+                        events.push(PlantEvent::SlipStopped {
+                            finger,
+                            link,
+                            other_finger,
+                            time_ns,
+                        });
                     } else {
                         self.data.modes[c] = ContactMode::Slip {
                             direction: -friction::sign(lambda),
@@ -392,7 +399,7 @@ impl Plant {
             let (normal_n_s, tangential_n_s) = dynamics::impact_impulses(&self.data.ws, c);
             if tangential_n_s.abs() > static_coefficient * normal_n_s {
                 let ws = &self.data.ws;
-                let rate = dynamics::contact_row_rate(&self.model, contact.finger, &ws.contacts[c].rolling, &approach);
+                let rate = dynamics::contact_row_rate(&self.model, &contact, &ws.contacts[c].rolling, &approach);
                 self.data.modes[c] = ContactMode::Slip {
                     direction: friction::sign(rate),
                     normal_sign: 1.0,
@@ -486,13 +493,8 @@ impl Plant {
     }
 
     fn chattering(&self, c: usize) -> StepError {
-        let contact = &self.model.all_contacts()[c];
-        let finger = &self.model.fingers()[contact.finger].name;
         StepError::FrictionChattering {
-            contact: match contact.kind {
-                ContactKind::Tip => finger.clone(),
-                ContactKind::Link { link, .. } => format!("{finger}.link{link}"),
-            },
+            contact: self.model.contact_name(c),
             time_s: self.data.switching.event_time_s(),
             switches: self.data.switching.switches[c],
         }

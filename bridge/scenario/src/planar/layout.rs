@@ -1,6 +1,5 @@
 //! The planar plant's trajectory columns: report + torques + signals ⇒ one row.
 
-use handsim_plant::model::ContactKind;
 use handsim_plant::{Model, StepReport};
 
 use crate::kind::{event_json, joint_columns, put_joints, put_signals, RecordedReport, ResidualMax, RowLayout, ABSENT};
@@ -99,8 +98,10 @@ impl Layout {
     /// `<f>.link_clearance_m` (with an object), `<f>.finger_clearance_m` and
     /// `<f>.finger_force_n` (with finger–finger collisions);
     /// the object (when there is one); per tip contact `<f>.` + [`CONTACT_COLUMNS`], per link
-    /// contact `<f>.link<j>.` + [`CONTACT_COLUMNS`] (`j` from 0 at the base); energies;
-    /// residuals; `controller.<name>` per controller signal.
+    /// contact `<f>.link<j>.` + [`CONTACT_COLUMNS`] (`j` from 0 at the base), per pair of
+    /// fingers `a` before `b` (finger–finger collisions) `<a>.<b>.` + [`CONTACT_COLUMNS`]
+    /// (forces of `a` on `b`; `alpha_rad` the normal's angle, `distance_m` the bodies' axis
+    /// distance); energies; residuals; `controller.<name>` per controller signal.
     pub fn new(model: &Model, controller_signals: &[String]) -> Self {
         let mut columns = vec!["step".to_string(), "t_s".to_string()];
         let clearance = !matches!(model.object(), handsim_plant::model::Object::None);
@@ -122,11 +123,8 @@ impl Layout {
         if has_object {
             columns.extend(OBJECT_COLUMNS.iter().map(|c| c.to_string()));
         }
-        for c in model.all_contacts() {
-            let prefix = match c.kind {
-                ContactKind::Tip => model.fingers()[c.finger].name.clone(),
-                ContactKind::Link { link, .. } => format!("{}.link{link}", model.fingers()[c.finger].name),
-            };
+        for c in 0..model.all_contacts().len() {
+            let prefix = model.contact_name(c);
             columns.extend(CONTACT_COLUMNS.iter().map(|k| format!("{prefix}.{k}")));
         }
         columns.extend(ENERGY_COLUMNS.iter().map(|c| c.to_string()));

@@ -36,7 +36,7 @@ impl SimPlant for Plant {
         state(Plant::report(self), sensors, active_controller)
     }
     fn events(&self) -> Vec<Event> {
-        Plant::report(self).events.iter().map(event).collect()
+        Plant::report(self).events.iter().filter_map(event).collect()
     }
     fn ground_truth(&self, torques_nm: &[f64], command: Option<&Command>) -> GroundTruth {
         let report = Plant::report(self);
@@ -147,8 +147,10 @@ pub fn observation(state: &State) -> Observation {
     }
 }
 
-pub fn event(e: &PlantEvent) -> Event {
-    match e.clone() {
+/// A plant event ⇒ its bus event; `None` for a finger–finger contact's slip events, which the
+/// bus schema cannot name yet (its `slip_started`/`slip_stopped` know a tip or a link only).
+pub fn event(e: &PlantEvent) -> Option<Event> {
+    Some(match e.clone() {
         PlantEvent::ContactLost { finger, time_ns } => Event::ContactLost { finger, time_ns },
         PlantEvent::ContactRegained {
             finger,
@@ -188,11 +190,18 @@ pub fn event(e: &PlantEvent) -> Event {
         },
         PlantEvent::LinkClear { finger, time_ns } => Event::LinkClear { finger, time_ns },
         PlantEvent::SlipStarted {
+            other_finger: Some(_), ..
+        }
+        | PlantEvent::SlipStopped {
+            other_finger: Some(_), ..
+        } => return None,
+        PlantEvent::SlipStarted {
             finger,
             link,
             time_ns,
             friction_cone_ratio,
             normal_force_n,
+            other_finger: None,
         } => Event::SlipStarted {
             finger,
             link: link.map(|l| l as u32),
@@ -200,7 +209,12 @@ pub fn event(e: &PlantEvent) -> Event {
             friction_cone_ratio,
             normal_force_n,
         },
-        PlantEvent::SlipStopped { finger, link, time_ns } => Event::SlipStopped {
+        PlantEvent::SlipStopped {
+            finger,
+            link,
+            time_ns,
+            other_finger: None,
+        } => Event::SlipStopped {
             finger,
             link: link.map(|l| l as u32),
             time_ns,
@@ -221,7 +235,7 @@ pub fn event(e: &PlantEvent) -> Event {
             link: link as u32,
             time_ns,
         },
-    }
+    })
 }
 
 /// What the plant applied and reached over one step ⇒ its ground truth. `joints_in_world_m` is
@@ -242,10 +256,10 @@ pub fn ground_truth(
         controller_id: command.map(|c| c.controller_id.clone()),
         object: report.object.as_ref().map(object_truth),
         tips: report.tips.iter().zip(joints_in_world_m).map(tip_truth).collect(),
-        contacts: report.contacts.iter().map(contact_truth).collect(),
+        contacts: report.contacts.iter().filter_map(contact_truth).collect(),
         energy: energy_truth(&report.energy),
         residuals: residual_truth(&report.residuals),
-        events: report.events.iter().map(event).collect(),
+        events: report.events.iter().filter_map(event).collect(),
         signals: command.map(|c| c.signals.clone()).unwrap_or_default(),
     }
 }
@@ -270,8 +284,14 @@ fn tip_truth((t, joints_in_world_m): (&TipReport, Vec<[f64; 2]>)) -> TipTruth {
     }
 }
 
-fn contact_truth(c: &ContactReport) -> ContactTruth {
-    ContactTruth {
+/// A contact's report ⇒ its ground truth; `None` for a finger–finger contact, which the bus
+/// schema's `ContactTruth` (a finger and a link) cannot name yet (the fingers' clearance and
+/// force are in the tips' truth).
+fn contact_truth(c: &ContactReport) -> Option<ContactTruth> {
+    if c.other_finger.is_some() {
+        return None;
+    }
+    Some(ContactTruth {
         finger: c.finger.clone(),
         link: c.link.map(|l| l as u32),
         along_link_m: c.along_link_m,
@@ -291,7 +311,7 @@ fn contact_truth(c: &ContactReport) -> ContactTruth {
             Mode::Off => ContactMode::Off,
         },
         friction_work_j: c.friction_work_j,
-    }
+    })
 }
 
 fn energy_truth(e: &EnergyReport) -> EnergyTruth {
