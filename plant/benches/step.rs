@@ -228,8 +228,9 @@ impl Held {
         }
         if self.variant.link_collisions() {
             assert!(all.len() > tips.len(), "link contacts exist");
-            let links = &all[tips.len()..];
+            let links = &all[tips.len()..model.first_finger_contact()];
             assert_eq!(links.len(), 8, "one link contact per link");
+            assert_eq!(all.len(), links.len() + 3, "and one finger–finger contact");
             assert!(links
                 .iter()
                 .all(|c| matches!(c.kind, ContactKind::Link { radius_m, .. } if radius_m == 0.005)));
@@ -260,7 +261,10 @@ impl Held {
 /// A step's outcome ⇒ panics unless both tips still press and stick.
 fn check_grasp(report: Result<&StepReport, StepError>) {
     let report = report.expect("the held grasp integrates");
-    let mut tips = report.contacts.iter().filter(|c| c.link.is_none());
+    let mut tips = report
+        .contacts
+        .iter()
+        .filter(|c| c.link.is_none() && c.other_finger.is_none());
     assert!(
         tips.all(|c| c.in_contact && c.mode == Mode::Stick),
         "the grasp must hold (and stick)"
