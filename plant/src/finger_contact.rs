@@ -259,7 +259,7 @@ pub fn evaluate_rates(
     (qdot_a_rad_per_s, qdot_b_rad_per_s): (&[f64], &[f64]),
     out: &mut ContactKinematics,
 ) {
-    if out.deformation_m <= 0.0 {
+    if link_contact::is_apart(false, out) {
         link_contact::clear_rates(out);
         return;
     }
