@@ -296,14 +296,21 @@ mod tests {
                 "b.tip_y_m",
                 "b.finger_clearance_m",
                 "b.finger_force_n",
-                "energy.kinetic_j",
+                "a.b.in_contact",
             ]
         );
-        // No object, no contacts: no such columns.
+        // The fingers' contact, named by both, then the energies.
+        let energy = l.index("energy.kinetic_j").unwrap();
+        let pair: Vec<String> = CONTACT_COLUMNS.iter().map(|c| format!("a.b.{c}")).collect();
+        assert_eq!(cols[19..energy], pair);
+        // No object, no tip or link contacts: no such columns.
         assert!(l.index("object.x_m").is_none());
         assert!(l.index("a.in_contact").is_none());
         assert_eq!(cols.last(), Some(&"controller.gain_x"));
-        assert_eq!(cols.len(), 19 + ENERGY_COLUMNS.len() + RESIDUAL_COLUMNS.len() + 1);
+        assert_eq!(
+            cols.len(),
+            19 + CONTACT_COLUMNS.len() + ENERGY_COLUMNS.len() + RESIDUAL_COLUMNS.len() + 1
+        );
     }
 
     #[test]

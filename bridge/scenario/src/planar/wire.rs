@@ -404,6 +404,32 @@ mod tests {
         assert_eq!(obs.object_angle_rad, Some(0.5));
     }
 
+    /// The bus schema names a contact by a finger and a link: a finger–finger contact and its
+    /// slip events stay off the bus, the tip's contact and events go on.
+    #[test]
+    fn ground_truth_leaves_out_the_contacts_between_fingers() {
+        let mut r = report();
+        r.contacts.push(ContactReport {
+            finger: "left".into(),
+            other_finger: Some("right".into()),
+            ..ContactReport::default()
+        });
+        let slip = |other_finger: Option<&str>| PlantEvent::SlipStarted {
+            finger: "left".into(),
+            link: None,
+            other_finger: other_finger.map(str::to_string),
+            time_ns: 3_000_000,
+            friction_cone_ratio: 1.0,
+            normal_force_n: 2.0,
+        };
+        r.events = vec![slip(Some("right")), slip(None)];
+        let gt = ground_truth(&r, vec![vec![[0.0, 0.0]]], &[0.0, 0.0], None);
+        assert_eq!(gt.contacts.len(), 1);
+        assert_eq!(gt.contacts[0].finger, "left");
+        assert_eq!(gt.events.len(), 1);
+        assert!(matches!(&gt.events[0], Event::SlipStarted { finger, link: None, .. } if finger == "left"));
+    }
+
     #[test]
     fn ground_truth_copies_every_field() {
         let command = Command {
