@@ -1,4 +1,6 @@
-//! Coulomb friction with stick and slip at a tip contact.
+//! Coulomb friction with stick and slip at a tip contact (and, by the same rows and modes, at
+//! a link's contact with the object and between two fingers: `link_contact.rs`,
+//! `finger_contact.rs`, where the second body is the other finger and `λ` acts on it).
 //!
 //! # Formulation
 //!
