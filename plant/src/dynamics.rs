@@ -735,10 +735,11 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         // the other blocks' zeros.
         let contact = &model.all_contacts()[row.contact];
         let x = column_mut(&mut ws.minv_gt, j);
-        for finger in std::iter::once(contact.finger).chain(contact.other_finger()) {
-            solve_ldlt(&ws.finger_factor[finger], &mut x[model.fingers()[finger].dofs()]);
+        solve_ldlt(&ws.finger_factor[contact.finger], &mut x[model.fingers()[contact.finger].dofs()]);
+        match contact.other_finger() {
+            Some(other) => solve_ldlt(&ws.finger_factor[other], &mut x[model.fingers()[other].dofs()]),
+            None => solve_object_mass(model, &ws.object_mass, x),
         }
-        solve_object_mass(model, &ws.object_mass, x);
     }
     if ws.force_transpose.is_some() {
         let mut a = DMatrix::zeros(m, m);
