@@ -735,7 +735,10 @@ pub fn factor_constraints(model: &Model, ws: &mut Workspace) -> Result<(), Singu
         // the other blocks' zeros.
         let contact = &model.all_contacts()[row.contact];
         let x = column_mut(&mut ws.minv_gt, j);
-        solve_ldlt(&ws.finger_factor[contact.finger], &mut x[model.fingers()[contact.finger].dofs()]);
+        solve_ldlt(
+            &ws.finger_factor[contact.finger],
+            &mut x[model.fingers()[contact.finger].dofs()],
+        );
         match contact.other_finger() {
             Some(other) => solve_ldlt(&ws.finger_factor[other], &mut x[model.fingers()[other].dofs()]),
             None => solve_object_mass(model, &ws.object_mass, x),

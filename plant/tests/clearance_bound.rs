@@ -6,6 +6,8 @@
 
 mod common;
 
+use common::Rng;
+
 use handsim_plant::clearance::ClearanceBound;
 use handsim_plant::dynamics::{self, Workspace};
 use handsim_plant::model::ContactKind;
@@ -13,20 +15,6 @@ use handsim_plant::spec::{CollisionSpec, RollingForm};
 use handsim_plant::Model;
 
 const CASES: usize = 12_000;
-
-/// xorshift64* (Vigna): enough for test poses, no dependency.
-struct Rng(u64);
-
-impl Rng {
-    /// Uniform in `[lo, hi)`.
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        let unit = (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64;
-        lo + (hi - lo) * unit
-    }
-}
 
 /// Paper 000's two fingers and disc, every link a 5 mm capsule, links and fingers colliding.
 fn model() -> Model {

@@ -248,6 +248,16 @@ fn material_point(kin0: &FingerKinematics, kin: &FingerKinematics, body: usize, 
     kin.joint_in_world[link] + rotate(local, kin.link_angle_rad[link])
 }
 
+/// Joint angles about the pinch (±0.1 rad) and rates up to 2 rad/s, both fingers.
+fn random_pinch_state(rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+    let q = [-TILT_RAD, TILT_RAD, -TILT_RAD, TILT_RAD]
+        .iter()
+        .map(|q| q + rng.uniform(-0.1, 0.1))
+        .collect();
+    let qdot = (0..4).map(|_| rng.uniform(-2.0, 2.0)).collect();
+    (q, qdot)
+}
+
 #[test]
 fn the_rows_are_the_relative_velocity_of_the_material_points() {
     let model = model(FrictionSpec::Coulomb);
@@ -256,11 +266,7 @@ fn the_rows_are_the_relative_velocity_of_the_material_points() {
     let mut rng = Rng(0x0ff1_c0de_2026_1217);
     let mut checked = 0;
     for _ in 0..5000 {
-        let q: Vec<f64> = [-TILT_RAD, TILT_RAD, -TILT_RAD, TILT_RAD]
-            .iter()
-            .map(|q| q + rng.uniform(-0.1, 0.1))
-            .collect();
-        let qdot: Vec<f64> = (0..4).map(|_| rng.uniform(-2.0, 2.0)).collect();
+        let (q, qdot) = random_pinch_state(&mut rng);
         dynamics::update_kinematics(&model, &q, &qdot, &mut ws);
         let k = &ws.contacts[c];
         let touch = ws.finger_touches[0];
@@ -325,11 +331,7 @@ fn the_tangential_bias_is_the_rate_of_the_slip_velocity_at_zero_acceleration() {
     let mut rng = Rng(0x0b1a_5000_2026_1217);
     let mut checked = 0;
     for _ in 0..2000 {
-        let q: Vec<f64> = [-TILT_RAD, TILT_RAD, -TILT_RAD, TILT_RAD]
-            .iter()
-            .map(|q| q + rng.uniform(-0.1, 0.1))
-            .collect();
-        let qdot: Vec<f64> = (0..4).map(|_| rng.uniform(-2.0, 2.0)).collect();
+        let (q, qdot) = random_pinch_state(&mut rng);
         dynamics::update_kinematics(&model, &q, &qdot, &mut ws);
         let (bias, pair) = (ws.contacts[c].rolling.bias, ws.finger_touches[0].pair);
         if ws.contacts[c].deformation_m <= 1e-4 {
