@@ -52,9 +52,10 @@ pub struct ClearanceBound {
     finger_gap_at_reference_m: Vec<f64>,
     /// Per finger pair, in the order of the finger touches, the gap at the reference.
     pair_gap_at_reference_m: Vec<f64>,
-    /// Per finger, `D_f` at the last update; per contact, whether it belongs to a finger whose
-    /// links are all proved apart.
+    /// Per finger, `D_f` at the last update, and whether its links are all proved apart; per
+    /// contact, whether it belongs to such a finger.
     finger_motion_m: Vec<f64>,
+    finger_settled: Vec<bool>,
     settled: Vec<bool>,
     object_motion_m: f64,
 }
@@ -109,6 +110,7 @@ impl ClearanceBound {
         let disc = matches!(model.object(), Object::Disc { .. });
         self.joints_at_reference_in_world = vec![Vec::new(); n];
         self.finger_motion_m = vec![f64::NAN; n];
+        self.finger_settled = vec![false; n];
         self.settled = vec![false; model.all_contacts().len()];
         self.finger_links = vec![0..0; n];
         self.finger_applies = vec![disc; n];
@@ -149,7 +151,10 @@ impl ClearanceBound {
             let motion_m = if total_m.is_nan() { f64::NAN } else { largest_m };
             self.finger_motion_m[f] = motion_m;
             let settled = self.proved(self.finger_gap_at_reference_m[f], 2.0 * motion_m + self.object_motion_m);
-            self.settled[self.finger_links[f].clone()].fill(settled);
+            if settled != self.finger_settled[f] {
+                self.finger_settled[f] = settled;
+                self.settled[self.finger_links[f].clone()].fill(settled);
+            }
         }
     }
 

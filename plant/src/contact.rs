@@ -111,11 +111,16 @@ pub struct ContactKinematics {
     pub owns_point: bool,
 }
 
+/// Paper 000's `α = atan(−n_y/n_x)`, the angle of the normal `n` to the horizontal (for
+/// readers of a report: the dynamics never need it).
+pub fn alpha_rad(normal_in_world: Vector2<f64>) -> f64 {
+    (-normal_in_world.y / normal_in_world.x).atan()
+}
+
 impl ContactKinematics {
-    /// Paper 000's `α = atan(−n_y/n_x)`, the normal's angle to the horizontal (for reports:
-    /// the dynamics never need it).
+    /// Paper 000's `α` of this normal ([`alpha_rad`]).
     pub fn alpha_rad(&self) -> f64 {
-        (-self.normal_in_world.y / self.normal_in_world.x).atan()
+        alpha_rad(self.normal_in_world)
     }
 
     pub fn new(finger_dof: usize) -> Self {

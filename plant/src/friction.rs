@@ -80,13 +80,14 @@ impl ContactMode {
 
 /// Mode, friction law and `|f|`, `λ`, `v_t` now ⇒ a value that is positive while the mode
 /// holds and crosses zero where it must switch (`None`: the mode never switches by friction).
-/// `f` and `λ` are scaled by `μs·|f| + |λ|` so that the value is dimensionless.
+/// `f` and `λ` are scaled by `μs·|f| + |λ|` so that the value is dimensionless. `v_t` is
+/// asked for only by a slipping contact (a sticking one's value is in its forces).
 pub fn switching_value(
     mode: ContactMode,
     friction: Friction,
     normal_force_n: f64,
     tangential_force_n: f64,
-    slip_velocity_m_per_s: f64,
+    slip_velocity_m_per_s: impl FnOnce() -> f64,
 ) -> Option<f64> {
     let Friction::Coulomb { static_coefficient, .. } = friction else {
         return None;
@@ -102,7 +103,7 @@ pub fn switching_value(
                 0.0
             })
         }
-        ContactMode::Slip { direction, .. } => Some(direction * slip_velocity_m_per_s),
+        ContactMode::Slip { direction, .. } => Some(direction * slip_velocity_m_per_s()),
     }
 }
 
@@ -145,12 +146,12 @@ mod tests {
 
     #[test]
     fn stick_value_is_zero_on_the_cone() {
-        let v = switching_value(ContactMode::Stick, COULOMB, 2.0, -1.0, 0.0).unwrap();
+        let v = switching_value(ContactMode::Stick, COULOMB, 2.0, -1.0, || 0.0).unwrap();
         assert!(v.abs() < 1e-15, "{v}");
-        assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 0.9, 0.0).unwrap() > 0.0);
-        assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 1.1, 0.0).unwrap() < 0.0);
+        assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 0.9, || 0.0).unwrap() > 0.0);
+        assert!(switching_value(ContactMode::Stick, COULOMB, 2.0, 1.1, || 0.0).unwrap() < 0.0);
         assert_eq!(
-            switching_value(ContactMode::Stick, Friction::Ideal, 2.0, 9.0, 0.0),
+            switching_value(ContactMode::Stick, Friction::Ideal, 2.0, 9.0, || 0.0),
             None
         );
     }
@@ -168,7 +169,7 @@ mod tests {
             direction: -1.0,
             normal_sign: 1.0,
         };
-        assert!(switching_value(slip, COULOMB, 1.0, 0.0, -0.2).unwrap() > 0.0);
-        assert!(switching_value(slip, COULOMB, 1.0, 0.0, 0.2).unwrap() < 0.0);
+        assert!(switching_value(slip, COULOMB, 1.0, 0.0, || -0.2).unwrap() > 0.0);
+        assert!(switching_value(slip, COULOMB, 1.0, 0.0, || 0.2).unwrap() < 0.0);
     }
 }

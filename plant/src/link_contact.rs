@@ -157,7 +157,10 @@ fn evaluate_exact_geometry(
     out: &mut ContactKinematics,
 ) {
     let proximity = outline.capsule_proximity(a, b, radius_m);
-    let owned = owns_nearest_point(outline, kin, link, far_end_shared, &proximity, (b - a).norm());
+    // Apart, a soft contact presses nothing whichever link owns its point (a report's links,
+    // mostly): only a touching or rigid one needs to know.
+    let owned = (precision == Precision::Report && proximity.gap_m > 0.0)
+        || owns_nearest_point(outline, kin, link, far_end_shared, &proximity, (b - a).norm());
     if precision == Precision::Dynamics && !owned {
         out.deformation_m = f64::NEG_INFINITY;
         return;

@@ -56,7 +56,7 @@ pub struct ContactReport {
     /// A finger–finger contact's second finger (`finger_contact.rs`): `finger`'s nearest body
     /// presses on it. Its forces are those of `finger` on `other_finger` (`f` along the normal
     /// `n` from `finger` to `other_finger`, `λ` along `t = n⊥`); `alpha_rad` is the normal's
-    /// angle, `distance_m` the bodies' axis distance, `along_link_m` the contact's position
+    /// angle ([`ContactReport::alpha_rad`]), `distance_m` the bodies' axis distance, `along_link_m` the contact's position
     /// along `finger`'s body.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub other_finger: Option<String>,
@@ -70,8 +70,6 @@ pub struct ContactReport {
     pub tangential_force_n: f64,
     /// `δ`.
     pub deformation_m: f64,
-    /// Paper 000's `α`.
-    pub alpha_rad: f64,
     /// Disc: `D` (tip centre to object centre); face: tip centre to the face.
     pub distance_m: f64,
     pub contact_point_in_world_m: [f64; 2],
@@ -94,6 +92,14 @@ pub enum Mode {
     Stick,
     Slip,
     Off,
+}
+
+impl ContactReport {
+    /// Paper 000's `α` ([`crate::contact::alpha_rad`]), from the normal where it is read: a step
+    /// does not need it.
+    pub fn alpha_rad(&self) -> f64 {
+        crate::contact::alpha_rad(self.normal_in_world.into())
+    }
 }
 
 impl Mode {

@@ -831,7 +831,6 @@ impl Plant {
             out.normal_force_n = normal_force_n;
             out.tangential_force_n = tangential_force_n;
             out.deformation_m = k.deformation_m;
-            out.alpha_rad = k.alpha_rad();
             out.distance_m = k.distance_m;
             out.contact_point_in_world_m = k.contact_point_in_world.into();
             out.normal_in_world = k.normal_in_world.into();

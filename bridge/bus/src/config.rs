@@ -73,6 +73,11 @@ impl Transport {
         }
     }
 
+    /// Whether this build has it (`shm` needs the `shm` feature).
+    pub fn is_built(self) -> bool {
+        self != Self::Shm || cfg!(feature = "shm")
+    }
+
     /// The plant's endpoint of the loopback bus on `port`.
     pub fn endpoint(self, port: u16) -> Result<String, BusError> {
         match self {
@@ -85,10 +90,16 @@ impl Transport {
 impl std::str::FromStr for Transport {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
+        let transport = Self::ALL
             .into_iter()
             .find(|t| t.name() == s)
-            .ok_or_else(|| format!("unknown transport {s:?} (tcp, unix, shm)"))
+            .ok_or_else(|| format!("unknown transport {s:?} (tcp, unix, shm)"))?;
+        if !transport.is_built() {
+            return Err(format!(
+                "transport {s:?}: this handsim is built without Zenoh's shared memory (the `shm` feature, on by default)"
+            ));
+        }
+        Ok(transport)
     }
 }
 
@@ -199,6 +210,9 @@ impl BusConfig {
                 ..Self::loopback_with(DEFAULT_PORT, Some(credentials))
             });
         }
+        if endpoint.starts_with("tls/") {
+            check_tls_built(&format!("endpoint {endpoint:?}"))?;
+        }
         let port = endpoint
             .split_once('/')
             .filter(|(protocol, _)| !protocol.is_empty())
@@ -300,7 +314,27 @@ impl BusConfig {
 
 /// A user's Zenoh config file, verbatim.
 fn user_config(path: &Path) -> Result<zenoh::Config, BusError> {
-    zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())))
+    let c = zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+    for key in ["listen/endpoints", "connect/endpoints"] {
+        let endpoints = c
+            .get_json(key)
+            .map_err(|e| BusError::Config(format!("{}: {key}: {e}", path.display())))?;
+        if endpoints.contains("\"tls/") {
+            check_tls_built(&format!("{}: {key} = {endpoints}", path.display()))?;
+        }
+    }
+    Ok(c)
+}
+
+/// `Ok` if this build has Zenoh's TLS link, else the error that `what` needs it.
+fn check_tls_built(what: &str) -> Result<(), BusError> {
+    if cfg!(feature = "tls") {
+        Ok(())
+    } else {
+        Err(BusError::Config(format!(
+            "{what} names a TLS endpoint, and this handsim is built without TLS (the `tls` feature, on by default)"
+        )))
+    }
 }
 
 /// A string as a JSON5 value.
@@ -542,6 +576,9 @@ impl RouterConfig<'_> {
     pub fn zenoh_config(&self) -> Result<zenoh::Config, BusError> {
         match *self {
             RouterConfig::Listen(endpoint) => {
+                if endpoint.starts_with("tls/") {
+                    check_tls_built(&format!("endpoint {endpoint:?}"))?;
+                }
                 let mut c = zenoh::Config::default();
                 let endpoint_json = serde_json::to_string(endpoint).expect("a string serialises");
                 for (key, value) in [
@@ -555,8 +592,7 @@ impl RouterConfig<'_> {
                 Ok(c)
             }
             RouterConfig::File(path) => {
-                let c =
-                    zenoh::Config::from_file(path).map_err(|e| BusError::Config(format!("{}: {e}", path.display())))?;
+                let c = user_config(path)?;
                 // A client or peer file would open a session that routes nothing for others:
                 // the deployment would fail later, far from its cause.
                 let mode = c
@@ -636,7 +672,7 @@ mod tests {
     fn each_transport_links_a_plant_and_a_controller_as_it_says() {
         use zenoh::Wait;
         let dir = temp_dir("transports");
-        for transport in Transport::ALL {
+        for transport in Transport::ALL.into_iter().filter(|t| t.is_built()) {
             let port = std::net::TcpListener::bind("127.0.0.1:0")
                 .unwrap()
                 .local_addr()
@@ -659,7 +695,11 @@ mod tests {
             let _sub = controller
                 .declare_subscriber("handsim-test/transport")
                 .callback(move |s| {
-                    let _ = tx.send((s.payload().len(), s.payload().as_shm().is_some()));
+                    #[cfg(feature = "shm")]
+                    let in_shm = s.payload().as_shm().is_some();
+                    #[cfg(not(feature = "shm"))]
+                    let in_shm = false;
+                    let _ = tx.send((s.payload().len(), in_shm));
                 })
                 .wait()
                 .unwrap();
@@ -689,10 +729,38 @@ mod tests {
         }
     }
 
+    /// A TLS endpoint, in a user's Zenoh file or given alone, needs the `tls` feature: this
+    /// build has it and takes them, a build without it names the feature.
+    #[test]
+    fn a_tls_endpoint_needs_the_tls_feature() {
+        let file = temp_dir("tls").join("tls.json5");
+        fs::write(
+            &file,
+            r#"{ mode: "peer", connect: { endpoints: ["tls/127.0.0.1:7447"] } }"#,
+        )
+        .unwrap();
+        let results = [
+            user_config(&file).map(|_| ()),
+            BusConfig::at_endpoint("tls/127.0.0.1:7447", None).map(|_| ()),
+            RouterConfig::Listen("tls/127.0.0.1:7447").zenoh_config().map(|_| ()),
+        ];
+        for result in results {
+            if cfg!(feature = "tls") {
+                result.unwrap();
+            } else {
+                let e = result.unwrap_err().to_string();
+                assert!(e.contains("tls/") && e.contains("the `tls` feature"), "{e}");
+            }
+        }
+    }
+
     #[test]
     fn transports_parse_back_their_names() {
         for transport in Transport::ALL {
-            assert_eq!(transport.name().parse::<Transport>(), Ok(transport));
+            match transport.name().parse::<Transport>() {
+                Ok(parsed) => assert_eq!(parsed, transport),
+                Err(e) => assert!(!transport.is_built() && e.contains("the `shm` feature"), "{e}"),
+            }
         }
         assert!("udp".parse::<Transport>().unwrap_err().contains("tcp, unix, shm"));
     }

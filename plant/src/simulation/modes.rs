@@ -137,7 +137,7 @@ impl Plant {
         let (f, lambda) = dynamics::contact_forces(model, ws, modes, c);
         let n = model.dof();
         let velocity = &self.data.state.as_slice()[n..2 * n];
-        let rate = dynamics::contact_row_rate(model, contact, &ws.contacts[c].rolling, velocity);
+        let rate = || dynamics::contact_row_rate(model, contact, &ws.contacts[c].rolling, velocity);
         // A rigid tip's normal row is bilateral and its force may change sign; a rigid link's
         // leaves when its force reaches zero (`touching`).
         let rigid = matches!(contact.law, ContactLaw::Rigid) && !contact.is_unilateral_rigid();

@@ -55,12 +55,20 @@ pub enum BenchCommand {
         /// Zenoh low-latency transport (lowlatency, qos off) for every process.
         #[arg(long)]
         low_latency: bool,
-        /// The transports to measure, each with its own raw ping-pong (comma-separated).
-        #[arg(
-            long,
-            value_name = "tcp,unix,shm",
-            value_delimiter = ',',
-            default_value = "tcp,unix,shm"
+        /// The transports to measure, each with its own raw ping-pong (comma-separated; by
+        /// default every one this build has).
+        #[cfg_attr(
+            feature = "shm",
+            arg(
+                long,
+                value_name = "tcp,unix,shm",
+                value_delimiter = ',',
+                default_value = "tcp,unix,shm"
+            )
+        )]
+        #[cfg_attr(
+            not(feature = "shm"),
+            arg(long, value_name = "tcp,unix", value_delimiter = ',', default_value = "tcp,unix")
         )]
         transport: Vec<Transport>,
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.

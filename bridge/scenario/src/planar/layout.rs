@@ -208,7 +208,7 @@ impl RowLayout for Layout {
                         k.normal_force_n,
                         k.tangential_force_n,
                         k.deformation_m,
-                        k.alpha_rad,
+                        k.alpha_rad(),
                         k.distance_m,
                         k.contact_point_in_world_m[0],
                         k.contact_point_in_world_m[1],

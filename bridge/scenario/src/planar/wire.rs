@@ -299,7 +299,7 @@ fn contact_truth(c: &ContactReport) -> Option<ContactTruth> {
         normal_force_n: c.normal_force_n,
         tangential_force_n: c.tangential_force_n,
         deformation_m: c.deformation_m,
-        alpha_rad: c.alpha_rad,
+        alpha_rad: c.alpha_rad(),
         distance_m: c.distance_m,
         contact_point_in_world_m: c.contact_point_in_world_m,
         normal_in_world: c.normal_in_world,
