@@ -452,7 +452,16 @@ mod tests {
         let report_json = serde_json::to_value(report().contacts[0].clone()).unwrap();
         let truth_json = serde_json::to_value(gt.contacts[0].clone()).unwrap();
         let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
-        assert_eq!(keys(&report_json), keys(&truth_json));
+        // `alpha_rad` is the report's derived `ContactReport::alpha_rad()`, a field on the bus.
+        let mut contact_keys = keys(&report_json);
+        contact_keys.push("alpha_rad".into());
+        contact_keys.sort();
+        assert_eq!(contact_keys, keys(&truth_json));
+        // (bit for bit: the fixture's zero normal makes it NaN.)
+        assert_eq!(
+            gt.contacts[0].alpha_rad.to_bits(),
+            report().contacts[0].alpha_rad().to_bits()
+        );
         let mut tip_keys = keys(&serde_json::to_value(report().tips[0]).unwrap());
         tip_keys.push("joints_in_world_m".into());
         tip_keys.sort();
