@@ -379,6 +379,25 @@ fn a_garbage_description_reply_is_skipped_and_the_controller_runs_to_completion(
             .wait()
             .unwrap()
     };
+    let mut controller = Guard(
+        Process::new(HANDSIM)
+            .arg("controller")
+            .arg("--scenario")
+            .arg(&scenario)
+            .args(["--session", session, "--id", "controller", "--zenoh-config"])
+            .arg(&client)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn handsim controller"),
+    );
+    // The controller asks before the plant is up, so the stranger's garbage is the only reply
+    // to at least one query: which of two replies to one query comes first is not fixed.
+    let asked_by = Instant::now() + Duration::from_secs(30);
+    while replies.load(Ordering::SeqCst) == 0 {
+        assert!(Instant::now() < asked_by, "the stranger was never asked");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let mut plant = Guard(
         Process::new(HANDSIM)
             .arg("plant")
@@ -398,23 +417,10 @@ fn a_garbage_description_reply_is_skipped_and_the_controller_runs_to_completion(
             .spawn()
             .expect("spawn handsim plant"),
     );
-    let mut controller = Guard(
-        Process::new(HANDSIM)
-            .arg("controller")
-            .arg("--scenario")
-            .arg(&scenario)
-            .args(["--session", session, "--id", "controller", "--zenoh-config"])
-            .arg(&client)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn handsim controller"),
-    );
     let (status, stderr) = finish(&mut controller, Duration::from_secs(60));
     assert!(status.success(), "controller: {status:?}\n{stderr}");
     assert!(stderr.contains("finished: Some(Completed)"), "{stderr}");
-    assert!(replies.load(Ordering::SeqCst) >= 1, "the stranger was never asked");
-    // The garbage came (each time the plant was not up yet, with it otherwise) and was named.
+    // The garbage came before the plant's description and was named.
     assert!(
         stderr.contains("skipped description reply: undecodable (19 bytes"),
         "{stderr}"
