@@ -3,24 +3,27 @@
 //!
 //! # Why it holds
 //!
-//! Every point of a link's axis is an affine combination of its two ends, so it has moved by
-//! at most the larger of their displacements; a disc's outline is its centre's (it turns
+//! A link's direction is `(cos β_j, sin β_j)`, whose change is at most `|Δβ_j|` (a chord is
+//! shorter than its arc), so every joint and the tip centre (the chain's points, each the base
+//! plus a sum of `L_j·(cos β_j, sin β_j)`) has moved by at most
+//! `D_f = Σ_j L_j·|β_j − β_j,ref|`. Every point of a link's axis is an affine combination of its
+//! two ends, so it has moved by at most `D_f` too; a disc's outline is its centre's (it turns
 //! into itself). A capsule–disc gap is a distance between the axis and the centre minus
 //! constants, so it has changed by at most the axis's displacement plus the centre's. The
 //! same holds for two fingers' bodies (each link's capsule and the tip's sphere about the
-//! last joint's end). With `|·|₁ ≥ |·|₂` as the displacement (no square root):
+//! last link's end). With `|·|₁ ≥ |·|₂` as the centre's displacement (no square root):
 //!
 //! ```text
-//! gap(now) ≥ gap(reference) − 2·D_f − |Δc|₁        (a link of finger f against the disc)
-//! gap(now) ≥ gap(reference) − D_a − D_b              (fingers a and b)
+//! gap(now) ≥ gap(reference) − D_f − |Δc|₁        (a link of finger f against the disc)
+//! gap(now) ≥ gap(reference) − D_a − D_b          (fingers a and b)
 //! ```
 //!
-//! with `D_f = max_j |Δp_j|₁` over the finger's joints and tip centre (the sum of a link's two
-//! ends bounds the larger; 2·D_f bounds the sum). A positive right side (beyond a rounding
-//! margin) proves the contact apart without its geometry, and the smallest gap of a finger's
-//! links settles all of them at once. The reference is the last report's position, where every gap is computed
-//! exactly anyway; within a step the bodies move little, and far links are settled by a few
-//! subtractions. Other outlines (faces, which turn with the object) are never settled here.
+//! A positive right side (beyond a rounding margin) proves the contact apart without its
+//! geometry, and the smallest gap of a finger's links settles all of them at once: the
+//! dynamics then visits only the [`live`](ClearanceBound::live_contacts) contacts. The
+//! reference is the last report's position, where every gap is computed exactly anyway; within
+//! a step the bodies move little, and far links are settled by a few multiplications. Other
+//! outlines (faces, which turn with the object) are never settled here.
 
 use std::ops::Range;
 
@@ -34,11 +37,23 @@ use crate::model::{ContactKind, ContactLaw, Model, Object};
 /// rounding (≈ 1e-16 relative), far below any clearance that matters.
 const MARGIN: f64 = 1e-12;
 
+/// A link's length and its angle at the reference.
+#[derive(Debug, Clone, Copy)]
+struct LinkAtReference {
+    length_m: f64,
+    angle_rad: f64,
+}
+
 /// The reference, and each finger's motion since.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ClearanceBound {
-    /// Per finger, its joints and tip centre at the reference; empty until one is taken.
-    joints_at_reference_in_world: Vec<Vec<Vector2<f64>>>,
+    /// Whether a reference was taken (nothing is proved before).
+    has_reference: bool,
+    /// Per joint (the model's joint order), the link's length and its angle `β_j` at the
+    /// reference.
+    links_at_reference: Vec<LinkAtReference>,
+    /// Per finger, its joints in that order.
+    finger_dofs: Vec<Range<usize>>,
     object_at_reference_in_world: Vector2<f64>,
     /// Coordinates' magnitude at the reference, for the rounding margin.
     scale_m: f64,
@@ -52,37 +67,81 @@ pub struct ClearanceBound {
     finger_gap_at_reference_m: Vec<f64>,
     /// Per finger pair, in the order of the finger touches, the gap at the reference.
     pair_gap_at_reference_m: Vec<f64>,
-    /// Per finger, `D_f` at the last update, and whether its links are all proved apart; per
-    /// contact, whether it belongs to such a finger.
+    /// Per finger, `D_f` at the last update, and whether its links are all proved apart.
     finger_motion_m: Vec<f64>,
     finger_settled: Vec<bool>,
-    settled: Vec<bool>,
+    /// The link contacts of the settled fingers, and the other contacts in the model's order.
+    settled_links: Vec<Range<usize>>,
+    live: Vec<usize>,
     object_motion_m: f64,
 }
 
 impl ClearanceBound {
+    /// The model ⇒ no reference yet, nothing settled; each finger's link contacts and whether
+    /// the bound applies to them (soft links against a disc; its outline turns into itself).
+    pub fn new(model: &Model) -> Self {
+        let n = model.fingers().len();
+        let disc = matches!(model.object(), Object::Disc { .. });
+        let contacts = model.all_contacts().len();
+        let mut bound = Self {
+            has_reference: false,
+            links_at_reference: model
+                .fingers()
+                .iter()
+                .flat_map(|f| &f.links)
+                .map(|l| LinkAtReference {
+                    length_m: l.length_m,
+                    angle_rad: f64::NAN,
+                })
+                .collect(),
+            finger_dofs: model.fingers().iter().map(|f| f.dofs()).collect(),
+            object_at_reference_in_world: Vector2::zeros(),
+            scale_m: 0.0,
+            gap_at_reference_m: vec![f64::NEG_INFINITY; contacts],
+            finger_links: vec![0..0; n],
+            finger_applies: vec![disc; n],
+            finger_gap_at_reference_m: vec![f64::NEG_INFINITY; n],
+            pair_gap_at_reference_m: Vec::new(),
+            finger_motion_m: vec![f64::NAN; n],
+            finger_settled: vec![false; n],
+            settled_links: Vec::new(),
+            live: (0..contacts).collect(),
+            object_motion_m: f64::NAN,
+        };
+        for (c, contact) in model.all_contacts().iter().enumerate() {
+            if matches!(contact.kind, ContactKind::Link { .. }) {
+                let links = &mut bound.finger_links[contact.finger];
+                // The model keeps a finger's link contacts together, in link order.
+                let start = if links.start == links.end { c } else { links.start };
+                *links = start..c + 1;
+                bound.finger_applies[contact.finger] &= matches!(contact.law, ContactLaw::Soft { .. });
+            }
+        }
+        bound
+    }
+
     /// Exact geometry of every link contact and the gap of every finger pair (in the order of
     /// the finger touches) at the current position ⇒ the new reference (no allocation once
     /// sized).
     pub fn take_reference(
         &mut self,
-        model: &Model,
         fingers: &[FingerKinematics],
         object: &ObjectState,
         contacts: &[ContactKinematics],
         pair_gaps_m: impl IntoIterator<Item = f64>,
     ) {
-        if self.joints_at_reference_in_world.len() != fingers.len() {
-            self.size_for(model);
-        }
         let mut scale_m = object.position_in_world.amax();
-        for (joints, kin) in self.joints_at_reference_in_world.iter_mut().zip(fingers) {
-            joints.clear();
-            joints.extend_from_slice(&kin.joint_in_world);
-            joints.push(kin.tip_center_in_world);
-            for p in joints.iter() {
-                scale_m = scale_m.max(p.amax());
+        for (dofs, kin) in self.finger_dofs.iter().zip(fingers) {
+            let mut chain_m = kin.joint_in_world[0].amax();
+            for (link, &angle_rad) in self.links_at_reference[dofs.clone()]
+                .iter_mut()
+                .zip(&kin.link_angle_rad)
+            {
+                link.angle_rad = angle_rad;
+                chain_m += link.length_m;
             }
+            // Every point of the chain lies within the base's magnitude plus its length.
+            scale_m = scale_m.max(chain_m);
         }
         self.object_at_reference_in_world = object.position_in_world;
         self.scale_m = scale_m;
@@ -101,60 +160,42 @@ impl ClearanceBound {
         }
         self.pair_gap_at_reference_m.clear();
         self.pair_gap_at_reference_m.extend(pair_gaps_m);
+        self.has_reference = true;
     }
 
-    /// The model ⇒ buffers sized, each finger's link contacts and whether the bound applies to
-    /// them (soft links against a disc; its outline turns into itself).
-    fn size_for(&mut self, model: &Model) {
-        let n = model.fingers().len();
-        let disc = matches!(model.object(), Object::Disc { .. });
-        self.joints_at_reference_in_world = vec![Vec::new(); n];
-        self.finger_motion_m = vec![f64::NAN; n];
-        self.finger_settled = vec![false; n];
-        self.settled = vec![false; model.all_contacts().len()];
-        self.finger_links = vec![0..0; n];
-        self.finger_applies = vec![disc; n];
-        self.finger_gap_at_reference_m = vec![f64::NEG_INFINITY; n];
-        self.gap_at_reference_m = vec![f64::NEG_INFINITY; model.all_contacts().len()];
-        for (c, contact) in model.all_contacts().iter().enumerate() {
-            if matches!(contact.kind, ContactKind::Link { .. }) {
-                let links = &mut self.finger_links[contact.finger];
-                // The model keeps a finger's link contacts together, in link order.
-                let start = if links.start == links.end { c } else { links.start };
-                *links = start..c + 1;
-                self.finger_applies[contact.finger] &= matches!(contact.law, ContactLaw::Soft { .. });
-            }
-        }
-    }
-
-    /// Finger and object positions ⇒ each finger's motion since the reference, and which
-    /// fingers have all their links proved apart.
+    /// Finger and object positions ⇒ each finger's motion since the reference, which fingers
+    /// have all their links proved apart, and the contacts left live.
     pub fn update_motion(&mut self, fingers: &[FingerKinematics], object: &ObjectState) {
-        if self.joints_at_reference_in_world.len() != fingers.len() {
-            return; // no reference yet
+        if !self.has_reference {
+            return;
         }
-        let l1 = |d: Vector2<f64>| d.x.abs() + d.y.abs();
-        self.object_motion_m = l1(object.position_in_world - self.object_at_reference_in_world);
-        for (f, kin) in fingers.iter().enumerate() {
-            let reference = &self.joints_at_reference_in_world[f];
-            let n = kin.joint_in_world.len();
-            let mut largest_m = l1(kin.tip_center_in_world - reference[n]);
-            let mut total_m = largest_m;
-            for (p, r) in kin.joint_in_world.iter().zip(reference) {
-                let moved_m = l1(p - r);
-                total_m += moved_m;
-                if moved_m > largest_m {
-                    largest_m = moved_m;
-                }
+        let moved = object.position_in_world - self.object_at_reference_in_world;
+        self.object_motion_m = moved.x.abs() + moved.y.abs();
+        let mut changed = false;
+        for (f, (kin, dofs)) in fingers.iter().zip(&self.finger_dofs).enumerate() {
+            let mut motion_m = 0.0;
+            for (beta_rad, link) in kin.link_angle_rad.iter().zip(&self.links_at_reference[dofs.clone()]) {
+                motion_m += link.length_m * (beta_rad - link.angle_rad).abs();
             }
-            // A NaN position proves nothing (comparisons with NaN are false: never apart).
-            let motion_m = if total_m.is_nan() { f64::NAN } else { largest_m };
+            // A NaN angle gives a NaN motion, which proves nothing (comparisons are false).
             self.finger_motion_m[f] = motion_m;
-            let settled = self.proved(self.finger_gap_at_reference_m[f], 2.0 * motion_m + self.object_motion_m);
+            let settled = self.proved(self.finger_gap_at_reference_m[f], motion_m + self.object_motion_m);
             if settled != self.finger_settled[f] {
                 self.finger_settled[f] = settled;
-                self.settled[self.finger_links[f].clone()].fill(settled);
+                changed = true;
             }
+        }
+        if changed {
+            self.settled_links.clear();
+            for (links, &settled) in self.finger_links.iter().zip(&self.finger_settled) {
+                if settled {
+                    self.settled_links.push(links.clone());
+                }
+            }
+            let settled = &self.settled_links;
+            self.live.clear();
+            self.live
+                .extend((0..self.gap_at_reference_m.len()).filter(|c| !settled.iter().any(|l| l.contains(c))));
         }
     }
 
@@ -163,17 +204,23 @@ impl ClearanceBound {
         gap_m - moved_m > MARGIN * (gap_m.abs() + moved_m + self.scale_m)
     }
 
-    /// Whether contact `c` is a link of a finger whose links are all proved apart.
-    pub fn settled(&self, c: usize) -> bool {
-        self.settled.get(c).copied().unwrap_or(false)
+    /// The contacts of no finger whose links are all proved apart, in the model's order.
+    pub fn live_contacts(&self) -> &[usize] {
+        &self.live
+    }
+
+    /// The link contacts of each finger whose links are all proved apart.
+    pub fn settled_links(&self) -> impl Iterator<Item = Range<usize>> + '_ {
+        self.settled_links.iter().cloned()
     }
 
     /// Whether link contact `c` of finger `finger` is proved apart.
     pub fn link_apart(&self, c: usize, finger: usize) -> bool {
-        match self.finger_motion_m.get(finger) {
-            Some(&motion_m) => self.proved(self.gap_at_reference_m[c], 2.0 * motion_m + self.object_motion_m),
-            None => false,
-        }
+        self.has_reference
+            && self.proved(
+                self.gap_at_reference_m[c],
+                self.finger_motion_m[finger] + self.object_motion_m,
+            )
     }
 
     /// Whether the fingers of pair `k` (fingers `a`, `b`) are proved apart.

@@ -93,6 +93,12 @@ pub struct Workspace {
 }
 
 impl Workspace {
+    /// The contacts the dynamics visits: all but the links of fingers proved far from the
+    /// object (`clearance.rs`), which stay off, apart and forceless while they are settled.
+    pub fn live_contacts(&self) -> &[usize] {
+        self.clearance.live_contacts()
+    }
+
     pub fn new(model: &Model) -> Self {
         let n = model.dof();
         Self {
@@ -129,7 +135,7 @@ impl Workspace {
             friction_power_w: vec![0.0; model.all_contacts().len()],
             finger_touches: Vec::new(),
             finger_bodies: Vec::new(),
-            clearance: ClearanceBound::default(),
+            clearance: ClearanceBound::new(model),
             coriolis: DVector::zeros(n),
             gravity: DVector::zeros(n),
         }
@@ -209,7 +215,7 @@ pub fn complete_geometry(model: &Model, ws: &mut Workspace) {
     }
     let pair_gaps_m = ws.finger_touches.iter().map(|t| t.pair.gap_m);
     ws.clearance
-        .take_reference(model, &ws.fingers, &ws.object, &ws.contacts, pair_gaps_m);
+        .take_reference(&ws.fingers, &ws.object, &ws.contacts, pair_gaps_m);
 }
 
 /// Finger and object positions in `ws` ⇒ every object contact's geometry, link contacts to
@@ -217,49 +223,74 @@ pub fn complete_geometry(model: &Model, ws: &mut Workspace) {
 /// finger–finger contacts' comes from the touches.
 pub fn update_contact_geometry(model: &Model, precision: link_contact::Precision, ws: &mut Workspace) {
     let outline = ObjectOutline::from_model(model.object(), &ws.object);
-    let first = match precision {
-        link_contact::Precision::Dynamics | link_contact::Precision::Rows => 0,
-        link_contact::Precision::Report => model.contacts().len(),
+    let (fingers, object) = (&ws.fingers, &ws.object);
+    let geometry = |c: usize, out: &mut ContactKinematics| {
+        contact_geometry(model, c, precision, outline.as_ref(), fingers, object, out);
     };
-    let dynamics = precision == link_contact::Precision::Dynamics;
-    for (c, contact) in model.all_contacts().iter().enumerate().skip(first) {
-        // Links proved apart by `clearance.rs`: a whole finger far from the object, or this link.
-        let is_link = matches!(contact.kind, ContactKind::Link { .. });
-        if dynamics && (ws.clearance.settled(c) || is_link && ws.clearance.link_apart(c, contact.finger)) {
-            ws.contacts[c].deformation_m = f64::NEG_INFINITY;
-            continue;
-        }
-        let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
-        let out = &mut ws.contacts[c];
-        // A rigid contact's rows may be enforced at any gap: always computed.
-        let precision = match contact.law {
-            ContactLaw::Rigid => link_contact::Precision::Rows,
-            ContactLaw::Soft { .. } => precision,
-        };
-        match (contact.kind, &outline) {
-            (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, &ws.object, out),
-            (
-                ContactKind::Link {
-                    link,
-                    radius_m,
-                    far_end_shared,
-                },
-                Some(outline),
-            ) => {
-                link_contact::evaluate_geometry(
-                    outline,
-                    link,
-                    radius_m,
-                    far_end_shared,
-                    kin,
-                    &ws.object,
-                    precision,
-                    out,
-                );
+    match precision {
+        link_contact::Precision::Dynamics => {
+            // Links proved apart by `clearance.rs`: whole fingers far from the object, or this link.
+            for links in ws.clearance.settled_links() {
+                for k in &mut ws.contacts[links] {
+                    k.deformation_m = f64::NEG_INFINITY;
+                }
             }
-            (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
-            (ContactKind::Finger { .. }, _) => {}
+            for &c in ws.clearance.live_contacts() {
+                let contact = &model.all_contacts()[c];
+                if matches!(contact.kind, ContactKind::Link { .. }) && ws.clearance.link_apart(c, contact.finger) {
+                    ws.contacts[c].deformation_m = f64::NEG_INFINITY;
+                } else {
+                    geometry(c, &mut ws.contacts[c]);
+                }
+            }
         }
+        link_contact::Precision::Rows => {
+            for (c, out) in ws.contacts.iter_mut().enumerate() {
+                geometry(c, out);
+            }
+        }
+        link_contact::Precision::Report => {
+            let first = model.contacts().len();
+            for (c, out) in ws.contacts.iter_mut().enumerate().skip(first) {
+                geometry(c, out);
+            }
+        }
+    }
+}
+
+/// Finger and object positions ⇒ object contact `c`'s geometry (a link's to `precision`; a
+/// finger–finger contact's comes from its touch, left as it is).
+#[inline(always)]
+fn contact_geometry(
+    model: &Model,
+    c: usize,
+    precision: link_contact::Precision,
+    outline: Option<&ObjectOutline>,
+    fingers: &[FingerKinematics],
+    object: &ObjectState,
+    out: &mut ContactKinematics,
+) {
+    let contact = &model.all_contacts()[c];
+    let (finger, kin) = (&model.fingers()[contact.finger], &fingers[contact.finger]);
+    // A rigid contact's rows may be enforced at any gap: always computed.
+    let precision = match contact.law {
+        ContactLaw::Rigid => link_contact::Precision::Rows,
+        ContactLaw::Soft { .. } => precision,
+    };
+    match (contact.kind, outline) {
+        (ContactKind::Tip, _) => contact::evaluate_geometry(contact, finger.tip_radius_m, kin, object, out),
+        (
+            ContactKind::Link {
+                link,
+                radius_m,
+                far_end_shared,
+            },
+            Some(outline),
+        ) => {
+            link_contact::evaluate_geometry(outline, link, radius_m, far_end_shared, kin, object, precision, out);
+        }
+        (ContactKind::Link { .. }, None) => unreachable!("link contacts exist only with an object"),
+        (ContactKind::Finger { .. }, _) => {}
     }
 }
 
@@ -276,11 +307,13 @@ pub fn update_rate_kinematics(model: &Model, position: &[f64], velocity: &[f64],
         o.velocity_in_world.y,
         o.angular_velocity_rad_per_s,
     ];
-    for (c, contact) in model.all_contacts().iter().enumerate() {
-        if ws.clearance.settled(c) {
-            link_contact::clear_rates(&mut ws.contacts[c]); // far from the object, no geometry
-            continue;
+    for links in ws.clearance.settled_links() {
+        for k in &mut ws.contacts[links] {
+            link_contact::clear_rates(k); // far from the object, no geometry
         }
+    }
+    for &c in ws.clearance.live_contacts() {
+        let contact = &model.all_contacts()[c];
         let (finger, kin) = (&model.fingers()[contact.finger], &ws.fingers[contact.finger]);
         let out = &mut ws.contacts[c];
         match contact.kind {
@@ -411,7 +444,8 @@ fn solve_mass(model: &Model, finger_factor: &[DMatrix<f64>], object_mass: &[f64;
 pub fn update_rows(model: &Model, modes: &[ContactMode], ws: &mut Workspace) {
     ws.rows.clear();
     let mut coupled = false;
-    for (c, contact) in model.all_contacts().iter().enumerate() {
+    for &c in ws.clearance.live_contacts() {
+        let contact = &model.all_contacts()[c];
         if normal_is_enforced(contact, modes[c]) {
             let tangential_coupling = match modes[c] {
                 ContactMode::Slip { direction, normal_sign } => {
@@ -590,11 +624,11 @@ pub fn update_passive_forces(model: &Model, modes: &[ContactMode], velocity: &[f
             force[o + 2] = 0.0;
         }
     }
-    for (c, (contact, k)) in model.all_contacts().iter().zip(&ws.contacts).enumerate() {
-        if ws.clearance.settled(c) {
-            ws.slip_force_n[c] = 0.0; // a soft link far from the object
-            continue;
-        }
+    for links in ws.clearance.settled_links() {
+        ws.slip_force_n[links].fill(0.0); // soft links far from the object
+    }
+    for &c in ws.clearance.live_contacts() {
+        let (contact, k) = (&model.all_contacts()[c], &ws.contacts[c]);
         let f = soft_normal_force_n(contact.law, k.deformation_m);
         if f != 0.0 {
             add_row_force(model, contact, &k.normal, f, force);

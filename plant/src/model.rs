@@ -409,6 +409,8 @@ pub struct Model {
     tip_contacts: usize,
     /// Index of the first finger–finger contact in `contacts` (its length without them).
     finger_contacts: usize,
+    /// Per joint (a finger's link), the index of its link contact, if it has one.
+    link_contact_of_joint: Vec<Option<usize>>,
     /// Index of the object's first coordinate in `ν` (= number of joints).
     object_first_dof: usize,
     /// Length of `ν`.
@@ -474,8 +476,15 @@ impl Model {
             contacts.extend(Self::finger_contacts_from_spec(&spec.collisions, fingers.len())?);
         }
         let coulomb = contacts.iter().any(|c| matches!(c.friction, Friction::Coulomb { .. }));
+        let mut link_contact_of_joint = vec![None; first_dof];
+        for (c, contact) in contacts.iter().enumerate() {
+            if let ContactKind::Link { link, .. } = contact.kind {
+                link_contact_of_joint[fingers[contact.finger].first_dof + link] = Some(c);
+            }
+        }
         Ok(Self {
             coulomb,
+            link_contact_of_joint,
             finger_finger,
             tip_contacts,
             finger_contacts,
@@ -670,10 +679,7 @@ impl Model {
     /// Finger `finger`'s link `link` ⇒ the index of its link contact in
     /// [`Model::all_contacts`], if it has one.
     pub fn link_contact(&self, finger: usize, link: usize) -> Option<usize> {
-        let is_it =
-            |c: &Contact| c.finger == finger && matches!(c.kind, ContactKind::Link { link: l, .. } if l == link);
-        let tips = self.tip_contacts;
-        self.contacts[tips..].iter().position(is_it).map(|i| tips + i)
+        self.link_contact_of_joint[self.fingers[finger].first_dof + link]
     }
 
     /// Number of joints of all fingers, which is also the index of the object's first

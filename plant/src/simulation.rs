@@ -449,10 +449,13 @@ impl Plant {
     /// regained).
     fn update_contact_set(&mut self, events: &mut Vec<PlantEvent>) -> (bool, bool) {
         let (mut changed, mut regained) = (false, false);
-        for (c, contact) in self.model.all_contacts().iter().enumerate() {
+        // A settled finger's links stay apart and off; the live list does not change here.
+        for i in 0..self.data.ws.live_contacts().len() {
+            let c = self.data.ws.live_contacts()[i];
             if !self.contact_set_changes(c) {
                 continue;
             }
+            let contact = &self.model.all_contacts()[c];
             let pressed = self.data.ws.contacts[c].deformation_m > 0.0;
             if pressed && contact.other_finger().is_some() && self.data.modes[c].is_stick() {
                 match self.new_pair_landing(c) {

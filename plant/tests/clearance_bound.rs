@@ -58,10 +58,9 @@ fn what_the_bound_proves_apart_is_apart_and_it_proves_far_links_apart() {
             .collect();
         let at_reference = exact_at(&model, &reference);
         let now = exact_at(&model, &moved);
-        let mut bound = ClearanceBound::default();
+        let mut bound = ClearanceBound::new(&model);
         let pair_gaps_m = at_reference.finger_touches.iter().map(|t| t.pair.gap_m);
         bound.take_reference(
-            &model,
             &at_reference.fingers,
             &at_reference.object,
             &at_reference.contacts,
@@ -70,7 +69,7 @@ fn what_the_bound_proves_apart_is_apart_and_it_proves_far_links_apart() {
         bound.update_motion(&now.fingers, &now.object);
         for &c in &links {
             let finger = model.all_contacts()[c].finger;
-            let proved = bound.link_apart(c, finger) || bound.settled(c);
+            let proved = bound.link_apart(c, finger) || !bound.live_contacts().contains(&c);
             let gap_m = now.contacts[c].distance_m;
             assert!(
                 !proved || gap_m > 0.0,

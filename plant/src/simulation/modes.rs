@@ -156,14 +156,14 @@ impl Plant {
     /// when there are some).
     fn broken_modes(&self) -> Vec<usize> {
         // An apart contact's only switching value is its gap (≥ 0): links far from the object
-        // are skipped without evaluating their values.
+        // are skipped without evaluating their values, settled fingers' links without a look.
         let apart = |c: usize| self.data.modes[c] == ContactMode::Off && self.data.ws.contacts[c].deformation_m <= 0.0;
         let broken = |c: &usize| !apart(*c) && self.switching_values(*c).min() < -SWITCH_TOLERANCE;
-        let contacts = 0..self.model.all_contacts().len();
-        if !contacts.clone().any(|c| broken(&c)) {
+        let live = self.data.ws.live_contacts();
+        if !live.iter().any(broken) {
             return Vec::new();
         }
-        contacts.filter(broken).collect()
+        live.iter().copied().filter(broken).collect()
     }
 
     /// State, new torques ⇒ modes that hold at this instant (switching at once where a torque
@@ -264,9 +264,14 @@ impl Plant {
     /// contact set stays, the modes are checked on the state the step keeps, projected, so that
     /// the report and the next step's first stage reuse that evaluation.
     fn keep_step(&mut self, h: f64, torques_nm: &[f64]) -> Result<Option<bool>, StepError> {
-        let contacts = 0..self.model.all_contacts().len();
+        // A settled finger's links stay apart and off: their set does not change.
         let projecting = self.solver.stabilization == Stabilization::Projection
-            && !contacts.clone().any(|c| self.contact_set_changes(c));
+            && !self
+                .data
+                .ws
+                .live_contacts()
+                .iter()
+                .any(|&c| self.contact_set_changes(c));
         if projecting {
             self.data.switching.candidate.copy_from(&self.data.state);
             let time_ns = self.data.time_ns;
