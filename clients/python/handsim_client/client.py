@@ -5,7 +5,7 @@ open a peer session (multicast scouting and gossip off, the bus credentials) tha
   to the plant's endpoint
 fetch the Description (query on handsim/<s>/description, every reply read, retried): the
   first that decodes, names this session, has an instance and fits is the plant's
-declare: state subscriber, event subscriber, command publisher (congestion control Block)
+declare: state subscriber (a FIFO channel), event subscriber, command publisher (congestion control Block)
 declare the liveliness token handsim/<s>/controllers/<id>/<instance>   (after the subscribers, so that
   the plant, which waits for the token, never publishes a state nobody receives)
 for each State of the plant's instance, in k order:
@@ -22,7 +22,7 @@ the one of the first state.
 """
 
 import json
-import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Optional
@@ -300,6 +300,8 @@ def run(
         raise HandsimError(f"cannot open a Zenoh session to {endpoint}: {e}") from None
     token = None
     declared = []
+    # The idle watch (block mode with idle_timeout_s): stopped before the session closes.
+    done, watcher = threading.Event(), None
     try:
         description = None
         skipped = []
@@ -311,20 +313,41 @@ def run(
             n = joint_count
         plant_instance = description["instance"] if description is not None else None
 
-        inbox = queue.SimpleQueue()
-        put = inbox.put
+        # States come through a Zenoh FIFO channel: Zenoh's thread queues them without the
+        # interpreter's lock, and the loop waits in recv() without it (one thread hand-off per
+        # state, not two). Events and the plant's liveliness come by callback: a rejection that
+        # ends nothing is counted there; what ends the run is noted, and an empty sample put on
+        # the state key for this session alone (never sent) wakes the loop to read the note.
+        summary = Summary(controller_id=controller_id, description=description, skipped_descriptions=skipped)
+        notices = []  # (kind, detail): "finished" (event), "rejected" (reason, event), "gone", "idle"
+        state_key = keys.state(session)
 
-        def on_state(sample):
-            put((0, sample.payload.to_bytes()))
+        def notice(kind, detail=None):
+            notices.append((kind, detail))
+            z.put(state_key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+
+        instance = str(z.zid())
 
         def on_event(sample):
-            put((1, sample.payload.to_bytes()))
+            try:
+                ev = decode_event(sample.payload.to_bytes())
+            except ProtocolError:
+                return
+            if ev["event"] == "run_finished":
+                notice("finished", ev)
+                return
+            reason = rejection_of(ev, controller_id, instance)
+            if reason in FATAL_REJECTIONS:
+                notice("rejected", (reason, ev))
+            elif reason is not None:
+                summary.rejected += 1
 
         def on_plant_token(sample):
             if sample.kind == zenoh.SampleKind.DELETE:
-                put((2, None))
+                notice("gone")
 
-        declared.append(z.declare_subscriber(keys.state(session), on_state))
+        states = z.declare_subscriber(state_key)
+        declared.append(states)
         declared.append(z.declare_subscriber(keys.event(session), on_event))
         declared.append(z.liveliness().declare_subscriber(keys.plant_token(session), on_plant_token, history=True))
         pub = z.declare_publisher(
@@ -334,55 +357,52 @@ def run(
             express=express,
         )
         declared.append(pub)
-        instance = str(z.zid())
         token = z.liveliness().declare_token(keys.controller_token(session, controller_id, instance))
 
-        summary = Summary(controller_id=controller_id, description=description, skipped_descriptions=skipped)
         order = StateOrder()
         was_active = False
         first_t = last_t = None
-        get = inbox.get
-        get_nowait = inbox.get_nowait
-        Empty = queue.Empty
+        recv, try_recv = states.recv, states.try_recv
         spin = wait == "spin"
         sleep0 = time.sleep
-        waited_since = time.monotonic()
+        last_state = [time.monotonic()]
+        if idle_timeout_s is not None and not spin:
+            def watch():
+                while not notices and not done.is_set():
+                    left = last_state[0] + idle_timeout_s - time.monotonic()
+                    if left <= 0:
+                        notice("idle")
+                        return
+                    done.wait(min(left, 0.1))
+
+            watcher = threading.Thread(target=watch, name="handsim-idle-watch", daemon=True)
+            watcher.start()
         while True:
-            try:
-                if spin:
-                    while True:
-                        try:
-                            kind, payload = get_nowait()
-                            break
-                        except Empty:
-                            sleep0(0)  # releases the GIL so the Zenoh callback can run
-                            if idle_timeout_s is not None and time.monotonic() - waited_since > idle_timeout_s:
-                                raise
-                else:
-                    kind, payload = get(timeout=idle_timeout_s)
-            except Empty:
-                raise RunTimeout(f"no state for {idle_timeout_s} s") from None
-            if kind == 2:
-                raise PlantGone(f"the plant of session {session!r} left without finishing the run "
-                                f"(last state answered: {summary.last_k}): its process exited or was killed")
-            if kind == 1:
-                try:
-                    ev = decode_event(payload)
-                except ProtocolError:
-                    continue
-                if ev["event"] == "run_finished":
-                    summary.finished = ev.get("reason")
-                    summary.finished_k = ev.get("k")
+            if spin:
+                sample = try_recv()
+                while sample is None:
+                    sleep0(0)  # releases the interpreter's lock for the callbacks
+                    if idle_timeout_s is not None and time.monotonic() - last_state[0] > idle_timeout_s:
+                        notice("idle")
+                    sample = try_recv()
+            else:
+                sample = recv()
+            payload = sample.payload.to_bytes()
+            if not payload and notices:
+                kind, detail = notices[0]
+                if kind == "finished":
+                    summary.finished = detail.get("reason")
+                    summary.finished_k = detail.get("k")
                     break
-                reason = rejection_of(ev, controller_id, instance)
-                if reason in FATAL_REJECTIONS:
+                if kind == "rejected":
+                    reason, ev = detail
                     raise Rejected(f"the plant rejected command {ev.get('k')} of controller {controller_id!r} "
                                    f"(instance {instance}) as {reason}: {FATAL_REJECTIONS[reason]}")
-                if reason is not None:
-                    summary.rejected += 1
-                continue
-            if idle_timeout_s is not None:
-                waited_since = time.monotonic()
+                if kind == "gone":
+                    raise PlantGone(f"the plant of session {session!r} left without finishing the run "
+                                    f"(last state answered: {summary.last_k}): its process exited or was killed")
+                raise RunTimeout(f"no state for {idle_timeout_s} s")
+            last_state[0] = time.monotonic()
             try:
                 obs = decode_state(payload, description)
             except ProtocolError:
@@ -423,6 +443,9 @@ def run(
             summary.active_s = last_t - first_t
         return summary
     finally:
+        done.set()
+        if watcher is not None:
+            watcher.join()
         if token is not None:
             try:
                 token.undeclare()
