@@ -350,17 +350,22 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
                         .collect(),
                 },
             });
-            // Each controller, its recording settings alternating `repeat` times.
-            let controllers = std::iter::once(None)
+            // The controllers and their recording settings alternate `repeat` times: run i of
+            // each is paired with run i of the others (they ran one after the other).
+            let controllers: Vec<Option<&Client>> = std::iter::once(None)
                 .chain(python.as_ref().map(Some))
-                .chain(options.clients.iter().map(Some));
-            for (n, client) in controllers.enumerate() {
-                let mut runs: Vec<Vec<LockstepRun>> = vec![Vec::new(); options.recording.len()];
-                for i in 0..options.repeat {
+                .chain(options.clients.iter().map(Some))
+                .collect();
+            let mut runs: Vec<Vec<Vec<LockstepRun>>> =
+                vec![vec![Vec::new(); options.recording.len()]; controllers.len()];
+            for i in 0..options.repeat {
+                for (n, (client, runs)) in controllers.iter().zip(&mut runs).enumerate() {
                     for (runs, &recording) in runs.iter_mut().zip(&options.recording) {
-                        runs.push(bench.lockstep(client, recording, &format!("{n}-{recording}-{i}"))?);
+                        runs.push(bench.lockstep(*client, recording, &format!("{n}-{recording}-{i}"))?);
                     }
                 }
+            }
+            for (client, runs) in controllers.into_iter().zip(runs) {
                 for (runs, &recording) in runs.into_iter().zip(&options.recording) {
                     let steps_per_s_runs: Vec<f64> = runs.iter().map(|r| r.steps_per_s).collect();
                     let mut by_rate = runs;
@@ -485,13 +490,21 @@ impl BenchReport {
                 r.controller == "handsim-controller"
                     && (r.transport, r.wait, r.recording) == (py.transport, py.wait, py.recording)
             });
-            if let Some(rust) = rust {
+            let Some(rust) = rust else { continue };
+            // Python's run i beside Rust's run i: they ran one after the other.
+            let ratios: Vec<f64> = py
+                .steps_per_s_runs
+                .iter()
+                .zip(&rust.steps_per_s_runs)
+                .map(|(py, rust)| py / rust)
+                .collect();
+            if let Some((median, min, max)) = median_min_max(&ratios) {
                 s += &format!(
-                    "python / rust ({}, {}, recording {}): {:.2} of the Rust controller's rate ({:.0} vs {:.0} steps/s)\n",
+                    "python / rust ({}, {}, recording {}): {median:.2} of the Rust controller's rate (median of {} runs; min {min:.2}, max {max:.2}; {:.0} vs {:.0} steps/s)\n",
                     py.transport.name(),
                     py.wait.name(),
                     if py.recording { "on" } else { "off" },
-                    py.run.steps_per_s / rust.run.steps_per_s,
+                    ratios.len(),
                     py.run.steps_per_s,
                     rust.run.steps_per_s
                 );

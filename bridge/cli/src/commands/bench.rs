@@ -74,8 +74,9 @@ pub enum BenchCommand {
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]
         recording: RecordingArg,
-        /// Alternate the runs without and with recording N times: each row is the median run,
-        /// the recording's cost the median (min, max) of the N pairs.
+        /// Alternate the runs N times (without and with recording; the Rust controller, the
+        /// Python one and the external clients): each row is the median run, the recording's
+        /// cost and Python's ratio to Rust the median (min, max) of the N pairs.
         #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
         repeat: u64,
         /// Time the stages of the plant and of `handsim controller` (encoding, publishing,
