@@ -119,6 +119,8 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
             .lines()
             .find_map(|l| l.strip_prefix("python / rust (unix, block, recording off): "))
             .unwrap_or_else(|| panic!("no python ratio: {text}"));
+        // The median of its runs paired with the Rust controller's (one here).
+        assert!(ratio.contains("(median of 1 runs; min "), "{text}");
         let ratio: f64 = ratio.split_whitespace().next().unwrap().parse().unwrap();
         assert!(ratio > 0.0 && ratio.is_finite(), "{text}");
     }
