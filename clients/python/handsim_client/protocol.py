@@ -222,11 +222,38 @@ def _opt_float(m, name, what):
     return None if v is None else float(v)
 
 
+_FLOAT = frozenset((float,))
+
+
 def decode_state(payload, description=None):
     """``State`` payload ⇒ :class:`Observation`. Every field is required (``nil`` for an absent
     optional value), as the plant always publishes them all."""
+    m = _unpack(payload, "state")
+    # Fast path: what a planar Rust plant sends, checked with one type test per field (a
+    # controller decodes a state every period); anything else takes the checked path, which
+    # names what is wrong, and gives the same Observation for what is valid.
+    g = m.get
+    k, time_ns, active, instance = g("k"), g("time_ns"), g("active_controller"), g("instance")
+    q, qd, p = g("q_rad"), g("qdot_rad_per_s"), g("object_position_m")
+    angle, rate = g("object_angle_rad"), g("object_angular_velocity_rad_per_s")
+    if (
+        type(k) is int and type(time_ns) is int and k >= 0 and time_ns >= 0
+        and type(active) is str and type(instance) is str
+        and type(q) is list and type(qd) is list and len(qd) == len(q)
+        and _FLOAT.issuperset(map(type, q)) and _FLOAT.issuperset(map(type, qd))
+        and (p is None and "object_position_m" in m or type(p) is list and len(p) == 2 and _FLOAT.issuperset(map(type, p)))
+        and (angle is None and "object_angle_rad" in m or type(angle) is float)
+        and (rate is None and "object_angular_velocity_rad_per_s" in m or type(rate) is float)
+        and g("object_3d") is None
+    ):
+        return Observation(k, time_ns, active, q, qd, p, angle, rate, description, None, instance)
+    return _decode_state_checked(m, description)
+
+
+def _decode_state_checked(m, description):
+    """A decoded ``State`` map ⇒ :class:`Observation`, every field checked (the error names the
+    first wrong one)."""
     what = "state"
-    m = _unpack(payload, what)
     k = _field(m, "k", int, what)
     time_ns = _field(m, "time_ns", int, what)
     active = _field(m, "active_controller", str, what)

@@ -20,7 +20,8 @@ from handsim_client import (
     keys,
     validate_torques,
 )
-from handsim_client.protocol import FATAL_REJECTIONS, StateOrder, encode_activate_request, rejection_of
+from handsim_client import protocol
+from handsim_client.protocol import FATAL_REJECTIONS, Observation, StateOrder, encode_activate_request, rejection_of
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 SCHEMAS = os.path.join(REPO, "schemas", "src")
@@ -158,6 +159,27 @@ class Decoding(unittest.TestCase):
         del o["orientation_wxyz"]
         with self.assertRaisesRegex(ProtocolError, "state.object_3d: missing field 'orientation_wxyz'"):
             decode_state(msgpack.packb(state_map(object_3d=o)))
+
+    def test_the_fast_path_gives_what_the_checked_path_gives(self):
+        # decode_state takes a fast path for what a planar Rust plant sends; every valid state
+        # decodes as the field-by-field checks decode it.
+        o = {"position_in_world_m": [0.0, 0.1, 0.2], "velocity_in_world_m_per_s": [0.0, 0.0, -1.5],
+             "orientation_wxyz": [1.0, 0.0, 0.0, 0.0], "angular_velocity_in_world_rad_per_s": None}
+        for over in [{}, dict(object_angle_rad=-0.2, object_angular_velocity_rad_per_s=1.5),
+                     dict(object_position_m=None), dict(q_rad=[0, 1]), dict(object_angular_velocity_rad_per_s=1),
+                     dict(q_rad=[], qdot_rad_per_s=[]), dict(object_position_m=None, object_3d=o),
+                     dict(future_field=[1, 2])]:
+            m = state_map(**over)
+            fast = decode_state(msgpack.packb(m), description={"d": 1})
+            checked = protocol._decode_state_checked(m, {"d": 1})
+            for name in Observation.__slots__:
+                self.assertEqual(getattr(fast, name), getattr(checked, name), (over, name))
+                self.assertIs(type(getattr(fast, name)), type(getattr(checked, name)), (over, name))
+        # A missing optional value is an error on both paths, not a None.
+        m = state_map()
+        del m["object_angle_rad"]
+        with self.assertRaisesRegex(ProtocolError, "missing field 'object_angle_rad'"):
+            decode_state(msgpack.packb(m))
 
     def test_unknown_fields_are_ignored(self):
         obs = decode_state(msgpack.packb(state_map(future_field={"x": 1})))
