@@ -53,15 +53,20 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// The demo grasp, lengthened to `duration_s`, written into `dir`.
+/// The demo grasp, lengthened to `duration_s`, without finger–finger contact, written into
+/// `dir`. A torque held for seconds (`--on-fault hold`, from a step that timing picks) can
+/// press the two fingers together until their Coulomb contact chatters (a Zeno plant error):
+/// physics these bus tests are not about.
 fn scenario(dir: &Path, duration_s: f64) -> PathBuf {
     let source = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios/demo-disc-grasp-hold.toml");
     let text = std::fs::read_to_string(source).unwrap();
     assert!(text.contains("duration_s = 1.0"));
+    assert!(!text.contains("[model.collisions]"));
     let path = dir.join("faults.toml");
     std::fs::write(
         &path,
-        text.replace("duration_s = 1.0", &format!("duration_s = {duration_s:?}")),
+        text.replace("duration_s = 1.0", &format!("duration_s = {duration_s:?}"))
+            + "\n[model.collisions]\nfinger_finger = false\n",
     )
     .unwrap();
     path
