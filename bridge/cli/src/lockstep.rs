@@ -11,9 +11,12 @@
 //! `--client NAME=COMMAND` is run after `handsim controller` against the same plant options, a
 //! row of its own (C, C++, Octave or Python controllers, measured in the same run). Every child
 //! runs on its own free loopback port, with a credentials file of its own, and is killed if
-//! anything fails. With `--repeat N` the lockstep runs without and with recording alternate N
-//! times (so that a drift of the machine's load falls on both alike): a row gives the median
-//! run, and the recording's cost is the median, min and max of the N paired costs.
+//! anything fails. With `--repeat N` the raw ping-pong and the lockstep runs without and with
+//! recording alternate N times (so that a drift of the machine's load falls on all alike): a row
+//! gives the median run beside the median ping-pong, and the recording's cost is the median, min
+//! and max of the N paired costs. With `--python`, each round's ping-pong is followed by one
+//! with the Python pong ([`PYTHON_PONG`]). With `--breakdown`, a row of `handsim controller`
+//! also gives the serial work a ping-pong lacks and the rate ratio it leaves at most.
 //!
 //! With `spin`, every child gets [`crate::spawn::SINGLE_WORKER_RUNTIME`] in `ZENOH_RUNTIME`
 //! unless the user set that variable (a spinning waiter and two Zenoh RX workers do not fit on two cores).
@@ -37,6 +40,9 @@ pub const BREAKDOWN_LINE: &str = "controller breakdown_us: ";
 /// The Python client's joint PD (the demo grasp's law), which `--python` runs; written into the
 /// work directory, so that the bench needs only the installed `handsim_client` package.
 pub const PYTHON_JOINT_PD: &str = include_str!("../../../clients/python/examples/joint_pd.py");
+
+/// The Python end of the raw ping-pong, which `--python` runs beside `handsim bench pong`.
+pub const PYTHON_PONG: &str = include_str!("../../../clients/python/examples/pong.py");
 
 /// The row name of the `--python` controller.
 pub const PYTHON: &str = "python";
@@ -127,6 +133,19 @@ pub struct BenchReport {
     pub state_bytes: usize,
     pub low_latency: bool,
     pub rows: Vec<BenchRow>,
+    /// With `--python`: the raw ping-pong with the Python pong beside the Rust one.
+    pub pongs: Vec<PongPairs>,
+}
+
+/// `--python`, per transport and wait strategy: `repeat` raw ping-pongs with the Rust pong,
+/// each followed by one with the Python pong ([`PYTHON_PONG`]): what the Zenoh binding alone
+/// costs a Python controller.
+#[derive(Debug, Clone)]
+pub struct PongPairs {
+    pub transport: Transport,
+    pub wait: WaitStrategy,
+    /// (Rust pong, Python pong) round trips/s, in the order they ran.
+    pub per_s: Vec<(f64, f64)>,
 }
 
 /// The built-in demo grasp lengthened to `steps`, written into `work` ⇒ its path.
@@ -151,6 +170,7 @@ struct Bench<'a> {
     wait: WaitStrategy,
     /// `--transport T --wait W [--low-latency]`.
     link: Vec<String>,
+    low_latency: bool,
     breakdown: bool,
 }
 
@@ -159,8 +179,9 @@ impl Bench<'_> {
         Process::start(name, self.exe, &args, self.wait)
     }
 
-    /// `handsim bench ping` + `handsim bench pong` on a free port ⇒ the raw round trips.
-    fn raw(&self, state_bytes: usize, pings: u64) -> anyhow::Result<PingResult> {
+    /// `handsim bench ping` + `handsim bench pong` (or, given, the Python pong script) on a
+    /// free port ⇒ the raw round trips.
+    fn raw(&self, state_bytes: usize, pings: u64, python_pong: Option<&Path>) -> anyhow::Result<PingResult> {
         let port = free_port()?.to_string();
         let mut args = vec!["bench".into(), "ping".into(), "--port".into(), port.clone()];
         args.extend(self.link.clone());
@@ -171,9 +192,29 @@ impl Bench<'_> {
             pings.to_string(),
         ]);
         let ping = self.start("bench ping", args)?;
-        let mut args = vec!["bench".into(), "pong".into(), "--port".into(), port];
-        args.extend(self.link.clone());
-        let pong = self.start("bench pong", args)?;
+        let pong = match python_pong {
+            None => {
+                let mut args = vec!["bench".into(), "pong".into(), "--port".into(), port];
+                args.extend(self.link.clone());
+                self.start("bench pong", args)?
+            }
+            Some(script) => {
+                let port: u16 = port.parse()?;
+                let mut args = vec![
+                    script.display().to_string(),
+                    "--endpoint".into(),
+                    self.transport.endpoint(port)?,
+                    "--credentials".into(),
+                    handsim_bus::config::port_credentials_path(port)?.display().to_string(),
+                    "--wait".into(),
+                    self.wait.name().into(),
+                ];
+                if self.low_latency {
+                    args.push("--low-latency".into());
+                }
+                Process::start("python pong", Path::new("python3"), &args, self.wait)?
+            }
+        };
         let ended = ping.wait(Some(Duration::from_secs(120)))?;
         anyhow::ensure!(
             ended.status.success(),
@@ -313,11 +354,12 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
     let state_bytes = AnyScenario::load(&scenario_path)
         .map_err(|e| anyhow::anyhow!("{e}"))?
         .visit(StateBytes)?;
-    let python_script = work.join("joint_pd.py");
+    let (python_script, python_pong) = (work.join("joint_pd.py"), work.join("pong.py"));
     if options.python {
         std::fs::write(&python_script, PYTHON_JOINT_PD)?;
+        std::fs::write(&python_pong, PYTHON_PONG)?;
     }
-    let mut rows = Vec::new();
+    let (mut rows, mut pongs) = (Vec::new(), Vec::new());
     for &transport in &options.transports {
         for &wait in &options.waits {
             let mut link = vec![
@@ -336,9 +378,9 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
                 transport,
                 wait,
                 link,
+                low_latency: options.low_latency,
                 breakdown: options.breakdown,
             };
-            let raw = bench.raw(state_bytes, options.pings)?;
             let python = options.python.then(|| Client {
                 name: PYTHON.into(),
                 command: ControllerCommand {
@@ -358,13 +400,31 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
                 .collect();
             let mut runs: Vec<Vec<Vec<LockstepRun>>> =
                 vec![vec![Vec::new(); options.recording.len()]; controllers.len()];
+            // Each round starts with a raw ping-pong (and, with `--python`, one with the
+            // Python pong): the floor drifts with the machine's load like the runs.
+            let (mut raws, mut pong_pairs) = (Vec::new(), Vec::new());
             for i in 0..options.repeat {
+                let raw = bench.raw(state_bytes, options.pings, None)?;
+                if options.python {
+                    let python = bench.raw(state_bytes, options.pings, Some(&python_pong))?;
+                    pong_pairs.push((raw.per_s, python.per_s));
+                }
+                raws.push(raw);
                 for (n, (client, runs)) in controllers.iter().zip(&mut runs).enumerate() {
                     for (runs, &recording) in runs.iter_mut().zip(&options.recording) {
                         runs.push(bench.lockstep(*client, recording, &format!("{n}-{recording}-{i}"))?);
                     }
                 }
             }
+            if options.python {
+                pongs.push(PongPairs {
+                    transport,
+                    wait,
+                    per_s: pong_pairs,
+                });
+            }
+            raws.sort_by(|a, b| a.per_s.total_cmp(&b.per_s));
+            let raw = raws.swap_remove(raws.len() / 2);
             for (client, runs) in controllers.into_iter().zip(runs) {
                 for (runs, &recording) in runs.into_iter().zip(&options.recording) {
                     let steps_per_s_runs: Vec<f64> = runs.iter().map(|r| r.steps_per_s).collect();
@@ -387,6 +447,7 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
         state_bytes,
         low_latency: options.low_latency,
         rows,
+        pongs,
     })
 }
 
@@ -510,6 +571,39 @@ impl BenchReport {
                 );
             }
         }
+        for pair in &self.pongs {
+            let ratios: Vec<f64> = pair.per_s.iter().map(|(rust, python)| python / rust).collect();
+            let added_us: Vec<f64> = pair
+                .per_s
+                .iter()
+                .map(|(rust, python)| 1e6 / python - 1e6 / rust)
+                .collect();
+            let (Some((median, min, max)), Some((added_us, _, _))) =
+                (median_min_max(&ratios), median_min_max(&added_us))
+            else {
+                continue;
+            };
+            s += &format!(
+                "python pong / rust pong ({}, {}): {median:.2} of the Rust pong's round trips/s (median of {} pairs; min {min:.2}, max {max:.2}): the Zenoh binding adds {added_us:.1} µs per round trip",
+                pair.transport.name(),
+                pair.wait.name(),
+                ratios.len(),
+            );
+            let rust = self
+                .rows
+                .iter()
+                .find(|r| r.controller == "handsim-controller" && (r.transport, r.wait) == (pair.transport, pair.wait));
+            if let Some(rust) = rust {
+                // The binding's cost added to the Rust lockstep's period, nothing else of Python's.
+                let period_us = 1e6 / rust.run.steps_per_s;
+                s += &format!(
+                    ", so python / rust ≤ {:.2} at the Rust lockstep's period ({period_us:.1} µs, recording {})",
+                    period_us / (period_us + added_us),
+                    if rust.recording { "on" } else { "off" }
+                );
+            }
+            s += "\n";
+        }
         for r in self.rows.iter().filter(|r| !r.run.plant_stages_us.is_empty()) {
             s += &r.breakdown();
         }
@@ -543,6 +637,26 @@ impl BenchRow {
                 s += &format!("  {:<34} {us:>8.2}\n", format!("{side} {stage}"));
             }
         }
+        if self.run.controller_stages_us.is_empty() {
+            // Another controller's stages are not timed: no ceiling to give.
+            return s;
+        }
+        // Work the lockstep does between a message's arrival and the next send, which the
+        // ping-pong does not: no wait strategy or transport removes it. (The controller's
+        // encoding is left out, timed together with its `put`: the ceiling is an upper bound.)
+        let stage = |stages: &BTreeMap<String, f64>, name: &str| stages.get(name).copied().unwrap_or(0.0);
+        let (plant, controller) = (&self.run.plant_stages_us, &self.run.controller_stages_us);
+        let serial_us = stage(plant, "plant_step")
+            + stage(plant, "encode_state")
+            + stage(plant, "decode")
+            + stage(controller, "decode")
+            + stage(controller, "law");
+        s += &format!(
+            "  {:<34} {serial_us:>8.1}  (plant step, state encoding, decoding on both sides, law)\n  {:<34} {:>8.2}  (raw / (raw + serial))\n",
+            "serial work the ping-pong lacks",
+            "rate_ratio ceiling",
+            raw_us / (raw_us + serial_us),
+        );
         s
     }
 }

@@ -62,7 +62,7 @@ fn rows_and_rest(text: &str) -> (Vec<Vec<&str>>, Vec<&str>) {
     assert_eq!(header, HEADER, "{text}");
     let lines: Vec<&str> = lines.collect();
     // The rows, then the lines that sum them up: recording costs, Python's ratio, breakdowns.
-    let trailer = ["recording cost", "python / rust", "breakdown ", "  "];
+    let trailer = ["recording cost", "python / rust", "python pong", "breakdown ", "  "];
     let end = lines
         .iter()
         .position(|l| trailer.iter().any(|t| l.starts_with(t)))
@@ -123,6 +123,20 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
         assert!(ratio.contains("(median of 1 runs; min "), "{text}");
         let ratio: f64 = ratio.split_whitespace().next().unwrap().parse().unwrap();
         assert!(ratio > 0.0 && ratio.is_finite(), "{text}");
+        // The Python pong beside the Rust one, and the ceiling it sets at the Rust period.
+        let pong = text
+            .lines()
+            .find_map(|l| l.strip_prefix("python pong / rust pong (unix, block): "))
+            .unwrap_or_else(|| panic!("no python pong: {text}"));
+        assert!(pong.contains("(median of 1 pairs; min "), "{text}");
+        let ceiling: f64 = pong
+            .split("so python / rust ≤ ")
+            .nth(1)
+            .and_then(|rest| rest.split_whitespace().next())
+            .unwrap_or_else(|| panic!("no ceiling: {text}"))
+            .parse()
+            .unwrap();
+        assert!(ceiling > 0.0 && ceiling.is_finite(), "{text}");
     }
     let block = text
         .split("breakdown (handsim-controller, unix, block, recording off): mean µs per step\n")
@@ -158,6 +172,20 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
     // A step waits for its command longer than the controller computes its answer.
     let us = |name: &str| stages.iter().find(|(n, _)| *n == name).unwrap().1;
     assert!(us("plant await_command") > us("controller law"), "{text}");
+    // The serial work holds the plant step, and the ceiling it leaves is a ratio below 1.
+    let figure = |name: &str| -> f64 {
+        let line = block
+            .lines()
+            .find_map(|l| l.trim_start().strip_prefix(name))
+            .unwrap_or_else(|| panic!("no {name}: {text}"));
+        line.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    assert!(
+        figure("serial work the ping-pong lacks") >= us("plant plant_step"),
+        "{text}"
+    );
+    let ceiling = figure("rate_ratio ceiling");
+    assert!(ceiling > 0.0 && ceiling < 1.0, "{text}");
 }
 
 #[test]

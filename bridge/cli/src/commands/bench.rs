@@ -74,9 +74,10 @@ pub enum BenchCommand {
         /// Lockstep runs without and with the bus recorder (run.mcap + run.rrd), side by side.
         #[arg(long, value_name = "off|on|both", default_value = "both")]
         recording: RecordingArg,
-        /// Alternate the runs N times (without and with recording; the Rust controller, the
-        /// Python one and the external clients): each row is the median run, the recording's
-        /// cost and Python's ratio to Rust the median (min, max) of the N pairs.
+        /// Alternate the runs N times (the raw ping-pong; without and with recording; the Rust
+        /// controller, the Python one and the external clients): each row is the median run
+        /// beside the median raw ping-pong, the recording's cost and Python's ratio to Rust the
+        /// median (min, max) of the N pairs.
         #[arg(long, allow_negative_numbers = true, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1000))]
         repeat: u64,
         /// Time the stages of the plant and of `handsim controller` (encoding, publishing,
@@ -86,7 +87,9 @@ pub enum BenchCommand {
         breakdown: bool,
         /// Also run the shipped Python client's joint PD (clients/python/examples/joint_pd.py,
         /// with `python3`; `pip install ./clients/python`) on the demo grasp: rows of its own
-        /// and its rate beside the Rust controller's.
+        /// and its rate beside the Rust controller's; and the raw ping-pong with a Python pong
+        /// (clients/python/examples/pong.py) beside the Rust one: what the Zenoh binding alone
+        /// costs, and the ceiling it sets on Python's ratio to Rust.
         #[arg(long)]
         python: bool,
         /// Run this scenario as it is (e.g. a paper's, cut short), not the built-in demo grasp
