@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{self, BufWriter};
+use std::io::{self, BufWriter, Write as _};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -25,44 +25,53 @@ pub const MCAP_FILE: &str = "run.mcap";
 /// The Rerun recording (`handsim plant` / `handsim run`).
 pub const RRD_FILE: &str = "run.rrd";
 
-/// Rows to a CSV file. Floats are written with Rust's `{}` (shortest round-trip decimal; `NaN`,
-/// `inf`, `-inf` spelled out), an [`ABSENT`](handsim_scenario::kind::ABSENT) value as an empty cell.
+/// Rows to a CSV file. Floats are written as the shortest decimal that reads back to them, laid
+/// out as Rust's `{}` lays them out (no exponent; `NaN`, `inf`, `-inf` spelled out), an
+/// [`ABSENT`](handsim_scenario::kind::ABSENT) value as an empty cell.
 pub struct CsvSink {
-    writer: csv::Writer<BufWriter<File>>,
-    field: String,
+    file: BufWriter<File>,
+    /// The row being written (reused: no allocation per row).
+    line: String,
+    digits: zmij::Buffer,
 }
 
 impl CsvSink {
     pub fn create(path: &Path) -> io::Result<Self> {
-        let file = File::create(path)?;
         Ok(Self {
-            writer: csv::WriterBuilder::new().from_writer(BufWriter::new(file)),
-            field: String::new(),
+            file: BufWriter::new(File::create(path)?),
+            line: String::new(),
+            digits: zmij::Buffer::new(),
         })
     }
 }
 
 impl RowSink for CsvSink {
     fn write_header(&mut self, columns: &[String]) -> io::Result<()> {
-        self.writer.write_record(columns)?;
+        // The csv crate quotes a column name that needs it; a number cell never does, so the
+        // rows are written directly (the crate's per-field scan cost a step as much as its
+        // physics).
+        let mut header = csv::Writer::from_writer(&mut self.file);
+        header.write_record(columns)?;
+        header.flush()?;
         Ok(())
     }
 
     fn write_row(&mut self, row: &[f64]) -> io::Result<()> {
-        for &v in row {
-            self.field.clear();
-            if !is_absent(v) {
-                // Writing to a String cannot fail.
-                let _ = write!(self.field, "{v}");
+        self.line.clear();
+        for (i, &v) in row.iter().enumerate() {
+            if i > 0 {
+                self.line.push(',');
             }
-            self.writer.write_field(&self.field)?;
+            if !is_absent(v) {
+                push_display(&mut self.line, v, &mut self.digits);
+            }
         }
-        self.writer.write_record(None::<&[u8]>)?;
-        Ok(())
+        self.line.push('\n');
+        self.file.write_all(self.line.as_bytes())
     }
 
     fn finish(&mut self) -> io::Result<()> {
-        self.writer.flush()
+        self.file.flush()
     }
 }
 
@@ -414,10 +423,119 @@ pub fn write_summary(dir: &Path, summary: &Summary) -> io::Result<PathBuf> {
     Ok(path)
 }
 
+/// Appends `v` laid out as `format!("{v}")` writes it, from zmij's shortest round-trip digits
+/// (`{}` costs a lockstep step more than its physics over a row of ~190 cells). The text is
+/// `{}`'s but for an exact tie between two shortest decimals, where zmij rounds the last digit
+/// to even and `{}` up: either reads back to `v`.
+fn push_display(out: &mut String, v: f64, digits: &mut zmij::Buffer) {
+    if !v.is_finite() {
+        // Writing to a String cannot fail.
+        let _ = write!(out, "{v}");
+        return;
+    }
+    // zmij writes `[-]int.frac` (`{}`'s layout, but `.0` for a whole number) or, far from 1,
+    // `[-]mantissa e[-]exp`, which `{}` writes out in full.
+    let text = digits.format_finite(v);
+    match text.split_once('e') {
+        None => out.push_str(text.strip_suffix(".0").unwrap_or(text)),
+        Some((mantissa, exponent)) => {
+            let exponent: i64 = exponent.parse().expect("zmij writes an integer exponent");
+            push_expanded(out, mantissa, exponent);
+        }
+    }
+}
+
+/// Appends `mantissa`·10^`exponent` (zmij's `[-]d[.ddd]`) without an exponent.
+fn push_expanded(out: &mut String, mantissa: &str, exponent: i64) {
+    let (negative, mantissa) = match mantissa.strip_prefix('-') {
+        Some(rest) => (true, rest),
+        None => (false, mantissa),
+    };
+    let (int, frac) = mantissa.split_once('.').unwrap_or((mantissa, ""));
+    // zmij's mantissa has one non-zero digit before its point.
+    let digits = int.len() + frac.len();
+    let point = int.len() as i64 + exponent;
+    if negative {
+        out.push('-');
+    }
+    if point <= 0 {
+        out.push_str("0.");
+        out.extend(std::iter::repeat_n('0', (-point) as usize));
+        out.push_str(int);
+        out.push_str(frac);
+    } else {
+        // A whole number: zmij uses an exponent only beyond 16 digits, more than it has.
+        out.push_str(int);
+        out.push_str(frac);
+        out.extend(std::iter::repeat_n('0', point as usize - digits));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use handsim_scenario::kind::ABSENT;
+
+    /// `push_display` gives `{}`'s text, or at an exact tie the other shortest decimal (the
+    /// last digit differs, both read back to the value): across every binary exponent (random
+    /// bit patterns), short decimals, integers, powers of ten, signed zeros, subnormals and the
+    /// extremes.
+    #[test]
+    fn cells_are_written_as_display_writes_them() {
+        let mut values = vec![
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            0.1,
+            100.0,
+            1e15,
+            1e16,
+            1e17,
+            1e-5,
+            1e-7,
+            1.5e-300,
+            123456789012345680.0,
+            f64::MAX,
+            f64::MIN,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+            5e-324,
+            -2.2250738585072009e-308,
+        ];
+        // A fixed-seed xorshift: the same values every run.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..300_000 {
+            let bits = next();
+            values.push(f64::from_bits(bits));
+            values.push((bits % 2_000_001) as f64 / 1000.0 - 1000.0);
+            values.push((bits >> 11) as f64 * 10f64.powi((bits % 40) as i32 - 20));
+        }
+        for e in -320..=308 {
+            values.push(10f64.powi(e));
+            values.push(-3.0 * 10f64.powi(e));
+        }
+        let (mut out, mut digits, mut ties) = (String::new(), zmij::Buffer::new(), 0);
+        for v in values.into_iter().filter(|v| v.is_finite()) {
+            out.clear();
+            push_display(&mut out, v, &mut digits);
+            let display = format!("{v}");
+            if out != display {
+                let (ours, theirs) = (out.split_at(out.len() - 1), display.split_at(display.len() - 1));
+                assert_eq!(ours.0, theirs.0, "bits {:#x}: {out} against {display}", v.to_bits());
+                assert_eq!(out.parse::<f64>().unwrap().to_bits(), v.to_bits(), "{out}");
+                ties += 1;
+            }
+        }
+        // Ties are rare: a value halfway between two shortest decimals.
+        assert!(ties < 1000, "{ties} cells differ from {{}}");
+    }
 
     #[test]
     fn an_absent_value_is_an_empty_cell_and_non_finite_values_are_spelled_out() {
