@@ -777,10 +777,11 @@ fn run_passes_on_fault_and_deadline_to_its_plant_process() {
             .spawn()
             .expect("spawn handsim run"),
     );
-    // Lockstep is under way once rows reach trajectory.csv.
+    // Lockstep is under way once rows reach trajectory.csv (a line after the header's).
     let trajectory = out.join("trajectory.csv");
     let give_up = Instant::now() + Duration::from_secs(20);
-    while std::fs::metadata(&trajectory).map_or(0, |m| m.len()) == 0 {
+    let lines = || std::fs::read(&trajectory).map_or(0, |b| b.iter().filter(|&&c| c == b'\n').count());
+    while lines() < 2 {
         assert!(Instant::now() < give_up, "handsim run did not start stepping");
         std::thread::sleep(Duration::from_millis(5));
     }

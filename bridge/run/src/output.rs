@@ -49,11 +49,11 @@ impl RowSink for CsvSink {
     fn write_header(&mut self, columns: &[String]) -> io::Result<()> {
         // The csv crate quotes a column name that needs it; a number cell never does, so the
         // rows are written directly (the crate's per-field scan cost a step as much as its
-        // physics).
-        let mut header = csv::Writer::from_writer(&mut self.file);
+        // physics). The header stays in the buffer with the first rows.
+        let mut header = csv::Writer::from_writer(Vec::new());
         header.write_record(columns)?;
-        header.flush()?;
-        Ok(())
+        let header = header.into_inner().map_err(|e| e.into_error())?;
+        self.file.write_all(&header)
     }
 
     fn write_row(&mut self, row: &[f64]) -> io::Result<()> {
