@@ -501,7 +501,7 @@ mod tests {
             f64::MIN_POSITIVE,
             f64::EPSILON,
             5e-324,
-            -2.2250738585072009e-308,
+            -f64::from_bits(0x000f_ffff_ffff_ffff), // the largest subnormal
         ];
         // A fixed-seed xorshift: the same values every run.
         let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
