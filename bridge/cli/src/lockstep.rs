@@ -60,6 +60,25 @@ pub struct Client {
 }
 
 impl Client {
+    /// The shipped Python joint PD at `script`, with the bench's wait strategy and transport
+    /// settings (a plant with the low-latency transport and a client without it still connect,
+    /// at a fraction of the rate).
+    fn python_joint_pd(script: &Path, wait: WaitStrategy, low_latency: bool) -> Self {
+        let script = script.display().to_string();
+        Self {
+            name: PYTHON.into(),
+            command: ControllerCommand {
+                argv: ["python3", &script, "{scenario}"]
+                    .into_iter()
+                    .chain(["--endpoint", "{endpoint}", "--session", "{session}"])
+                    .chain(["--credentials", "{credentials}", "--wait", wait.name()])
+                    .chain(low_latency.then_some("--low-latency"))
+                    .map(String::from)
+                    .collect(),
+            },
+        }
+    }
+
     /// `NAME=COMMAND` (the command split at white space: use a script for quoting).
     pub fn parse(text: &str) -> Result<Self, String> {
         let (name, command) = text
@@ -381,17 +400,9 @@ pub fn run(exe: &Path, work: &Path, options: &BenchOptions) -> anyhow::Result<Be
                 low_latency: options.low_latency,
                 breakdown: options.breakdown,
             };
-            let python = options.python.then(|| Client {
-                name: PYTHON.into(),
-                command: ControllerCommand {
-                    argv: ["python3", &python_script.display().to_string(), "{scenario}"]
-                        .into_iter()
-                        .chain(["--endpoint", "{endpoint}", "--session", "{session}"])
-                        .chain(["--credentials", "{credentials}", "--wait", wait.name()])
-                        .map(String::from)
-                        .collect(),
-                },
-            });
+            let python = options
+                .python
+                .then(|| Client::python_joint_pd(&python_script, wait, options.low_latency));
             // The controllers and their recording settings alternate `repeat` times: run i of
             // each is paired with run i of the others (they ran one after the other).
             let controllers: Vec<Option<&Client>> = std::iter::once(None)
@@ -669,5 +680,26 @@ impl KindVisitor for StateBytes {
     fn visit<K: PlantKind>(self, scenario: &Scenario<K>) -> Self::Output {
         let plant = scenario.build_plant().map_err(|e| anyhow::anyhow!("{e}"))?;
         Ok(encode(&plant.state(scenario.sensors, PRIMARY_CONTROLLER))?.len())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_python_client_gets_the_wait_strategy_and_the_low_latency_transport_of_the_bench() {
+        let argv = |wait, low_latency| {
+            Client::python_joint_pd(Path::new("pd.py"), wait, low_latency)
+                .command
+                .argv
+        };
+        let block = argv(WaitStrategy::Block, false);
+        assert_eq!(&block[..3], ["python3", "pd.py", "{scenario}"]);
+        assert!(block.windows(2).any(|w| w == ["--wait", "block"]), "{block:?}");
+        assert!(!block.contains(&"--low-latency".to_string()), "{block:?}");
+        let spin = argv(WaitStrategy::Spin, true);
+        assert!(spin.windows(2).any(|w| w == ["--wait", "spin"]), "{spin:?}");
+        assert!(spin.contains(&"--low-latency".to_string()), "{spin:?}");
     }
 }

@@ -56,6 +56,7 @@ def main():
     ap.add_argument("--session", default="default")
     ap.add_argument("--credentials", help="the plant's bus credentials file [default: this user's file of the port]")
     ap.add_argument("--wait", choices=["block", "spin"], default="block")
+    ap.add_argument("--low-latency", action="store_true", help="Zenoh's low-latency transport (must match the plant's)")
     a = ap.parse_args()
     with open(a.scenario, "rb") as f:
         scenario = tomllib.load(f)
@@ -66,7 +67,7 @@ def main():
         return 1
     endpoint = a.endpoint or f"tcp/127.0.0.1:{a.port}"
     summary = handsim_client.run(law, endpoint=endpoint, controller_id=a.id, session=a.session, wait=a.wait,
-                                 credentials=a.credentials)
+                                 low_latency=a.low_latency, credentials=a.credentials)
     print(json.dumps(summary.as_dict()))
     return 0 if summary.completed else 1
 
