@@ -604,13 +604,16 @@ impl BenchReport {
                 .rows
                 .iter()
                 .find(|r| r.controller == "handsim-controller" && (r.transport, r.wait) == (pair.transport, pair.wait));
-            if let Some(rust) = rust {
-                // The binding's cost added to the Rust lockstep's period, nothing else of Python's.
+            // Blocking, the binding's cost added to the Rust lockstep's period estimates what
+            // Python / Rust would be were it all Python added. Spinning it estimates nothing:
+            // two spinning pongers contend for the cores otherwise than a lockstep, whose plant
+            // works between its waits (a Python pong measures far slower than the client runs).
+            if let (Some(rust), WaitStrategy::Block) = (rust, pair.wait) {
                 let period_us = 1e6 / rust.run.steps_per_s;
                 s += &format!(
-                    ", so python / rust ≤ {:.2} at the Rust lockstep's period ({period_us:.1} µs, recording {})",
+                    "; at the Rust lockstep's period ({period_us:.1} µs, recording {}) that alone gives python / rust {:.2}",
+                    if rust.recording { "on" } else { "off" },
                     period_us / (period_us + added_us),
-                    if rust.recording { "on" } else { "off" }
                 );
             }
             s += "\n";

@@ -123,20 +123,21 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
         assert!(ratio.contains("(median of 1 runs; min "), "{text}");
         let ratio: f64 = ratio.split_whitespace().next().unwrap().parse().unwrap();
         assert!(ratio > 0.0 && ratio.is_finite(), "{text}");
-        // The Python pong beside the Rust one, and the ceiling it sets at the Rust period.
+        // The Python pong beside the Rust one, and the ratio its cost alone gives at the Rust
+        // period.
         let pong = text
             .lines()
             .find_map(|l| l.strip_prefix("python pong / rust pong (unix, block): "))
             .unwrap_or_else(|| panic!("no python pong: {text}"));
         assert!(pong.contains("(median of 1 pairs; min "), "{text}");
-        let ceiling: f64 = pong
-            .split("so python / rust ≤ ")
+        let alone: f64 = pong
+            .split("that alone gives python / rust ")
             .nth(1)
             .and_then(|rest| rest.split_whitespace().next())
-            .unwrap_or_else(|| panic!("no ceiling: {text}"))
+            .unwrap_or_else(|| panic!("no ratio of the binding alone: {text}"))
             .parse()
             .unwrap();
-        assert!(ceiling > 0.0 && ceiling.is_finite(), "{text}");
+        assert!(alone > 0.0 && alone.is_finite(), "{text}");
     }
     let block = text
         .split("breakdown (handsim-controller, unix, block, recording off): mean µs per step\n")

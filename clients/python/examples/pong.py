@@ -2,14 +2,16 @@
 binding alone costs a Python controller, with no handsim code in the loop.
 
 ``handsim bench lockstep --python`` runs it against ``handsim bench ping`` beside the Rust
-``handsim bench pong``; its round trips/s over the Rust one's bounds what the Python client can
-reach as a fraction of the Rust controller. Same session settings as the client
+``handsim bench pong``: blocking, what it adds to a round trip estimates the binding's share of
+what the Python client adds to a lockstep step (spinning, two spinning pongers contend for the
+cores otherwise than a lockstep does). Same session settings as the client
 (``handsim_client.zenoh_config``), same keys and QoS as the Rust pong
 (``bridge/bus/src/ping.rs``), same waits as the client's loop: ``block`` waits in the FIFO
 channel's ``recv()``, ``spin`` polls ``try_recv()``.
 """
 
 import argparse
+import os
 import sys
 import time
 
@@ -36,7 +38,7 @@ def main():
             if a.wait == "spin":
                 sample, since = try_recv(), time.monotonic()
                 while sample is None:
-                    time.sleep(0)
+                    os.sched_yield()  # as the client's spin loop: lets Zenoh's threads run
                     if time.monotonic() - since > give_up_s:
                         raise SystemExit(f"pong: no ping for {give_up_s} s")
                     sample = try_recv()

@@ -22,6 +22,7 @@ the one of the first state.
 """
 
 import json
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -364,7 +365,8 @@ def run(
         first_t = last_t = None
         recv, try_recv = states.recv, states.try_recv
         spin = wait == "spin"
-        sleep0 = time.sleep
+        # (No sched_yield on Windows: sleep(0) there.)
+        yield_cpu = getattr(os, "sched_yield", None) or (lambda: time.sleep(0))
         last_state = [time.monotonic()]
         if idle_timeout_s is not None and not spin:
             def watch():
@@ -381,7 +383,9 @@ def run(
             if spin:
                 sample = try_recv()
                 while sample is None:
-                    sleep0(0)  # releases the interpreter's lock for the callbacks
+                    # Releases the interpreter's lock for the callbacks and lets this process's
+                    # Zenoh threads run (sleep(0) does not yield the core: 3x slower round trips).
+                    yield_cpu()
                     if idle_timeout_s is not None and time.monotonic() - last_state[0] > idle_timeout_s:
                         notice("idle")
                     sample = try_recv()

@@ -152,6 +152,25 @@ class RustPlantPythonController(unittest.TestCase):
         with open(os.path.join(out, "trajectory.csv"), "rb") as a, open(os.path.join(ref, "trajectory.csv"), "rb") as b:
             self.assertTrue(a.read() == b.read(), "co-simulated trajectory differs from handsim sim")
 
+    def test_a_spinning_python_controller_answers_every_state_of_a_spinning_plant(self):
+        # The demo grasp with the joint PD example, both ends polling (`--wait spin`): the loop
+        # that yields the core between polls answers every state, once, and the run passes.
+        scenario = "scenarios/demo-disc-grasp-hold.toml"
+        port = free_port()
+        out = os.path.join(self.tmp.name, "spin")
+        plant = self.procs.start([HANDSIM, "plant", scenario, "--port", str(port), "--out", out, "--quiet",
+                                  "--start-timeout-s", "60", "--on-fault", "abort", "--wait", "spin",
+                                  "--credentials", self.credentials(port)])
+        py = self.procs.start([sys.executable, os.path.join(CLIENT, "examples", "joint_pd.py"), scenario,
+                               "--port", str(port), "--credentials", self.credentials(port), "--wait", "spin"],
+                              env=python_env())
+        s = self.check_python(py)
+        summary = self.check_plant(plant, out)
+        self.assertEqual(s["finished"], {"kind": "completed"})
+        self.assertEqual((s["answered"], s["takeovers"], s["first_k"]), (summary["steps"] + 1, 1, 0))
+        self.assertTrue(summary["passed"])
+        self.assertEqual(summary["lockstep"]["rejected"], {})
+
     def test_swap_from_a_rust_controller_to_a_python_one(self):
         scenario = "scenarios/paper000-swap-grasping-to-orientation.toml"
         port = free_port()

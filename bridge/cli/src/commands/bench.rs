@@ -89,7 +89,7 @@ pub enum BenchCommand {
         /// with `python3`; `pip install ./clients/python`) on the demo grasp: rows of its own
         /// and its rate beside the Rust controller's; and the raw ping-pong with a Python pong
         /// (clients/python/examples/pong.py) beside the Rust one: what the Zenoh binding alone
-        /// costs, and the ceiling it sets on Python's ratio to Rust.
+        /// costs and, blocking, the ratio to Rust it alone would give.
         #[arg(long)]
         python: bool,
         /// Run this scenario as it is (e.g. a paper's, cut short), not the built-in demo grasp
