@@ -100,7 +100,10 @@ fn bench_lockstep_breaks_a_step_down_and_runs_the_python_client() {
     if python {
         args.push("--python");
     } else {
-        eprintln!("handsim_client is not installed (pip install ./clients/python): --python not run");
+        // `.ci/run` installs it: there, its absence is a failure, not a skip.
+        let why = "handsim_client is not installed (pip install ./clients/python): --python not run";
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "CI: {why}");
+        eprintln!("SKIPPED: {why}");
     }
     let text = bench_lockstep(&args);
     let (rows, _) = rows_and_rest(&text);
